@@ -1,0 +1,20 @@
+//! sphonic: sound simulated with particles and lumped masses.
+//!
+//! Modules in data-flow order (shared/DESIGN.md):
+//!
+//! 1. [`scene`]: scene files (TOML/JSON) → a validated [`scene::Scene`], in SI units.
+//! 2. [`sim`]: `build(scene, backend)` → a [`sim::Simulation`] (the lumped mass model now).
+//! 3. [`run`]: the one time loop; owns the sample clock, health checks, progress, cancellation.
+//! 4. [`sink`]: where output goes (MCAP recorder, progress bar, memory).
+//! 5. [`analysis`]: spectra, analytic references, run reports.
+//!
+//! [`bench`] measures solver throughput; [`math`] holds the numeric types and constants.
+//! Dependencies point down this list only.
+
+pub mod analysis;
+pub mod bench;
+pub mod math;
+pub mod run;
+pub mod scene;
+pub mod sim;
+pub mod sink;

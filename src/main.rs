@@ -1,0 +1,387 @@
+//! The `sphonic` command line: run, check, report and bench scenes (DESIGN.md "CLI").
+//!
+//! Exit codes: 0 success; 1 usage or scene error; 3 the run diverged; 4 the run failed for a
+//! reason outside the physics (a file could not be written); 130 cancelled with Ctrl-C.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use sphonic::analysis::report::{RunFile, render};
+use sphonic::bench::{Machine, bench_lumped};
+use sphonic::run::{Outcome, RunOptions, RunSummary};
+use sphonic::scene::{Scene, SceneError};
+use sphonic::sim::{self, Backend};
+use sphonic::sink::Sink;
+use sphonic::sink::mcap::McapRecorder;
+use sphonic::sink::progress::ProgressBarSink;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+
+const EXIT_USAGE: u8 = 1;
+const EXIT_DIVERGED: u8 = 3;
+const EXIT_FAILED: u8 = 4;
+const EXIT_CANCELLED: u8 = 130;
+
+#[derive(Parser)]
+#[command(
+    name = "sphonic",
+    version,
+    about = "Simulate sound with particles and lumped masses"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene and record it as an MCAP file.
+    Run {
+        /// Scene file (TOML, or JSON with a .json extension), or the name of a bundled scene.
+        scene: PathBuf,
+        /// Output run file [default: <scene name>.mcap in the current directory].
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Solver implementation.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: Backend,
+        /// No progress bar, even on a terminal.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Validate a scene and estimate what running it costs.
+    Check {
+        scene: PathBuf,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Say what a run file holds and what it measured.
+    Report {
+        run: PathBuf,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Measure solver throughput.
+    Bench {
+        /// Method to benchmark.
+        #[arg(long, value_enum, default_value = "lumped")]
+        method: BenchMethod,
+        /// Number of masses.
+        #[arg(long, default_value_t = 1_000_000)]
+        masses: usize,
+        /// Spring laws to measure (both by default).
+        #[arg(long, value_delimiter = ',', default_value = "linear,adiabatic")]
+        spring: Vec<String>,
+        /// Least number of timed steps.
+        #[arg(long, default_value_t = 20)]
+        steps: u64,
+        /// Least timed wall time per figure, s.
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the JSON Schema of the scene format (api/scene.schema.json).
+    Schema,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BenchMethod {
+    Lumped,
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let code = if e.use_stderr() { EXIT_USAGE } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("SPHONIC_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    match cli.command {
+        Command::Run {
+            scene,
+            output,
+            backend,
+            quiet,
+        } => cmd_run(&scene, output, backend, quiet),
+        Command::Check { scene, json } => cmd_check(&scene, json),
+        Command::Report { run, json } => cmd_report(&run, json),
+        Command::Bench {
+            method: BenchMethod::Lumped,
+            masses,
+            spring,
+            steps,
+            seconds,
+            json,
+        } => cmd_bench_lumped(masses, &spring, steps, seconds, json),
+        Command::Schema => {
+            print!("{}", sphonic::scene::json_schema());
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn load_scene(path: &Path) -> Result<Scene, ExitCode> {
+    match Scene::load_file_or_bundled(path) {
+        Ok(scene) => {
+            for w in &scene.warnings {
+                eprintln!("warning: {w}");
+            }
+            Ok(scene)
+        }
+        Err(e) => {
+            let prefix = match &e {
+                SceneError::Io { .. } => "error".to_string(),
+                _ => format!("error: {} is not a valid scene", path.display()),
+            };
+            eprintln!("{prefix}\n{e}");
+            Err(ExitCode::from(EXIT_USAGE))
+        }
+    }
+}
+
+fn cmd_run(path: &Path, output: Option<PathBuf>, backend: Backend, quiet: bool) -> ExitCode {
+    let scene = match load_scene(path) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    let mut solver = match sim::build(&scene, backend) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+    };
+    let out = output.unwrap_or_else(|| PathBuf::from(format!("{}.mcap", scene.name)));
+    let mut recorder = match McapRecorder::create(&out) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let options = RunOptions::default();
+    let cancel = options.cancel.clone();
+    // Ctrl-C stops at the next step and still finishes the run file.
+    let _ = ctrlc::set_handler(move || cancel.store(true, Ordering::Relaxed));
+    let show_bar = !quiet && std::io::stderr().is_terminal();
+    let mut bar = ProgressBarSink::new(&scene.name);
+    let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder];
+    if show_bar {
+        sinks.push(&mut bar);
+    }
+    let summary = sphonic::run::run(&scene, solver.as_mut(), &mut sinks, &options);
+    print_summary(&scene, &summary, &out);
+    match summary.outcome {
+        Outcome::Succeeded => ExitCode::SUCCESS,
+        Outcome::Diverged(_) => ExitCode::from(EXIT_DIVERGED),
+        Outcome::Cancelled => ExitCode::from(EXIT_CANCELLED),
+        Outcome::Failed { .. } => ExitCode::from(EXIT_FAILED),
+    }
+}
+
+fn print_summary(scene: &Scene, s: &RunSummary, out: &Path) {
+    let rate = if s.wall_seconds > 0.0 {
+        s.steps as f64 / s.wall_seconds
+    } else {
+        0.0
+    };
+    println!(
+        "{}: {} ({} {} on {}, {} {})",
+        scene.name,
+        s.outcome.name(),
+        s.info.method,
+        s.info.dims.to_string() + "-D",
+        s.info.adapter,
+        s.info.elements,
+        s.info.element_name
+    );
+    println!(
+        "  simulated {:.6e} of {:.6e} s in {} steps (dt {:.3e} s), wall {:.3} s, {:.3e} steps/s, {:.3e} {}-updates/s",
+        s.sim_time,
+        scene.duration(),
+        s.steps,
+        s.info.dt,
+        s.wall_seconds,
+        rate,
+        rate * s.info.elements as f64,
+        singular(s.info.element_name)
+    );
+    if let Some(h) = &s.health {
+        println!(
+            "  last diagnostics: max |p'| {:.4e} Pa, energy {:.6e} J",
+            h.max_abs_pressure,
+            h.total_energy()
+        );
+    }
+    match &s.outcome {
+        Outcome::Diverged(d) => println!("  {d}"),
+        Outcome::Failed { error } => println!("  failed: {error}"),
+        Outcome::Cancelled => println!("  cancelled at t = {:.6e} s", s.sim_time),
+        Outcome::Succeeded => {}
+    }
+    println!(
+        "  recorded {} probe samples, {} line frames into {}",
+        s.probe_samples,
+        s.line_frames,
+        out.display()
+    );
+}
+
+fn cmd_check(path: &Path, json: bool) -> ExitCode {
+    let scene = match load_scene(path) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    let est = sim::estimate(&scene);
+    if json {
+        let v = serde_json::json!({
+            "valid": true,
+            "name": scene.name,
+            "warnings": scene.warnings,
+            "estimate": est,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        println!(
+            "{}: valid ({} scene, {}-D)",
+            scene.name, est.method, est.dims
+        );
+        println!(
+            "  {} {}, dt {:.3e} s, {} steps over {:.4e} s",
+            est.elements,
+            est.element_name,
+            est.dt,
+            est.steps,
+            scene.duration()
+        );
+        println!(
+            "  solver memory ~{}, {} probe samples to record",
+            human_bytes(est.memory_bytes),
+            est.probe_samples
+        );
+        println!(
+            "  estimated wall time ~{:.3} s (at {:.1e} {}-updates/s)",
+            est.seconds,
+            est.assumed_rate,
+            singular(est.element_name)
+        );
+    }
+    ExitCode::SUCCESS
+}
+
+/// "masses" → "mass", "particles" → "particle".
+fn singular(plural: &str) -> &str {
+    plural
+        .strip_suffix("es")
+        .filter(|s| s.ends_with("ss"))
+        .or_else(|| plural.strip_suffix('s'))
+        .unwrap_or(plural)
+}
+
+fn human_bytes(b: u64) -> String {
+    let b = b as f64;
+    if b >= 1e9 {
+        format!("{:.2} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.2} MB", b / 1e6)
+    } else if b >= 1e3 {
+        format!("{:.2} kB", b / 1e3)
+    } else {
+        format!("{b} B")
+    }
+}
+
+fn cmd_report(path: &Path, json: bool) -> ExitCode {
+    let file = match RunFile::read(path) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+    };
+    if json {
+        let v = serde_json::json!({
+            "metadata": file.metadata,
+            "attachments": file.attachments,
+            "topics": file.topics,
+            "truncated": file.truncated,
+            "probes": file.probe_figures(),
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        print!("{}", render(&file, path));
+    }
+    ExitCode::SUCCESS
+}
+
+fn cmd_bench_lumped(
+    masses: usize,
+    springs: &[String],
+    steps: u64,
+    seconds: f64,
+    json: bool,
+) -> ExitCode {
+    if masses < 3 {
+        eprintln!("error: --masses must be at least 3, got {masses}");
+        return ExitCode::from(EXIT_USAGE);
+    }
+    let machine = Machine::detect();
+    let mut results = Vec::new();
+    for spring in springs {
+        if spring != "linear" && spring != "adiabatic" {
+            eprintln!("error: --spring: unknown spring law {spring:?}; use linear or adiabatic");
+            return ExitCode::from(EXIT_USAGE);
+        }
+        match bench_lumped(masses, spring, steps, seconds) {
+            Ok(r) => results.push(r),
+            Err(e) => {
+                eprintln!("error: benchmark diverged: {e}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        }
+    }
+    if json {
+        let v = serde_json::json!({ "method": "lumped", "machine": machine, "results": results });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        println!(
+            "machine: {} ({} logical cores, {} rayon threads, {})",
+            machine.cpu, machine.logical_cores, machine.threads, machine.os
+        );
+        for r in &results {
+            println!(
+                "lumped {:<9} {} masses: {:.3e} mass-updates/s ({:.2} ns each), {} steps in {:.3} s, {} bytes/mass",
+                r.spring,
+                r.masses,
+                r.mass_updates_per_second,
+                r.ns_per_mass_update,
+                r.steps,
+                r.seconds,
+                r.bytes_per_mass
+            );
+        }
+    }
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,43 @@
+//! Numeric types and physical constants shared by every stage (PHYSICS.md §0).
+//!
+//! Solver code names `Real` rather than `f64` so that the precision is one switch.
+
+/// The floating-point type of the CPU solvers (the reference precision).
+pub type Real = f64;
+
+/// Reference air at 20 °C (PHYSICS.md §0).
+pub mod air {
+    use super::Real;
+    /// Ratio of specific heats of a diatomic gas.
+    pub const GAMMA: Real = 1.4;
+    /// Density at 20 °C, kg/m³.
+    pub const DENSITY: Real = 1.204;
+    /// Ambient pressure, Pa.
+    pub const PRESSURE: Real = 101_325.0;
+}
+
+/// Speed of sound of an ideal gas, c = √(γ p / ρ).
+pub fn ideal_gas_sound_speed(gamma: Real, pressure: Real, density: Real) -> Real {
+    (gamma * pressure / density).sqrt()
+}
+
+/// Nanoseconds of simulated time, as MCAP log times use them.
+pub fn seconds_to_ns(t: Real) -> u64 {
+    if t <= 0.0 {
+        0
+    } else {
+        (t * 1e9).round() as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn air_sound_speed_is_343_2() {
+        // Reference: PHYSICS.md §0 table, c0 ≈ 343.2 m/s.
+        let c = ideal_gas_sound_speed(air::GAMMA, air::PRESSURE, air::DENSITY);
+        assert!((c - 343.2).abs() < 0.1, "c0 = {c}");
+    }
+}

@@ -1,0 +1,376 @@
+//! The only time loop: `run` steps a solver, samples probes on a fixed clock, records lines
+//! and diagnostics, checks health, reports progress and honours cancellation.
+//!
+//! Stage 3 of the data flow. Probes are sampled at t_k = k / sample_rate, independent of the
+//! solver's step: the runner reads the probes after every step and interpolates linearly in
+//! time between the two steps that bracket each t_k. Lines and diagnostics are recorded at
+//! the first step at or after each tick of their clocks, stamped with that step's time.
+
+pub mod schedule;
+
+use crate::scene::Scene;
+use crate::sim::probe::to3;
+use crate::sim::{Divergence, Health, LineFrame, ProbeFrame, SimError, SimInfo, Simulation};
+use crate::sink::Sink;
+use schedule::Clock;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "state", rename_all = "kebab-case")]
+pub enum Outcome {
+    Succeeded,
+    /// The solver left the range its method can represent.
+    Diverged(Divergence),
+    /// Stopped on request.
+    Cancelled,
+    /// Something outside the physics failed (a sink could not write).
+    Failed {
+        error: String,
+    },
+}
+
+impl Outcome {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Outcome::Succeeded => "succeeded",
+            Outcome::Diverged(_) => "diverged",
+            Outcome::Cancelled => "cancelled",
+            Outcome::Failed { .. } => "failed",
+        }
+    }
+}
+
+/// Where a run stands, for progress bars and job records.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Progress {
+    /// Simulated time reached, s.
+    pub sim_time: f64,
+    /// Simulated time asked for, s.
+    pub duration: f64,
+    /// sim_time / duration, 0..=1.
+    pub fraction: f64,
+    pub steps: u64,
+    pub steps_per_second: f64,
+    /// Wall time so far, s.
+    pub elapsed: f64,
+    /// Estimated wall time left, s.
+    pub eta: Option<f64>,
+}
+
+/// What the run did, given to every sink at the end.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunSummary {
+    pub outcome: Outcome,
+    pub info: SimInfo,
+    pub steps: u64,
+    /// Simulated time reached, s.
+    pub sim_time: f64,
+    pub wall_seconds: f64,
+    /// Probe frames recorded.
+    pub probe_samples: u64,
+    pub line_frames: u64,
+    /// Health at the last diagnostics record.
+    pub health: Option<Health>,
+}
+
+/// What a sink learns at the start.
+pub struct RunStart<'a> {
+    pub scene: &'a Scene,
+    pub info: &'a SimInfo,
+}
+
+/// One `/diagnostics` record.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Diagnostics {
+    pub t: f64,
+    pub step: u64,
+    pub dt: f64,
+    pub kinetic_energy: f64,
+    pub stored_energy: f64,
+    pub total_energy: f64,
+    /// (E − E(0)) / max(|E(0)|, smallest positive), the drift of total energy.
+    pub energy_drift: f64,
+    pub mass: f64,
+    pub max_abs_pressure: f64,
+    pub steps_per_second: f64,
+    #[serde(flatten)]
+    pub figures: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Knobs of the time loop.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Set to stop the run at the next step.
+    pub cancel: Arc<AtomicBool>,
+    /// Wall time between progress reports.
+    pub progress_interval: Duration,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            cancel: Arc::new(AtomicBool::new(false)),
+            progress_interval: Duration::from_millis(100),
+        }
+    }
+}
+
+/// Runs `sim` over the scene's duration, feeding every sink. Never panics on solver trouble:
+/// divergence, cancellation and sink failures all end in a `RunSummary` that every sink sees.
+pub fn run(
+    scene: &Scene,
+    sim: &mut dyn Simulation,
+    sinks: &mut [&mut dyn Sink],
+    options: &RunOptions,
+) -> RunSummary {
+    let info = sim.info();
+    let mut state = LoopState::new(scene);
+    let started = Instant::now();
+    let outcome = match begin(scene, &info, sinks) {
+        Ok(()) => state.drive(sim, sinks, options, started),
+        Err(e) => Outcome::Failed { error: e },
+    };
+    let mut summary = RunSummary {
+        outcome,
+        info,
+        steps: sim.steps(),
+        sim_time: sim.time(),
+        wall_seconds: started.elapsed().as_secs_f64(),
+        probe_samples: state.probe_samples,
+        line_frames: state.line_frames,
+        health: state.last_health.clone(),
+    };
+    for sink in sinks.iter_mut() {
+        if let Err(e) = sink.finish(&summary)
+            && summary.outcome == Outcome::Succeeded
+        {
+            summary.outcome = Outcome::Failed { error: e };
+        }
+    }
+    summary
+}
+
+fn begin(scene: &Scene, info: &SimInfo, sinks: &mut [&mut dyn Sink]) -> Result<(), String> {
+    let start = RunStart { scene, info };
+    for sink in sinks.iter_mut() {
+        sink.begin(&start)?;
+    }
+    Ok(())
+}
+
+/// Everything the loop carries between steps.
+struct LoopState {
+    duration: f64,
+    probe_names: Vec<String>,
+    samples: Clock,
+    lines_clock: Clock,
+    diagnostics_clock: Clock,
+    prev: ProbeFrame,
+    cur: ProbeFrame,
+    out: ProbeFrame,
+    lines: Vec<LineFrame>,
+    initial_energy: Option<f64>,
+    last_health: Option<Health>,
+    probe_samples: u64,
+    line_frames: u64,
+    last_progress: Instant,
+    steps_at_start: u64,
+}
+
+impl LoopState {
+    fn new(scene: &Scene) -> LoopState {
+        let out = &scene.file.output;
+        let n = scene.file.probes.len();
+        LoopState {
+            duration: scene.duration(),
+            probe_names: scene.file.probes.iter().map(|p| p.name.clone()).collect(),
+            samples: Clock::new(out.sample_rate),
+            lines_clock: Clock::new(out.line_rate),
+            diagnostics_clock: Clock::new(out.diagnostics_rate),
+            prev: ProbeFrame::with_probes(n),
+            cur: ProbeFrame::with_probes(n),
+            out: ProbeFrame::with_probes(n),
+            lines: scene
+                .file
+                .lines
+                .iter()
+                .map(|l| LineFrame::new(to3(&l.from.coords()), to3(&l.to.coords()), l.points))
+                .collect(),
+            initial_energy: None,
+            last_health: None,
+            probe_samples: 0,
+            line_frames: 0,
+            last_progress: Instant::now(),
+            steps_at_start: 0,
+        }
+    }
+
+    fn drive(
+        &mut self,
+        sim: &mut dyn Simulation,
+        sinks: &mut [&mut dyn Sink],
+        options: &RunOptions,
+        started: Instant,
+    ) -> Outcome {
+        self.steps_at_start = sim.steps();
+        sim.sample(&mut self.prev);
+        // The samples at t = 0 come from the initial state itself.
+        self.cur.clone_from(&self.prev);
+        let result = self
+            .record(sim, sinks, started)
+            .and_then(|()| self.step_loop(sim, sinks, options, started));
+        match result {
+            Ok(()) => Outcome::Succeeded,
+            Err(Stop::Cancelled) => Outcome::Cancelled,
+            Err(Stop::Diverged(d)) => Outcome::Diverged(d),
+            Err(Stop::Sink(error)) => Outcome::Failed { error },
+        }
+    }
+
+    fn step_loop(
+        &mut self,
+        sim: &mut dyn Simulation,
+        sinks: &mut [&mut dyn Sink],
+        options: &RunOptions,
+        started: Instant,
+    ) -> Result<(), Stop> {
+        let end = self.duration;
+        // A step that lands within a billionth of a step of the end counts as the end.
+        while sim.time() < end - 1e-9 * sim.info().dt {
+            if options.cancel.load(Ordering::Relaxed) {
+                return Err(Stop::Cancelled);
+            }
+            match sim.step() {
+                Ok(_) => {}
+                Err(SimError::Diverged(d)) => return Err(Stop::Diverged(d)),
+            }
+            std::mem::swap(&mut self.prev, &mut self.cur);
+            sim.sample(&mut self.cur);
+            self.record(sim, sinks, started)?;
+            if self.last_progress.elapsed() >= options.progress_interval {
+                self.report_progress(sim, sinks, started);
+            }
+        }
+        self.report_progress(sim, sinks, started);
+        Ok(())
+    }
+
+    /// Emits every probe sample due by the current step, and lines and diagnostics when due.
+    fn record(
+        &mut self,
+        sim: &mut dyn Simulation,
+        sinks: &mut [&mut dyn Sink],
+        started: Instant,
+    ) -> Result<(), Stop> {
+        let t = self.cur.time;
+        if let Some(i) = self.cur.first_non_finite() {
+            return Err(Stop::Diverged(Divergence {
+                step: sim.steps(),
+                time: t,
+                location: format!("probe {:?}", self.probe_names[i]),
+                cause: "the probe reads a non-finite value (the state blew up)".into(),
+            }));
+        }
+        while self.samples.due(t) && self.samples.next_time() <= self.duration * (1.0 + 1e-12) {
+            let ts = self.samples.next_time();
+            ProbeFrame::interpolate(&self.prev, &self.cur, ts, &mut self.out);
+            for sink in sinks.iter_mut() {
+                sink.probes(&self.out).map_err(Stop::Sink)?;
+            }
+            self.probe_samples += 1;
+            self.samples.advance();
+        }
+        if !self.lines.is_empty() && self.lines_clock.due(t) {
+            sim.sample_lines(&mut self.lines);
+            if let Some(i) = self.lines.iter().position(|l| !l.is_finite()) {
+                return Err(Stop::Diverged(Divergence {
+                    step: sim.steps(),
+                    time: t,
+                    location: format!("line {i}"),
+                    cause: "a line sample is not finite (the state blew up)".into(),
+                }));
+            }
+            for sink in sinks.iter_mut() {
+                sink.lines(&self.lines).map_err(Stop::Sink)?;
+            }
+            self.line_frames += 1;
+            self.lines_clock.skip_past(t);
+        }
+        if self.diagnostics_clock.due(t) {
+            let health = sim.health();
+            if !health.total_energy().is_finite() {
+                return Err(Stop::Diverged(Divergence {
+                    step: sim.steps(),
+                    time: t,
+                    location: "whole domain".into(),
+                    cause: "total energy is not finite (the state blew up)".into(),
+                }));
+            }
+            let e0 = *self.initial_energy.get_or_insert(health.total_energy());
+            let elapsed = started.elapsed().as_secs_f64();
+            let d = Diagnostics {
+                t,
+                step: sim.steps(),
+                dt: sim.info().dt,
+                kinetic_energy: health.kinetic_energy,
+                stored_energy: health.stored_energy,
+                total_energy: health.total_energy(),
+                energy_drift: (health.total_energy() - e0) / e0.abs().max(f64::MIN_POSITIVE),
+                mass: health.mass,
+                max_abs_pressure: health.max_abs_pressure,
+                steps_per_second: steps_per_second(sim.steps() - self.steps_at_start, elapsed),
+                figures: health
+                    .figures
+                    .iter()
+                    .map(|(k, v)| ((*k).to_string(), serde_json::json!(v)))
+                    .collect(),
+            };
+            for sink in sinks.iter_mut() {
+                sink.diagnostics(&d).map_err(Stop::Sink)?;
+            }
+            self.last_health = Some(health);
+            self.diagnostics_clock.skip_past(t);
+        }
+        Ok(())
+    }
+
+    fn report_progress(
+        &mut self,
+        sim: &dyn Simulation,
+        sinks: &mut [&mut dyn Sink],
+        started: Instant,
+    ) {
+        let elapsed = started.elapsed().as_secs_f64();
+        let fraction = (sim.time() / self.duration).clamp(0.0, 1.0);
+        let p = Progress {
+            sim_time: sim.time(),
+            duration: self.duration,
+            fraction,
+            steps: sim.steps(),
+            steps_per_second: steps_per_second(sim.steps() - self.steps_at_start, elapsed),
+            elapsed,
+            eta: (fraction > 0.0).then(|| elapsed * (1.0 - fraction) / fraction),
+        };
+        for sink in sinks.iter_mut() {
+            sink.progress(&p);
+        }
+        self.last_progress = Instant::now();
+    }
+}
+
+fn steps_per_second(steps: u64, seconds: f64) -> f64 {
+    if seconds > 0.0 {
+        steps as f64 / seconds
+    } else {
+        0.0
+    }
+}
+
+enum Stop {
+    Cancelled,
+    Diverged(Divergence),
+    Sink(String),
+}

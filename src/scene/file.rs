@@ -1,0 +1,368 @@
+//! The scene file format, version 1: a serde mirror of what users write (TOML or JSON).
+//!
+//! Stage 1 of the data flow. These types say what may be written, with defaults; whether the
+//! values make sense together is `validate.rs`'s job. Every table rejects unknown keys (the
+//! loader collects them all; the JSON Schema says `additionalProperties: false`).
+//!
+//! Units are SI everywhere: metres, seconds, pascals, kilograms, kelvin.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// The scene format version this build reads.
+pub const SCENE_VERSION: u32 = 1;
+
+/// A whole scene: what to simulate, how, for how long, and what to record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Scene format version; must be 1.
+    pub version: u32,
+    /// Short name, used in summaries and the run record. Defaults to the file's stem.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Free text: what the scene shows.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// Numerical method.
+    pub method: Method,
+    /// Simulated time, s.
+    pub duration: f64,
+    /// The gas in the domain. Defaults to air at 20 °C.
+    #[serde(default)]
+    pub medium: MediumSpec,
+    /// A 1-D tube (the geometry of the lumped mass model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tube: Option<TubeSpec>,
+    /// Parameters of the lumped mass model (method = "lumped").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lumped: Option<LumpedSpec>,
+    /// Initial conditions and impulses, summed where they overlap.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub excitation: Vec<ExcitationSpec>,
+    /// Pressure probes (fixed points in space).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub probes: Vec<ProbeSpec>,
+    /// Lines of sample points, recorded at `output.line_rate`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lines: Vec<LineSpec>,
+    /// Recording rates.
+    #[serde(default)]
+    pub output: OutputSpec,
+}
+
+/// Numerical method. `lumped` is the 1-D lumped mass model (PHYSICS.md §1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Lumped,
+}
+
+impl Method {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Lumped => "lumped",
+        }
+    }
+}
+
+/// The medium filling the domain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MediumSpec {
+    /// Ideal gas, p = (γ−1) ρ e (PHYSICS.md §2, Eq. 80).
+    IdealGas {
+        /// Ratio of specific heats.
+        #[serde(default = "default_gamma")]
+        gamma: f64,
+        /// Ambient density, kg/m³.
+        #[serde(default = "default_density")]
+        density: f64,
+        /// Ambient pressure, Pa.
+        #[serde(default = "default_pressure")]
+        pressure: f64,
+    },
+}
+
+fn default_gamma() -> f64 {
+    crate::math::air::GAMMA
+}
+fn default_density() -> f64 {
+    crate::math::air::DENSITY
+}
+fn default_pressure() -> f64 {
+    crate::math::air::PRESSURE
+}
+
+impl Default for MediumSpec {
+    fn default() -> Self {
+        MediumSpec::IdealGas {
+            gamma: default_gamma(),
+            density: default_density(),
+            pressure: default_pressure(),
+        }
+    }
+}
+
+/// A straight tube along x from 0 to `length`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct TubeSpec {
+    /// Length, m.
+    pub length: f64,
+    /// Cross-section, m². It scales forces but not pressures.
+    #[serde(default = "default_area")]
+    pub area: f64,
+    /// The end at x = 0.
+    pub left: EndSpec,
+    /// The end at x = length.
+    pub right: EndSpec,
+}
+
+fn default_area() -> f64 {
+    1e-4
+}
+
+/// What closes a tube end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum EndSpec {
+    /// Ambient pressure outside: p' = 0 at the end.
+    Open {},
+    /// A rigid wall: the end does not move.
+    Closed {},
+    /// A piston with prescribed motion.
+    Driven {
+        /// Velocity of the piston, positive into the tube.
+        motion: MotionSpec,
+    },
+}
+
+/// A prescribed velocity over time, positive into the domain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MotionSpec {
+    /// v(t) = velocity for t ≥ start (0 before).
+    Constant {
+        /// m/s.
+        velocity: f64,
+        /// s.
+        #[serde(default)]
+        start: f64,
+    },
+    /// v(t) = amplitude · sin(2π f t + phase).
+    Sine {
+        /// Velocity amplitude, m/s.
+        amplitude: f64,
+        /// Hz.
+        frequency: f64,
+        /// rad.
+        #[serde(default)]
+        phase: f64,
+    },
+    /// Piecewise-linear velocity through the samples; held at the last value after the end.
+    Table {
+        /// Sample times, s, strictly increasing, the first at 0 or later.
+        time: Vec<f64>,
+        /// Velocities, m/s, one per time.
+        velocity: Vec<f64>,
+    },
+}
+
+/// Parameters of the lumped mass model (PHYSICS.md §1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct LumpedSpec {
+    /// Number of mass points, both end points included (so `masses − 1` springs).
+    pub masses: usize,
+    /// Spring law.
+    #[serde(default)]
+    pub spring: SpringLaw,
+    /// Damper in parallel with every spring, N·s/m.
+    #[serde(default)]
+    pub damping: f64,
+    /// Time step as a fraction of Δx/c0 (stable below 1). Ignored when `dt` is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub courant: Option<f64>,
+    /// Fixed time step, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+}
+
+/// Spring law of the lumped mass model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum SpringLaw {
+    /// Linearised spring, F = p0 A − k (l − Δx) (Eq. 36).
+    #[default]
+    Linear,
+    /// Adiabatic gas spring, F = p0 A (Δx / l)^γ (Eq. 35).
+    Adiabatic,
+}
+
+/// An initial condition or impulse. Pressures become spring strains; in a tube held at both
+/// ends the gas mass is fixed, so a profile is offset by its mean pressure there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ExcitationSpec {
+    /// One spring shortened at t = 0 to hold the given acoustic pressure.
+    Impulse {
+        /// Position inside the tube, m.
+        at: f64,
+        /// Acoustic pressure in the shortened spring, Pa.
+        pressure: f64,
+    },
+    /// A triangular initial pressure p'(x), at rest.
+    Triangle {
+        /// Centre, m.
+        center: f64,
+        /// Base width, m.
+        width: f64,
+        /// Peak acoustic pressure, Pa.
+        amplitude: f64,
+    },
+    /// An initial pressure p'(x) interpolated linearly through samples, at rest; zero outside.
+    PressureTable {
+        /// Positions, m, strictly increasing.
+        x: Vec<f64>,
+        /// Acoustic pressure at each position, Pa.
+        pressure: Vec<f64>,
+    },
+    /// A solitary wave p' = A sech²((x − x0)/w) travelling one way: its displacement and the
+    /// velocity of a simple wave (Riemann invariant of the adiabatic gas).
+    Solitary {
+        /// Centre x0, m.
+        center: f64,
+        /// Width w, m.
+        width: f64,
+        /// Peak acoustic pressure A, Pa.
+        amplitude: f64,
+        /// Direction of travel.
+        #[serde(default)]
+        direction: Direction,
+    },
+}
+
+/// Direction of travel along the tube.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// Towards +x.
+    #[default]
+    Right,
+    /// Towards −x.
+    Left,
+}
+
+/// A point: a number in 1-D, or an array of coordinates.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+#[serde(untagged)]
+pub enum Point {
+    Scalar(f64),
+    Coords(Vec<f64>),
+}
+
+impl<'de> Deserialize<'de> for Point {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct PointVisitor;
+        impl<'de> serde::de::Visitor<'de> for PointVisitor {
+            type Value = Point;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a position: a number (m) or an array of 1 to 3 numbers (m)")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Point, E> {
+                Ok(Point::Scalar(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Point, E> {
+                Ok(Point::Scalar(v as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Point, E> {
+                Ok(Point::Scalar(v as f64))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Point, A::Error> {
+                let mut coords = Vec::new();
+                while let Some(x) = seq.next_element::<f64>()? {
+                    coords.push(x);
+                }
+                Ok(Point::Coords(coords))
+            }
+        }
+        d.deserialize_any(PointVisitor)
+    }
+}
+
+impl Point {
+    pub fn coords(&self) -> Vec<f64> {
+        match self {
+            Point::Scalar(x) => vec![*x],
+            Point::Coords(c) => c.clone(),
+        }
+    }
+}
+
+/// A probe: pressure, velocity and density at a fixed point.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct ProbeSpec {
+    /// Unique name; the MCAP topic is `/probes/<name>`.
+    pub name: String,
+    /// Position, m.
+    pub at: Point,
+}
+
+/// A straight line of evenly spaced sample points.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct LineSpec {
+    /// Unique name; the MCAP topic is `/lines/<name>`.
+    pub name: String,
+    /// Start point, m.
+    pub from: Point,
+    /// End point, m.
+    pub to: Point,
+    /// Number of points, at least 2.
+    #[serde(default = "default_line_points")]
+    pub points: usize,
+}
+
+fn default_line_points() -> usize {
+    200
+}
+
+/// How often things are recorded, each independent of the solver's time step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Probe sample rate, Hz.
+    #[serde(default = "default_sample_rate")]
+    pub sample_rate: f64,
+    /// Line snapshots per second of simulated time, Hz.
+    #[serde(default = "default_line_rate")]
+    pub line_rate: f64,
+    /// Diagnostics records per second of simulated time, Hz.
+    #[serde(default = "default_diagnostics_rate")]
+    pub diagnostics_rate: f64,
+}
+
+fn default_sample_rate() -> f64 {
+    20_000.0
+}
+fn default_line_rate() -> f64 {
+    1_000.0
+}
+fn default_diagnostics_rate() -> f64 {
+    1_000.0
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            sample_rate: default_sample_rate(),
+            line_rate: default_line_rate(),
+            diagnostics_rate: default_diagnostics_rate(),
+        }
+    }
+}

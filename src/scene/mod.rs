@@ -1,0 +1,275 @@
+//! Scenes: the file format (`file`), its validation (`validate`) and the validated `Scene`.
+//!
+//! Stage 1 of the data flow: scene file (TOML/JSON) → `Scene`, validated, in SI units, every
+//! error naming its field.
+
+pub mod bundled;
+pub mod error;
+pub mod file;
+pub mod validate;
+
+pub use error::{FieldError, SceneError};
+pub use file::*;
+
+use std::path::Path;
+
+/// The gas a scene is filled with, with its derived constants (PHYSICS.md §0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Medium {
+    pub gamma: f64,
+    /// Ambient density ρ0, kg/m³.
+    pub density: f64,
+    /// Ambient pressure p0, Pa.
+    pub pressure: f64,
+    /// c0 = √(γ p0 / ρ0), m/s.
+    pub sound_speed: f64,
+}
+
+impl Medium {
+    /// Characteristic impedance Z0 = ρ0 c0, kg/(m² s).
+    pub fn impedance(&self) -> f64 {
+        self.density * self.sound_speed
+    }
+}
+
+/// Lumped-model parameters with the time step resolved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LumpedParams {
+    pub masses: usize,
+    pub spring: SpringLaw,
+    pub damping: f64,
+    /// Time step, s.
+    pub dt: f64,
+    /// Rest length of one spring, m.
+    pub dx: f64,
+    /// c0 dt / dx.
+    pub courant: f64,
+}
+
+/// The original text of a scene, kept to attach to the run file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneSource {
+    pub file_name: String,
+    pub media_type: &'static str,
+    pub text: String,
+}
+
+/// A validated scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    pub name: String,
+    pub medium: Medium,
+    /// Resolved parameters when `method = "lumped"`.
+    pub lumped: Option<LumpedParams>,
+    /// Things that are allowed but probably not what the user meant.
+    pub warnings: Vec<String>,
+    /// The original text, when the scene came from text.
+    pub source: Option<SceneSource>,
+    /// The scene as parsed (all defaults filled in).
+    pub file: SceneFile,
+}
+
+/// Input format of a scene text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Toml,
+    Json,
+}
+
+impl Format {
+    fn name(self) -> &'static str {
+        match self {
+            Format::Toml => "TOML",
+            Format::Json => "JSON",
+        }
+    }
+    fn media_type(self) -> &'static str {
+        match self {
+            Format::Toml => "application/toml",
+            Format::Json => "application/json",
+        }
+    }
+}
+
+impl Scene {
+    /// Reads and validates a scene file; `.json` files are JSON, everything else TOML.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let format = match path.extension().and_then(|e| e.to_str()) {
+            Some(e) if e.eq_ignore_ascii_case("json") => Format::Json,
+            _ => Format::Toml,
+        };
+        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("scene");
+        let file_name = path
+            .file_name()
+            .and_then(|s| s.to_str())
+            .unwrap_or("scene")
+            .to_string();
+        Scene::parse_named(&text, format, stem, &file_name)
+    }
+
+    /// Loads a scene file, or, when `arg` names no file, the bundled scene of that name
+    /// (`sphonic run lumped-open-tube`).
+    pub fn load_file_or_bundled(arg: &Path) -> Result<Scene, SceneError> {
+        if !arg.exists() {
+            if let Some(text) = arg.to_str().and_then(bundled::find) {
+                let name = arg.to_str().unwrap_or("scene").trim_end_matches(".toml");
+                return Scene::parse_named(text, Format::Toml, name, &format!("{name}.toml"));
+            }
+            return Err(SceneError::Io {
+                path: arg.display().to_string(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    format!(
+                        "no such file, and no bundled scene of that name (bundled: {})",
+                        bundled::names().join(", ")
+                    ),
+                ),
+            });
+        }
+        Scene::load(arg)
+    }
+
+    /// Parses and validates scene text.
+    pub fn parse(text: &str, format: Format) -> Result<Scene, SceneError> {
+        let ext = if format == Format::Json {
+            "json"
+        } else {
+            "toml"
+        };
+        Scene::parse_named(text, format, "scene", &format!("scene.{ext}"))
+    }
+
+    fn parse_named(
+        text: &str,
+        format: Format,
+        fallback_name: &str,
+        file_name: &str,
+    ) -> Result<Scene, SceneError> {
+        let (file, mut errors) = parse_file(text, format)?;
+        // Unknown keys and invalid values are reported together.
+        let mut scene = match validate::validate(file, fallback_name) {
+            Ok(scene) if errors.is_empty() => scene,
+            Ok(_) => return Err(SceneError::Invalid(errors)),
+            Err(invalid) => {
+                errors.extend(invalid);
+                return Err(SceneError::Invalid(errors));
+            }
+        };
+        scene.source = Some(SceneSource {
+            file_name: file_name.to_string(),
+            media_type: format.media_type(),
+            text: text.to_string(),
+        });
+        Ok(scene)
+    }
+
+    /// The validated scene as JSON, defaults filled in (what the `scene` metadata records).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(&self.file).expect("a scene always serialises")
+    }
+
+    pub fn method(&self) -> Method {
+        self.file.method
+    }
+
+    pub fn duration(&self) -> f64 {
+        self.file.duration
+    }
+}
+
+/// Parses text into a `SceneFile` and the list of unknown keys it held. Syntax and type
+/// errors stop the parse (the first one, with its line, column and field).
+pub fn parse_file(text: &str, format: Format) -> Result<(SceneFile, Vec<FieldError>), SceneError> {
+    let mut unknown = Vec::new();
+    let result = match format {
+        Format::Toml => {
+            let de = toml::de::Deserializer::parse(text).map_err(|e| toml_error(text, &e, None))?;
+            let mut on_unknown = |p: serde_ignored::Path| unknown.push(ignored_path(&p));
+            let de = serde_ignored::Deserializer::new(de, &mut on_unknown);
+            serde_path_to_error::deserialize::<_, SceneFile>(de).map_err(|e| {
+                let path = e.path().to_string();
+                toml_error(text, e.inner(), Some(path))
+            })
+        }
+        Format::Json => {
+            let mut de = serde_json::Deserializer::from_str(text);
+            let mut on_unknown = |p: serde_ignored::Path| unknown.push(ignored_path(&p));
+            let de = serde_ignored::Deserializer::new(&mut de, &mut on_unknown);
+            serde_path_to_error::deserialize::<_, SceneFile>(de).map_err(|e| {
+                let path = e.path().to_string();
+                let inner = e.into_inner();
+                SceneError::Syntax {
+                    format: Format::Json.name(),
+                    line: Some(inner.line()).filter(|&l| l > 0),
+                    column: Some(inner.column()).filter(|&c| c > 0),
+                    path: Some(path),
+                    message: strip_json_location(&inner.to_string()),
+                }
+            })
+        }
+    };
+    let file = result?;
+    Ok((
+        file,
+        unknown
+            .into_iter()
+            .map(|p| FieldError::new(p, "unknown key (check its spelling and the scene schema)"))
+            .collect(),
+    ))
+}
+
+fn toml_error(text: &str, e: &toml::de::Error, path: Option<String>) -> SceneError {
+    let (line, column) = match e.span() {
+        Some(span) => {
+            let (l, c) = error::line_column(text, span.start);
+            (Some(l), Some(c))
+        }
+        None => (None, None),
+    };
+    SceneError::Syntax {
+        format: Format::Toml.name(),
+        line,
+        column,
+        path: path.filter(|p| p != "."),
+        message: e.message().trim().to_string(),
+    }
+}
+
+fn strip_json_location(message: &str) -> String {
+    match message.rfind(" at line ") {
+        Some(i) => message[..i].to_string(),
+        None => message.to_string(),
+    }
+}
+
+/// `probes[1].at` from serde_ignored's path.
+fn ignored_path(path: &serde_ignored::Path) -> String {
+    use serde_ignored::Path as P;
+    match path {
+        P::Root => String::new(),
+        P::Seq { parent, index } => format!("{}[{index}]", ignored_path(parent)),
+        P::Map { parent, key } => {
+            let parent = ignored_path(parent);
+            if parent.is_empty() {
+                key.clone()
+            } else {
+                format!("{parent}.{key}")
+            }
+        }
+        P::Some { parent } | P::NewtypeStruct { parent } | P::NewtypeVariant { parent } => {
+            ignored_path(parent)
+        }
+    }
+}
+
+/// The JSON Schema of the scene format (what api/scene.schema.json holds).
+pub fn json_schema() -> String {
+    let schema = schemars::schema_for!(SceneFile);
+    let mut s = serde_json::to_string_pretty(&schema).expect("schema serialises");
+    s.push('\n');
+    s
+}

@@ -1,0 +1,179 @@
+//! Solvers behind one trait: `build(scene, backend)` gives a `Box<dyn Simulation>`.
+//!
+//! Stage 2 of the data flow. A solver only steps and answers questions about its state; the
+//! clock of samples, snapshots, progress and cancellation belongs to `run::Runner`, so every
+//! method behaves the same to every sink. Solvers never see sinks or the service.
+
+pub mod lumped;
+pub mod motion;
+pub mod probe;
+
+pub use probe::{Health, LineFrame, ProbeFrame, ProbeValue};
+
+use crate::scene::{Method, Scene};
+use std::fmt;
+
+/// What one solver step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepStats {
+    /// The step's size, s.
+    pub dt: f64,
+}
+
+/// Where and why a run left the range its method can represent.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Divergence {
+    /// Step number at which it was detected (1-based: the step that produced it).
+    pub step: u64,
+    /// Simulated time, s.
+    pub time: f64,
+    /// What diverged: a spring, a particle, a probe.
+    pub location: String,
+    /// Why, in words a user can act on.
+    pub cause: String,
+}
+
+impl fmt::Display for Divergence {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "diverged at step {}, t = {:.6e} s, {}: {}",
+            self.step, self.time, self.location, self.cause
+        )
+    }
+}
+
+/// A solver step that could not continue.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    #[error("{0}")]
+    Diverged(Divergence),
+}
+
+/// Which implementation runs a scene.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// The best available implementation of the scene's method.
+    Auto,
+    /// The 1-D lumped mass model on the CPU.
+    Lumped,
+}
+
+impl Backend {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Backend::Auto => "auto",
+            Backend::Lumped => "lumped",
+        }
+    }
+}
+
+/// What a solver is, for the run record.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SimInfo {
+    pub method: &'static str,
+    pub backend: &'static str,
+    /// The compute device: "cpu (N threads)" or a GPU adapter's name.
+    pub adapter: String,
+    /// Spatial dimension, 1..=3.
+    pub dims: usize,
+    /// Degrees of freedom updated per step (masses, particles, cells).
+    pub elements: usize,
+    /// Unit of `elements`: "masses", "particles", "cells".
+    pub element_name: &'static str,
+    /// Nominal time step, s.
+    pub dt: f64,
+}
+
+/// A solver as the Runner drives it.
+pub trait Simulation: Send {
+    fn info(&self) -> SimInfo;
+    /// Simulated time of the current state, s.
+    fn time(&self) -> f64;
+    /// Steps taken so far.
+    fn steps(&self) -> u64;
+    /// Advances one solver step.
+    fn step(&mut self) -> Result<StepStats, SimError>;
+    /// Fills `frame.values` (one per scene probe, in scene order) at `time()`.
+    fn sample(&mut self, frame: &mut ProbeFrame);
+    /// Fills each line (one per scene line, in scene order) at `time()`.
+    fn sample_lines(&mut self, lines: &mut [LineFrame]);
+    /// Energy, mass and range figures of the current state.
+    fn health(&self) -> Health;
+}
+
+/// Why a scene could not be turned into a solver.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BuildError {
+    #[error("backend `{backend}` cannot run method `{method}`; use {supported}")]
+    Unsupported {
+        backend: &'static str,
+        method: &'static str,
+        supported: &'static str,
+    },
+}
+
+/// Picks the backend `auto` stands for.
+pub fn resolve_backend(method: Method, backend: Backend) -> Result<Backend, BuildError> {
+    match (method, backend) {
+        (Method::Lumped, Backend::Auto | Backend::Lumped) => Ok(Backend::Lumped),
+    }
+}
+
+/// Builds the solver for a validated scene.
+pub fn build(scene: &Scene, backend: Backend) -> Result<Box<dyn Simulation>, BuildError> {
+    match resolve_backend(scene.method(), backend)? {
+        Backend::Lumped | Backend::Auto => Ok(Box::new(lumped::LumpedModel::new(scene))),
+    }
+}
+
+/// A rough cost of a scene, before running it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CostEstimate {
+    pub method: &'static str,
+    pub elements: usize,
+    pub element_name: &'static str,
+    pub dims: usize,
+    pub dt: f64,
+    pub steps: u64,
+    /// Bytes of solver state.
+    pub memory_bytes: u64,
+    /// Probe samples the run file will hold.
+    pub probe_samples: u64,
+    /// Wall time at the throughput this estimate assumes, s.
+    pub seconds: f64,
+    /// Throughput assumed for `seconds`, element-updates per second.
+    pub assumed_rate: f64,
+}
+
+/// Estimates what running a scene costs.
+pub fn estimate(scene: &Scene) -> CostEstimate {
+    let steps = (scene.duration() / lumped_dt(scene)).ceil() as u64;
+    let probe_samples = ((scene.duration() * scene.file.output.sample_rate).floor() as u64 + 1)
+        * scene.file.probes.len() as u64;
+    match scene.method() {
+        Method::Lumped => {
+            let p = scene.lumped.expect("validated lumped scene");
+            let rate = lumped::ESTIMATED_UPDATES_PER_SECOND;
+            CostEstimate {
+                method: "lumped",
+                elements: p.masses,
+                element_name: "masses",
+                dims: 1,
+                dt: p.dt,
+                steps,
+                memory_bytes: (p.masses * lumped::BYTES_PER_MASS) as u64,
+                probe_samples,
+                seconds: steps as f64 * p.masses as f64 / rate,
+                assumed_rate: rate,
+            }
+        }
+    }
+}
+
+fn lumped_dt(scene: &Scene) -> f64 {
+    match scene.method() {
+        Method::Lumped => scene.lumped.expect("validated lumped scene").dt,
+    }
+}

@@ -1,0 +1,332 @@
+//! The MCAP recorder: the run file's layout is a fixed contract (DESIGN.md "MCAP layout").
+//!
+//! - `/probes/<name>`: one JSON message per sample, `{"t", "pressure", "velocity", ...}`,
+//!   `pressure` gauge (p − p0), log_time = simulated time in ns.
+//! - `/lines/<name>`: a line's points, distances, pressures and velocities at one instant.
+//! - `/diagnostics`: step, dt, energies, mass and health figures.
+//! - Metadata `scene` (the validated scene as JSON) written first, `run` (version, method,
+//!   backend, adapter, outcome, wall time, steps) written last; the original scene file as
+//!   an attachment.
+//! - zstd chunks, message and chunk indexes, summary; chunks are closed at least every
+//!   `FLUSH_INTERVAL` of wall time, so a killed process leaves every closed chunk readable.
+
+use super::Sink;
+use crate::run::{Diagnostics, RunStart, RunSummary};
+use crate::sim::{LineFrame, ProbeFrame};
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, WriteOptions, Writer};
+use serde::Serialize;
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Longest wall time a chunk stays open.
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
+
+/// JSON Schemas of the three message kinds.
+const PROBE_SCHEMA: &str = r#"{
+  "title": "sphonic.ProbeSample",
+  "type": "object",
+  "properties": {
+    "t": {"type": "number", "description": "simulated time, s"},
+    "pressure": {"type": "number", "description": "acoustic (gauge) pressure p - p0, Pa"},
+    "velocity": {"type": "array", "items": {"type": "number"}, "description": "m/s"},
+    "density": {"type": "number", "description": "kg/m^3"},
+    "displacement": {"type": "array", "items": {"type": "number"}, "description": "m"}
+  },
+  "required": ["t", "pressure", "velocity"]
+}"#;
+
+const LINE_SCHEMA: &str = r#"{
+  "title": "sphonic.LineSample",
+  "type": "object",
+  "properties": {
+    "t": {"type": "number", "description": "simulated time, s"},
+    "distance": {"type": "array", "items": {"type": "number"}, "description": "m from the line's start"},
+    "positions": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}, "description": "m"},
+    "pressure": {"type": "array", "items": {"type": "number"}, "description": "p - p0, Pa"},
+    "velocity": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}, "description": "m/s"}
+  },
+  "required": ["t", "distance", "positions", "pressure"]
+}"#;
+
+const DIAGNOSTICS_SCHEMA: &str = r#"{
+  "title": "sphonic.Diagnostics",
+  "type": "object",
+  "properties": {
+    "t": {"type": "number"}, "step": {"type": "integer"}, "dt": {"type": "number"},
+    "kinetic_energy": {"type": "number"}, "stored_energy": {"type": "number"},
+    "total_energy": {"type": "number"}, "energy_drift": {"type": "number"},
+    "mass": {"type": "number"}, "max_abs_pressure": {"type": "number"},
+    "steps_per_second": {"type": "number"}
+  },
+  "required": ["t", "step", "dt"]
+}"#;
+
+#[derive(Serialize)]
+struct ProbeMessage<'a> {
+    t: f64,
+    pressure: f64,
+    velocity: &'a [f64],
+    density: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    displacement: Option<&'a [f64]>,
+}
+
+#[derive(Serialize)]
+struct LineMessage<'a> {
+    t: f64,
+    distance: &'a [f64],
+    positions: Vec<&'a [f64]>,
+    pressure: &'a [f64],
+    velocity: Vec<&'a [f64]>,
+}
+
+struct Channel {
+    id: u16,
+    sequence: u32,
+}
+
+impl Channel {
+    fn header(&mut self, t: f64) -> MessageHeader {
+        self.sequence = self.sequence.wrapping_add(1);
+        let ns = crate::math::seconds_to_ns(t);
+        MessageHeader {
+            channel_id: self.id,
+            sequence: self.sequence,
+            log_time: ns,
+            publish_time: ns,
+        }
+    }
+}
+
+/// Records a run into an MCAP file.
+pub struct McapRecorder {
+    path: PathBuf,
+    writer: Option<Writer<BufWriter<File>>>,
+    probes: Vec<Channel>,
+    lines: Vec<Channel>,
+    diagnostics: Option<Channel>,
+    dims: usize,
+    last_flush: Instant,
+    buf: Vec<u8>,
+    warnings: Vec<String>,
+}
+
+fn mcap_err(context: &str, e: impl std::fmt::Display) -> String {
+    format!("MCAP {context}: {e}")
+}
+
+impl McapRecorder {
+    /// Creates (or truncates) the run file at `path`.
+    pub fn create(path: &Path) -> Result<McapRecorder, String> {
+        let file = File::create(path)
+            .map_err(|e| format!("cannot create run file {}: {e}", path.display()))?;
+        let writer = WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(concat!("sphonic ", env!("CARGO_PKG_VERSION")))
+            .chunk_size(Some(1 << 20))
+            .create(BufWriter::new(file))
+            .map_err(|e| mcap_err("create", e))?;
+        Ok(McapRecorder {
+            path: path.to_path_buf(),
+            writer: Some(writer),
+            probes: Vec::new(),
+            lines: Vec::new(),
+            diagnostics: None,
+            dims: 1,
+            last_flush: Instant::now(),
+            buf: Vec::with_capacity(256),
+            warnings: Vec::new(),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn writer(&mut self) -> Result<&mut Writer<BufWriter<File>>, String> {
+        self.writer
+            .as_mut()
+            .ok_or_else(|| "MCAP file already finished".to_string())
+    }
+
+    fn add_channel(
+        &mut self,
+        schema_name: &str,
+        schema: &str,
+        topic: &str,
+    ) -> Result<Channel, String> {
+        let w = self.writer()?;
+        let schema_id = w
+            .add_schema(schema_name, "jsonschema", schema.as_bytes())
+            .map_err(|e| mcap_err("schema", e))?;
+        let id = w
+            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .map_err(|e| mcap_err("channel", e))?;
+        Ok(Channel { id, sequence: 0 })
+    }
+
+    fn write(&mut self, which: Which, t: f64) -> Result<(), String> {
+        let channel = match which {
+            Which::Probe(i) => &mut self.probes[i],
+            Which::Line(i) => &mut self.lines[i],
+            Which::Diagnostics => self.diagnostics.as_mut().expect("begin() added it"),
+        };
+        let header = channel.header(t);
+        let writer = self.writer.as_mut().ok_or("MCAP file already finished")?;
+        writer
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|e| mcap_err("write", e))?;
+        if self.last_flush.elapsed() >= FLUSH_INTERVAL {
+            writer.flush().map_err(|e| mcap_err("flush", e))?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Which {
+    Probe(usize),
+    Line(usize),
+    Diagnostics,
+}
+
+impl Sink for McapRecorder {
+    fn begin(&mut self, start: &RunStart) -> Result<(), String> {
+        self.dims = start.info.dims;
+        self.warnings = start.scene.warnings.clone();
+        let scene = start.scene;
+        let mut meta = BTreeMap::new();
+        meta.insert("name".to_string(), scene.name.clone());
+        meta.insert("format_version".to_string(), scene.file.version.to_string());
+        meta.insert("json".to_string(), scene.to_json());
+        self.writer()?
+            .write_metadata(&Metadata {
+                name: "scene".into(),
+                metadata: meta,
+            })
+            .map_err(|e| mcap_err("metadata", e))?;
+        if let Some(src) = &scene.source {
+            self.writer()?
+                .attach(&Attachment {
+                    log_time: 0,
+                    create_time: 0,
+                    name: src.file_name.clone(),
+                    media_type: src.media_type.to_string(),
+                    data: Cow::Borrowed(src.text.as_bytes()),
+                })
+                .map_err(|e| mcap_err("attachment", e))?;
+        }
+        for p in &scene.file.probes {
+            let ch = self.add_channel(
+                "sphonic.ProbeSample",
+                PROBE_SCHEMA,
+                &format!("/probes/{}", p.name),
+            )?;
+            self.probes.push(ch);
+        }
+        for l in &scene.file.lines {
+            let ch = self.add_channel(
+                "sphonic.LineSample",
+                LINE_SCHEMA,
+                &format!("/lines/{}", l.name),
+            )?;
+            self.lines.push(ch);
+        }
+        self.diagnostics =
+            Some(self.add_channel("sphonic.Diagnostics", DIAGNOSTICS_SCHEMA, "/diagnostics")?);
+        Ok(())
+    }
+
+    fn probes(&mut self, frame: &ProbeFrame) -> Result<(), String> {
+        let d = self.dims;
+        for (i, v) in frame.values.iter().enumerate() {
+            self.buf.clear();
+            serde_json::to_writer(
+                &mut self.buf,
+                &ProbeMessage {
+                    t: frame.time,
+                    pressure: v.pressure,
+                    velocity: &v.velocity[..d],
+                    density: v.density,
+                    displacement: v.displacement.as_ref().map(|x| &x[..d]),
+                },
+            )
+            .map_err(|e| mcap_err("encode", e))?;
+            self.write(Which::Probe(i), frame.time)?;
+        }
+        Ok(())
+    }
+
+    fn lines(&mut self, lines: &[LineFrame]) -> Result<(), String> {
+        let d = self.dims;
+        for (i, l) in lines.iter().enumerate() {
+            self.buf.clear();
+            serde_json::to_writer(
+                &mut self.buf,
+                &LineMessage {
+                    t: l.time,
+                    distance: &l.distance,
+                    positions: l.positions.iter().map(|p| &p[..d]).collect(),
+                    pressure: &l.pressure,
+                    velocity: l.velocity.iter().map(|v| &v[..d]).collect(),
+                },
+            )
+            .map_err(|e| mcap_err("encode", e))?;
+            self.write(Which::Line(i), l.time)?;
+        }
+        Ok(())
+    }
+
+    fn diagnostics(&mut self, d: &Diagnostics) -> Result<(), String> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, d).map_err(|e| mcap_err("encode", e))?;
+        self.write(Which::Diagnostics, d.t)
+    }
+
+    fn finish(&mut self, summary: &RunSummary) -> Result<(), String> {
+        let mut meta = BTreeMap::new();
+        let mut put = |k: &str, v: String| {
+            meta.insert(k.to_string(), v);
+        };
+        put("sphonic_version", env!("CARGO_PKG_VERSION").to_string());
+        put("method", summary.info.method.to_string());
+        put("backend", summary.info.backend.to_string());
+        put("adapter", summary.info.adapter.clone());
+        put("dims", summary.info.dims.to_string());
+        put(
+            "elements",
+            format!("{} {}", summary.info.elements, summary.info.element_name),
+        );
+        put("dt", format!("{:e}", summary.info.dt));
+        put("outcome", summary.outcome.name().to_string());
+        put(
+            "outcome_detail",
+            serde_json::to_string(&summary.outcome).unwrap_or_default(),
+        );
+        put("wall_time_s", format!("{:.6}", summary.wall_seconds));
+        put("steps", summary.steps.to_string());
+        put("sim_time_s", format!("{:e}", summary.sim_time));
+        put("probe_samples", summary.probe_samples.to_string());
+        if !self.warnings.is_empty() {
+            put("warnings", self.warnings.join("\n"));
+        }
+        let mut writer = self.writer.take().ok_or("MCAP file already finished")?;
+        writer
+            .write_metadata(&Metadata {
+                name: "run".into(),
+                metadata: meta,
+            })
+            .map_err(|e| mcap_err("metadata", e))?;
+        writer.finish().map_err(|e| mcap_err("finish", e))?;
+        let mut inner = writer.into_inner();
+        std::io::Write::flush(&mut inner).map_err(|e| mcap_err("flush", e))?;
+        Ok(())
+    }
+}

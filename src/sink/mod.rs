@@ -1,0 +1,31 @@
+//! Where a run's output goes: the MCAP recorder, progress reporters, an in-memory recorder.
+//!
+//! Stage 4 of the data flow. The Runner calls every sink the same way; a sink that fails
+//! returns a message, and the run ends as failed with what was recorded kept.
+
+pub mod mcap;
+pub mod memory;
+pub mod progress;
+
+use crate::run::{Diagnostics, Progress, RunStart, RunSummary};
+use crate::sim::{LineFrame, ProbeFrame};
+
+/// Receives a run's output, in time order.
+pub trait Sink {
+    fn begin(&mut self, _start: &RunStart) -> Result<(), String> {
+        Ok(())
+    }
+    fn probes(&mut self, _frame: &ProbeFrame) -> Result<(), String> {
+        Ok(())
+    }
+    fn lines(&mut self, _lines: &[LineFrame]) -> Result<(), String> {
+        Ok(())
+    }
+    fn diagnostics(&mut self, _d: &Diagnostics) -> Result<(), String> {
+        Ok(())
+    }
+    fn progress(&mut self, _p: &Progress) {}
+    fn finish(&mut self, _summary: &RunSummary) -> Result<(), String> {
+        Ok(())
+    }
+}

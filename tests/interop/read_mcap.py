@@ -1,0 +1,61 @@
+"""Independent reader check: the Python `mcap` package reads sphonic run files with CRC
+validation and finds the contracted layout (DESIGN.md "MCAP layout").
+
+Usage: python3 tests/interop/read_mcap.py RUN.mcap [RUN.mcap ...]
+Exits non-zero, naming the file and the problem, when a file breaks the contract.
+"""
+
+import json
+import sys
+
+from mcap.reader import make_reader
+
+
+def check(path):
+    topics = {}
+    probe_fields_ok = True
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None, "no summary section"
+        assert summary.chunk_indexes, "no chunk indexes"
+        for ci in summary.chunk_indexes:
+            assert ci.compression == "zstd", f"chunk compression {ci.compression!r}, want zstd"
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "json", channel.topic
+            assert schema.encoding == "jsonschema", channel.topic
+            body = json.loads(message.data)
+            assert message.log_time == round(body["t"] * 1e9), (channel.topic, message.log_time, body["t"])
+            if channel.topic.startswith("/probes/"):
+                probe_fields_ok &= all(k in body for k in ("t", "pressure", "velocity"))
+                assert isinstance(body["velocity"], list), "velocity must be an array"
+            topics[channel.topic] = topics.get(channel.topic, 0) + 1
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        attachments = [a.name for a in reader.iter_attachments()]
+    assert probe_fields_ok, "a probe message lacks t, pressure or velocity"
+    assert any(t.startswith("/probes/") for t in topics), f"no /probes/ topic in {sorted(topics)}"
+    assert "/diagnostics" in topics, "no /diagnostics topic"
+    assert "scene" in metadata and "json" in metadata["scene"], "no scene metadata"
+    json.loads(metadata["scene"]["json"])
+    run = metadata.get("run", {})
+    for key in ("sphonic_version", "method", "backend", "adapter", "outcome", "wall_time_s", "steps"):
+        assert key in run, f"run metadata lacks {key}"
+    assert attachments, "the scene file is not attached"
+    counts = ", ".join(f"{t}: {n}" for t, n in sorted(topics.items()))
+    print(f"{path}: ok (outcome {run['outcome']}; {counts}; attachments {attachments})")
+
+
+def main():
+    failed = 0
+    for path in sys.argv[1:]:
+        try:
+            check(path)
+        except Exception as e:  # report every file, then fail
+            print(f"{path}: FAILED: {type(e).__name__}: {e}")
+            failed += 1
+    print(f"{len(sys.argv) - 1 - failed} passed, {failed} failed")
+    return 1 if failed or len(sys.argv) < 2 else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

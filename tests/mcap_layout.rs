@@ -1,0 +1,231 @@
+//! The run file's layout is a fixed contract (DESIGN.md "MCAP layout"). These tests run
+//! scenes through the CLI and read the files back with CRC validation: topics, encodings,
+//! message fields, log times, metadata, attachment, compression, summary; a diverged run's
+//! file; a file cut short by a killed process.
+
+mod common;
+
+use common::{bundled, repo, sphonic};
+use mcap::read::{MessageStream, Options, Summary};
+use sphonic::analysis::report::RunFile;
+use std::collections::BTreeMap;
+
+fn run_cli(scene: &str, out: &std::path::Path) -> std::process::Output {
+    sphonic()
+        .arg("run")
+        .arg(repo(scene))
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn run_file_holds_the_contracted_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("triangle.mcap");
+    let out = run_cli("scenes/lumped-triangle.toml", &path);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("succeeded"), "{stdout}");
+    let buf = std::fs::read(&path).unwrap();
+    let summary = Summary::read(&buf)
+        .unwrap()
+        .expect("the file has a summary section");
+
+    // Topics, encodings and schemas.
+    let mut topics: BTreeMap<String, (String, String)> = BTreeMap::new();
+    for ch in summary.channels.values() {
+        let schema = ch.schema.as_ref().expect("every channel has a schema");
+        topics.insert(
+            ch.topic.clone(),
+            (ch.message_encoding.clone(), schema.encoding.clone()),
+        );
+        let parsed: serde_json::Value =
+            serde_json::from_slice(&schema.data).expect("schema is JSON");
+        assert_eq!(parsed["type"], "object", "{}", ch.topic);
+    }
+    let want = [
+        "/diagnostics",
+        "/lines/tube",
+        "/probes/first-spring",
+        "/probes/middle",
+    ];
+    assert_eq!(topics.keys().map(String::as_str).collect::<Vec<_>>(), want);
+    for (topic, (enc, schema_enc)) in &topics {
+        assert_eq!(
+            (enc.as_str(), schema_enc.as_str()),
+            ("json", "jsonschema"),
+            "{topic}"
+        );
+    }
+    // zstd chunks, indexed.
+    assert!(!summary.chunk_indexes.is_empty());
+    assert!(
+        summary
+            .chunk_indexes
+            .iter()
+            .all(|c| c.compression == "zstd")
+    );
+    assert!(
+        summary
+            .chunk_indexes
+            .iter()
+            .all(|c| !c.message_index_offsets.is_empty())
+    );
+    let names: Vec<&str> = summary
+        .metadata_indexes
+        .iter()
+        .map(|m| m.name.as_str())
+        .collect();
+    assert_eq!(names, ["scene", "run"]);
+    assert_eq!(summary.attachment_indexes.len(), 1);
+    assert_eq!(summary.attachment_indexes[0].name, "lumped-triangle.toml");
+    assert_eq!(summary.attachment_indexes[0].media_type, "application/toml");
+
+    // Messages, CRC-checked: fields, log_time = simulated ns, samples on the fixed clock.
+    let scene = bundled("lumped-triangle.toml");
+    let rate = scene.file.output.sample_rate;
+    let mut probe_count = 0;
+    let mut k = 0u64;
+    for m in MessageStream::new_with_options(&buf, Options::ValidateChunkCrcs.into()).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let t = v["t"].as_f64().unwrap();
+        assert_eq!(m.log_time, (t * 1e9).round() as u64, "{}", m.channel.topic);
+        if m.channel.topic == "/probes/middle" {
+            assert!((t - k as f64 / rate).abs() < 1e-12, "sample {k} at t = {t}");
+            k += 1;
+            assert!(v["pressure"].is_f64());
+            assert_eq!(v["velocity"].as_array().unwrap().len(), 1);
+            assert!(v["density"].as_f64().unwrap() > 1.0);
+            probe_count += 1;
+        }
+        if m.channel.topic == "/lines/tube" {
+            let n = v["pressure"].as_array().unwrap().len();
+            assert_eq!(n, 701);
+            assert_eq!(v["positions"].as_array().unwrap().len(), n);
+            assert_eq!(v["distance"].as_array().unwrap().len(), n);
+        }
+        if m.channel.topic == "/diagnostics" {
+            for key in ["step", "dt", "total_energy", "mass", "max_abs_pressure"] {
+                assert!(!v[key].is_null(), "/diagnostics lacks {key}: {v}");
+            }
+        }
+    }
+    let expected = (scene.duration() * rate).floor() as usize + 1;
+    assert_eq!(probe_count, expected);
+
+    // Metadata: the validated scene, and the run record.
+    let file = RunFile::from_bytes(&buf).unwrap();
+    assert!(!file.truncated);
+    let scene_json = &file.metadata["scene"]["json"];
+    let parsed: sphonic::scene::SceneFile = serde_json::from_str(scene_json).unwrap();
+    assert_eq!(parsed, scene.file);
+    let run = &file.metadata["run"];
+    for key in [
+        "sphonic_version",
+        "method",
+        "backend",
+        "adapter",
+        "outcome",
+        "wall_time_s",
+        "steps",
+    ] {
+        assert!(run.contains_key(key), "run metadata lacks {key}: {run:?}");
+    }
+    assert_eq!(run["outcome"], "succeeded");
+    assert_eq!(run["method"], "lumped");
+
+    // `sphonic report` reads it and names the dominant frequencies.
+    let report = sphonic().arg("report").arg(&path).output().unwrap();
+    let text = String::from_utf8_lossy(&report.stdout);
+    assert!(report.status.success(), "{text}");
+    assert!(
+        text.contains("dominant frequencies") && text.contains("/probes/middle"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_diverged_run_exits_3_and_keeps_a_readable_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("shock.toml");
+    std::fs::write(
+        &scene,
+        r#"
+version = 1
+name = "shock"
+method = "lumped"
+duration = 0.01
+[tube]
+length = 0.5
+left = { kind = "driven", motion = { kind = "constant", velocity = 250.0, start = 0.002 } }
+right = { kind = "closed" }
+[lumped]
+masses = 500
+spring = "adiabatic"
+[[probes]]
+name = "mid"
+at = 0.25
+"#,
+    )
+    .unwrap();
+    let path = dir.path().join("shock.mcap");
+    let out = sphonic()
+        .arg("run")
+        .arg(&scene)
+        .arg("-o")
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(3), "{stdout}");
+    assert!(
+        stdout.contains("diverged at step") && stdout.contains("spring"),
+        "{stdout}"
+    );
+    let file = RunFile::read(&path).unwrap();
+    assert!(!file.truncated);
+    assert_eq!(file.metadata["run"]["outcome"], "diverged");
+    assert!(
+        file.metadata["run"]["outcome_detail"].contains("masses crossed"),
+        "{:?}",
+        file.metadata["run"]
+    );
+    let probe = &file.probes["mid"];
+    assert!(probe.t.len() > 10, "only {} samples kept", probe.t.len());
+    assert!(
+        probe.pressure.iter().all(|p| p.is_finite()),
+        "a non-finite value reached the file"
+    );
+    println!(
+        "diverged run kept {} samples up to t = {:.4e} s",
+        probe.t.len(),
+        probe.t.last().unwrap()
+    );
+}
+
+/// A process killed mid-run leaves no summary or footer; every closed chunk still reads.
+#[test]
+fn a_file_cut_short_reads_up_to_its_last_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tube.mcap");
+    let out = run_cli("scenes/lumped-open-tube.toml", &path);
+    assert!(out.status.success());
+    let buf = std::fs::read(&path).unwrap();
+    let whole = RunFile::from_bytes(&buf).unwrap();
+    let cut = &buf[..buf.len() * 2 / 3];
+    let partial = RunFile::from_bytes(cut).unwrap();
+    assert!(partial.truncated);
+    assert_eq!(partial.metadata["scene"]["name"], "lumped-open-tube");
+    let n_whole = whole.probes["near-end"].t.len();
+    let n_part = partial.probes.get("near-end").map_or(0, |p| p.t.len());
+    println!("cut file kept {n_part} of {n_whole} samples");
+    assert!(n_part > 0 && n_part < n_whole, "{n_part} of {n_whole}");
+}

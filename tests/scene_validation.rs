@@ -1,0 +1,187 @@
+//! Bad input gets a clear error and loses nothing: each malformed or invalid scene in the
+//! table makes `sphonic check` and `sphonic run` exit 1 with a message naming the field (or
+//! the line and column), and never panics. Also: the JSON Schema in api/ is current, and
+//! every bundled scene is valid.
+
+mod common;
+
+use common::{repo, sphonic};
+use sphonic::scene::{Format, Scene, SceneError};
+
+const GOOD: &str = r#"
+version = 1
+method = "lumped"
+duration = 0.001
+[tube]
+length = 1.0
+left = { kind = "open" }
+right = { kind = "closed" }
+[lumped]
+masses = 50
+[[probes]]
+name = "p"
+at = 0.5
+"#;
+
+/// (what is wrong, the scene, a fragment the error message must contain)
+fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
+    let with = |from: &str, to: &str| {
+        assert!(GOOD.contains(from), "table entry does not apply: {from}");
+        GOOD.replacen(from, to, 1)
+    };
+    vec![
+        ("TOML syntax", with("[tube]", "[tube"), "line 5"),
+        ("wrong type", with("duration = 0.001", "duration = \"long\""), "duration"),
+        ("unknown top-level key", format!("{GOOD}\ncolour = 1\n"), "colour: unknown key"),
+        ("unknown nested key", with("length = 1.0", "length = 1.0\nlenght = 2"), "tube.lenght"),
+        ("unknown key in a tagged table", with("{ kind = \"open\" }", "{ kind = \"open\", speed = 1 }"), "tube.left"),
+        ("unknown end kind", with("{ kind = \"open\" }", "{ kind = \"opn\" }"), "unknown variant `opn`"),
+        ("unknown method", with("method = \"lumped\"", "method = \"magic\""), "method"),
+        ("missing field", with("duration = 0.001\n", ""), "duration"),
+        ("wrong version", with("version = 1", "version = 7"), "version: this build reads"),
+        ("negative duration", with("duration = 0.001", "duration = -2"), "duration: must be"),
+        ("probe outside", with("at = 0.5", "at = 1.3"), "probes[0].at: 1.3 m lies outside the tube (0 .. 1 m)"),
+        ("probe in 2-D", with("at = 0.5", "at = [0.5, 0.1]"), "probes[0].at: a tube is 1-D"),
+        ("probe not a number", with("at = 0.5", "at = \"here\""), "probes[0].at"),
+        ("bad probe name", with("name = \"p\"", "name = \"a b\""), "probes[0].name"),
+        ("too few masses", with("masses = 50", "masses = 2"), "lumped.masses"),
+        ("courant and dt", with("masses = 50", "masses = 50\ncourant = 0.5\ndt = 1e-6"), "lumped.dt"),
+        ("no tube", with("[tube]\nlength = 1.0\nleft = { kind = \"open\" }\nright = { kind = \"closed\" }\n", ""), "tube"),
+        ("gamma", format!("{GOOD}\n[medium]\nkind = \"ideal-gas\"\ngamma = 0.9\n"), "medium.gamma"),
+        ("zero frequency", with("{ kind = \"closed\" }", "{ kind = \"driven\", motion = { kind = \"sine\", amplitude = 1, frequency = 0 } }"), "tube.right.motion.frequency"),
+        ("table not increasing", with("{ kind = \"closed\" }", "{ kind = \"driven\", motion = { kind = \"table\", time = [0, 0.2, 0.1], velocity = [0, 1, 2] } }"), "tube.right.motion.time[2]"),
+        ("table lengths", with("{ kind = \"closed\" }", "{ kind = \"driven\", motion = { kind = \"table\", time = [0, 0.1], velocity = [0] } }"), "tube.right.motion.velocity"),
+        ("impulse outside", format!("{GOOD}\n[[excitation]]\nkind = \"impulse\"\nat = 2.0\npressure = 1\n"), "excitation[0].at"),
+        ("triangle width", format!("{GOOD}\n[[excitation]]\nkind = \"triangle\"\ncenter = 0.5\nwidth = 0\namplitude = 1\n"), "excitation[0].width"),
+        ("vacuum", format!("{GOOD}\n[[excitation]]\nkind = \"triangle\"\ncenter = 0.5\nwidth = 0.1\namplitude = -2e5\n").replace("masses = 50", "masses = 50\nspring = \"adiabatic\""), "excitation[0].amplitude"),
+        ("rate", format!("{GOOD}\n[output]\nsample_rate = -5\n"), "output.sample_rate"),
+        ("too much work", with("duration = 0.001", "duration = 1e6").replace("masses = 50", "masses = 100000000"), "exceeds the limit"),
+        ("line points", format!("{GOOD}\n[[lines]]\nname = \"l\"\nfrom = 0\nto = 1\npoints = 1\n"), "lines[0].points"),
+    ]
+}
+
+#[test]
+fn every_bad_scene_exits_1_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut failures = Vec::new();
+    for (i, (what, text, fragment)) in bad_scenes().into_iter().enumerate() {
+        let path = dir.path().join(format!("bad-{i}.toml"));
+        std::fs::write(&path, &text).unwrap();
+        for cmd in ["check", "run"] {
+            let out = sphonic()
+                .arg(cmd)
+                .arg(&path)
+                .arg(if cmd == "run" { "-o" } else { "--json" })
+                .args(if cmd == "run" {
+                    vec![dir.path().join("x.mcap")]
+                } else {
+                    vec![]
+                })
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            let code = out.status.code();
+            if code != Some(1) || !stderr.contains(fragment) || stderr.contains("panicked") {
+                failures.push(format!("{what} ({cmd}): exit {code:?}, stderr:\n{stderr}"));
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n---\n")
+    );
+}
+
+#[test]
+fn all_problems_are_listed_together() {
+    let text = GOOD
+        .replace("duration = 0.001", "duration = -1\ncolour = 3")
+        .replace("at = 0.5", "at = 3.0");
+    let err = Scene::parse(&text, Format::Toml).unwrap_err();
+    let SceneError::Invalid(errors) = &err else {
+        panic!("expected Invalid, got {err}")
+    };
+    let paths: Vec<&str> = errors.iter().map(|e| e.path.as_str()).collect();
+    assert_eq!(paths, ["colour", "duration", "probes[0].at"], "{err}");
+}
+
+#[test]
+fn json_scenes_read_like_toml() {
+    let toml_scene = Scene::parse(GOOD, Format::Toml).unwrap();
+    let json = toml_scene.to_json();
+    let json_scene = Scene::parse(&json, Format::Json).unwrap();
+    assert_eq!(toml_scene.file, json_scene.file);
+    let err = Scene::parse(&json.replace("\"duration\"", "\"duraton\""), Format::Json).unwrap_err();
+    assert!(err.to_string().contains("duration"), "{err}");
+}
+
+/// api/scene.schema.json is generated from the scene types; regenerate it with
+/// `sphonic schema > api/scene.schema.json`.
+#[test]
+fn json_schema_in_api_is_current() {
+    let on_disk = std::fs::read_to_string(repo("api/scene.schema.json")).unwrap();
+    assert!(
+        on_disk == sphonic::scene::json_schema(),
+        "api/scene.schema.json is stale: run `cargo run --release -- schema > api/scene.schema.json`"
+    );
+}
+
+#[test]
+fn every_bundled_scene_is_valid_and_checks() {
+    let mut count = 0;
+    for entry in std::fs::read_dir(repo("scenes")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml" || e == "json") {
+            let scene = Scene::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(
+                scene.warnings.is_empty(),
+                "{}: {:?}",
+                path.display(),
+                scene.warnings
+            );
+            let text = std::fs::read_to_string(&path).unwrap();
+            assert!(
+                text.starts_with('#'),
+                "{} must open with a comment saying what it shows",
+                path.display()
+            );
+            let out = sphonic().arg("check").arg(&path).output().unwrap();
+            assert!(
+                out.status.success(),
+                "{}: {}",
+                path.display(),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            count += 1;
+        }
+    }
+    assert!(count >= 5, "only {count} bundled scenes");
+    assert_eq!(
+        count,
+        sphonic::scene::bundled::BUNDLED.len(),
+        "src/scene/bundled.rs must list every scene in scenes/"
+    );
+    for (name, text) in sphonic::scene::bundled::BUNDLED {
+        let on_disk = std::fs::read_to_string(repo(&format!("scenes/{name}.toml"))).unwrap();
+        assert_eq!(&on_disk, text, "{name}");
+    }
+}
+
+#[test]
+fn a_bundled_scene_runs_by_name() {
+    let out = sphonic()
+        .args(["check", "lumped-open-tube"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = sphonic().args(["check", "no-such-scene"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("bundled: lumped-open-tube"), "{stderr}");
+}
