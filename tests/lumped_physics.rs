@@ -335,3 +335,78 @@ spring = "adiabatic"
         other => panic!("expected divergence, got {other:?}"),
     }
 }
+
+/// Reference: the KdV solitary wave of the model moves at V = c0 + a A / 3 with
+/// a = (γ+1)/(2 ρ0 c0) and A its peak pressure (taller is faster; this is why the tallest
+/// overtakes in lumped-solitons.toml). Measure: the peak's speed from /lines over 1.6 ms,
+/// against c0 + a Ā / 3 with Ā the mean recorded peak. Tolerance: 15 % of V − c0, for each
+/// of two heights.
+#[test]
+fn solitary_wave_speed_grows_with_height() {
+    let mut excess = Vec::new();
+    for amplitude in [8000.0, 3000.0] {
+        let scene = parse(&format!(
+            r#"
+version = 1
+method = "lumped"
+duration = 0.0018
+[tube]
+length = 1.0
+left = {{ kind = "closed" }}
+right = {{ kind = "closed" }}
+[lumped]
+masses = 2000
+spring = "adiabatic"
+[[excitation]]
+kind = "solitary"
+center = 0.1
+amplitude = {amplitude}
+[[lines]]
+name = "tube"
+from = 0.0
+to = 1.0
+points = 4001
+[output]
+line_rate = 10000
+"#
+        ));
+        let (rec, _) = run_in_memory(&scene);
+        let mut track = Vec::new();
+        for frame in rec.lines.iter().filter(|f| f[0].time >= 2e-4) {
+            let l = &frame[0];
+            let (k, &peak) = l
+                .pressure
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap();
+            let (a, b, c) = (l.pressure[k - 1], peak, l.pressure[k + 1]);
+            let shift = 0.5 * (a - c) / (a - 2.0 * b + c);
+            let dx = l.distance[1] - l.distance[0];
+            track.push((l.time, l.distance[k] + shift * dx, peak));
+        }
+        let (t0, x0, _) = track[0];
+        let (t1, x1, _) = track[track.len() - 1];
+        let speed = (x1 - x0) / (t1 - t0);
+        let mean_peak = track.iter().map(|p| p.2).sum::<f64>() / track.len() as f64;
+        let m = scene.medium;
+        let a = 0.5 * (m.gamma + 1.0) / (m.density * m.sound_speed);
+        let want = a * mean_peak / 3.0;
+        let got = speed - m.sound_speed;
+        let err = (got - want).abs() / want;
+        println!(
+            "solitary wave A = {amplitude} Pa (mean peak {mean_peak:.0} Pa): V − c0 = {got:.3} m/s, KdV {want:.3} m/s, error {:.1} %",
+            err * 100.0
+        );
+        assert!(
+            err < 0.15,
+            "V − c0 = {got:.3} m/s vs KdV {want:.3} m/s: {:.1} % off (> 15 %)",
+            err * 100.0
+        );
+        excess.push(got);
+    }
+    assert!(
+        excess[0] > excess[1],
+        "the taller wave must be faster: {excess:?}"
+    );
+}

@@ -237,9 +237,9 @@ impl LoopState {
         options: &RunOptions,
         started: Instant,
     ) -> Result<(), Stop> {
-        let end = self.duration;
         // A step that lands within a billionth of a step of the end counts as the end.
-        while sim.time() < end - 1e-9 * sim.info().dt {
+        let end = self.duration - 1e-9 * sim.info().dt;
+        while sim.time() < end {
             if options.cancel.load(Ordering::Relaxed) {
                 return Err(Stop::Cancelled);
             }

@@ -233,8 +233,11 @@ pub enum ExcitationSpec {
     Solitary {
         /// Centre x0, m.
         center: f64,
-        /// Width w, m.
-        width: f64,
+        /// Width w, m. By default the width at which the lattice's dispersion balances the
+        /// gas's nonlinearity (the KdV soliton of the discrete model), so the wave keeps its
+        /// shape: w = Δx √(c0 (1 − C²) / (2 a A)), a = (γ+1) / (2 ρ0 c0), C the Courant number.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        width: Option<f64>,
         /// Peak acoustic pressure A, Pa.
         amplitude: f64,
         /// Direction of travel.

@@ -419,7 +419,22 @@ fn check_excitations(c: &mut Checker, file: &SceneFile, tube: &TubeSpec, medium:
                 ..
             } => {
                 c.in_tube(&format!("{path}.center"), *center, length);
-                c.positive(&format!("{path}.width"), *width, "m");
+                match width {
+                    Some(w) => {
+                        c.positive(&format!("{path}.width"), *w, "m");
+                    }
+                    None if !adiabatic => c.err(
+                        format!("{path}.width"),
+                        "is required with linear springs (a linear lattice has no solitary \
+                         wave whose width could be derived)",
+                    ),
+                    None if *amplitude <= 0.0 => c.err(
+                        format!("{path}.width"),
+                        "is required for a rarefaction (amplitude ≤ 0): only compressive \
+                         solitary waves have a derived width",
+                    ),
+                    None => {}
+                }
                 check_pressure(c, format!("{path}.amplitude"), *amplitude);
             }
         }

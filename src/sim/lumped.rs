@@ -210,6 +210,7 @@ impl LumpedModel {
                     amplitude,
                     direction,
                 } => {
+                    let width = width.unwrap_or_else(|| self.solitary_width(*amplitude));
                     let profile = |x: f64| amplitude / ((x - center) / width).cosh().powi(2);
                     let sign = match direction {
                         Direction::Right => 1.0,
@@ -276,6 +277,17 @@ impl LumpedModel {
         if let Some(d) = self.right.displacement(-dt) {
             self.u_prev[n - 1] = d;
         }
+    }
+
+    /// Width of the lattice's KdV soliton of peak pressure A: the model's dispersion
+    /// ω ≈ c0 k (1 − (1 − C²) k² Δx² / 24) (chain plus Verlet) balances the nonlinear speed-up
+    /// c = c0 + a p', a = (γ+1)/(2 ρ0 c0), at w = √(12 δ / (a A)), δ = c0 Δx² (1 − C²) / 24.
+    fn solitary_width(&self, amplitude: f64) -> f64 {
+        let c0 = self.medium.sound_speed;
+        let courant = c0 * self.dt / self.dx;
+        let a = 0.5 * (self.medium.gamma + 1.0) / (self.medium.density * c0);
+        let delta = c0 * self.dx * self.dx * (1.0 - courant * courant).max(0.0) / 24.0;
+        (12.0 * delta / (a * amplitude)).sqrt().max(self.dx)
     }
 
     /// Particle velocity of a simple (one-way) wave carrying gauge pressure p: the Riemann
