@@ -23,11 +23,32 @@ name = "p"
 at = 0.5
 "#;
 
+const GOOD_SPH: &str = r#"
+version = 1
+method = "sph"
+duration = 0.0001
+[sph]
+dims = 2
+spacing = 0.01
+domain = { min = [0.0, 0.0], max = [0.2, 0.1] }
+walls = { default = "dynamic" }
+[[probes]]
+name = "p"
+at = [0.1, 0.05]
+"#;
+
 /// (what is wrong, the scene, a fragment the error message must contain)
 fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
     let with = |from: &str, to: &str| {
         assert!(GOOD.contains(from), "table entry does not apply: {from}");
         GOOD.replacen(from, to, 1)
+    };
+    let sph = |from: &str, to: &str| {
+        assert!(
+            GOOD_SPH.contains(from),
+            "table entry does not apply: {from}"
+        );
+        GOOD_SPH.replacen(from, to, 1)
     };
     vec![
         ("TOML syntax", with("[tube]", "[tube"), "line 5"),
@@ -41,7 +62,7 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
         ("wrong version", with("version = 1", "version = 7"), "version: this build reads"),
         ("negative duration", with("duration = 0.001", "duration = -2"), "duration: must be"),
         ("probe outside", with("at = 0.5", "at = 1.3"), "probes[0].at: 1.3 m lies outside the tube (0 .. 1 m)"),
-        ("probe in 2-D", with("at = 0.5", "at = [0.5, 0.1]"), "probes[0].at: a tube is 1-D"),
+        ("probe in 2-D", with("at = 0.5", "at = [0.5, 0.1]"), "probes[0].at: the tube is 1-D"),
         ("probe not a number", with("at = 0.5", "at = \"here\""), "probes[0].at"),
         ("bad probe name", with("name = \"p\"", "name = \"a b\""), "probes[0].name"),
         ("too few masses", with("masses = 50", "masses = 2"), "lumped.masses"),
@@ -57,6 +78,17 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
         ("rate", format!("{GOOD}\n[output]\nsample_rate = -5\n"), "output.sample_rate"),
         ("too much work", with("duration = 0.001", "duration = 1e6").replace("masses = 50", "masses = 100000000"), "exceeds the limit"),
         ("line points", format!("{GOOD}\n[[lines]]\nname = \"l\"\nfrom = 0\nto = 1\npoints = 1\n"), "lines[0].points"),
+        ("SPH excitation in a tube", format!("{GOOD}\n[[excitation]]\nkind = \"radial-pulse\"\ncenter = 0.5\namplitude = 1\nwidth = 0.1\n"), "excitation[0].kind"),
+        ("sph dims", sph("dims = 2", "dims = 4"), "sph.dims"),
+        ("sph spacing", sph("spacing = 0.01", "spacing = 0.03"), "sph.spacing: axis 0"),
+        ("sph domain", sph("max = [0.2, 0.1]", "max = [0.2]"), "sph.domain.max"),
+        ("sph kappa", sph("spacing = 0.01", "spacing = 0.01\nkappa = 9"), "sph.kappa"),
+        ("sph probe outside", sph("at = [0.1, 0.05]", "at = [0.1, 0.5]"), "probes[0].at: [0.1, 0.5] m lies outside the domain"),
+        ("sph probe in 1-D", sph("at = [0.1, 0.05]", "at = 0.1"), "probes[0].at: the domain is 2-D"),
+        ("sph piston face", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\npiston = { face = \"z-min\", motion = { kind = \"constant\", velocity = 1 } }"), "sph.piston.face"),
+        ("sph wall model", sph("default = \"dynamic\"", "default = \"sticky\""), "unknown variant `sticky`"),
+        ("tube excitation in SPH", format!("{GOOD_SPH}\n[[excitation]]\nkind = \"impulse\"\nat = 0.5\npressure = 1\n"), "excitation[0].kind"),
+        ("sph without table", sph("[sph]", "[sphx]"), "sph"),
     ]
 }
 

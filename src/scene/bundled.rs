@@ -1,28 +1,22 @@
 //! The bundled scenes of scenes/, compiled into the binary so `sphonic run NAME` works from
 //! anywhere (and the service can list them).
 
+/// `(name, include_str!("../../scenes/<name>.toml"))` for each name.
+macro_rules! bundle {
+    ($($name:literal),* $(,)?) => {
+        &[$(($name, include_str!(concat!("../../scenes/", $name, ".toml")))),*]
+    };
+}
+
 /// (name, TOML text) of every bundled scene; a test keeps it in step with scenes/.
-pub const BUNDLED: &[(&str, &str)] = &[
-    (
-        "lumped-open-tube",
-        include_str!("../../scenes/lumped-open-tube.toml"),
-    ),
-    (
-        "lumped-triangle",
-        include_str!("../../scenes/lumped-triangle.toml"),
-    ),
-    (
-        "lumped-sine-linear",
-        include_str!("../../scenes/lumped-sine-linear.toml"),
-    ),
-    (
-        "lumped-sine-nonlinear",
-        include_str!("../../scenes/lumped-sine-nonlinear.toml"),
-    ),
-    (
-        "lumped-solitons",
-        include_str!("../../scenes/lumped-solitons.toml"),
-    ),
+pub const BUNDLED: &[(&str, &str)] = bundle![
+    "lumped-open-tube",
+    "lumped-triangle",
+    "lumped-sine-linear",
+    "lumped-sine-nonlinear",
+    "lumped-solitons",
+    "sph-piston-1d",
+    "sph-pulse-2d",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).

@@ -37,6 +37,9 @@ pub struct SceneFile {
     /// Parameters of the lumped mass model (method = "lumped").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lumped: Option<LumpedSpec>,
+    /// Parameters, domain and walls of an SPH scene (method = "sph").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sph: Option<SphSpec>,
     /// Initial conditions and impulses, summed where they overlap.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub excitation: Vec<ExcitationSpec>,
@@ -51,17 +54,20 @@ pub struct SceneFile {
     pub output: OutputSpec,
 }
 
-/// Numerical method. `lumped` is the 1-D lumped mass model (PHYSICS.md §1).
+/// Numerical method: `lumped`, the 1-D lumped mass model (PHYSICS.md §1); `sph`, smoothed
+/// particle hydrodynamics in 1, 2 or 3 dimensions (PHYSICS.md §2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     Lumped,
+    Sph,
 }
 
 impl Method {
     pub fn as_str(self) -> &'static str {
         match self {
             Method::Lumped => "lumped",
+            Method::Sph => "sph",
         }
     }
 }
@@ -142,13 +148,18 @@ pub enum EndSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum MotionSpec {
-    /// v(t) = velocity for t ≥ start (0 before).
+    /// v(t) = velocity for t ≥ start + ramp (0 before start), reached along the smooth
+    /// ramp v · (1 − cos(π (t − start) / ramp)) / 2. A sudden start (ramp = 0) excites every
+    /// wavelength the discretisation has, and they ring behind the front.
     Constant {
         /// m/s.
         velocity: f64,
         /// s.
         #[serde(default)]
         start: f64,
+        /// s.
+        #[serde(default)]
+        ramp: f64,
     },
     /// v(t) = amplitude · sin(2π f t + phase).
     Sine {
@@ -244,6 +255,237 @@ pub enum ExcitationSpec {
         #[serde(default)]
         direction: Direction,
     },
+    /// SPH: a radial velocity pulse v = A (r/w) exp(−r²/w²) r̂ about `center` (the analogue
+    /// of thesis Eq. 114/127: Cartesian components are products of Gaussians).
+    RadialPulse {
+        center: Point,
+        /// Velocity scale A, m/s.
+        amplitude: f64,
+        /// Width w, m.
+        width: f64,
+    },
+    /// SPH: an adiabatic pressure perturbation p' = A exp(−|x − c|²/w²), at rest.
+    PressurePulse {
+        center: Point,
+        /// Peak acoustic pressure A, Pa.
+        amplitude: f64,
+        /// Width w, m.
+        width: f64,
+    },
+}
+
+/// SPH parameters (PHYSICS.md §2). The fluid fills `domain` on a square lattice of side
+/// `spacing`; each face of the domain is a wall of the model `walls` gives it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct SphSpec {
+    /// Spatial dimension: 1, 2 or 3. Model no more than the scene needs.
+    pub dims: usize,
+    /// Lattice spacing s, m.
+    pub spacing: f64,
+    /// Smoothing length h = kappa · s.
+    #[serde(default = "default_kappa")]
+    pub kappa: f64,
+    #[serde(default)]
+    pub kernel: KernelKind,
+    #[serde(default)]
+    pub density: DensityMode,
+    /// Pressure in the momentum equation: gauge (p − p0, Eq. 126) or absolute.
+    #[serde(default)]
+    pub pressure: PressureMode,
+    /// Monaghan artificial viscosity (Eq. 70); 0 and 0 turn it off.
+    #[serde(default)]
+    pub viscosity: ViscositySpec,
+    /// XSPH factor ε (Eq. 84), 0 ..= 1.
+    #[serde(default)]
+    pub xsph: f64,
+    /// Fixed time step, s. Without it, dt follows the CFL condition (Eq. 88–89).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// Courant factor C of the CFL time step.
+    #[serde(default = "default_cfl")]
+    pub cfl: f64,
+    /// Body force, m/s², one component per dimension.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gravity: Vec<f64>,
+    /// The box the fluid fills.
+    pub domain: BoxSpec,
+    /// Wall model of each face of the domain.
+    #[serde(default)]
+    pub walls: WallsSpec,
+    /// A face of the domain that moves as prescribed (a piston).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub piston: Option<PistonSpec>,
+}
+
+fn default_kappa() -> f64 {
+    1.3
+}
+fn default_cfl() -> f64 {
+    0.3
+}
+
+/// An axis-aligned box.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Lower corner, m.
+    pub min: Point,
+    /// Upper corner, m.
+    pub max: Point,
+}
+
+/// Smoothing kernel (Eq. 90–91 and Wendland C2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum KernelKind {
+    /// Cubic spline, support 2h.
+    #[default]
+    CubicSpline,
+    /// Gaussian truncated at 3h, shifted to reach 0 there and renormalised.
+    Gaussian,
+    /// Wendland C2, support 2h.
+    WendlandC2,
+}
+
+/// How density is found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DensityMode {
+    /// Continuity equation (Eq. 64).
+    #[default]
+    Continuity,
+    /// Summation (Eq. 63).
+    Summation,
+}
+
+/// Which pressure enters the momentum equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum PressureMode {
+    /// p − p0 (Eq. 126): small numbers, the same forces where the support is full.
+    #[default]
+    Gauge,
+    /// p itself.
+    Absolute,
+}
+
+/// Monaghan's artificial viscosity parameters.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct ViscositySpec {
+    #[serde(default)]
+    pub alpha: f64,
+    #[serde(default)]
+    pub beta: f64,
+}
+
+/// Wall model of each face; `default` for faces not named.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+#[schemars(deny_unknown_fields)]
+pub struct WallsSpec {
+    #[serde(default)]
+    pub default: WallModel,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_min: Option<WallModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_max: Option<WallModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_min: Option<WallModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_max: Option<WallModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_min: Option<WallModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_max: Option<WallModel>,
+}
+
+/// Boundary models (thesis 4.7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum WallModel {
+    /// Layers of boundary particles (4.7.1) that evolve density and energy but move only as
+    /// prescribed, as thick as the kernel's support.
+    #[default]
+    Dynamic,
+    /// Mirror particles (4.7.3), free slip: only single reflections, so corners lack support.
+    Mirror,
+    /// Mirror particles, no slip.
+    MirrorNoSlip,
+    /// Mirror particles with the corner images too (reflections in two or three faces), which
+    /// fill the support the plain mirror leaves empty at corners (cf. thesis Fig. 6.16).
+    MirrorCorner,
+}
+
+/// A face of the domain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Face {
+    XMin,
+    XMax,
+    YMin,
+    YMax,
+    ZMin,
+    ZMax,
+}
+
+impl Face {
+    pub const ALL: [Face; 6] = [
+        Face::XMin,
+        Face::XMax,
+        Face::YMin,
+        Face::YMax,
+        Face::ZMin,
+        Face::ZMax,
+    ];
+
+    /// Coordinate axis the face is normal to.
+    pub fn axis(self) -> usize {
+        match self {
+            Face::XMin | Face::XMax => 0,
+            Face::YMin | Face::YMax => 1,
+            Face::ZMin | Face::ZMax => 2,
+        }
+    }
+
+    pub fn is_min(self) -> bool {
+        matches!(self, Face::XMin | Face::YMin | Face::ZMin)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Face::XMin => "x-min",
+            Face::XMax => "x-max",
+            Face::YMin => "y-min",
+            Face::YMax => "y-max",
+            Face::ZMin => "z-min",
+            Face::ZMax => "z-max",
+        }
+    }
+}
+
+impl WallsSpec {
+    pub fn model(&self, face: Face) -> WallModel {
+        let named = match face {
+            Face::XMin => self.x_min,
+            Face::XMax => self.x_max,
+            Face::YMin => self.y_min,
+            Face::YMax => self.y_max,
+            Face::ZMin => self.z_min,
+            Face::ZMax => self.z_max,
+        };
+        named.unwrap_or(self.default)
+    }
+}
+
+/// A moving face of the domain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct PistonSpec {
+    pub face: Face,
+    /// Velocity of the face, positive into the domain.
+    pub motion: MotionSpec,
 }
 
 /// Direction of travel along the tube.

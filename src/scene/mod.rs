@@ -46,6 +46,25 @@ pub struct LumpedParams {
     pub courant: f64,
 }
 
+/// SPH parameters derived from the scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SphParams {
+    pub dims: usize,
+    /// h = kappa · spacing, m.
+    pub smoothing_length: f64,
+    /// Kernel support radius (2h, or 3h for the Gaussian), m.
+    pub support: f64,
+    /// Layers of dynamic boundary particles (support / spacing, rounded up).
+    pub boundary_layers: usize,
+    /// Lattice cells of the domain per axis.
+    pub cells: Vec<usize>,
+    pub fluid_particles: usize,
+    /// Fluid plus the most boundary particles the walls can need.
+    pub max_particles: usize,
+    /// Nominal (CFL at rest, or fixed) time step, s.
+    pub dt: f64,
+}
+
 /// The original text of a scene, kept to attach to the run file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneSource {
@@ -61,6 +80,8 @@ pub struct Scene {
     pub medium: Medium,
     /// Resolved parameters when `method = "lumped"`.
     pub lumped: Option<LumpedParams>,
+    /// Resolved parameters when `method = "sph"`.
+    pub sph: Option<SphParams>,
     /// Things that are allowed but probably not what the user meant.
     pub warnings: Vec<String>,
     /// The original text, when the scene came from text.

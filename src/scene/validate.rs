@@ -3,9 +3,11 @@
 
 use super::error::FieldError;
 use super::file::*;
-use super::{LumpedParams, Medium, Scene};
+use super::{LumpedParams, Medium, Scene, SphParams};
 use crate::math::ideal_gas_sound_speed;
 
+/// Most particles an SPH scene may ask for (fluid and boundary together).
+pub const MAX_PARTICLES: f64 = 2e8;
 /// Most mass points a lumped scene may ask for (memory: ~40 bytes each).
 pub const MAX_MASSES: usize = 100_000_000;
 /// Most solver work (steps × masses or particles) one scene may ask for.
@@ -61,22 +63,6 @@ impl Checker {
         }
         true
     }
-
-    /// A 1-D point (a number or a one-element array) inside the tube.
-    fn tube_point(&mut self, path: &str, point: &Point, length: f64) -> Option<f64> {
-        let coords = point.coords();
-        if coords.len() != 1 {
-            self.err(
-                path,
-                format!(
-                    "a tube is 1-D: give one coordinate (a number), got {} coordinates",
-                    coords.len()
-                ),
-            );
-            return None;
-        }
-        self.in_tube(path, coords[0], length).then_some(coords[0])
-    }
 }
 
 /// Validates a parsed scene. `fallback_name` names it when the file does not.
@@ -104,7 +90,23 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
     check_output(&mut c, &file.output);
 
     let mut lumped = None;
+    let mut sph = None;
     match file.method {
+        Method::Sph => {
+            match &file.sph {
+                Some(spec) => sph = check_sph(&mut c, spec, &file, medium.as_ref()),
+                None => c.err("sph", "method \"sph\" needs an [sph] table"),
+            }
+            if file.tube.is_some() {
+                c.err(
+                    "tube",
+                    "an SPH scene sets its geometry in [sph.domain], not [tube]",
+                );
+            }
+            if file.lumped.is_some() {
+                c.err("lumped", "[lumped] belongs to method \"lumped\"");
+            }
+        }
         Method::Lumped => {
             let tube = match &file.tube {
                 Some(t) => check_tube(&mut c, t).then_some(t),
@@ -119,7 +121,15 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
             }
             if let Some(tube) = tube {
                 check_excitations(&mut c, &file, tube, medium.as_ref());
-                check_probes_and_lines(&mut c, &file, tube.length);
+                let region = Region {
+                    what: "the tube",
+                    min: vec![0.0],
+                    max: vec![tube.length],
+                };
+                check_probes_and_lines(&mut c, &file, &region);
+            }
+            if file.sph.is_some() {
+                c.err("sph", "[sph] belongs to method \"sph\"");
             }
         }
     }
@@ -131,6 +141,7 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
         name,
         medium: medium.expect("medium checked"),
         lumped,
+        sph,
         warnings: c.warnings,
         source: None,
         file,
@@ -190,17 +201,23 @@ fn check_tube(c: &mut Checker, t: &TubeSpec) -> bool {
 /// Checks a prescribed motion; shared by every moving boundary.
 fn check_motion(c: &mut Checker, path: &str, m: &MotionSpec) -> bool {
     match m {
-        MotionSpec::Constant { velocity, start } => {
+        MotionSpec::Constant {
+            velocity,
+            start,
+            ramp,
+        } => {
             let ok = c.finite(&format!("{path}.velocity"), *velocity);
-            let start_ok = c.finite(&format!("{path}.start"), *start);
-            if start_ok && *start < 0.0 {
-                c.err(
-                    format!("{path}.start"),
-                    format!("must be ≥ 0 s, got {start}"),
-                );
-                return false;
+            let mut times_ok = true;
+            for (name, v) in [("start", *start), ("ramp", *ramp)] {
+                if !v.is_finite() || v < 0.0 {
+                    c.err(
+                        format!("{path}.{name}"),
+                        format!("must be a finite number ≥ 0 s, got {v}"),
+                    );
+                    times_ok = false;
+                }
             }
-            ok && start_ok
+            ok && times_ok
         }
         MotionSpec::Sine {
             amplitude,
@@ -412,6 +429,12 @@ fn check_excitations(c: &mut Checker, file: &SceneFile, tube: &TubeSpec, medium:
                     }
                 }
             }
+            ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {
+                c.err(
+                    format!("{path}.kind"),
+                    "this excitation belongs to method \"sph\"",
+                );
+            }
             ExcitationSpec::Solitary {
                 center,
                 width,
@@ -461,11 +484,73 @@ fn check_name(c: &mut Checker, path: &str, name: &str, seen: &mut Vec<String>) {
     seen.push(name.to_string());
 }
 
-fn check_probes_and_lines(c: &mut Checker, file: &SceneFile, length: f64) {
+/// Where probes and lines may lie: the tube, or the SPH domain.
+struct Region {
+    what: &'static str,
+    min: Vec<f64>,
+    max: Vec<f64>,
+}
+
+impl Region {
+    fn describe(&self) -> String {
+        if self.min.len() == 1 {
+            format!("{} ({} .. {} m)", self.what, self.min[0], self.max[0])
+        } else {
+            format!("{} ({:?} .. {:?} m)", self.what, self.min, self.max)
+        }
+    }
+}
+
+impl Checker {
+    /// A point with one coordinate per dimension, inside `region`.
+    fn point_in(&mut self, path: &str, point: &Point, region: &Region) -> Option<Vec<f64>> {
+        let coords = point.coords();
+        let dims = region.min.len();
+        if coords.len() != dims {
+            self.err(
+                path,
+                if dims == 1 {
+                    format!(
+                        "{} is 1-D: give one coordinate (a number), got {} coordinates",
+                        region.what,
+                        coords.len()
+                    )
+                } else {
+                    format!(
+                        "{} is {dims}-D: give {dims} coordinates, got {}",
+                        region.what,
+                        coords.len()
+                    )
+                },
+            );
+            return None;
+        }
+        if let Some(bad) = coords.iter().find(|x| !x.is_finite()) {
+            self.err(path, format!("must be finite, got {bad}"));
+            return None;
+        }
+        let inside = coords
+            .iter()
+            .zip(region.min.iter().zip(&region.max))
+            .all(|(x, (lo, hi))| x >= lo && x <= hi);
+        if !inside {
+            let shown = if dims == 1 {
+                format!("{} m", coords[0])
+            } else {
+                format!("{coords:?} m")
+            };
+            self.err(path, format!("{shown} lies outside {}", region.describe()));
+            return None;
+        }
+        Some(coords)
+    }
+}
+
+fn check_probes_and_lines(c: &mut Checker, file: &SceneFile, region: &Region) {
     let mut names = Vec::new();
     for (i, p) in file.probes.iter().enumerate() {
         check_name(c, &format!("probes[{i}].name"), &p.name, &mut names);
-        c.tube_point(&format!("probes[{i}].at"), &p.at, length);
+        c.point_in(&format!("probes[{i}].at"), &p.at, region);
     }
     let samples = (file.duration * file.output.sample_rate).ceil() * file.probes.len() as f64;
     if samples > MAX_SAMPLES {
@@ -480,8 +565,8 @@ fn check_probes_and_lines(c: &mut Checker, file: &SceneFile, length: f64) {
     let mut names = Vec::new();
     for (i, l) in file.lines.iter().enumerate() {
         check_name(c, &format!("lines[{i}].name"), &l.name, &mut names);
-        c.tube_point(&format!("lines[{i}].from"), &l.from, length);
-        c.tube_point(&format!("lines[{i}].to"), &l.to, length);
+        c.point_in(&format!("lines[{i}].from"), &l.from, region);
+        c.point_in(&format!("lines[{i}].to"), &l.to, region);
         if l.points < 2 || l.points > MAX_LINE_POINTS {
             c.err(
                 format!("lines[{i}].points"),
@@ -489,4 +574,210 @@ fn check_probes_and_lines(c: &mut Checker, file: &SceneFile, length: f64) {
             );
         }
     }
+}
+
+fn check_sph(
+    c: &mut Checker,
+    spec: &SphSpec,
+    file: &SceneFile,
+    medium: Option<&Medium>,
+) -> Option<SphParams> {
+    let before = c.errors.len();
+    let dims = spec.dims;
+    if !(1..=3).contains(&dims) {
+        c.err("sph.dims", format!("must be 1, 2 or 3, got {dims}"));
+        return None;
+    }
+    c.positive("sph.spacing", spec.spacing, "m");
+    if !spec.kappa.is_finite() || spec.kappa < 0.5 || spec.kappa > 4.0 {
+        c.err(
+            "sph.kappa",
+            format!("must lie in 0.5 ..= 4, got {}", spec.kappa),
+        );
+    }
+    for (path, v) in [
+        ("sph.viscosity.alpha", spec.viscosity.alpha),
+        ("sph.viscosity.beta", spec.viscosity.beta),
+    ] {
+        if !v.is_finite() || v < 0.0 {
+            c.err(path, format!("must be a finite number ≥ 0, got {v}"));
+        }
+    }
+    if !spec.xsph.is_finite() || !(0.0..=1.0).contains(&spec.xsph) {
+        c.err(
+            "sph.xsph",
+            format!("must lie in 0 ..= 1, got {}", spec.xsph),
+        );
+    }
+    if let Some(dt) = spec.dt {
+        c.positive("sph.dt", dt, "s");
+    }
+    if !spec.cfl.is_finite() || spec.cfl <= 0.0 || spec.cfl > 2.0 {
+        c.err("sph.cfl", format!("must lie in (0, 2], got {}", spec.cfl));
+    }
+    if !spec.gravity.is_empty() {
+        if spec.gravity.len() != dims {
+            c.err(
+                "sph.gravity",
+                format!(
+                    "give {dims} components (one per dimension), got {}",
+                    spec.gravity.len()
+                ),
+            );
+        } else if spec.gravity.iter().any(|g| !g.is_finite()) {
+            c.err("sph.gravity", "must be finite");
+        }
+    }
+    let (min, max) = (spec.domain.min.coords(), spec.domain.max.coords());
+    for (path, p) in [("sph.domain.min", &min), ("sph.domain.max", &max)] {
+        if p.len() != dims {
+            c.err(
+                path,
+                format!(
+                    "give {dims} coordinates for a {dims}-D scene, got {}",
+                    p.len()
+                ),
+            );
+        } else if p.iter().any(|x| !x.is_finite()) {
+            c.err(path, "must be finite");
+        }
+    }
+    let mut cells = Vec::new();
+    if min.len() == dims && max.len() == dims && spec.spacing > 0.0 {
+        for d in 0..dims {
+            let extent = max[d] - min[d];
+            if extent.is_nan() || extent <= 0.0 {
+                c.err(
+                    "sph.domain.max",
+                    format!(
+                        "must exceed sph.domain.min in every coordinate (axis {d}: {} ≤ {})",
+                        max[d], min[d]
+                    ),
+                );
+                continue;
+            }
+            let n = extent / spec.spacing;
+            if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+                c.err(
+                    "sph.spacing",
+                    format!("axis {d}: the domain's extent {extent} m is {n:.4} spacings; make it a whole number"),
+                );
+            }
+            cells.push(n.round().max(1.0) as usize);
+        }
+    }
+    for face in Face::ALL.iter().filter(|f| f.axis() >= dims) {
+        let named = match face {
+            Face::YMin => spec.walls.y_min,
+            Face::YMax => spec.walls.y_max,
+            Face::ZMin => spec.walls.z_min,
+            Face::ZMax => spec.walls.z_max,
+            _ => None,
+        };
+        if named.is_some() {
+            c.err(
+                format!("sph.walls.{}", face.name()),
+                format!("a {dims}-D domain has no {} face", face.name()),
+            );
+        }
+    }
+    if let Some(piston) = &spec.piston {
+        if piston.face.axis() >= dims {
+            c.err(
+                "sph.piston.face",
+                format!("a {dims}-D domain has no {} face", piston.face.name()),
+            );
+        }
+        check_motion(c, "sph.piston.motion", &piston.motion);
+    }
+    let region = Region {
+        what: "the domain",
+        min: min.clone(),
+        max: max.clone(),
+    };
+    if min.len() == dims && max.len() == dims {
+        check_probes_and_lines(c, file, &region);
+    }
+    for (i, e) in file.excitation.iter().enumerate() {
+        let path = format!("excitation[{i}]");
+        match e {
+            ExcitationSpec::RadialPulse {
+                center,
+                amplitude,
+                width,
+            } => {
+                c.point_in(&format!("{path}.center"), center, &region);
+                c.finite(&format!("{path}.amplitude"), *amplitude);
+                c.positive(&format!("{path}.width"), *width, "m");
+            }
+            ExcitationSpec::PressurePulse {
+                center,
+                amplitude,
+                width,
+            } => {
+                c.point_in(&format!("{path}.center"), center, &region);
+                if c.finite(&format!("{path}.amplitude"), *amplitude)
+                    && medium.is_some_and(|m| *amplitude <= -m.pressure)
+                {
+                    c.err(
+                        format!("{path}.amplitude"),
+                        "absolute pressure would be ≤ 0",
+                    );
+                }
+                c.positive(&format!("{path}.width"), *width, "m");
+            }
+            _ => c.err(
+                format!("{path}.kind"),
+                "this excitation belongs to method \"lumped\" (a tube)",
+            ),
+        }
+    }
+    if c.errors.len() > before || cells.len() != dims {
+        return None;
+    }
+    let medium = medium?;
+    let h = spec.kappa * spec.spacing;
+    let support = match spec.kernel {
+        KernelKind::Gaussian => 3.0 * h,
+        _ => 2.0 * h,
+    };
+    let layers = (support / spec.spacing - 1e-9).ceil() as usize;
+    let fluid: f64 = cells.iter().map(|&n| n as f64).product();
+    let shell: f64 = cells
+        .iter()
+        .map(|&n| (n + 2 * layers) as f64)
+        .product::<f64>()
+        - fluid;
+    let particles = fluid + shell;
+    if particles > MAX_PARTICLES {
+        c.err("sph.spacing", format!("{particles:.3e} particles exceeds the limit of {MAX_PARTICLES:.0e}; use a coarser spacing"));
+        return None;
+    }
+    // Nominal dt: the CFL limit of the gas at rest (Eq. 88), or the fixed one.
+    let cfl_dt = spec.cfl * h / medium.sound_speed;
+    let dt = spec.dt.unwrap_or(cfl_dt);
+    if spec.dt.is_some_and(|dt| dt > h / medium.sound_speed) {
+        c.warnings.push(format!(
+            "sph.dt = {dt:.3e} s exceeds h / c0 = {:.3e} s: expect the run to diverge",
+            h / medium.sound_speed
+        ));
+    }
+    let steps = (file.duration / dt).ceil();
+    if steps * particles > MAX_WORK {
+        c.err(
+            "sph.spacing",
+            format!("{particles:.3e} particles × {steps:.3e} steps exceeds the work limit of {MAX_WORK:.0e}"),
+        );
+        return None;
+    }
+    Some(SphParams {
+        dims,
+        smoothing_length: h,
+        support,
+        boundary_layers: layers,
+        cells,
+        fluid_particles: fluid as usize,
+        max_particles: particles as usize,
+        dt,
+    })
 }

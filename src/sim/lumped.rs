@@ -204,6 +204,8 @@ impl LumpedModel {
                         *p += table_value(xs, ps, (j as f64 + 0.5) * dx);
                     }
                 }
+                // Validation keeps SPH excitations out of lumped scenes.
+                ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {}
                 ExcitationSpec::Solitary {
                     center,
                     width,

@@ -7,6 +7,7 @@
 pub mod lumped;
 pub mod motion;
 pub mod probe;
+pub mod sph;
 
 pub use probe::{Health, LineFrame, ProbeFrame, ProbeValue};
 
@@ -58,6 +59,8 @@ pub enum Backend {
     Auto,
     /// The 1-D lumped mass model on the CPU.
     Lumped,
+    /// The SPH reference solver on the CPU (f64, rayon).
+    SphCpu,
 }
 
 impl Backend {
@@ -65,6 +68,7 @@ impl Backend {
         match self {
             Backend::Auto => "auto",
             Backend::Lumped => "lumped",
+            Backend::SphCpu => "sph-cpu",
         }
     }
 }
@@ -118,6 +122,17 @@ pub enum BuildError {
 pub fn resolve_backend(method: Method, backend: Backend) -> Result<Backend, BuildError> {
     match (method, backend) {
         (Method::Lumped, Backend::Auto | Backend::Lumped) => Ok(Backend::Lumped),
+        (Method::Sph, Backend::Auto | Backend::SphCpu) => Ok(Backend::SphCpu),
+        (Method::Lumped, other) => Err(BuildError::Unsupported {
+            backend: other.as_str(),
+            method: "lumped",
+            supported: "--backend lumped (or auto)",
+        }),
+        (Method::Sph, other) => Err(BuildError::Unsupported {
+            backend: other.as_str(),
+            method: "sph",
+            supported: "--backend sph-cpu (or auto)",
+        }),
     }
 }
 
@@ -125,6 +140,14 @@ pub fn resolve_backend(method: Method, backend: Backend) -> Result<Backend, Buil
 pub fn build(scene: &Scene, backend: Backend) -> Result<Box<dyn Simulation>, BuildError> {
     match resolve_backend(scene.method(), backend)? {
         Backend::Lumped | Backend::Auto => Ok(Box::new(lumped::LumpedModel::new(scene))),
+        Backend::SphCpu => {
+            let dims = scene.sph.as_ref().map_or(1, |p| p.dims);
+            Ok(match dims {
+                1 => Box::new(sph::SphSolver::<1>::new(scene)),
+                2 => Box::new(sph::SphSolver::<2>::new(scene)),
+                _ => Box::new(sph::SphSolver::<3>::new(scene)),
+            })
+        }
     }
 }
 
@@ -149,12 +172,12 @@ pub struct CostEstimate {
 
 /// Estimates what running a scene costs.
 pub fn estimate(scene: &Scene) -> CostEstimate {
-    let steps = (scene.duration() / lumped_dt(scene)).ceil() as u64;
     let probe_samples = ((scene.duration() * scene.file.output.sample_rate).floor() as u64 + 1)
         * scene.file.probes.len() as u64;
     match scene.method() {
         Method::Lumped => {
             let p = scene.lumped.expect("validated lumped scene");
+            let steps = (scene.duration() / p.dt).ceil() as u64;
             let rate = lumped::ESTIMATED_UPDATES_PER_SECOND;
             CostEstimate {
                 method: "lumped",
@@ -169,11 +192,22 @@ pub fn estimate(scene: &Scene) -> CostEstimate {
                 assumed_rate: rate,
             }
         }
-    }
-}
-
-fn lumped_dt(scene: &Scene) -> f64 {
-    match scene.method() {
-        Method::Lumped => scene.lumped.expect("validated lumped scene").dt,
+        Method::Sph => {
+            let p = scene.sph.as_ref().expect("validated SPH scene");
+            let steps = (scene.duration() / p.dt).ceil() as u64;
+            let rate = sph::ESTIMATED_PARTICLE_STEPS_PER_SECOND[p.dims - 1];
+            CostEstimate {
+                method: "sph",
+                elements: p.max_particles,
+                element_name: "particles",
+                dims: p.dims,
+                dt: p.dt,
+                steps,
+                memory_bytes: (p.max_particles * sph::bytes_per_particle(p.dims)) as u64,
+                probe_samples,
+                seconds: steps as f64 * p.max_particles as f64 / rate,
+                assumed_rate: rate,
+            }
+        }
     }
 }

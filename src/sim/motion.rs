@@ -10,6 +10,7 @@ pub enum Motion {
     Constant {
         velocity: f64,
         start: f64,
+        ramp: f64,
     },
     Sine {
         amplitude: f64,
@@ -26,9 +27,14 @@ pub enum Motion {
 impl Motion {
     pub fn new(spec: &MotionSpec) -> Motion {
         match spec {
-            MotionSpec::Constant { velocity, start } => Motion::Constant {
+            MotionSpec::Constant {
+                velocity,
+                start,
+                ramp,
+            } => Motion::Constant {
                 velocity: *velocity,
                 start: *start,
+                ramp: *ramp,
             },
             MotionSpec::Sine {
                 amplitude,
@@ -64,11 +70,18 @@ impl Motion {
             return 0.0;
         }
         match self {
-            Motion::Constant { velocity, start } => {
-                if t >= *start {
-                    *velocity
-                } else {
+            Motion::Constant {
+                velocity,
+                start,
+                ramp,
+            } => {
+                let tau = t - start;
+                if tau < 0.0 {
                     0.0
+                } else if tau < *ramp {
+                    velocity * 0.5 * (1.0 - (PI * tau / ramp).cos())
+                } else {
+                    *velocity
                 }
             }
             Motion::Sine {
@@ -93,7 +106,20 @@ impl Motion {
             return 0.0;
         }
         match self {
-            Motion::Constant { velocity, start } => velocity * (t - start).max(0.0),
+            Motion::Constant {
+                velocity,
+                start,
+                ramp,
+            } => {
+                let tau = t - start;
+                if tau <= 0.0 {
+                    0.0
+                } else if tau < *ramp {
+                    0.5 * velocity * (tau - ramp / PI * (PI * tau / ramp).sin())
+                } else {
+                    velocity * (tau - 0.5 * ramp)
+                }
+            }
             Motion::Sine {
                 amplitude,
                 omega,
@@ -149,6 +175,12 @@ mod tests {
             Motion::new(&MotionSpec::Constant {
                 velocity: 0.3,
                 start: 0.0,
+                ramp: 0.0,
+            }),
+            Motion::new(&MotionSpec::Constant {
+                velocity: 0.3,
+                start: 0.0,
+                ramp: 0.02,
             }),
             Motion::new(&MotionSpec::Sine {
                 amplitude: 0.2,
@@ -179,6 +211,7 @@ mod tests {
         let m = Motion::new(&MotionSpec::Constant {
             velocity: 0.3,
             start: 0.01,
+            ramp: 0.0,
         });
         assert_eq!(m.displacement(0.005), 0.0);
         assert!((m.displacement(0.03) - 0.3 * 0.02).abs() < 1e-15);

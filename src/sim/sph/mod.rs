@@ -1,0 +1,903 @@
+//! SPH reference solver on the CPU, f64, rayon (PHYSICS.md §2, thesis ch. 4).
+//!
+//! The fluid fills an axis-aligned box on a square lattice; each face is a wall of its own
+//! model (dynamic boundary particles or mirror particles), one face may move as a piston.
+//! One step, in order (the same stage names the GPU solver will use):
+//!
+//! 1. `predict`: f(t) = f(t − Δt/2) + Δt/2 · Df(t − Δt) for v, ρ, e (Eq. 86), done at the end
+//!    of the previous step and kept in the `now` arrays;
+//! 2. `walls`: mirror images of fluid near mirror faces (positions built after the last
+//!    drift, values copied now);
+//! 3. `density` (summation mode only, Eq. 63);
+//! 4. `interactions`: momentum with Monaghan viscosity (Eq. 68–71), continuity (Eq. 64),
+//!    energy (Eq. 76–77), XSPH (Eq. 84), gathered per particle over the cell grid;
+//! 5. `time step` (fixed, or CFL Eq. 88–89);
+//! 6. `leapfrog`: kick f(t + Δt/2), drift r(t + Δt) (Eq. 85–87), prescribed boundary motion;
+//! 7. `health`: non-finite values, density range, particles leaving or penetrating;
+//! 8. `neighbours`: mirror positions and the cell grid for the next step and the probes.
+//!
+//! Pressure in the momentum equation is gauge (p − p0, Eq. 126) by default; the energy
+//! equation always uses absolute pressure, since de = (p/ρ²) dρ needs the whole p.
+
+pub mod kernel;
+pub mod neighbors;
+
+use super::motion::Motion;
+use super::probe::{Health, LineFrame, ProbeFrame, ProbeValue};
+use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
+use crate::scene::{DensityMode, ExcitationSpec, Face, PressureMode, Scene, WallModel};
+use kernel::Kernel;
+use nalgebra::SVector;
+use neighbors::CellGrid;
+use rayon::prelude::*;
+
+type Vector<const D: usize> = SVector<f64, D>;
+
+/// Throughput `sphonic check` assumes, particle-steps/s, in 1, 2 and 3 dimensions (rough
+/// figures from the 2-core reference machine; `sphonic bench` measures the real ones).
+pub const ESTIMATED_PARTICLE_STEPS_PER_SECOND: [f64; 3] = [2e6, 5e5, 1.5e5];
+
+/// Bytes of solver state per particle in `dims` dimensions (f64 arrays: position, rest
+/// position, v at t − Δt/2 and t, rates, interaction copies; ρ, e, p, c; role).
+pub fn bytes_per_particle(dims: usize) -> usize {
+    8 * (7 * dims + 10) + 8
+}
+
+/// A wall of mirror particles, as the step sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct MirrorFace {
+    face: Face,
+    no_slip: bool,
+    /// Whether images in this face combine with other corner faces' images.
+    corner: bool,
+}
+
+/// What each particle is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Fluid,
+    /// A dynamic boundary particle; `piston` when it moves with the piston face.
+    Boundary {
+        piston: bool,
+    },
+}
+
+/// Rates of one particle from one evaluation.
+#[derive(Debug, Clone, Copy)]
+struct Rates<const D: usize> {
+    acc: Vector<D>,
+    drho: f64,
+    de: f64,
+    xsph: Vector<D>,
+    max_mu: f64,
+}
+
+impl<const D: usize> Default for Rates<D> {
+    fn default() -> Self {
+        Rates {
+            acc: Vector::<D>::zeros(),
+            drho: 0.0,
+            de: 0.0,
+            xsph: Vector::<D>::zeros(),
+            max_mu: 0.0,
+        }
+    }
+}
+
+/// The SPH solver in D dimensions.
+pub struct SphSolver<const D: usize> {
+    kernel: Kernel,
+    spacing: f64,
+    gamma: f64,
+    rho0: f64,
+    p0: f64,
+    e0: f64,
+    c0: f64,
+    density_mode: DensityMode,
+    pressure_mode: PressureMode,
+    alpha: f64,
+    beta: f64,
+    xsph: f64,
+    fixed_dt: Option<f64>,
+    cfl: f64,
+    nominal_dt: f64,
+    gravity: Vector<D>,
+    mass: f64,
+    /// Faces' rest positions: lo[d], hi[d].
+    lo: [f64; D],
+    hi: [f64; D],
+    mirrors: Vec<MirrorFace>,
+    piston: Option<(Face, Motion)>,
+    roles: Vec<Role>,
+    n_fluid: usize,
+    /// Positions at t (whole steps).
+    pos: Vec<Vector<D>>,
+    /// Rest positions (boundary particles move from these).
+    rest: Vec<Vector<D>>,
+    /// v, ρ, e at t − Δt/2.
+    v_half: Vec<Vector<D>>,
+    rho_half: Vec<f64>,
+    e_half: Vec<f64>,
+    /// v, ρ, e predicted at t.
+    v_now: Vec<Vector<D>>,
+    rho_now: Vec<f64>,
+    e_now: Vec<f64>,
+    rates: Vec<Rates<D>>,
+    /// Interaction set: real particles, then mirror images.
+    all_pos: Vec<Vector<D>>,
+    all_vel: Vec<Vector<D>>,
+    all_rho: Vec<f64>,
+    /// Absolute pressure.
+    all_p: Vec<f64>,
+    all_c: Vec<f64>,
+    ghost_src: Vec<u32>,
+    /// Bit f set: reflected in mirror face f (index into `mirrors`).
+    ghost_faces: Vec<u8>,
+    grid: CellGrid<D>,
+    grid_lo: [f64; D],
+    grid_hi: [f64; D],
+    time: f64,
+    steps: u64,
+    dt_prev: Option<f64>,
+    probes: Vec<Vector<D>>,
+}
+
+fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
+    Vector::<D>::from_fn(|i, _| coords.get(i).copied().unwrap_or(0.0))
+}
+
+impl<const D: usize> SphSolver<D> {
+    /// Builds the solver for a validated SPH scene, in its initial state.
+    pub fn new(scene: &Scene) -> SphSolver<D> {
+        let spec = scene
+            .file
+            .sph
+            .as_ref()
+            .expect("a validated SPH scene has [sph]");
+        let params = scene
+            .sph
+            .as_ref()
+            .expect("a validated SPH scene has SPH parameters");
+        let m = scene.medium;
+        let s = spec.spacing;
+        let kernel = Kernel::new(spec.kernel, params.smoothing_length, D);
+        let lo: [f64; D] = std::array::from_fn(|d| spec.domain.min.coords()[d]);
+        let hi: [f64; D] = std::array::from_fn(|d| spec.domain.max.coords()[d]);
+        let e0 = m.pressure / ((m.gamma - 1.0) * m.density);
+        let piston = spec
+            .piston
+            .as_ref()
+            .map(|p| (p.face, Motion::new(&p.motion)));
+        let mirrors = Face::ALL
+            .iter()
+            .filter(|f| f.axis() < D)
+            .filter_map(|&face| match spec.walls.model(face) {
+                WallModel::Dynamic => None,
+                WallModel::Mirror => Some(MirrorFace {
+                    face,
+                    no_slip: false,
+                    corner: false,
+                }),
+                WallModel::MirrorNoSlip => Some(MirrorFace {
+                    face,
+                    no_slip: true,
+                    corner: false,
+                }),
+                WallModel::MirrorCorner => Some(MirrorFace {
+                    face,
+                    no_slip: false,
+                    corner: true,
+                }),
+            })
+            .collect();
+
+        // Lattice: fluid at lo + (i + ½) s, boundary shell continuing it outwards.
+        let layers = params.boundary_layers as i64;
+        let cells: [i64; D] = std::array::from_fn(|d| params.cells[d] as i64);
+        let mut fluid = Vec::new();
+        let mut boundary = Vec::new();
+        let mut idx = [-layers; D];
+        loop {
+            let x = Vector::<D>::from_fn(|d, _| lo[d] + (idx[d] as f64 + 0.5) * s);
+            let outside: Vec<Face> = (0..D)
+                .filter_map(|d| {
+                    if idx[d] < 0 {
+                        Some(face_of(d, true))
+                    } else if idx[d] >= cells[d] {
+                        Some(face_of(d, false))
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            if outside.is_empty() {
+                fluid.push(x);
+            } else if outside
+                .iter()
+                .any(|&f| spec.walls.model(f) == WallModel::Dynamic)
+            {
+                let on_piston =
+                    outside.len() == 1 && piston.as_ref().is_some_and(|(pf, _)| *pf == outside[0]);
+                boundary.push((x, on_piston));
+            }
+            // Next lattice point.
+            let mut d = 0;
+            loop {
+                if d == D {
+                    break;
+                }
+                idx[d] += 1;
+                if idx[d] < cells[d] + layers {
+                    break;
+                }
+                idx[d] = -layers;
+                d += 1;
+            }
+            if d == D {
+                break;
+            }
+        }
+        let n_fluid = fluid.len();
+        let mut roles = vec![Role::Fluid; n_fluid];
+        roles.extend(
+            boundary
+                .iter()
+                .map(|&(_, piston)| Role::Boundary { piston }),
+        );
+        let mut pos = fluid;
+        pos.extend(boundary.iter().map(|(x, _)| *x));
+        let n = pos.len();
+
+        // Mass: ρ0 s^D, or for summation density the mass whose lattice sum gives ρ0.
+        let mass = match spec.density {
+            DensityMode::Continuity => m.density * s.powi(D as i32),
+            DensityMode::Summation => m.density / lattice_kernel_sum::<D>(&kernel, s),
+        };
+        let mut rho = vec![m.density; n];
+        let mut e = vec![e0; n];
+        let mut v = vec![Vector::<D>::zeros(); n];
+        for ex in &scene.file.excitation {
+            match ex {
+                ExcitationSpec::RadialPulse {
+                    center,
+                    amplitude,
+                    width,
+                } => {
+                    let c = vector::<D>(&center.coords());
+                    for a in 0..n_fluid {
+                        let r = pos[a] - c;
+                        v[a] +=
+                            r * (amplitude / width * (-r.norm_squared() / (width * width)).exp());
+                    }
+                }
+                ExcitationSpec::PressurePulse {
+                    center,
+                    amplitude,
+                    width,
+                } => {
+                    let c = vector::<D>(&center.coords());
+                    for a in 0..n_fluid {
+                        let r = pos[a] - c;
+                        let p =
+                            m.pressure + amplitude * (-r.norm_squared() / (width * width)).exp();
+                        // Adiabatic: ρ/ρ0 = (p/p0)^(1/γ), e = p / ((γ−1) ρ).
+                        rho[a] = m.density * (p / m.pressure).powf(1.0 / m.gamma);
+                        e[a] = p / ((m.gamma - 1.0) * rho[a]);
+                    }
+                }
+                _ => {}
+            }
+        }
+        let margin = (params.boundary_layers as f64 + 2.0) * s;
+        let travel = piston_travel(piston.as_ref(), scene.duration());
+        let grid_lo = std::array::from_fn(|d| lo[d] - margin - travel);
+        let grid_hi = std::array::from_fn(|d| hi[d] + margin + travel);
+        let gravity = if spec.gravity.is_empty() {
+            Vector::<D>::zeros()
+        } else {
+            vector::<D>(&spec.gravity)
+        };
+        let mut solver = SphSolver {
+            kernel,
+            spacing: s,
+            gamma: m.gamma,
+            rho0: m.density,
+            p0: m.pressure,
+            e0,
+            c0: m.sound_speed,
+            density_mode: spec.density,
+            pressure_mode: spec.pressure,
+            alpha: spec.viscosity.alpha,
+            beta: spec.viscosity.beta,
+            xsph: spec.xsph,
+            fixed_dt: spec.dt,
+            cfl: spec.cfl,
+            nominal_dt: params.dt,
+            gravity,
+            mass,
+            lo,
+            hi,
+            mirrors,
+            piston,
+            roles,
+            n_fluid,
+            rest: pos.clone(),
+            pos,
+            v_half: v.clone(),
+            rho_half: rho.clone(),
+            e_half: e.clone(),
+            v_now: v,
+            rho_now: rho,
+            e_now: e,
+            rates: vec![Rates::default(); n],
+            all_pos: Vec::new(),
+            all_vel: Vec::new(),
+            all_rho: Vec::new(),
+            all_p: Vec::new(),
+            all_c: Vec::new(),
+            ghost_src: Vec::new(),
+            ghost_faces: Vec::new(),
+            grid: CellGrid::default(),
+            grid_lo,
+            grid_hi,
+            time: 0.0,
+            steps: 0,
+            dt_prev: None,
+            probes: scene
+                .file
+                .probes
+                .iter()
+                .map(|p| vector::<D>(&p.at.coords()))
+                .collect(),
+        };
+        solver.neighbours();
+        solver
+    }
+
+    /// Current position of a face's plane.
+    fn face_position(&self, face: Face, t: f64) -> f64 {
+        let d = face.axis();
+        let rest = if face.is_min() {
+            self.lo[d]
+        } else {
+            self.hi[d]
+        };
+        match &self.piston {
+            Some((pf, motion)) if *pf == face => {
+                let sign = if face.is_min() { 1.0 } else { -1.0 };
+                rest + sign * motion.displacement(t)
+            }
+            _ => rest,
+        }
+    }
+
+    /// Velocity of a face along its axis (+ into the domain is +x for a min face).
+    fn face_velocity(&self, face: Face, t: f64) -> f64 {
+        match &self.piston {
+            Some((pf, motion)) if *pf == face => {
+                let sign = if face.is_min() { 1.0 } else { -1.0 };
+                sign * motion.velocity(t)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Piston velocity vector at t (zero without a piston).
+    fn piston_velocity(&self, t: f64) -> Vector<D> {
+        let mut v = Vector::<D>::zeros();
+        if let Some((face, _)) = &self.piston {
+            v[face.axis()] = self.face_velocity(*face, t);
+        }
+        v
+    }
+
+    fn piston_displacement(&self, t: f64) -> Vector<D> {
+        let mut x = Vector::<D>::zeros();
+        if let Some((face, motion)) = &self.piston {
+            let sign = if face.is_min() { 1.0 } else { -1.0 };
+            x[face.axis()] = sign * motion.displacement(t);
+        }
+        x
+    }
+
+    /// Stage `neighbours`: mirror images of fluid near mirror faces at the current
+    /// positions, and the cell grid over real and image particles.
+    fn neighbours(&mut self) {
+        let n = self.pos.len();
+        let support = self.kernel.support();
+        self.all_pos.clear();
+        self.all_pos.extend_from_slice(&self.pos);
+        self.ghost_src.clear();
+        self.ghost_faces.clear();
+        let planes: Vec<f64> = self
+            .mirrors
+            .iter()
+            .map(|m| self.face_position(m.face, self.time))
+            .collect();
+        for a in 0..self.n_fluid {
+            let x = self.pos[a];
+            let mut near: u8 = 0;
+            for (k, m) in self.mirrors.iter().enumerate() {
+                if (x[m.face.axis()] - planes[k]).abs() < support {
+                    near |= 1 << k;
+                }
+            }
+            if near == 0 {
+                continue;
+            }
+            // Every non-empty subset of the near faces: singles always, combinations only
+            // of corner faces on distinct axes.
+            let mut subset = near;
+            while subset != 0 {
+                let faces: Vec<usize> = (0..self.mirrors.len())
+                    .filter(|k| subset & (1 << k) != 0)
+                    .collect();
+                let ok = faces.len() == 1
+                    || (faces.iter().all(|&k| self.mirrors[k].corner)
+                        && distinct_axes(faces.iter().map(|&k| self.mirrors[k].face.axis())));
+                if ok {
+                    let mut y = x;
+                    for &k in &faces {
+                        let d = self.mirrors[k].face.axis();
+                        y[d] = 2.0 * planes[k] - y[d];
+                    }
+                    self.all_pos.push(y);
+                    self.ghost_src.push(a as u32);
+                    self.ghost_faces.push(subset);
+                }
+                subset = (subset - 1) & near;
+            }
+        }
+        debug_assert_eq!(self.all_pos.len(), n + self.ghost_src.len());
+        self.grid
+            .build(&self.all_pos, support, self.grid_lo, self.grid_hi);
+    }
+
+    /// Stage `walls` (values): copies v, ρ, p, c of real particles and their images from the
+    /// `now` arrays; boundary particles move as prescribed.
+    fn fill_values(&mut self) {
+        let n = self.pos.len();
+        let total = self.all_pos.len();
+        self.all_vel.resize(total, Vector::<D>::zeros());
+        self.all_rho.resize(total, 0.0);
+        self.all_p.resize(total, 0.0);
+        self.all_c.resize(total, 0.0);
+        let g1 = self.gamma - 1.0;
+        for a in 0..n {
+            let p = g1 * self.rho_now[a] * self.e_now[a];
+            self.all_vel[a] = self.v_now[a];
+            self.all_rho[a] = self.rho_now[a];
+            self.all_p[a] = p;
+            self.all_c[a] = (self.gamma * p.max(0.0) / self.rho_now[a]).sqrt();
+        }
+        for g in 0..self.ghost_src.len() {
+            let src = self.ghost_src[g] as usize;
+            let mut v = self.v_now[src];
+            for (k, m) in self.mirrors.iter().enumerate() {
+                if self.ghost_faces[g] & (1 << k) == 0 {
+                    continue;
+                }
+                let d = m.face.axis();
+                let vw = self.face_velocity(m.face, self.time);
+                if m.no_slip {
+                    let mut wall = Vector::<D>::zeros();
+                    wall[d] = vw;
+                    v = 2.0 * wall - v;
+                } else {
+                    v[d] = 2.0 * vw - v[d];
+                }
+            }
+            self.all_vel[n + g] = v;
+            self.all_rho[n + g] = self.all_rho[src];
+            self.all_p[n + g] = self.all_p[src];
+            self.all_c[n + g] = self.all_c[src];
+        }
+    }
+
+    /// Stage `density` (summation, Eq. 63) for fluid particles; images follow their sources.
+    fn summation_density(&mut self) {
+        let (kernel, mass) = (self.kernel, self.mass);
+        let support = kernel.support();
+        let grid = &self.grid;
+        let all_pos = &self.all_pos;
+        let rho: Vec<f64> = (0..self.n_fluid)
+            .into_par_iter()
+            .map(|a| {
+                let mut sum = mass * kernel.value(0.0);
+                grid.for_each_neighbor(&all_pos[a], all_pos, support, |_, _, r| {
+                    sum += mass * kernel.value(r)
+                });
+                sum
+            })
+            .collect();
+        self.rho_now[..self.n_fluid].copy_from_slice(&rho);
+    }
+
+    /// Stage `interactions`: rates of every real particle, gathered over its neighbours.
+    fn interactions(&mut self) {
+        let kernel = self.kernel;
+        let support = kernel.support();
+        let h = kernel.smoothing_length;
+        let eta2 = 0.01 * h * h;
+        let (alpha, beta, mass, xsph) = (self.alpha, self.beta, self.mass, self.xsph);
+        let p_ref = match self.pressure_mode {
+            PressureMode::Gauge => self.p0,
+            PressureMode::Absolute => 0.0,
+        };
+        let gravity = self.gravity;
+        let n_fluid = self.n_fluid;
+        let (grid, pos, vel, rho, p, c) = (
+            &self.grid,
+            &self.all_pos,
+            &self.all_vel,
+            &self.all_rho,
+            &self.all_p,
+            &self.all_c,
+        );
+        let roles = &self.roles;
+        self.rates.par_iter_mut().enumerate().for_each(|(a, out)| {
+            let (xa, va, rhoa, pa, ca) = (pos[a], vel[a], rho[a], p[a], c[a]);
+            let pa_m = (pa - p_ref) / (rhoa * rhoa);
+            let pa_e = pa / (rhoa * rhoa);
+            let mut r = Rates::<D>::default();
+            grid.for_each_neighbor(&xa, pos, support, |b, rab, dist| {
+                let vab = va - vel[b];
+                let rhob = rho[b];
+                let grad = rab * (kernel.derivative(dist) / dist);
+                let vdotr = vab.dot(&rab);
+                // Monaghan viscosity (Eq. 70), only for approaching pairs.
+                let mut pi = 0.0;
+                if vdotr < 0.0 && (alpha > 0.0 || beta > 0.0) {
+                    let mu = h * vdotr / (dist * dist + eta2);
+                    r.max_mu = r.max_mu.max(-mu);
+                    let cbar = 0.5 * (ca + c[b]);
+                    let rhobar = 0.5 * (rhoa + rhob);
+                    pi = (-alpha * cbar * mu + beta * mu * mu) / rhobar;
+                }
+                let inv_rhob2 = 1.0 / (rhob * rhob);
+                r.acc -= grad * (mass * (pa_m + (p[b] - p_ref) * inv_rhob2 + pi));
+                r.drho += mass * vab.dot(&grad);
+                r.de += 0.5 * mass * (pa_e + p[b] * inv_rhob2 + pi) * vab.dot(&grad);
+                if xsph > 0.0 {
+                    r.xsph -= vab * (xsph * mass / (0.5 * (rhoa + rhob)) * kernel.value(dist));
+                }
+            });
+            if a < n_fluid {
+                r.acc += gravity;
+            } else {
+                // Boundary particles move as prescribed and keep their energy at rest only
+                // through the energy equation, like the fluid.
+                r.acc = Vector::<D>::zeros();
+                r.xsph = Vector::<D>::zeros();
+                debug_assert!(matches!(roles[a], Role::Boundary { .. }));
+            }
+            *out = r;
+        });
+    }
+
+    /// Stage `time step`: fixed, or Eq. 88–89 from the rates just found.
+    fn time_step(&self) -> f64 {
+        if let Some(dt) = self.fixed_dt {
+            return dt;
+        }
+        let h = self.kernel.smoothing_length;
+        let mut dt = f64::INFINITY;
+        for a in 0..self.n_fluid {
+            let ca = self.all_c[a];
+            let mu = self.rates[a].max_mu;
+            dt = dt.min(h / (ca + 0.6 * (self.alpha * ca + self.beta * mu)));
+            let f = self.rates[a].acc.norm();
+            if f > 0.0 {
+                dt = dt.min((h / f).sqrt());
+            }
+        }
+        self.cfl * dt
+    }
+
+    /// Stage `leapfrog` (Eq. 85–87): kick to t + Δt/2, drift to t + Δt, predict at t + Δt.
+    fn leapfrog(&mut self, dt: f64) {
+        let kick = match self.dt_prev {
+            None => 0.5 * dt,
+            Some(prev) => 0.5 * (prev + dt),
+        };
+        let first = self.dt_prev.is_none();
+        let t_mid = self.time + 0.5 * dt;
+        let t_next = self.time + dt;
+        let v_piston_mid = self.piston_velocity(t_mid);
+        let v_piston_next = self.piston_velocity(t_next);
+        let x_piston_next = self.piston_displacement(t_next);
+        for a in 0..self.pos.len() {
+            let r = self.rates[a];
+            let base_rho = if first {
+                self.rho_now[a]
+            } else {
+                self.rho_half[a]
+            };
+            let base_e = if first { self.e_now[a] } else { self.e_half[a] };
+            self.rho_half[a] = base_rho + kick * r.drho;
+            self.e_half[a] = base_e + kick * r.de;
+            self.rho_now[a] = self.rho_half[a] + 0.5 * dt * r.drho;
+            self.e_now[a] = self.e_half[a] + 0.5 * dt * r.de;
+            match self.roles[a] {
+                Role::Fluid => {
+                    let base_v = if first { self.v_now[a] } else { self.v_half[a] };
+                    self.v_half[a] = base_v + r.acc * kick;
+                    self.pos[a] += (self.v_half[a] + r.xsph) * dt;
+                    self.v_now[a] = self.v_half[a] + r.acc * (0.5 * dt);
+                }
+                Role::Boundary { piston } => {
+                    if piston {
+                        self.v_half[a] = v_piston_mid;
+                        self.v_now[a] = v_piston_next;
+                        self.pos[a] = self.rest[a] + x_piston_next;
+                    }
+                }
+            }
+        }
+        self.dt_prev = Some(dt);
+        self.steps += 1;
+        self.time = t_next;
+    }
+
+    /// Stage `health`: the first particle whose state left what the method can hold.
+    fn check(&self) -> Result<(), Divergence> {
+        let support = self.kernel.support();
+        let diverged = |a: usize, cause: String| Divergence {
+            step: self.steps,
+            time: self.time,
+            location: format!("particle {a} at {:?}", self.pos[a].as_slice()),
+            cause,
+        };
+        for a in 0..self.pos.len() {
+            let (x, rho, e) = (self.pos[a], self.rho_now[a], self.e_now[a]);
+            if !(x.iter().all(|v| v.is_finite())
+                && rho.is_finite()
+                && e.is_finite()
+                && self.v_now[a].iter().all(|v| v.is_finite()))
+            {
+                return Err(diverged(
+                    a,
+                    "a position, velocity, density or energy is not finite".into(),
+                ));
+            }
+            let ratio = rho / self.rho0;
+            if !(1e-3..=1e3).contains(&ratio) {
+                return Err(diverged(
+                    a,
+                    format!("density {rho:.4e} kg/m³ is {ratio:.3e} × ρ0, outside 1e-3 .. 1e3"),
+                ));
+            }
+            if e <= 0.0 {
+                return Err(diverged(
+                    a,
+                    format!("internal energy {e:.4e} J/kg ≤ 0 (absolute pressure went negative)"),
+                ));
+            }
+            if a >= self.n_fluid {
+                continue;
+            }
+            for d in 0..D {
+                let (lo, hi) = (
+                    self.face_position(face_of(d, true), self.time),
+                    self.face_position(face_of(d, false), self.time),
+                );
+                if x[d] < lo - support || x[d] > hi + support {
+                    return Err(diverged(
+                        a,
+                        format!("the fluid particle left the domain along axis {d}"),
+                    ));
+                }
+                let tolerance = 0.5 * self.spacing;
+                if x[d] < lo - tolerance {
+                    return Err(diverged(
+                        a,
+                        format!(
+                            "the fluid particle penetrated the {} wall",
+                            face_of(d, true).name()
+                        ),
+                    ));
+                }
+                if x[d] > hi + tolerance {
+                    return Err(diverged(
+                        a,
+                        format!(
+                            "the fluid particle penetrated the {} wall",
+                            face_of(d, false).name()
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Shepard interpolation (PHYSICS.md "Probes") of fluid and image particles at x.
+    fn read_at(&self, x: &Vector<D>) -> ProbeValue {
+        let n = self.pos.len();
+        let (kernel, mass) = (self.kernel, self.mass);
+        let mut wsum = 0.0;
+        let (mut p, mut rho, mut v) = (0.0, 0.0, Vector::<D>::zeros());
+        let mut visit = |b: usize, r: f64| {
+            if b >= self.n_fluid && b < n {
+                return; // dynamic boundary particles carry no probe values
+            }
+            let w = mass / self.all_rho[b] * kernel.value(r);
+            wsum += w;
+            p += w * (self.all_p[b] - self.p0);
+            rho += w * self.all_rho[b];
+            v += self.all_vel[b] * w;
+        };
+        self.grid
+            .for_each_within(x, &self.all_pos, kernel.support(), true, |b, _, r| {
+                visit(b, r)
+            });
+        let mut velocity = [0.0; 3];
+        if wsum > 0.0 {
+            for d in 0..D {
+                velocity[d] = v[d] / wsum;
+            }
+            ProbeValue {
+                pressure: p / wsum,
+                density: rho / wsum,
+                velocity,
+                displacement: None,
+            }
+        } else {
+            ProbeValue {
+                pressure: 0.0,
+                density: self.rho0,
+                velocity,
+                displacement: None,
+            }
+        }
+    }
+}
+
+fn face_of(axis: usize, min: bool) -> Face {
+    match (axis, min) {
+        (0, true) => Face::XMin,
+        (0, false) => Face::XMax,
+        (1, true) => Face::YMin,
+        (1, false) => Face::YMax,
+        (_, true) => Face::ZMin,
+        (_, false) => Face::ZMax,
+    }
+}
+
+fn distinct_axes(axes: impl Iterator<Item = usize>) -> bool {
+    let mut seen = [false; 3];
+    for a in axes {
+        if seen[a] {
+            return false;
+        }
+        seen[a] = true;
+    }
+    true
+}
+
+/// Largest distance a piston moves within the run (sampled), m.
+fn piston_travel(piston: Option<&(Face, Motion)>, duration: f64) -> f64 {
+    let Some((_, motion)) = piston else {
+        return 0.0;
+    };
+    (0..=1000)
+        .map(|i| motion.displacement(duration * i as f64 / 1000.0).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Σ W over an infinite square lattice of spacing s around a lattice point (itself included).
+fn lattice_kernel_sum<const D: usize>(kernel: &Kernel, s: f64) -> f64 {
+    let reach = (kernel.support() / s).ceil() as i64;
+    let mut sum = 0.0;
+    let mut idx = [-reach; D];
+    loop {
+        let r2: f64 = idx.iter().map(|&k| (k as f64 * s).powi(2)).sum();
+        sum += kernel.value(r2.sqrt());
+        let mut d = 0;
+        loop {
+            if d == D {
+                return sum;
+            }
+            idx[d] += 1;
+            if idx[d] <= reach {
+                break;
+            }
+            idx[d] = -reach;
+            d += 1;
+        }
+    }
+}
+
+impl<const D: usize> Simulation for SphSolver<D> {
+    fn info(&self) -> SimInfo {
+        SimInfo {
+            method: "sph",
+            backend: "sph-cpu",
+            adapter: format!("cpu ({} threads)", rayon::current_num_threads()),
+            dims: D,
+            elements: self.pos.len(),
+            element_name: "particles",
+            dt: self.fixed_dt.unwrap_or(self.nominal_dt),
+        }
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn step(&mut self) -> Result<StepStats, SimError> {
+        self.fill_values();
+        if self.density_mode == DensityMode::Summation {
+            self.summation_density();
+            self.fill_values();
+        }
+        self.interactions();
+        let dt = self.time_step();
+        if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
+            return Err(SimError::Diverged(Divergence {
+                step: self.steps + 1,
+                time: self.time,
+                location: "whole domain".into(),
+                cause: format!(
+                    "the CFL time step collapsed to {dt:.3e} s (nominal {:.3e} s)",
+                    self.nominal_dt
+                ),
+            }));
+        }
+        self.leapfrog(dt);
+        self.check().map_err(SimError::Diverged)?;
+        self.neighbours();
+        Ok(StepStats { dt })
+    }
+
+    fn sample(&mut self, frame: &mut ProbeFrame) {
+        self.fill_values();
+        frame.time = self.time;
+        frame.values.clear();
+        for x in &self.probes {
+            frame.values.push(self.read_at(x));
+        }
+    }
+
+    fn sample_lines(&mut self, lines: &mut [LineFrame]) {
+        self.fill_values();
+        for line in lines.iter_mut() {
+            line.time = self.time;
+            for k in 0..line.positions.len() {
+                let v = self.read_at(&vector::<D>(&line.positions[k]));
+                line.pressure[k] = v.pressure;
+                line.velocity[k] = v.velocity;
+            }
+        }
+    }
+
+    fn health(&self) -> Health {
+        let (mut kinetic, mut stored, mut max_p) = (0.0, 0.0, 0.0f64);
+        for a in 0..self.n_fluid {
+            kinetic += 0.5 * self.mass * self.v_now[a].norm_squared();
+            stored += self.mass * (self.e_now[a] - self.e0);
+            max_p =
+                max_p.max(((self.gamma - 1.0) * self.rho_now[a] * self.e_now[a] - self.p0).abs());
+        }
+        let max_v = self.v_now[..self.n_fluid]
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0, f64::max);
+        Health {
+            kinetic_energy: kinetic,
+            stored_energy: stored,
+            mass: self.mass * self.n_fluid as f64,
+            max_abs_pressure: max_p,
+            figures: vec![
+                ("max_speed", max_v),
+                ("max_speed_over_c0", max_v / self.c0),
+                ("images", self.ghost_src.len() as f64),
+                ("boundary_particles", (self.pos.len() - self.n_fluid) as f64),
+            ],
+        }
+    }
+}

@@ -1,0 +1,180 @@
+//! Neighbour search on a uniform cell grid of side = kernel support, rebuilt every step by a
+//! counting sort (PHYSICS.md §2 "Neighbour search"): cost linear in the particle count.
+
+use nalgebra::SVector;
+
+/// Particles binned into cubic cells of side `cell`, each cell's members contiguous.
+#[derive(Debug, Clone)]
+pub struct CellGrid<const D: usize> {
+    cell: f64,
+    origin: [f64; D],
+    shape: [usize; D],
+    /// `order[start[c]..start[c + 1]]` are the particles in cell c.
+    start: Vec<u32>,
+    order: Vec<u32>,
+    cell_of: Vec<u32>,
+}
+
+impl<const D: usize> Default for CellGrid<D> {
+    fn default() -> Self {
+        CellGrid {
+            cell: 1.0,
+            origin: [0.0; D],
+            shape: [1; D],
+            start: vec![0, 0],
+            order: Vec::new(),
+            cell_of: Vec::new(),
+        }
+    }
+}
+
+impl<const D: usize> CellGrid<D> {
+    /// Bins `positions` into cells of side `cell` covering [lo, hi]; particles outside are
+    /// clamped into the border cells (still found, by true distance, just more slowly).
+    pub fn build(&mut self, positions: &[SVector<f64, D>], cell: f64, lo: [f64; D], hi: [f64; D]) {
+        self.cell = cell;
+        self.origin = lo;
+        let mut total = 1usize;
+        for d in 0..D {
+            self.shape[d] = (((hi[d] - lo[d]) / cell).ceil() as usize).max(1);
+            total *= self.shape[d];
+        }
+        self.start.clear();
+        self.start.resize(total + 1, 0);
+        self.cell_of.clear();
+        for p in positions {
+            let c = self.cell_index(p);
+            self.cell_of.push(c as u32);
+            self.start[c + 1] += 1;
+        }
+        for c in 0..total {
+            self.start[c + 1] += self.start[c];
+        }
+        self.order.clear();
+        self.order.resize(positions.len(), 0);
+        let mut fill: Vec<u32> = self.start[..total].to_vec();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let slot = &mut fill[c as usize];
+            self.order[*slot as usize] = i as u32;
+            *slot += 1;
+        }
+    }
+
+    fn coords(&self, p: &SVector<f64, D>) -> [usize; D] {
+        let mut c = [0usize; D];
+        for d in 0..D {
+            let x = ((p[d] - self.origin[d]) / self.cell).floor();
+            c[d] = if x.is_nan() || x < 0.0 {
+                0
+            } else {
+                (x as usize).min(self.shape[d] - 1)
+            };
+        }
+        c
+    }
+
+    fn cell_index(&self, p: &SVector<f64, D>) -> usize {
+        let c = self.coords(p);
+        let mut idx = 0;
+        for d in (0..D).rev() {
+            idx = idx * self.shape[d] + c[d];
+        }
+        idx
+    }
+
+    /// Calls `f(j, r_ij, |r_ij|)` for every particle j with 0 < |x − r_j| < radius, where
+    /// r_ij = x − r_j (so a particle is not its own neighbour). `radius` ≤ the cell side.
+    #[inline]
+    pub fn for_each_neighbor(
+        &self,
+        x: &SVector<f64, D>,
+        positions: &[SVector<f64, D>],
+        radius: f64,
+        f: impl FnMut(usize, SVector<f64, D>, f64),
+    ) {
+        self.for_each_within(x, positions, radius, false, f)
+    }
+
+    /// As `for_each_neighbor`, with particles exactly at x included when `coincident`.
+    #[inline]
+    pub fn for_each_within(
+        &self,
+        x: &SVector<f64, D>,
+        positions: &[SVector<f64, D>],
+        radius: f64,
+        coincident: bool,
+        mut f: impl FnMut(usize, SVector<f64, D>, f64),
+    ) {
+        let c = self.coords(x);
+        let r2max = radius * radius;
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for d in 0..D {
+            lo[d] = c[d].saturating_sub(1);
+            hi[d] = (c[d] + 1).min(self.shape[d] - 1);
+        }
+        let mut cur = lo;
+        loop {
+            let mut idx = 0;
+            for d in (0..D).rev() {
+                idx = idx * self.shape[d] + cur[d];
+            }
+            let (a, b) = (self.start[idx] as usize, self.start[idx + 1] as usize);
+            for &j in &self.order[a..b] {
+                let j = j as usize;
+                let rij = x - positions[j];
+                let r2 = rij.norm_squared();
+                if r2 < r2max && (r2 > 0.0 || coincident) {
+                    f(j, rij, r2.sqrt());
+                }
+            }
+            // Next cell of the 3^D block.
+            let mut d = 0;
+            loop {
+                if d == D {
+                    return;
+                }
+                if cur[d] < hi[d] {
+                    cur[d] += 1;
+                    break;
+                }
+                cur[d] = lo[d];
+                d += 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Reference: brute force over all pairs. Measure: the neighbour sets of every particle
+    /// of a jittered 2-D cloud. Expect: identical.
+    #[test]
+    fn grid_finds_exactly_the_brute_force_neighbours() {
+        let mut pts = Vec::new();
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..500 {
+            pts.push(SVector::<f64, 2>::new(rnd() * 1.3 - 0.1, rnd()));
+        }
+        let radius = 0.07;
+        let mut grid = CellGrid::<2>::default();
+        grid.build(&pts, radius, [0.0, 0.0], [1.0, 1.0]);
+        for (i, p) in pts.iter().enumerate() {
+            let mut found = Vec::new();
+            grid.for_each_neighbor(p, &pts, radius, |j, _, _| found.push(j));
+            found.sort();
+            let want: Vec<usize> = (0..pts.len())
+                .filter(|&j| j != i && (p - pts[j]).norm() < radius)
+                .collect();
+            assert_eq!(found, want, "particle {i}");
+        }
+    }
+}

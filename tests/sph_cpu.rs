@@ -1,0 +1,315 @@
+//! The SPH reference solver (sph-cpu) against analytic references (PHYSICS.md §2, §4):
+//! the piston step (Eq. 116–125) and its reflection, the smoothing-length study, resting
+//! boxes per wall model, energy conservation. Each test prints its measured figures.
+
+mod common;
+
+use common::{bundled, parse, run_in_memory};
+use sphonic::run::Outcome;
+use sphonic::sink::memory::MemorySink;
+
+/// Mean of probe `i`'s pressure over [t0, t1).
+fn mean_between(rec: &MemorySink, i: usize, t0: f64, t1: f64) -> f64 {
+    let v: Vec<f64> = rec
+        .frames
+        .iter()
+        .filter(|f| f.time >= t0 && f.time < t1)
+        .map(|f| f.values[i].pressure)
+        .collect();
+    assert!(!v.is_empty(), "no samples in [{t0}, {t1})");
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// Time at which probe `i`'s pressure first reaches `level` (linear between samples).
+fn crossing(rec: &MemorySink, i: usize, level: f64) -> f64 {
+    let f = &rec.frames;
+    for k in 1..f.len() {
+        let (a, b) = (f[k - 1].values[i].pressure, f[k].values[i].pressure);
+        if a < level && b >= level {
+            return f[k - 1].time + (level - a) / (b - a) * (f[k].time - f[k - 1].time);
+        }
+    }
+    panic!("probe {i} never reached {level}");
+}
+
+/// Runs the bundled 1-D piston at the given kappa; returns (c from plateau, c from arrival,
+/// plateau / (ρ0 c0 u0), reflected plateau / (2 ρ0 c0 u0)).
+fn piston_figures(kappa: f64) -> (f64, f64, f64, f64) {
+    let text = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace("kappa = 1.0", &format!("kappa = {kappa}"));
+    let scene = parse(&text);
+    let (rec, summary) = run_in_memory(&scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded, "kappa {kappa}");
+    let (rho0, c0, u0) = (scene.medium.density, scene.medium.sound_speed, 0.01);
+    let ramp = 2e-4;
+    // Probes: 0 quarter (0.25 m), 1 middle, 2 three-quarters, 3 near-end (0.98 m).
+    let plateau = mean_between(&rec, 1, 0.5 / c0 + ramp + 3e-4, 1.5 / c0 - 1e-4);
+    let half = 0.5 * rho0 * c0 * u0;
+    let arrival = 0.5 / (crossing(&rec, 2, half) - crossing(&rec, 0, half));
+    let reflected = mean_between(&rec, 3, 1.02 / c0 + ramp + 3e-4, scene.duration());
+    (
+        plateau / (rho0 * u0),
+        arrival,
+        plateau / (rho0 * c0 * u0),
+        reflected / (2.0 * rho0 * c0 * u0),
+    )
+}
+
+/// Reference: a piston at u0 drives p' = ρ0 c0 u0 at c0, doubled on reflection (Eq. 116–125).
+/// Measure: c from the plateau (Eq. 125) and from the half-height arrival times at 0.25 and
+/// 0.75 m; the plateau at 0.5 m; the reflected plateau at 0.98 m. Tolerances: 1 % (speeds),
+/// 2 % (plateau), 3 % (reflection), at kappa = 1 and 2, cubic spline, mirror walls.
+#[test]
+fn piston_step_travels_at_c0_and_doubles_on_reflection() {
+    let c0 = bundled("sph-piston-1d.toml").medium.sound_speed;
+    for kappa in [1.0, 2.0] {
+        let (c_plateau, c_arrival, plateau, reflected) = piston_figures(kappa);
+        let (e1, e2) = ((c_plateau - c0) / c0, (c_arrival - c0) / c0);
+        println!(
+            "kappa {kappa}: c(plateau) {c_plateau:.3} m/s ({:+.3} %), c(arrival) {c_arrival:.3} m/s ({:+.3} %), \
+             plateau {:.4} × ρ0c0u0, reflected {:.4} × 2ρ0c0u0",
+            e1 * 100.0,
+            e2 * 100.0,
+            plateau,
+            reflected
+        );
+        assert!(
+            e1.abs() < 0.01,
+            "kappa {kappa}: plateau wave speed off by {:.3} %",
+            e1 * 100.0
+        );
+        assert!(
+            e2.abs() < 0.01,
+            "kappa {kappa}: arrival wave speed off by {:.3} %",
+            e2 * 100.0
+        );
+        assert!(
+            (plateau - 1.0).abs() < 0.02,
+            "kappa {kappa}: plateau {plateau:.4} × ρ0c0u0"
+        );
+        assert!(
+            (reflected - 1.0).abs() < 0.03,
+            "kappa {kappa}: reflected plateau {reflected:.4} × 2ρ0c0u0"
+        );
+    }
+}
+
+/// Reference: the thesis' h study (Fig. 6.9/6.10): wave-speed error of the cubic spline in
+/// 1-D against kappa = h / s is smallest near integer kappa and largest near half-integers.
+/// Measure: |c(arrival) − c0| / c0 of the bundled 1-D piston for kappa = 0.5 .. 3 in steps
+/// of 0.25. Expect: each integer kappa's error below that of its neighbouring half-integers
+/// (1 < 1.5, 2 < 1.5, 2 < 2.5, 3 < 2.5). At kappa = 0.5 the support (2h) equals the spacing,
+/// so no particle has a neighbour and nothing propagates: the error is 100 %.
+#[test]
+fn smoothing_length_study_favours_integer_kappa() {
+    let c0 = bundled("sph-piston-1d.toml").medium.sound_speed;
+    let mut errors = Vec::new();
+    for i in 0..11 {
+        let kappa = 0.5 + 0.25 * i as f64;
+        let err = if i == 0 {
+            1.0
+        } else {
+            let (_, c_arrival, _, _) = piston_figures(kappa);
+            ((c_arrival - c0) / c0).abs()
+        };
+        println!("kappa {kappa:.2}: wave-speed error {:.3} %", err * 100.0);
+        errors.push((kappa, err));
+    }
+    let e = |k: f64| errors.iter().find(|(x, _)| (x - k).abs() < 1e-9).unwrap().1;
+    for (int, half) in [(1.0, 1.5), (2.0, 1.5), (2.0, 2.5), (3.0, 2.5)] {
+        assert!(
+            e(int) < e(half),
+            "kappa {int}: error {:.3} % is not below kappa {half}'s {:.3} %",
+            e(int) * 100.0,
+            e(half) * 100.0
+        );
+    }
+}
+
+fn resting_box(
+    dims: usize,
+    walls: &str,
+    pressure: &str,
+    density: &str,
+) -> (MemorySink, sphonic::run::RunSummary, f64) {
+    let (min, max, probe) = match dims {
+        2 => ("[0.0, 0.0]", "[0.1, 0.1]", "[0.002, 0.002]"),
+        _ => (
+            "[0.0, 0.0, 0.0]",
+            "[0.03, 0.03, 0.03]",
+            "[0.002, 0.002, 0.002]",
+        ),
+    };
+    let spacing = 0.0025;
+    let dt = 0.3 * 1.3 * spacing / 343.25;
+    let scene = parse(&format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = {dims}
+spacing = {spacing}
+kappa = 1.3
+pressure = "{pressure}"
+density = "{density}"
+dt = {dt}
+domain = {{ min = {min}, max = {max} }}
+walls = {{ default = "{walls}" }}
+[[probes]]
+name = "corner"
+at = {probe}
+[output]
+diagnostics_rate = 20000
+sample_rate = 20000
+"#,
+        duration = 2000.0 * dt
+    ));
+    let (rec, s) = run_in_memory(&scene);
+    let max_v = rec
+        .diagnostics
+        .iter()
+        .map(|d| d.figures["max_speed_over_c0"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    (rec, s, max_v)
+}
+
+/// Reference: a closed box of uniform gas at rest stays at rest. Setup: gauge pressure with
+/// summation density, so the density is rebuilt from positions every step and any hole in a
+/// wall's support shows as a pressure deficit. Measure: max |v| / c0 over 2000 steps.
+/// Tolerance: 1e-4, for dynamic and corner-patched mirror walls, in 2-D and 3-D.
+#[test]
+fn resting_box_stays_at_rest_with_complete_walls() {
+    for dims in [2, 3] {
+        for walls in ["dynamic", "mirror-corner"] {
+            let (rec, s, max_v) = resting_box(dims, walls, "gauge", "summation");
+            let corner = rec
+                .frames
+                .iter()
+                .map(|f| f.values[0].pressure.abs())
+                .fold(0.0, f64::max);
+            println!(
+                "{dims}-D {walls}: {} steps, max |v|/c0 = {max_v:.3e}, max |p'| at the corner probe {corner:.3e} Pa",
+                s.steps
+            );
+            assert_eq!(s.outcome, Outcome::Succeeded, "{dims}-D {walls}");
+            assert!(s.steps >= 2000);
+            assert!(
+                max_v < 1e-4,
+                "{dims}-D {walls}: max |v|/c0 = {max_v:.3e} ≥ 1e-4"
+            );
+        }
+    }
+}
+
+/// Reference: thesis Fig. 6.15: plain mirror walls leave the kernel support empty beyond a
+/// corner, so corner particles lose density and pressure. Measure: the most negative p' at
+/// a probe one spacing from the corner, against the complete-wall runs (< 1e-6 Pa above).
+/// Expect: a loss of more than 100 Pa (0.1 % of p0) in 2-D and 3-D, and motion.
+#[test]
+fn plain_mirror_walls_lose_pressure_at_corners() {
+    for dims in [2, 3] {
+        let (rec, s, max_v) = resting_box(dims, "mirror", "gauge", "summation");
+        let loss = -rec
+            .frames
+            .iter()
+            .map(|f| f.values[0].pressure)
+            .fold(0.0, f64::min);
+        println!(
+            "{dims}-D plain mirror: corner pressure loss {loss:.1} Pa, max |v|/c0 = {max_v:.3e}, {} after {} steps",
+            s.outcome.name(),
+            s.steps
+        );
+        assert!(
+            loss > 100.0,
+            "{dims}-D: corner pressure loss only {loss:.3e} Pa"
+        );
+        assert!(
+            max_v > 1e-4,
+            "{dims}-D: the corner should set the gas moving, max |v|/c0 = {max_v:.3e}"
+        );
+    }
+}
+
+/// Reference: the gauge form (Eq. 126) is exact at full support; absolute pressure puts
+/// p0 ≈ 1e5 Pa behind every lattice imperfection. Finding: in 2-D a square lattice under
+/// absolute pressure is unstable even in f64 (roundoff grows to a flow of several % of c0
+/// within 2000 steps: the lattice rearranges), while the gauge form keeps it at rest to
+/// roundoff. Measure: max |v| / c0, dynamic walls, continuity density.
+#[test]
+fn absolute_pressure_destabilises_a_resting_square_lattice() {
+    let (_, _, gauge) = resting_box(2, "dynamic", "gauge", "continuity");
+    let (_, _, absolute) = resting_box(2, "dynamic", "absolute", "continuity");
+    println!("resting 2-D box, 2000 steps: max |v|/c0 gauge {gauge:.3e}, absolute {absolute:.3e}");
+    assert!(gauge < 1e-12, "gauge: {gauge:.3e}");
+    assert!(
+        absolute > 1e-3,
+        "absolute pressure stayed at rest ({absolute:.3e}); the finding no longer holds"
+    );
+}
+
+fn closed_box_energy(dims: usize, walls: &str, pressure: &str) -> (f64, u64) {
+    let (min, max, c) = match dims {
+        1 => ("[0.0]", "[0.2]", "[0.1]"),
+        _ => ("[0.0, 0.0]", "[0.1, 0.1]", "[0.05, 0.05]"),
+    };
+    let spacing = 0.0025;
+    let dt = 0.3 * 1.3 * spacing / 343.25;
+    let scene = parse(&format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = {dims}
+spacing = {spacing}
+kappa = 1.3
+pressure = "{pressure}"
+dt = {dt}
+domain = {{ min = {min}, max = {max} }}
+walls = {{ default = "{walls}" }}
+[[excitation]]
+kind = "pressure-pulse"
+center = {c}
+amplitude = 100.0
+width = 0.01
+[output]
+diagnostics_rate = 20000
+"#,
+        duration = 2000.0 * dt
+    ));
+    let (rec, s) = run_in_memory(&scene);
+    assert_eq!(s.outcome, Outcome::Succeeded);
+    let d = &rec.diagnostics;
+    let e0 = scene.medium.pressure / ((scene.medium.gamma - 1.0) * scene.medium.density);
+    // Total energy: kinetic + internal (stored is relative to e0; add the rest state back).
+    let total = |k: usize| d[k].total_energy + d[k].mass * e0;
+    let drift = (0..d.len())
+        .map(|k| ((total(k) - total(0)) / total(0)).abs())
+        .fold(0.0, f64::max);
+    (drift, s.steps)
+}
+
+/// Reference: without viscosity the SPH equations conserve kinetic + internal energy.
+/// Measure: largest |E(t) − E(0)| / E(0) over 2000 steps of a 100 Pa pulse in a closed box
+/// with mirror walls (1-D; corner-patched in 2-D), gauge and absolute pressure in 1-D.
+/// Tolerance: 1e-6.
+#[test]
+fn closed_box_conserves_energy_without_viscosity() {
+    for (dims, walls, pressure) in [
+        (1, "mirror", "gauge"),
+        (1, "mirror", "absolute"),
+        (2, "mirror-corner", "gauge"),
+    ] {
+        let (drift, steps) = closed_box_energy(dims, walls, pressure);
+        println!(
+            "{dims}-D {walls} {pressure}: relative energy drift {drift:.3e} over {steps} steps"
+        );
+        assert!(steps >= 2000);
+        assert!(
+            drift < 1e-6,
+            "{dims}-D {walls} {pressure}: energy drift {drift:.3e} ≥ 1e-6"
+        );
+    }
+}
