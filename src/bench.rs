@@ -107,3 +107,132 @@ pub fn bench_lumped(
         bytes_per_mass: BYTES_PER_MASS,
     })
 }
+
+/// SPH throughput figures of one scene.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SphBench {
+    pub scene: String,
+    pub backend: &'static str,
+    pub dims: usize,
+    pub kernel: String,
+    pub kappa: f64,
+    pub particles: usize,
+    pub fluid_particles: usize,
+    pub steps: u64,
+    pub seconds: f64,
+    pub particle_steps_per_second: f64,
+    /// Neighbour pairs evaluated per second (each pair counted from both sides, as the
+    /// gather computes it).
+    pub interactions_per_second: f64,
+    pub giga_interactions_per_second: f64,
+    pub neighbours_per_particle: f64,
+    pub bytes_per_particle: usize,
+    /// Milliseconds per step in each stage.
+    pub stage_ms_per_step: std::collections::BTreeMap<&'static str, f64>,
+}
+
+/// A cube (square, segment) of air holding about `particles` fluid particles at 1 cm
+/// spacing, dynamic walls, a 10 Pa pressure pulse in the middle: the synthetic SPH benchmark.
+pub fn sph_scene(dims: usize, particles: usize, kappa: f64) -> Result<Scene, String> {
+    if !(1..=3).contains(&dims) {
+        return Err(format!("--dims must be 1, 2 or 3, got {dims}"));
+    }
+    let n = ((particles as f64).powf(1.0 / dims as f64).round() as usize).max(4);
+    let side = n as f64 * 0.01;
+    let coords = |v: f64| format!("[{}]", vec![format!("{v}"); dims].join(", "));
+    let text = format!(
+        r#"
+version = 1
+name = "bench-sph-{dims}d-{total}"
+method = "sph"
+duration = 1e-3
+[sph]
+dims = {dims}
+spacing = 0.01
+kappa = {kappa}
+domain = {{ min = {lo}, max = {hi} }}
+walls = {{ default = "dynamic" }}
+[[excitation]]
+kind = "pressure-pulse"
+center = {mid}
+amplitude = 10.0
+width = {width}
+"#,
+        total = n.pow(dims as u32),
+        lo = coords(0.0),
+        hi = coords(side),
+        mid = coords(side / 2.0),
+        width = side / 8.0,
+    );
+    Scene::parse(&text, Format::Toml).map_err(|e| e.to_string())
+}
+
+/// Steps an SPH scene on the CPU solver for at least `min_steps` and `min_seconds`.
+pub fn bench_sph(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<SphBench, String> {
+    let dims = scene
+        .sph
+        .as_ref()
+        .ok_or("the scene is not an SPH scene")?
+        .dims;
+    match dims {
+        1 => bench_sph_dims::<1>(scene, min_steps, min_seconds),
+        2 => bench_sph_dims::<2>(scene, min_steps, min_seconds),
+        _ => bench_sph_dims::<3>(scene, min_steps, min_seconds),
+    }
+}
+
+fn bench_sph_dims<const D: usize>(
+    scene: &Scene,
+    min_steps: u64,
+    min_seconds: f64,
+) -> Result<SphBench, String> {
+    use crate::sim::sph::{SphSolver, bytes_per_particle};
+    let spec = scene.file.sph.as_ref().expect("SPH scene");
+    let mut solver = SphSolver::<D>::new(scene);
+    for _ in 0..2 {
+        solver.step().map_err(|e| e.to_string())?;
+    }
+    let before = solver.stage_times().clone();
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while steps < min_steps || start.elapsed().as_secs_f64() < min_seconds {
+        solver.step().map_err(|e| e.to_string())?;
+        steps += 1;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let after = solver.stage_times();
+    let (particles, fluid) = solver.particle_counts();
+    let interactions = (after.interactions_count - before.interactions_count) as f64;
+    let per_step = |a: f64, b: f64| (a - b) * 1e3 / steps as f64;
+    let stage_ms_per_step = [
+        ("walls", per_step(after.walls, before.walls)),
+        ("density", per_step(after.density, before.density)),
+        (
+            "interactions",
+            per_step(after.interactions, before.interactions),
+        ),
+        ("time_step", per_step(after.time_step, before.time_step)),
+        ("leapfrog", per_step(after.leapfrog, before.leapfrog)),
+        ("health", per_step(after.health, before.health)),
+        ("neighbours", per_step(after.neighbours, before.neighbours)),
+    ]
+    .into_iter()
+    .collect();
+    Ok(SphBench {
+        scene: scene.name.clone(),
+        backend: "sph-cpu",
+        dims: D,
+        kernel: format!("{:?}", spec.kernel),
+        kappa: spec.kappa,
+        particles,
+        fluid_particles: fluid,
+        steps,
+        seconds,
+        particle_steps_per_second: particles as f64 * steps as f64 / seconds,
+        interactions_per_second: interactions / seconds,
+        giga_interactions_per_second: interactions / seconds / 1e9,
+        neighbours_per_particle: interactions / (steps as f64 * particles as f64),
+        bytes_per_particle: bytes_per_particle(D),
+        stage_ms_per_step,
+    })
+}

@@ -68,7 +68,22 @@ enum Command {
         /// Method to benchmark.
         #[arg(long, value_enum, default_value = "lumped")]
         method: BenchMethod,
-        /// Number of masses.
+        /// SPH: benchmark this scene (file or bundled name) instead of a synthetic cube.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// SPH: solver implementation.
+        #[arg(long, value_enum, default_value = "sph-cpu")]
+        backend: Backend,
+        /// SPH: dimension of the synthetic scene.
+        #[arg(long, default_value_t = 3)]
+        dims: usize,
+        /// SPH: fluid particles of the synthetic scene (rounded to a cube).
+        #[arg(long, default_value_t = 100_000)]
+        particles: usize,
+        /// SPH: h / spacing of the synthetic scene.
+        #[arg(long, default_value_t = 1.3)]
+        kappa: f64,
+        /// Lumped: number of masses.
         #[arg(long, default_value_t = 1_000_000)]
         masses: usize,
         /// Spring laws to measure (both by default).
@@ -91,6 +106,7 @@ enum Command {
 #[derive(Clone, Copy, ValueEnum)]
 enum BenchMethod {
     Lumped,
+    Sph,
 }
 
 fn main() -> ExitCode {
@@ -119,13 +135,31 @@ fn main() -> ExitCode {
         Command::Check { scene, json } => cmd_check(&scene, json),
         Command::Report { run, json } => cmd_report(&run, json),
         Command::Bench {
-            method: BenchMethod::Lumped,
+            method,
+            scene,
+            backend,
+            dims,
+            particles,
+            kappa,
             masses,
             spring,
             steps,
             seconds,
             json,
-        } => cmd_bench_lumped(masses, &spring, steps, seconds, json),
+        } => match method {
+            BenchMethod::Lumped => cmd_bench_lumped(masses, &spring, steps, seconds, json),
+            BenchMethod::Sph => {
+                let source = match &scene {
+                    Some(path) => SphBenchSource::Scene(path),
+                    None => SphBenchSource::Synthetic {
+                        dims,
+                        particles,
+                        kappa,
+                    },
+                };
+                cmd_bench_sph(source, backend, steps, seconds, json)
+            }
+        },
         Command::Schema => {
             print!("{}", sphonic::scene::json_schema());
             ExitCode::SUCCESS
@@ -329,6 +363,95 @@ fn cmd_report(path: &Path, json: bool) -> ExitCode {
         );
     } else {
         print!("{}", render(&file, path));
+    }
+    ExitCode::SUCCESS
+}
+
+enum SphBenchSource<'a> {
+    Scene(&'a Path),
+    Synthetic {
+        dims: usize,
+        particles: usize,
+        kappa: f64,
+    },
+}
+
+fn cmd_bench_sph(
+    source: SphBenchSource,
+    backend: Backend,
+    steps: u64,
+    seconds: f64,
+    json: bool,
+) -> ExitCode {
+    if !matches!(backend, Backend::SphCpu | Backend::Auto) {
+        eprintln!(
+            "error: --backend {} cannot run SPH; use sph-cpu",
+            backend.as_str()
+        );
+        return ExitCode::from(EXIT_USAGE);
+    }
+    let scene = match source {
+        SphBenchSource::Scene(path) => match load_scene(path) {
+            Ok(s) if s.sph.is_some() => s,
+            Ok(s) => {
+                eprintln!(
+                    "error: {} is a {} scene; --method sph needs an SPH scene",
+                    s.name,
+                    s.method().as_str()
+                );
+                return ExitCode::from(EXIT_USAGE);
+            }
+            Err(code) => return code,
+        },
+        SphBenchSource::Synthetic {
+            dims,
+            particles,
+            kappa,
+        } => match sphonic::bench::sph_scene(dims, particles, kappa) {
+            Ok(s) => s,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+        },
+    };
+    let machine = Machine::detect();
+    let r = match sphonic::bench::bench_sph(&scene, steps, seconds) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: benchmark run failed: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    if json {
+        let v = serde_json::json!({ "method": "sph", "machine": machine, "result": r });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        println!(
+            "machine: {} ({} logical cores, {} rayon threads, {})",
+            machine.cpu, machine.logical_cores, machine.threads, machine.os
+        );
+        println!(
+            "{} ({}-D, {}, kappa {}): {} particles ({} fluid), {} steps in {:.3} s",
+            r.scene, r.dims, r.kernel, r.kappa, r.particles, r.fluid_particles, r.steps, r.seconds
+        );
+        println!(
+            "  {:.3e} particle-steps/s, {:.3e} interactions/s ({:.4} G/s), {:.1} neighbours/particle, {} bytes/particle",
+            r.particle_steps_per_second,
+            r.interactions_per_second,
+            r.giga_interactions_per_second,
+            r.neighbours_per_particle,
+            r.bytes_per_particle
+        );
+        let stages: Vec<String> = r
+            .stage_ms_per_step
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.3}"))
+            .collect();
+        println!("  ms per step: {}", stages.join(", "));
     }
     ExitCode::SUCCESS
 }

@@ -313,3 +313,52 @@ fn closed_box_conserves_energy_without_viscosity() {
         );
     }
 }
+
+/// Reference: the exact Riemann solution of Sod's problem (PHYSICS.md §4; Toro ch. 4).
+/// Measure: L1 error of the density along /lines/tube at t = 0.2, relative to the exact
+/// profile's L1 norm, bundled scene (400 particles on the dense side, α = 1, β = 2).
+/// Tolerance: 5 %.
+#[test]
+fn sod_shock_tube_matches_the_riemann_solution() {
+    use sphonic::analysis::reference::{GasState, RiemannSolution};
+    let scene = bundled("sph-sod-1d.toml");
+    let (rec, summary) = run_in_memory(&scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded);
+    let exact = RiemannSolution::new(
+        GasState {
+            density: 1.0,
+            velocity: 0.0,
+            pressure: 1.0,
+        },
+        GasState {
+            density: 0.125,
+            velocity: 0.0,
+            pressure: 0.1,
+        },
+        scene.medium.gamma,
+    );
+    let line = &rec.lines.last().unwrap()[0];
+    assert!(
+        (line.time - 0.2).abs() < 1e-3,
+        "last line at t = {}",
+        line.time
+    );
+    let (mut err, mut norm) = (0.0, 0.0);
+    for (x, rho) in line.positions.iter().zip(&line.density) {
+        let want = exact.sample((x[0] - 0.5) / line.time).density;
+        err += (rho - want).abs();
+        norm += want.abs();
+    }
+    let l1 = err / norm;
+    println!(
+        "Sod at t = {:.4}: density L1 error {:.3} % (p* exact {:.5})",
+        line.time,
+        l1 * 100.0,
+        exact.p_star
+    );
+    assert!(
+        l1 < 0.05,
+        "density L1 error {:.3} % exceeds 5 %",
+        l1 * 100.0
+    );
+}

@@ -68,6 +68,120 @@ pub fn dalembert_tube(
     0.5 * (extended(x - c * t) + extended(x + c * t))
 }
 
+/// One side of a Riemann problem: density, velocity, pressure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GasState {
+    pub density: f64,
+    pub velocity: f64,
+    pub pressure: f64,
+}
+
+/// The exact solution of the 1-D Riemann problem for an ideal gas (Toro, ch. 4): the state
+/// at (x, t) for a diaphragm at x0 between `left` and `right` removed at t = 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RiemannSolution {
+    pub left: GasState,
+    pub right: GasState,
+    pub gamma: f64,
+    /// Pressure and velocity between the two nonlinear waves.
+    pub p_star: f64,
+    pub u_star: f64,
+}
+
+impl RiemannSolution {
+    pub fn new(left: GasState, right: GasState, gamma: f64) -> RiemannSolution {
+        // f_K(p): velocity change across the wave facing side K (shock or rarefaction).
+        let f = |p: f64, s: &GasState| -> f64 {
+            if p > s.pressure {
+                let a = 2.0 / ((gamma + 1.0) * s.density);
+                let b = (gamma - 1.0) / (gamma + 1.0) * s.pressure;
+                (p - s.pressure) * (a / (p + b)).sqrt()
+            } else {
+                let c = (gamma * s.pressure / s.density).sqrt();
+                let e = (gamma - 1.0) / (2.0 * gamma);
+                2.0 * c / (gamma - 1.0) * ((p / s.pressure).powf(e) - 1.0)
+            }
+        };
+        // Newton (derivative by central differences) on f_L(p) + f_R(p) + u_R − u_L = 0.
+        let g = |p: f64| f(p, &left) + f(p, &right) + right.velocity - left.velocity;
+        let mut p = 0.5 * (left.pressure + right.pressure);
+        for _ in 0..100 {
+            let h = 1e-7 * p;
+            let slope = ((g(p + h) - g(p - h)) / (2.0 * h)).max(1e-300);
+            let next = (p - g(p) / slope).max(1e-12 * p);
+            let converged = (next - p).abs() < 1e-14 * p;
+            p = next;
+            if converged {
+                break;
+            }
+        }
+        let u = 0.5 * (left.velocity + right.velocity) + 0.5 * (f(p, &right) - f(p, &left));
+        RiemannSolution {
+            left,
+            right,
+            gamma,
+            p_star: p,
+            u_star: u,
+        }
+    }
+
+    /// (density, velocity, pressure) at x − x0 = xi · t, i.e. at speed xi = (x − x0) / t.
+    pub fn sample(&self, xi: f64) -> GasState {
+        let g = self.gamma;
+        let (ps, us) = (self.p_star, self.u_star);
+        let side = |s: &GasState, sign: f64| -> GasState {
+            // sign = −1 for the left wave, +1 for the right one (mirror the formulas).
+            let c = (g * s.pressure / s.density).sqrt();
+            if ps > s.pressure {
+                // Shock.
+                let ratio = ps / s.pressure;
+                let speed = s.velocity
+                    + sign * c * ((g + 1.0) / (2.0 * g) * ratio + (g - 1.0) / (2.0 * g)).sqrt();
+                if sign * (xi - speed) > 0.0 {
+                    *s
+                } else {
+                    let gm = (g - 1.0) / (g + 1.0);
+                    GasState {
+                        density: s.density * (ratio + gm) / (gm * ratio + 1.0),
+                        velocity: us,
+                        pressure: ps,
+                    }
+                }
+            } else {
+                // Rarefaction.
+                let c_star = c * (ps / s.pressure).powf((g - 1.0) / (2.0 * g));
+                let head = s.velocity + sign * c;
+                let tail = us + sign * c_star;
+                if sign * (xi - head) > 0.0 {
+                    *s
+                } else if sign * (xi - tail) < 0.0 {
+                    GasState {
+                        density: s.density * (ps / s.pressure).powf(1.0 / g),
+                        velocity: us,
+                        pressure: ps,
+                    }
+                } else {
+                    // Inside the fan.
+                    let k = 2.0 / (g + 1.0);
+                    let u = k * (-sign * c + 0.5 * (g - 1.0) * s.velocity + xi);
+                    let cf = k * (c - sign * 0.5 * (g - 1.0) * (s.velocity - xi));
+                    let rho = s.density * (cf / c).powf(2.0 / (g - 1.0));
+                    GasState {
+                        density: rho,
+                        velocity: u,
+                        pressure: s.pressure * (cf / c).powf(2.0 * g / (g - 1.0)),
+                    }
+                }
+            }
+        };
+        if xi < us {
+            side(&self.left, -1.0)
+        } else {
+            side(&self.right, 1.0)
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -93,6 +207,42 @@ mod tests {
         assert!((fubini_harmonic(1, 1e-6) - 1.0).abs() < 1e-9);
         // B2(σ = 0.5) = 2 J2(1) / 1 = 0.2298...
         assert!((fubini_harmonic(2, 0.5) - 2.0 * 0.114_903_484_9).abs() < 1e-9);
+    }
+
+    /// Reference: Toro's Table 4.2, test 1 (Sod): p* = 0.30313, u* = 0.92745; tolerance 1e-5.
+    /// And the sampled profile at t = 0.25: the shock at x − x0 = 1.75216 t (Toro Table 4.3).
+    #[test]
+    fn sod_star_state_matches_toro() {
+        let s = RiemannSolution::new(
+            GasState {
+                density: 1.0,
+                velocity: 0.0,
+                pressure: 1.0,
+            },
+            GasState {
+                density: 0.125,
+                velocity: 0.0,
+                pressure: 0.1,
+            },
+            1.4,
+        );
+        assert!((s.p_star - 0.30313).abs() < 1e-5, "p* = {}", s.p_star);
+        assert!((s.u_star - 0.92745).abs() < 1e-5, "u* = {}", s.u_star);
+        assert_eq!(s.sample(1.76).density, 0.125);
+        assert!(
+            (s.sample(1.74).density - 0.26557).abs() < 1e-4,
+            "{:?}",
+            s.sample(1.74)
+        );
+        assert!(
+            (s.sample(0.5).density - 0.42632).abs() < 1e-4,
+            "{:?}",
+            s.sample(0.5)
+        );
+        assert_eq!(s.sample(-1.2).density, 1.0);
+        // Inside the fan: continuous between the head (−1.183) and the tail (−0.0703).
+        let mid = s.sample(-0.6).density;
+        assert!(mid < 1.0 && mid > 0.42632, "{mid}");
     }
 
     #[test]

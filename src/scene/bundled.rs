@@ -17,6 +17,7 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "lumped-solitons",
     "sph-piston-1d",
     "sph-pulse-2d",
+    "sph-sod-1d",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).

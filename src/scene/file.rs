@@ -264,6 +264,21 @@ pub enum ExcitationSpec {
         /// Width w, m.
         width: f64,
     },
+    /// SPH: a box [min, max) of the fluid given its own state (a shock tube's two sides).
+    /// Unset fields keep what the particles had; particle masses follow the density.
+    Region {
+        min: Point,
+        max: Point,
+        /// kg/m³.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        density: Option<f64>,
+        /// Absolute pressure, Pa.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pressure: Option<f64>,
+        /// m/s, one component per dimension.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        velocity: Vec<f64>,
+    },
     /// SPH: an adiabatic pressure perturbation p' = A exp(−|x − c|²/w²), at rest.
     PressurePulse {
         center: Point,

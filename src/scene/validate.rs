@@ -429,7 +429,9 @@ fn check_excitations(c: &mut Checker, file: &SceneFile, tube: &TubeSpec, medium:
                     }
                 }
             }
-            ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {
+            ExcitationSpec::RadialPulse { .. }
+            | ExcitationSpec::PressurePulse { .. }
+            | ExcitationSpec::Region { .. } => {
                 c.err(
                     format!("{path}.kind"),
                     "this excitation belongs to method \"sph\"",
@@ -725,6 +727,33 @@ fn check_sph(
                     );
                 }
                 c.positive(&format!("{path}.width"), *width, "m");
+            }
+            ExcitationSpec::Region {
+                min,
+                max,
+                density,
+                pressure,
+                velocity,
+            } => {
+                let box_region = Region {
+                    what: "the domain",
+                    min: region.min.iter().map(|x| x - spec.spacing).collect(),
+                    max: region.max.iter().map(|x| x + spec.spacing).collect(),
+                };
+                c.point_in(&format!("{path}.min"), min, &box_region);
+                c.point_in(&format!("{path}.max"), max, &box_region);
+                if let Some(d) = density {
+                    c.positive(&format!("{path}.density"), *d, "kg/m³");
+                }
+                if let Some(p) = pressure {
+                    c.positive(&format!("{path}.pressure"), *p, "Pa");
+                }
+                if !velocity.is_empty() && velocity.len() != dims {
+                    c.err(
+                        format!("{path}.velocity"),
+                        format!("give {dims} components, got {}", velocity.len()),
+                    );
+                }
             }
             _ => c.err(
                 format!("{path}.kind"),

@@ -205,7 +205,9 @@ impl LumpedModel {
                     }
                 }
                 // Validation keeps SPH excitations out of lumped scenes.
-                ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {}
+                ExcitationSpec::RadialPulse { .. }
+                | ExcitationSpec::PressurePulse { .. }
+                | ExcitationSpec::Region { .. } => {}
                 ExcitationSpec::Solitary {
                     center,
                     width,
@@ -625,6 +627,7 @@ impl Simulation for LumpedModel {
             for k in 0..line.positions.len() {
                 let v = self.read_at(line.positions[k][0]);
                 line.pressure[k] = v.pressure;
+                line.density[k] = v.density;
                 line.velocity[k] = v.velocity;
             }
         }

@@ -90,6 +90,8 @@ pub struct LineFrame {
     pub distance: Vec<f64>,
     /// p − p0 at each point, Pa.
     pub pressure: Vec<f64>,
+    /// Density at each point, kg/m³.
+    pub density: Vec<f64>,
     /// Velocity at each point, m/s.
     pub velocity: Vec<[f64; 3]>,
 }
@@ -117,6 +119,7 @@ impl LineFrame {
             positions,
             distance,
             pressure: vec![0.0; n],
+            density: vec![0.0; n],
             velocity: vec![[0.0; 3]; n],
         }
     }

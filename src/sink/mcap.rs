@@ -48,6 +48,7 @@ const LINE_SCHEMA: &str = r#"{
     "distance": {"type": "array", "items": {"type": "number"}, "description": "m from the line's start"},
     "positions": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}, "description": "m"},
     "pressure": {"type": "array", "items": {"type": "number"}, "description": "p - p0, Pa"},
+    "density": {"type": "array", "items": {"type": "number"}, "description": "kg/m^3"},
     "velocity": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}, "description": "m/s"}
   },
   "required": ["t", "distance", "positions", "pressure"]
@@ -82,6 +83,7 @@ struct LineMessage<'a> {
     distance: &'a [f64],
     positions: Vec<&'a [f64]>,
     pressure: &'a [f64],
+    density: &'a [f64],
     velocity: Vec<&'a [f64]>,
 }
 
@@ -275,6 +277,7 @@ impl Sink for McapRecorder {
                     distance: &l.distance,
                     positions: l.positions.iter().map(|p| &p[..d]).collect(),
                     pressure: &l.pressure,
+                    density: &l.density,
                     velocity: l.velocity.iter().map(|v| &v[..d]).collect(),
                 },
             )

@@ -37,10 +37,24 @@ type Vector<const D: usize> = SVector<f64, D>;
 /// figures from the 2-core reference machine; `sphonic bench` measures the real ones).
 pub const ESTIMATED_PARTICLE_STEPS_PER_SECOND: [f64; 3] = [2e6, 5e5, 1.5e5];
 
-/// Bytes of solver state per particle in `dims` dimensions (f64 arrays: position, rest
-/// position, v at t − Δt/2 and t, rates, interaction copies; ρ, e, p, c; role).
+/// Bytes of solver state per real particle in `dims` dimensions: the arrays `SphSolver`
+/// holds one entry of per particle (mirror images add their interaction copies on top).
 pub fn bytes_per_particle(dims: usize) -> usize {
-    8 * (7 * dims + 10) + 8
+    match dims {
+        1 => bytes_per_particle_of::<1>(),
+        2 => bytes_per_particle_of::<2>(),
+        _ => bytes_per_particle_of::<3>(),
+    }
+}
+
+fn bytes_per_particle_of<const D: usize>() -> usize {
+    use std::mem::size_of;
+    // pos, rest, v_half, v_now, all_pos, all_vel
+    let vectors = 6 * size_of::<Vector<D>>();
+    // rho_half, e_half, rho_now, e_now, all_rho, all_p, all_c
+    let scalars = 7 * size_of::<f64>();
+    // rates, role, grid (cell_of and order)
+    vectors + scalars + size_of::<Rates<D>>() + size_of::<Role>() + 2 * size_of::<u32>()
 }
 
 /// A wall of mirror particles, as the step sees it.
@@ -70,6 +84,8 @@ struct Rates<const D: usize> {
     de: f64,
     xsph: Vector<D>,
     max_mu: f64,
+    /// Neighbours visited.
+    neighbours: u32,
 }
 
 impl<const D: usize> Default for Rates<D> {
@@ -80,8 +96,23 @@ impl<const D: usize> Default for Rates<D> {
             de: 0.0,
             xsph: Vector::<D>::zeros(),
             max_mu: 0.0,
+            neighbours: 0,
         }
     }
+}
+
+/// Wall time spent in each stage of the step, summed since the solver was built.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct StageTimes {
+    pub walls: f64,
+    pub density: f64,
+    pub interactions: f64,
+    pub time_step: f64,
+    pub leapfrog: f64,
+    pub health: f64,
+    pub neighbours: f64,
+    /// Neighbour pairs visited in `interactions` (each pair counted from both sides).
+    pub interactions_count: u64,
 }
 
 /// The SPH solver in D dimensions.
@@ -102,7 +133,8 @@ pub struct SphSolver<const D: usize> {
     cfl: f64,
     nominal_dt: f64,
     gravity: Vector<D>,
-    mass: f64,
+    /// Mass of each real particle, kg (ρ s^D, or ρ over the lattice kernel sum).
+    mass: Vec<f64>,
     /// Faces' rest positions: lo[d], hi[d].
     lo: [f64; D],
     hi: [f64; D],
@@ -127,6 +159,7 @@ pub struct SphSolver<const D: usize> {
     all_pos: Vec<Vector<D>>,
     all_vel: Vec<Vector<D>>,
     all_rho: Vec<f64>,
+    all_mass: Vec<f64>,
     /// Absolute pressure.
     all_p: Vec<f64>,
     all_c: Vec<f64>,
@@ -140,6 +173,7 @@ pub struct SphSolver<const D: usize> {
     steps: u64,
     dt_prev: Option<f64>,
     probes: Vec<Vector<D>>,
+    stage_times: StageTimes,
 }
 
 fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
@@ -147,6 +181,16 @@ fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
 }
 
 impl<const D: usize> SphSolver<D> {
+    /// Stage wall times and interaction count so far.
+    pub fn stage_times(&self) -> &StageTimes {
+        &self.stage_times
+    }
+
+    /// Particles in the run (fluid and boundary) and how many are fluid.
+    pub fn particle_counts(&self) -> (usize, usize) {
+        (self.pos.len(), self.n_fluid)
+    }
+
     /// Builds the solver for a validated SPH scene, in its initial state.
     pub fn new(scene: &Scene) -> SphSolver<D> {
         let spec = scene
@@ -249,7 +293,7 @@ impl<const D: usize> SphSolver<D> {
         let n = pos.len();
 
         // Mass: ρ0 s^D, or for summation density the mass whose lattice sum gives ρ0.
-        let mass = match spec.density {
+        let unit_mass = match spec.density {
             DensityMode::Continuity => m.density * s.powi(D as i32),
             DensityMode::Summation => m.density / lattice_kernel_sum::<D>(&kernel, s),
         };
@@ -285,9 +329,35 @@ impl<const D: usize> SphSolver<D> {
                         e[a] = p / ((m.gamma - 1.0) * rho[a]);
                     }
                 }
+                ExcitationSpec::Region {
+                    min,
+                    max,
+                    density,
+                    pressure,
+                    velocity,
+                } => {
+                    let (lo_r, hi_r) = (vector::<D>(&min.coords()), vector::<D>(&max.coords()));
+                    for a in 0..n_fluid {
+                        let inside = (0..D).all(|d| pos[a][d] >= lo_r[d] && pos[a][d] < hi_r[d]);
+                        if !inside {
+                            continue;
+                        }
+                        let p = pressure.unwrap_or((m.gamma - 1.0) * rho[a] * e[a]);
+                        if let Some(d) = density {
+                            rho[a] = *d;
+                        }
+                        e[a] = p / ((m.gamma - 1.0) * rho[a]);
+                        if !velocity.is_empty() {
+                            v[a] = vector::<D>(velocity);
+                        }
+                    }
+                }
+                // Validation keeps tube excitations out of SPH scenes.
                 _ => {}
             }
         }
+        // Each particle holds its lattice cell's volume at its own density.
+        let mass: Vec<f64> = rho.iter().map(|r| unit_mass * r / m.density).collect();
         let margin = (params.boundary_layers as f64 + 2.0) * s;
         let travel = piston_travel(piston.as_ref(), scene.duration());
         let grid_lo = std::array::from_fn(|d| lo[d] - margin - travel);
@@ -333,6 +403,7 @@ impl<const D: usize> SphSolver<D> {
             all_pos: Vec::new(),
             all_vel: Vec::new(),
             all_rho: Vec::new(),
+            all_mass: Vec::new(),
             all_p: Vec::new(),
             all_c: Vec::new(),
             ghost_src: Vec::new(),
@@ -349,6 +420,7 @@ impl<const D: usize> SphSolver<D> {
                 .iter()
                 .map(|p| vector::<D>(&p.at.coords()))
                 .collect(),
+            stage_times: StageTimes::default(),
         };
         solver.neighbours();
         solver
@@ -449,6 +521,10 @@ impl<const D: usize> SphSolver<D> {
             }
         }
         debug_assert_eq!(self.all_pos.len(), n + self.ghost_src.len());
+        self.all_mass.clear();
+        self.all_mass.extend_from_slice(&self.mass);
+        self.all_mass
+            .extend(self.ghost_src.iter().map(|&src| self.mass[src as usize]));
         self.grid
             .build(&self.all_pos, support, self.grid_lo, self.grid_hi);
     }
@@ -496,16 +572,16 @@ impl<const D: usize> SphSolver<D> {
 
     /// Stage `density` (summation, Eq. 63) for fluid particles; images follow their sources.
     fn summation_density(&mut self) {
-        let (kernel, mass) = (self.kernel, self.mass);
+        let kernel = self.kernel;
         let support = kernel.support();
-        let grid = &self.grid;
+        let (grid, mass, all_mass) = (&self.grid, &self.mass, &self.all_mass);
         let all_pos = &self.all_pos;
         let rho: Vec<f64> = (0..self.n_fluid)
             .into_par_iter()
             .map(|a| {
-                let mut sum = mass * kernel.value(0.0);
-                grid.for_each_neighbor(&all_pos[a], all_pos, support, |_, _, r| {
-                    sum += mass * kernel.value(r)
+                let mut sum = mass[a] * kernel.value(0.0);
+                grid.for_each_neighbor(&all_pos[a], all_pos, support, |b, _, r| {
+                    sum += all_mass[b] * kernel.value(r)
                 });
                 sum
             })
@@ -519,7 +595,8 @@ impl<const D: usize> SphSolver<D> {
         let support = kernel.support();
         let h = kernel.smoothing_length;
         let eta2 = 0.01 * h * h;
-        let (alpha, beta, mass, xsph) = (self.alpha, self.beta, self.mass, self.xsph);
+        let (alpha, beta, xsph) = (self.alpha, self.beta, self.xsph);
+        let mass = &self.all_mass;
         let p_ref = match self.pressure_mode {
             PressureMode::Gauge => self.p0,
             PressureMode::Absolute => 0.0,
@@ -541,6 +618,7 @@ impl<const D: usize> SphSolver<D> {
             let pa_e = pa / (rhoa * rhoa);
             let mut r = Rates::<D>::default();
             grid.for_each_neighbor(&xa, pos, support, |b, rab, dist| {
+                r.neighbours += 1;
                 let vab = va - vel[b];
                 let rhob = rho[b];
                 let grad = rab * (kernel.derivative(dist) / dist);
@@ -555,11 +633,12 @@ impl<const D: usize> SphSolver<D> {
                     pi = (-alpha * cbar * mu + beta * mu * mu) / rhobar;
                 }
                 let inv_rhob2 = 1.0 / (rhob * rhob);
-                r.acc -= grad * (mass * (pa_m + (p[b] - p_ref) * inv_rhob2 + pi));
-                r.drho += mass * vab.dot(&grad);
-                r.de += 0.5 * mass * (pa_e + p[b] * inv_rhob2 + pi) * vab.dot(&grad);
+                let mb = mass[b];
+                r.acc -= grad * (mb * (pa_m + (p[b] - p_ref) * inv_rhob2 + pi));
+                r.drho += mb * vab.dot(&grad);
+                r.de += 0.5 * mb * (pa_e + p[b] * inv_rhob2 + pi) * vab.dot(&grad);
                 if xsph > 0.0 {
-                    r.xsph -= vab * (xsph * mass / (0.5 * (rhoa + rhob)) * kernel.value(dist));
+                    r.xsph -= vab * (xsph * mb / (0.5 * (rhoa + rhob)) * kernel.value(dist));
                 }
             });
             if a < n_fluid {
@@ -714,14 +793,14 @@ impl<const D: usize> SphSolver<D> {
     /// Shepard interpolation (PHYSICS.md "Probes") of fluid and image particles at x.
     fn read_at(&self, x: &Vector<D>) -> ProbeValue {
         let n = self.pos.len();
-        let (kernel, mass) = (self.kernel, self.mass);
+        let kernel = self.kernel;
         let mut wsum = 0.0;
         let (mut p, mut rho, mut v) = (0.0, 0.0, Vector::<D>::zeros());
         let mut visit = |b: usize, r: f64| {
             if b >= self.n_fluid && b < n {
                 return; // dynamic boundary particles carry no probe values
             }
-            let w = mass / self.all_rho[b] * kernel.value(r);
+            let w = self.all_mass[b] / self.all_rho[b] * kernel.value(r);
             wsum += w;
             p += w * (self.all_p[b] - self.p0);
             rho += w * self.all_rho[b];
@@ -829,14 +908,25 @@ impl<const D: usize> Simulation for SphSolver<D> {
         self.steps
     }
 
+    /// The step as its list of stages (module docs), each timed for `sphonic bench`.
     fn step(&mut self) -> Result<StepStats, SimError> {
+        let mut clock = std::time::Instant::now();
+        let mut lap = |slot: &mut f64| {
+            let now = std::time::Instant::now();
+            *slot += (now - clock).as_secs_f64();
+            clock = now;
+        };
         self.fill_values();
+        lap(&mut self.stage_times.walls);
         if self.density_mode == DensityMode::Summation {
             self.summation_density();
             self.fill_values();
+            lap(&mut self.stage_times.density);
         }
         self.interactions();
+        lap(&mut self.stage_times.interactions);
         let dt = self.time_step();
+        lap(&mut self.stage_times.time_step);
         if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
             return Err(SimError::Diverged(Divergence {
                 step: self.steps + 1,
@@ -849,8 +939,13 @@ impl<const D: usize> Simulation for SphSolver<D> {
             }));
         }
         self.leapfrog(dt);
+        lap(&mut self.stage_times.leapfrog);
         self.check().map_err(SimError::Diverged)?;
+        lap(&mut self.stage_times.health);
         self.neighbours();
+        lap(&mut self.stage_times.neighbours);
+        self.stage_times.interactions_count +=
+            self.rates.iter().map(|r| r.neighbours as u64).sum::<u64>();
         Ok(StepStats { dt })
     }
 
@@ -870,6 +965,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
             for k in 0..line.positions.len() {
                 let v = self.read_at(&vector::<D>(&line.positions[k]));
                 line.pressure[k] = v.pressure;
+                line.density[k] = v.density;
                 line.velocity[k] = v.velocity;
             }
         }
@@ -878,8 +974,8 @@ impl<const D: usize> Simulation for SphSolver<D> {
     fn health(&self) -> Health {
         let (mut kinetic, mut stored, mut max_p) = (0.0, 0.0, 0.0f64);
         for a in 0..self.n_fluid {
-            kinetic += 0.5 * self.mass * self.v_now[a].norm_squared();
-            stored += self.mass * (self.e_now[a] - self.e0);
+            kinetic += 0.5 * self.mass[a] * self.v_now[a].norm_squared();
+            stored += self.mass[a] * (self.e_now[a] - self.e0);
             max_p =
                 max_p.max(((self.gamma - 1.0) * self.rho_now[a] * self.e_now[a] - self.p0).abs());
         }
@@ -890,7 +986,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
         Health {
             kinetic_energy: kinetic,
             stored_energy: stored,
-            mass: self.mass * self.n_fluid as f64,
+            mass: self.mass[..self.n_fluid].iter().sum(),
             max_abs_pressure: max_p,
             figures: vec![
                 ("max_speed", max_v),
