@@ -33,6 +33,9 @@ use rayon::prelude::*;
 
 type Vector<const D: usize> = SVector<f64, D>;
 
+/// Steps between re-sorting the fluid into cell order.
+const REORDER_INTERVAL: u64 = 20;
+
 /// Throughput `sphonic check` assumes, particle-steps/s, in 1, 2 and 3 dimensions (rough
 /// figures from the 2-core reference machine; `sphonic bench` measures the real ones).
 pub const ESTIMATED_PARTICLE_STEPS_PER_SECOND: [f64; 3] = [2e6, 5e5, 1.5e5];
@@ -472,9 +475,46 @@ impl<const D: usize> SphSolver<D> {
         x
     }
 
-    /// Stage `neighbours`: mirror images of fluid near mirror faces at the current
-    /// positions, and the cell grid over real and image particles.
+    /// Stage `neighbours`: every `REORDER_INTERVAL` steps the fluid particles are put in
+    /// cell order (neighbours then sit close in memory), then the mirror images of fluid
+    /// near mirror faces and the cell grid over real and image particles are built.
     fn neighbours(&mut self) {
+        if self.steps % REORDER_INTERVAL == 0 {
+            self.build_images_and_grid();
+            self.reorder_fluid_by_cell();
+        }
+        self.build_images_and_grid();
+    }
+
+    /// Permutes every per-particle array of the fluid so that particles follow the grid's
+    /// cell order (boundary particles keep their places after the fluid).
+    fn reorder_fluid_by_cell(&mut self) {
+        let n_fluid = self.n_fluid;
+        let perm: Vec<usize> = self
+            .grid
+            .order()
+            .iter()
+            .map(|&i| i as usize)
+            .filter(|&i| i < n_fluid)
+            .collect();
+        debug_assert_eq!(perm.len(), n_fluid);
+        fn apply<T: Copy>(v: &mut [T], perm: &[usize]) {
+            let moved: Vec<T> = perm.iter().map(|&i| v[i]).collect();
+            v[..perm.len()].copy_from_slice(&moved);
+        }
+        apply(&mut self.pos, &perm);
+        apply(&mut self.rest, &perm);
+        apply(&mut self.v_half, &perm);
+        apply(&mut self.rho_half, &perm);
+        apply(&mut self.e_half, &perm);
+        apply(&mut self.v_now, &perm);
+        apply(&mut self.rho_now, &perm);
+        apply(&mut self.e_now, &perm);
+        apply(&mut self.mass, &perm);
+        apply(&mut self.rates, &perm);
+    }
+
+    fn build_images_and_grid(&mut self) {
         let n = self.pos.len();
         let support = self.kernel.support();
         self.all_pos.clear();
@@ -525,8 +565,9 @@ impl<const D: usize> SphSolver<D> {
         self.all_mass.extend_from_slice(&self.mass);
         self.all_mass
             .extend(self.ghost_src.iter().map(|&src| self.mass[src as usize]));
+        let cell = support / neighbors::CELLS_PER_RADIUS as f64;
         self.grid
-            .build(&self.all_pos, support, self.grid_lo, self.grid_hi);
+            .build(&self.all_pos, cell, self.grid_lo, self.grid_hi);
     }
 
     /// Stage `walls` (values): copies v, ρ, p, c of real particles and their images from the

@@ -3,6 +3,12 @@
 
 use nalgebra::SVector;
 
+/// Cells per search radius: 1 gives cells of the full support and 3^D cells visited (16 % of
+/// 3-D candidates are neighbours); 2 gives half cells and 5^D visited (27 %). One noisy
+/// run each on the 2-core machine showed no gain from 2 (186 against 170 ms per step at
+/// 1e5 particles, within the machine's run-to-run spread), so 1 stays until measured better.
+pub const CELLS_PER_RADIUS: usize = 1;
+
 /// Particles binned into cubic cells of side `cell`, each cell's members contiguous.
 #[derive(Debug, Clone)]
 pub struct CellGrid<const D: usize> {
@@ -60,6 +66,11 @@ impl<const D: usize> CellGrid<D> {
         }
     }
 
+    /// Particle indices in cell order (the order `build` sorted them into).
+    pub fn order(&self) -> &[u32] {
+        &self.order
+    }
+
     fn coords(&self, p: &SVector<f64, D>) -> [usize; D] {
         let mut c = [0usize; D];
         for d in 0..D {
@@ -83,7 +94,8 @@ impl<const D: usize> CellGrid<D> {
     }
 
     /// Calls `f(j, r_ij, |r_ij|)` for every particle j with 0 < |x − r_j| < radius, where
-    /// r_ij = x − r_j (so a particle is not its own neighbour). `radius` ≤ the cell side.
+    /// r_ij = x − r_j (so a particle is not its own neighbour). `radius` must not exceed
+    /// `CELLS_PER_RADIUS` cell sides.
     #[inline]
     pub fn for_each_neighbor(
         &self,
@@ -110,8 +122,8 @@ impl<const D: usize> CellGrid<D> {
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
         for d in 0..D {
-            lo[d] = c[d].saturating_sub(1);
-            hi[d] = (c[d] + 1).min(self.shape[d] - 1);
+            lo[d] = c[d].saturating_sub(CELLS_PER_RADIUS);
+            hi[d] = (c[d] + CELLS_PER_RADIUS).min(self.shape[d] - 1);
         }
         let mut cur = lo;
         loop {
@@ -166,7 +178,12 @@ mod tests {
         }
         let radius = 0.07;
         let mut grid = CellGrid::<2>::default();
-        grid.build(&pts, radius, [0.0, 0.0], [1.0, 1.0]);
+        grid.build(
+            &pts,
+            radius / CELLS_PER_RADIUS as f64,
+            [0.0, 0.0],
+            [1.0, 1.0],
+        );
         for (i, p) in pts.iter().enumerate() {
             let mut found = Vec::new();
             grid.for_each_neighbor(p, &pts, radius, |j, _, _| found.push(j));
