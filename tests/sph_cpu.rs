@@ -178,11 +178,11 @@ sample_rate = 20000
 /// Reference: a closed box of uniform gas at rest stays at rest. Setup: gauge pressure with
 /// summation density, so the density is rebuilt from positions every step and any hole in a
 /// wall's support shows as a pressure deficit. Measure: max |v| / c0 over 2000 steps.
-/// Tolerance: 1e-4, for dynamic and corner-patched mirror walls, in 2-D and 3-D.
+/// Tolerance: 1e-4, for dynamic, corner-patched mirror and Adami walls, in 2-D and 3-D.
 #[test]
 fn resting_box_stays_at_rest_with_complete_walls() {
     for dims in [2, 3] {
-        for walls in ["dynamic", "mirror-corner"] {
+        for walls in ["dynamic", "mirror-corner", "adami"] {
             let (rec, s, max_v) = resting_box(dims, walls, "gauge", "summation");
             let corner = rec
                 .frames

@@ -431,6 +431,10 @@ pub enum WallModel {
     /// Mirror particles with the corner images too (reflections in two or three faces), which
     /// fill the support the plain mirror leaves empty at corners (cf. thesis Fig. 6.16).
     MirrorCorner,
+    /// The generalised wall of Adami, Hu & Adams (2012): layers of wall particles whose
+    /// pressure is extrapolated from the fluid each step (with the wall's acceleration and
+    /// gravity), density from the adiabat; beyond the thesis.
+    Adami,
 }
 
 /// A face of the domain.

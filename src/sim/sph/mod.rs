@@ -73,8 +73,10 @@ struct MirrorFace {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Role {
     Fluid,
-    /// A dynamic boundary particle; `piston` when it moves with the piston face.
+    /// A boundary particle; `piston` when it moves with the piston face, `adami` when its
+    /// state is extrapolated from the fluid (else it is a dynamic boundary particle).
     Boundary {
+        adami: bool,
         piston: bool,
     },
 }
@@ -177,6 +179,8 @@ pub struct SphSolver<const D: usize> {
     dt_prev: Option<f64>,
     probes: Vec<Vector<D>>,
     stage_times: StageTimes,
+    /// Whether any boundary particle is an Adami wall particle.
+    has_adami: bool,
 }
 
 fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
@@ -219,7 +223,7 @@ impl<const D: usize> SphSolver<D> {
             .iter()
             .filter(|f| f.axis() < D)
             .filter_map(|&face| match spec.walls.model(face) {
-                WallModel::Dynamic => None,
+                WallModel::Dynamic | WallModel::Adami => None,
                 WallModel::Mirror => Some(MirrorFace {
                     face,
                     no_slip: false,
@@ -259,13 +263,20 @@ impl<const D: usize> SphSolver<D> {
                 .collect();
             if outside.is_empty() {
                 fluid.push(x);
-            } else if outside
-                .iter()
-                .any(|&f| spec.walls.model(f) == WallModel::Dynamic)
-            {
-                let on_piston =
-                    outside.len() == 1 && piston.as_ref().is_some_and(|(pf, _)| *pf == outside[0]);
-                boundary.push((x, on_piston));
+            } else {
+                let models: Vec<WallModel> = outside.iter().map(|&f| spec.walls.model(f)).collect();
+                let adami = models.contains(&WallModel::Adami);
+                if adami || models.contains(&WallModel::Dynamic) {
+                    let on_piston = outside.len() == 1
+                        && piston.as_ref().is_some_and(|(pf, _)| *pf == outside[0]);
+                    boundary.push((
+                        x,
+                        Role::Boundary {
+                            piston: on_piston,
+                            adami,
+                        },
+                    ));
+                }
             }
             // Next lattice point.
             let mut d = 0;
@@ -286,11 +297,7 @@ impl<const D: usize> SphSolver<D> {
         }
         let n_fluid = fluid.len();
         let mut roles = vec![Role::Fluid; n_fluid];
-        roles.extend(
-            boundary
-                .iter()
-                .map(|&(_, piston)| Role::Boundary { piston }),
-        );
+        roles.extend(boundary.iter().map(|&(_, role)| role));
         let mut pos = fluid;
         pos.extend(boundary.iter().map(|(x, _)| *x));
         let n = pos.len();
@@ -424,7 +431,12 @@ impl<const D: usize> SphSolver<D> {
                 .map(|p| vector::<D>(&p.at.coords()))
                 .collect(),
             stage_times: StageTimes::default(),
+            has_adami: false,
         };
+        solver.has_adami = solver
+            .roles
+            .iter()
+            .any(|r| matches!(r, Role::Boundary { adami: true, .. }));
         solver.neighbours();
         solver
     }
@@ -611,6 +623,68 @@ impl<const D: usize> SphSolver<D> {
         }
     }
 
+    /// Stage `walls` (Adami, Hu & Adams 2012, Eq. 27): each Adami wall particle takes the
+    /// Shepard average of its fluid neighbours' pressure plus the hydrostatic term
+    /// (g − a_w)·Σ ρ_f r_wf W_wf, and the density of the adiabat through that pressure.
+    fn adami_walls(&mut self) {
+        if !self.has_adami {
+            return;
+        }
+        let kernel = self.kernel;
+        let support = kernel.support();
+        let (gamma, p0, rho0) = (self.gamma, self.p0, self.rho0);
+        let n_fluid = self.n_fluid;
+        let accel = self.piston_acceleration(self.time);
+        let (grid, pos, rho, p, roles) = (
+            &self.grid,
+            &self.all_pos,
+            &self.all_rho,
+            &self.all_p,
+            &self.roles,
+        );
+        let gravity = self.gravity;
+        let states: Vec<(usize, f64)> = (n_fluid..self.pos.len())
+            .into_par_iter()
+            .filter_map(|w| {
+                let Role::Boundary {
+                    adami: true,
+                    piston,
+                } = roles[w]
+                else {
+                    return None;
+                };
+                let a_w = if piston { accel } else { Vector::<D>::zeros() };
+                let body = gravity - a_w;
+                let (mut num, mut den) = (0.0, 0.0);
+                grid.for_each_neighbor(&pos[w], pos, support, |f, r_wf, dist| {
+                    // Fluid particles and their mirror images, not other walls.
+                    if f < n_fluid || f >= roles.len() {
+                        let wgt = kernel.value(dist);
+                        num += (p[f] + rho[f] * body.dot(&r_wf)) * wgt;
+                        den += wgt;
+                    }
+                });
+                Some((w, if den > 0.0 { num / den } else { p0 }))
+            })
+            .collect();
+        for (w, pw) in states {
+            let pw = pw.max(1e-6 * p0);
+            let rho_w = rho0 * (pw / p0).powf(1.0 / gamma);
+            self.all_p[w] = pw;
+            self.all_rho[w] = rho_w;
+            self.all_c[w] = (gamma * pw / rho_w).sqrt();
+            self.rho_now[w] = rho_w;
+            self.e_now[w] = pw / ((gamma - 1.0) * rho_w);
+        }
+    }
+
+    /// Piston acceleration at t (central difference of its velocity), m/s².
+    fn piston_acceleration(&self, t: f64) -> Vector<D> {
+        let h = 1e-3 * self.nominal_dt;
+        (self.piston_velocity(t + h) - self.piston_velocity((t - h).max(0.0)))
+            / (t + h - (t - h).max(0.0))
+    }
+
     /// Stage `density` (summation, Eq. 63) for fluid particles; images follow their sources.
     fn summation_density(&mut self) {
         let kernel = self.kernel;
@@ -745,7 +819,7 @@ impl<const D: usize> SphSolver<D> {
                     self.pos[a] += (self.v_half[a] + r.xsph) * dt;
                     self.v_now[a] = self.v_half[a] + r.acc * (0.5 * dt);
                 }
-                Role::Boundary { piston } => {
+                Role::Boundary { piston, .. } => {
                     if piston {
                         self.v_half[a] = v_piston_mid;
                         self.v_now[a] = v_piston_next;
@@ -958,10 +1032,12 @@ impl<const D: usize> Simulation for SphSolver<D> {
             clock = now;
         };
         self.fill_values();
+        self.adami_walls();
         lap(&mut self.stage_times.walls);
         if self.density_mode == DensityMode::Summation {
             self.summation_density();
             self.fill_values();
+            self.adami_walls();
             lap(&mut self.stage_times.density);
         }
         self.interactions();
@@ -992,6 +1068,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
 
     fn sample(&mut self, frame: &mut ProbeFrame) {
         self.fill_values();
+        self.adami_walls();
         frame.time = self.time;
         frame.values.clear();
         for x in &self.probes {
@@ -1001,6 +1078,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
 
     fn sample_lines(&mut self, lines: &mut [LineFrame]) {
         self.fill_values();
+        self.adami_walls();
         for line in lines.iter_mut() {
             line.time = self.time;
             for k in 0..line.positions.len() {
