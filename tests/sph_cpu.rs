@@ -362,3 +362,53 @@ fn sod_shock_tube_matches_the_riemann_solution() {
         l1 * 100.0
     );
 }
+
+/// Reference: behind a piston's front in a duct the pressure is ρ0 c0 u0, uniform over the
+/// cross-section (Eq. 116–124). Measure: RMS deviation from it, as a fraction of ρ0 c0 u0,
+/// of /lines/across and /lines/diagonal (the cross-section at x = 0.1 m) from 0.55 ms (the
+/// front and the piston's ramp have passed) to the end, for each bundled 3-D tube scene.
+/// Tolerance: below 5 % for corner-patched mirror and Adami walls. The thesis' own models
+/// are pinned as failing: dynamic particles at rest add no divergence next to the wall, so
+/// the narrow tube is too soft (slow, low plateau); plain mirrors lose the edges' support.
+#[test]
+fn tube_3d_cross_section_is_uniform_with_good_walls() {
+    let mut figures = Vec::new();
+    for model in ["dynamic", "mirror", "mirror-corner", "adami"] {
+        let scene = bundled(&format!("sph-tube-3d-{model}.toml"));
+        let (rec, summary) = run_in_memory(&scene);
+        assert_eq!(summary.outcome, Outcome::Succeeded, "{model}");
+        let plateau = scene.medium.density * scene.medium.sound_speed * 0.01;
+        let (mut sum2, mut sum, mut n) = (0.0, 0.0, 0usize);
+        for frame in rec.lines.iter().filter(|f| f[0].time >= 0.55e-3) {
+            for line in &frame[..2] {
+                for p in &line.pressure {
+                    sum2 += (p - plateau).powi(2);
+                    sum += p - plateau;
+                    n += 1;
+                }
+            }
+        }
+        let rms = (sum2 / n as f64).sqrt() / plateau;
+        let bias = sum / n as f64 / plateau;
+        println!(
+            "3-D tube, {model:<13}: RMS deviation {:.2} % of ρ0c0u0 (mean {:+.2} %) over {n} samples",
+            rms * 100.0,
+            bias * 100.0
+        );
+        figures.push((model, rms));
+    }
+    for (model, rms) in &figures {
+        match *model {
+            "mirror-corner" | "adami" => assert!(
+                *rms < 0.05,
+                "{model}: RMS deviation {:.2} % ≥ 5 %",
+                rms * 100.0
+            ),
+            _ => assert!(
+                *rms > 0.05,
+                "{model}: expected the thesis' failure, RMS only {:.2} %",
+                rms * 100.0
+            ),
+        }
+    }
+}

@@ -18,6 +18,10 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "sph-piston-1d",
     "sph-pulse-2d",
     "sph-sod-1d",
+    "sph-tube-3d-dynamic",
+    "sph-tube-3d-mirror",
+    "sph-tube-3d-mirror-corner",
+    "sph-tube-3d-adami",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).

@@ -491,7 +491,7 @@ impl<const D: usize> SphSolver<D> {
     /// cell order (neighbours then sit close in memory), then the mirror images of fluid
     /// near mirror faces and the cell grid over real and image particles are built.
     fn neighbours(&mut self) {
-        if self.steps % REORDER_INTERVAL == 0 {
+        if self.steps.is_multiple_of(REORDER_INTERVAL) {
             self.build_images_and_grid();
             self.reorder_fluid_by_cell();
         }
@@ -625,7 +625,8 @@ impl<const D: usize> SphSolver<D> {
 
     /// Stage `walls` (Adami, Hu & Adams 2012, Eq. 27): each Adami wall particle takes the
     /// Shepard average of its fluid neighbours' pressure plus the hydrostatic term
-    /// (g − a_w)·Σ ρ_f r_wf W_wf, and the density of the adiabat through that pressure.
+    /// (g − a_w)·Σ ρ_f r_wf W_wf, the density of the adiabat through that pressure, and a
+    /// free-slip velocity (the fluid's, normal part mirrored about the wall's motion).
     fn adami_walls(&mut self) {
         if !self.has_adami {
             return;
@@ -643,7 +644,24 @@ impl<const D: usize> SphSolver<D> {
             &self.roles,
         );
         let gravity = self.gravity;
-        let states: Vec<(usize, f64)> = (n_fluid..self.pos.len())
+        let vel = &self.all_vel;
+        // Face planes and velocities now, per axis: (min, max) positions and velocities.
+        let faces: Vec<((f64, f64), (f64, f64))> = (0..D)
+            .map(|d| {
+                let (lo, hi) = (face_of(d, true), face_of(d, false));
+                (
+                    (
+                        self.face_position(lo, self.time),
+                        self.face_position(hi, self.time),
+                    ),
+                    (
+                        self.face_velocity(lo, self.time),
+                        -self.face_velocity(hi, self.time),
+                    ),
+                )
+            })
+            .collect();
+        let states: Vec<(usize, f64, Vector<D>)> = (n_fluid..self.pos.len())
             .into_par_iter()
             .filter_map(|w| {
                 let Role::Boundary {
@@ -655,24 +673,39 @@ impl<const D: usize> SphSolver<D> {
                 };
                 let a_w = if piston { accel } else { Vector::<D>::zeros() };
                 let body = gravity - a_w;
-                let (mut num, mut den) = (0.0, 0.0);
+                let (mut num, mut den, mut v) = (0.0, 0.0, Vector::<D>::zeros());
                 grid.for_each_neighbor(&pos[w], pos, support, |f, r_wf, dist| {
                     // Fluid particles and their mirror images, not other walls.
                     if f < n_fluid || f >= roles.len() {
                         let wgt = kernel.value(dist);
                         num += (p[f] + rho[f] * body.dot(&r_wf)) * wgt;
+                        v += vel[f] * wgt;
                         den += wgt;
                     }
                 });
-                Some((w, if den > 0.0 { num / den } else { p0 }))
+                if den == 0.0 {
+                    return Some((w, p0, vel[w]));
+                }
+                // Free slip: the fluid's tangential velocity, the normal one mirrored about
+                // the wall's own (so the wall adds no spurious divergence to continuity).
+                let mut v = v / den;
+                for (d, &((lo, hi), (v_lo, v_hi))) in faces.iter().enumerate() {
+                    if pos[w][d] < lo {
+                        v[d] = 2.0 * v_lo - v[d];
+                    } else if pos[w][d] > hi {
+                        v[d] = 2.0 * v_hi - v[d];
+                    }
+                }
+                Some((w, num / den, v))
             })
             .collect();
-        for (w, pw) in states {
+        for (w, pw, v) in states {
             let pw = pw.max(1e-6 * p0);
             let rho_w = rho0 * (pw / p0).powf(1.0 / gamma);
             self.all_p[w] = pw;
             self.all_rho[w] = rho_w;
             self.all_c[w] = (gamma * pw / rho_w).sqrt();
+            self.all_vel[w] = v;
             self.rho_now[w] = rho_w;
             self.e_now[w] = pw / ((gamma - 1.0) * rho_w);
         }
