@@ -267,9 +267,10 @@ fn print_summary(scene: &Scene, s: &RunSummary, out: &Path) {
         Outcome::Succeeded => {}
     }
     println!(
-        "  recorded {} probe samples, {} line frames into {}",
+        "  recorded {} probe samples, {} line frames, {} field snapshots into {}",
         s.probe_samples,
         s.line_frames,
+        s.field_frames,
         out.display()
     );
 }

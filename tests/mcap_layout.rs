@@ -229,3 +229,53 @@ fn a_file_cut_short_reads_up_to_its_last_chunk() {
     println!("cut file kept {n_part} of {n_whole} samples");
     assert!(n_part > 0 && n_part < n_whole, "{n_part} of {n_whole}");
 }
+
+/// /field carries particle snapshots as foxglove.PointCloud: JSON with base64 `data` of
+/// little-endian f32 x, y, z, pressure, vx, vy, vz per particle, stamped with the simulated
+/// time, at `output.field_rate`.
+#[test]
+fn sph_runs_record_point_cloud_snapshots() {
+    use base64::Engine;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pulse.mcap");
+    let out = run_cli("scenes/sph-pulse-2d.toml", &path);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let buf = std::fs::read(&path).unwrap();
+    let mut frames = 0;
+    for m in MessageStream::new_with_options(&buf, Options::ValidateChunkCrcs.into()).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != "/field" {
+            continue;
+        }
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(
+            (schema.name.as_str(), schema.encoding.as_str()),
+            ("foxglove.PointCloud", "jsonschema")
+        );
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let stamp = v["timestamp"]["sec"].as_u64().unwrap() * 1_000_000_000
+            + v["timestamp"]["nsec"].as_u64().unwrap();
+        assert_eq!(stamp, m.log_time);
+        let stride = v["point_stride"].as_u64().unwrap() as usize;
+        assert_eq!(stride, 28);
+        let names: Vec<&str> = v["fields"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["x", "y", "z", "pressure", "vx", "vy", "vz"]);
+        let data = base64::engine::general_purpose::STANDARD
+            .decode(v["data"].as_str().unwrap())
+            .unwrap();
+        assert_eq!(data.len(), 10_000 * stride, "one point per fluid particle");
+        let x0 = f32::from_le_bytes(data[0..4].try_into().unwrap());
+        assert!((0.0..=1.0).contains(&x0), "x = {x0}");
+        frames += 1;
+    }
+    assert_eq!(frames, 6, "field_rate 5000 Hz over 1.1 ms");
+}

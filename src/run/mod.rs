@@ -10,7 +10,9 @@ pub mod schedule;
 
 use crate::scene::Scene;
 use crate::sim::probe::to3;
-use crate::sim::{Divergence, Health, LineFrame, ProbeFrame, SimError, SimInfo, Simulation};
+use crate::sim::{
+    Divergence, FieldFrame, Health, LineFrame, ProbeFrame, SimError, SimInfo, Simulation,
+};
 use crate::sink::Sink;
 use schedule::Clock;
 use std::sync::Arc;
@@ -72,6 +74,8 @@ pub struct RunSummary {
     /// Probe frames recorded.
     pub probe_samples: u64,
     pub line_frames: u64,
+    /// Snapshots recorded on /field.
+    pub field_frames: u64,
     /// Health at the last diagnostics record.
     pub health: Option<Health>,
 }
@@ -141,6 +145,7 @@ pub fn run(
         wall_seconds: started.elapsed().as_secs_f64(),
         probe_samples: state.probe_samples,
         line_frames: state.line_frames,
+        field_frames: state.field_frames,
         health: state.last_health.clone(),
     };
     for sink in sinks.iter_mut() {
@@ -168,6 +173,8 @@ struct LoopState {
     samples: Clock,
     lines_clock: Clock,
     diagnostics_clock: Clock,
+    field_clock: Option<Clock>,
+    field: FieldFrame,
     prev: ProbeFrame,
     cur: ProbeFrame,
     out: ProbeFrame,
@@ -176,6 +183,7 @@ struct LoopState {
     last_health: Option<Health>,
     probe_samples: u64,
     line_frames: u64,
+    field_frames: u64,
     last_progress: Instant,
     steps_at_start: u64,
 }
@@ -190,6 +198,8 @@ impl LoopState {
             samples: Clock::new(out.sample_rate),
             lines_clock: Clock::new(out.line_rate),
             diagnostics_clock: Clock::new(out.diagnostics_rate),
+            field_clock: out.field_rate.map(Clock::new),
+            field: FieldFrame::default(),
             prev: ProbeFrame::with_probes(n),
             cur: ProbeFrame::with_probes(n),
             out: ProbeFrame::with_probes(n),
@@ -203,6 +213,7 @@ impl LoopState {
             last_health: None,
             probe_samples: 0,
             line_frames: 0,
+            field_frames: 0,
             last_progress: Instant::now(),
             steps_at_start: 0,
         }
@@ -298,6 +309,26 @@ impl LoopState {
             }
             self.line_frames += 1;
             self.lines_clock.skip_past(t);
+        }
+        if let Some(clock) = self.field_clock.as_mut()
+            && clock.due(t)
+        {
+            clock.skip_past(t);
+            if sim.snapshot(&mut self.field) {
+                if let Some(i) = self.field.pressure.iter().position(|p| !p.is_finite()) {
+                    return Err(Stop::Diverged(Divergence {
+                        step: sim.steps(),
+                        time: t,
+                        location: format!("particle {i} of the snapshot"),
+                        cause: "the snapshot holds a non-finite pressure (the state blew up)"
+                            .into(),
+                    }));
+                }
+                for sink in sinks.iter_mut() {
+                    sink.field(&self.field).map_err(Stop::Sink)?;
+                }
+                self.field_frames += 1;
+            }
         }
         if self.diagnostics_clock.due(t) {
             let health = sim.health();

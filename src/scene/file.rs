@@ -609,6 +609,10 @@ pub struct OutputSpec {
     /// Diagnostics records per second of simulated time, Hz.
     #[serde(default = "default_diagnostics_rate")]
     pub diagnostics_rate: f64,
+    /// Particle snapshots on /field per second of simulated time, Hz (off when absent:
+    /// snapshots are large).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field_rate: Option<f64>,
 }
 
 fn default_sample_rate() -> f64 {
@@ -627,6 +631,7 @@ impl Default for OutputSpec {
             sample_rate: default_sample_rate(),
             line_rate: default_line_rate(),
             diagnostics_rate: default_diagnostics_rate(),
+            field_rate: None,
         }
     }
 }

@@ -176,6 +176,15 @@ fn check_medium(c: &mut Checker, m: &MediumSpec) -> Option<Medium> {
 }
 
 fn check_output(c: &mut Checker, o: &OutputSpec) {
+    if let Some(rate) = o.field_rate
+        && c.positive("output.field_rate", rate, "Hz")
+        && rate > 1e6
+    {
+        c.err(
+            "output.field_rate",
+            format!("{rate} Hz is above the 1e6 Hz limit"),
+        );
+    }
     for (path, rate) in [
         ("output.sample_rate", o.sample_rate),
         ("output.line_rate", o.line_rate),

@@ -9,7 +9,7 @@ pub mod motion;
 pub mod probe;
 pub mod sph;
 
-pub use probe::{Health, LineFrame, ProbeFrame, ProbeValue};
+pub use probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 
 use crate::scene::{Method, Scene};
 use std::fmt;
@@ -105,6 +105,10 @@ pub trait Simulation: Send {
     fn sample_lines(&mut self, lines: &mut [LineFrame]);
     /// Energy, mass and range figures of the current state.
     fn health(&self) -> Health;
+    /// Fills a snapshot of the state at `time()`; false when the method has none to give.
+    fn snapshot(&mut self, _frame: &mut FieldFrame) -> bool {
+        false
+    }
 }
 
 /// Why a scene could not be turned into a solver.

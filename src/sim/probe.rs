@@ -133,6 +133,20 @@ impl LineFrame {
     }
 }
 
+/// A snapshot of every fluid particle (or grid cell) at one instant, in f32 as it is
+/// recorded on /field.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FieldFrame {
+    /// s.
+    pub time: f64,
+    /// m.
+    pub positions: Vec<[f32; 3]>,
+    /// p − p0, Pa.
+    pub pressure: Vec<f32>,
+    /// m/s.
+    pub velocity: Vec<[f32; 3]>,
+}
+
 /// Energy, mass and range figures of a solver state.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
 pub struct Health {

@@ -4,6 +4,8 @@
 //!   `pressure` gauge (p − p0), log_time = simulated time in ns.
 //! - `/lines/<name>`: a line's points, distances, pressures and velocities at one instant.
 //! - `/diagnostics`: step, dt, energies, mass and health figures.
+//! - `/field`: particle snapshots as foxglove.PointCloud (x, y, z, pressure, vx, vy, vz as
+//!   f32), at `output.field_rate` when the scene sets it.
 //! - Metadata `scene` (the validated scene as JSON) written first, `run` (version, method,
 //!   backend, adapter, outcome, wall time, steps) written last; the original scene file as
 //!   an attachment.
@@ -12,7 +14,7 @@
 
 use super::Sink;
 use crate::run::{Diagnostics, RunStart, RunSummary};
-use crate::sim::{LineFrame, ProbeFrame};
+use crate::sim::{FieldFrame, LineFrame, ProbeFrame};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use serde::Serialize;
@@ -67,6 +69,31 @@ const DIAGNOSTICS_SCHEMA: &str = r#"{
   "required": ["t", "step", "dt"]
 }"#;
 
+/// foxglove.PointCloud (JSON form: `data` is base64), so Foxglove's 3-D panel draws the
+/// particles and colours them by any of the fields.
+const POINT_CLOUD_SCHEMA: &str = r#"{
+  "title": "foxglove.PointCloud",
+  "description": "A collection of N-dimensional points",
+  "type": "object",
+  "properties": {
+    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}},
+    "frame_id": {"type": "string"},
+    "pose": {"type": "object", "properties": {
+      "position": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}},
+      "orientation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}}},
+    "point_stride": {"type": "integer", "minimum": 0},
+    "fields": {"type": "array", "items": {"type": "object", "properties": {
+      "name": {"type": "string"}, "offset": {"type": "integer", "minimum": 0},
+      "type": {"type": "integer", "description": "numeric type: 7 = FLOAT32"}}}},
+    "data": {"type": "string", "contentEncoding": "base64"}
+  }
+}"#;
+
+/// The fields of a /field point, each a little-endian f32.
+const POINT_FIELDS: [&str; 7] = ["x", "y", "z", "pressure", "vx", "vy", "vz"];
+/// foxglove.NumericType FLOAT32.
+const FLOAT32: u32 = 7;
+
 #[derive(Serialize)]
 struct ProbeMessage<'a> {
     t: f64,
@@ -112,6 +139,7 @@ pub struct McapRecorder {
     probes: Vec<Channel>,
     lines: Vec<Channel>,
     diagnostics: Option<Channel>,
+    field: Option<Channel>,
     dims: usize,
     last_flush: Instant,
     buf: Vec<u8>,
@@ -140,6 +168,7 @@ impl McapRecorder {
             probes: Vec::new(),
             lines: Vec::new(),
             diagnostics: None,
+            field: None,
             dims: 1,
             last_flush: Instant::now(),
             buf: Vec::with_capacity(256),
@@ -178,6 +207,10 @@ impl McapRecorder {
             Which::Probe(i) => &mut self.probes[i],
             Which::Line(i) => &mut self.lines[i],
             Which::Diagnostics => self.diagnostics.as_mut().expect("begin() added it"),
+            Which::Field => self
+                .field
+                .as_mut()
+                .ok_or("no /field channel: field_rate unset")?,
         };
         let header = channel.header(t);
         let writer = self.writer.as_mut().ok_or("MCAP file already finished")?;
@@ -197,6 +230,7 @@ enum Which {
     Probe(usize),
     Line(usize),
     Diagnostics,
+    Field,
 }
 
 impl Sink for McapRecorder {
@@ -240,6 +274,10 @@ impl Sink for McapRecorder {
                 &format!("/lines/{}", l.name),
             )?;
             self.lines.push(ch);
+        }
+        if scene.file.output.field_rate.is_some() {
+            self.field =
+                Some(self.add_channel("foxglove.PointCloud", POINT_CLOUD_SCHEMA, "/field")?);
         }
         self.diagnostics =
             Some(self.add_channel("sphonic.Diagnostics", DIAGNOSTICS_SCHEMA, "/diagnostics")?);
@@ -287,6 +325,34 @@ impl Sink for McapRecorder {
         Ok(())
     }
 
+    fn field(&mut self, f: &FieldFrame) -> Result<(), String> {
+        use base64::Engine;
+        let stride = 4 * POINT_FIELDS.len();
+        let mut bytes = Vec::with_capacity(f.positions.len() * stride);
+        for ((x, p), v) in f.positions.iter().zip(&f.pressure).zip(&f.velocity) {
+            for value in [x[0], x[1], x[2], *p, v[0], v[1], v[2]] {
+                bytes.extend_from_slice(&value.to_le_bytes());
+            }
+        }
+        let ns = crate::math::seconds_to_ns(f.time);
+        let fields: Vec<serde_json::Value> = POINT_FIELDS
+            .iter()
+            .enumerate()
+            .map(|(i, name)| serde_json::json!({"name": name, "offset": 4 * i, "type": FLOAT32}))
+            .collect();
+        let message = serde_json::json!({
+            "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
+            "frame_id": "sim",
+            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+            "point_stride": stride,
+            "fields": fields,
+            "data": base64::engine::general_purpose::STANDARD.encode(&bytes),
+        });
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, &message).map_err(|e| mcap_err("encode", e))?;
+        self.write(Which::Field, f.time)
+    }
+
     fn diagnostics(&mut self, d: &Diagnostics) -> Result<(), String> {
         self.buf.clear();
         serde_json::to_writer(&mut self.buf, d).map_err(|e| mcap_err("encode", e))?;
@@ -317,6 +383,7 @@ impl Sink for McapRecorder {
         put("steps", summary.steps.to_string());
         put("sim_time_s", format!("{:e}", summary.sim_time));
         put("probe_samples", summary.probe_samples.to_string());
+        put("field_frames", summary.field_frames.to_string());
         if !self.warnings.is_empty() {
             put("warnings", self.warnings.join("\n"));
         }

@@ -8,7 +8,7 @@ pub mod memory;
 pub mod progress;
 
 use crate::run::{Diagnostics, Progress, RunStart, RunSummary};
-use crate::sim::{LineFrame, ProbeFrame};
+use crate::sim::{FieldFrame, LineFrame, ProbeFrame};
 
 /// Receives a run's output, in time order.
 pub trait Sink {
@@ -22,6 +22,9 @@ pub trait Sink {
         Ok(())
     }
     fn diagnostics(&mut self, _d: &Diagnostics) -> Result<(), String> {
+        Ok(())
+    }
+    fn field(&mut self, _frame: &FieldFrame) -> Result<(), String> {
         Ok(())
     }
     fn progress(&mut self, _p: &Progress) {}

@@ -5,6 +5,7 @@ Usage: python3 tests/interop/read_mcap.py RUN.mcap [RUN.mcap ...]
 Exits non-zero, naming the file and the problem, when a file breaks the contract.
 """
 
+import base64
 import json
 import sys
 
@@ -25,7 +26,15 @@ def check(path):
             assert channel.message_encoding == "json", channel.topic
             assert schema.encoding == "jsonschema", channel.topic
             body = json.loads(message.data)
-            assert message.log_time == round(body["t"] * 1e9), (channel.topic, message.log_time, body["t"])
+            if channel.topic == "/field":
+                assert schema.name == "foxglove.PointCloud", schema.name
+                stamp = body["timestamp"]["sec"] * 1_000_000_000 + body["timestamp"]["nsec"]
+                assert message.log_time == stamp, ("/field", message.log_time, stamp)
+                points = len(base64.b64decode(body["data"])) // body["point_stride"]
+                names = [f["name"] for f in body["fields"]]
+                assert points > 0 and names[:4] == ["x", "y", "z", "pressure"], (points, names)
+            else:
+                assert message.log_time == round(body["t"] * 1e9), (channel.topic, message.log_time, body["t"])
             if channel.topic.startswith("/probes/"):
                 probe_fields_ok &= all(k in body for k in ("t", "pressure", "velocity"))
                 assert isinstance(body["velocity"], list), "velocity must be an array"

@@ -23,7 +23,7 @@ pub mod kernel;
 pub mod neighbors;
 
 use super::motion::Motion;
-use super::probe::{Health, LineFrame, ProbeFrame, ProbeValue};
+use super::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use crate::scene::{DensityMode, ExcitationSpec, Face, PressureMode, Scene, WallModel};
 use kernel::Kernel;
@@ -1121,6 +1121,27 @@ impl<const D: usize> Simulation for SphSolver<D> {
                 line.velocity[k] = v.velocity;
             }
         }
+    }
+
+    fn snapshot(&mut self, frame: &mut FieldFrame) -> bool {
+        frame.time = self.time;
+        frame.positions.clear();
+        frame.pressure.clear();
+        frame.velocity.clear();
+        let g1 = self.gamma - 1.0;
+        for a in 0..self.n_fluid {
+            let (x, v) = (self.pos[a], self.v_now[a]);
+            frame.positions.push(std::array::from_fn(
+                |d| if d < D { x[d] as f32 } else { 0.0 },
+            ));
+            frame.velocity.push(std::array::from_fn(
+                |d| if d < D { v[d] as f32 } else { 0.0 },
+            ));
+            frame
+                .pressure
+                .push((g1 * self.rho_now[a] * self.e_now[a] - self.p0) as f32);
+        }
+        true
     }
 
     fn health(&self) -> Health {
