@@ -22,6 +22,8 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "sph-tube-3d-mirror",
     "sph-tube-3d-mirror-corner",
     "sph-tube-3d-adami",
+    "sph-dam-break-2d",
+    "sph-dam-break-3d",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).

@@ -88,6 +88,24 @@ pub enum MediumSpec {
         #[serde(default = "default_pressure")]
         pressure: f64,
     },
+    /// A liquid by Tait/Cole (Eq. 81–82): p = p0 + B((ρ/ρ0)^γ − 1), B = ρ0 c0² / γ, with c0 at
+    /// least ten times the fastest expected flow (weak compressibility). SPH only.
+    Tait {
+        /// Rest density ρ0, kg/m³.
+        density: f64,
+        /// Speed of sound c0 at rest, m/s.
+        sound_speed: f64,
+        /// Exponent γ.
+        #[serde(default = "default_tait_gamma")]
+        gamma: f64,
+        /// Ambient pressure p0 at a free surface, Pa.
+        #[serde(default = "default_pressure")]
+        pressure: f64,
+    },
+}
+
+fn default_tait_gamma() -> f64 {
+    7.0
 }
 
 fn default_gamma() -> f64 {
@@ -331,6 +349,23 @@ pub struct SphSpec {
     /// A face of the domain that moves as prescribed (a piston).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub piston: Option<PistonSpec>,
+    /// Boxes the fluid fills (the whole domain when none are given); the rest is empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fill: Vec<BoxSpec>,
+    /// Solid boxes inside the domain, filled with boundary particles of the given model.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obstacles: Vec<ObstacleSpec>,
+}
+
+/// A solid box of boundary particles inside the domain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    pub min: Point,
+    pub max: Point,
+    /// dynamic or adami (mirror models apply to the domain's faces only).
+    #[serde(default)]
+    pub model: WallModel,
 }
 
 fn default_kappa() -> f64 {

@@ -13,9 +13,19 @@ pub use file::*;
 
 use std::path::Path;
 
-/// The gas a scene is filled with, with its derived constants (PHYSICS.md §0).
+/// Equation of state of a medium.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EosKind {
+    /// p = (γ−1) ρ e.
+    IdealGas,
+    /// p = p0 + B((ρ/ρ0)^γ − 1).
+    Tait,
+}
+
+/// The medium a scene is filled with, with its derived constants (PHYSICS.md §0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Medium {
+    pub eos: EosKind,
     pub gamma: f64,
     /// Ambient density ρ0, kg/m³.
     pub density: f64,
@@ -26,6 +36,27 @@ pub struct Medium {
 }
 
 impl Medium {
+    /// Tait's B = ρ0 c0² / γ, Pa (0 for a gas).
+    pub fn tait_b(&self) -> f64 {
+        match self.eos {
+            EosKind::Tait => self.density * self.sound_speed * self.sound_speed / self.gamma,
+            EosKind::IdealGas => 0.0,
+        }
+    }
+
+    /// Density on the medium's isentrope (adiabat or Tait curve) through absolute pressure p.
+    pub fn density_at(&self, p: f64) -> f64 {
+        match self.eos {
+            EosKind::IdealGas => self.density * (p / self.pressure).powf(1.0 / self.gamma),
+            EosKind::Tait => {
+                self.density
+                    * ((p - self.pressure) / self.tait_b() + 1.0)
+                        .max(1e-12)
+                        .powf(1.0 / self.gamma)
+            }
+        }
+    }
+
     /// Characteristic impedance Z0 = ρ0 c0, kg/(m² s).
     pub fn impedance(&self) -> f64 {
         self.density * self.sound_speed

@@ -3,7 +3,7 @@
 
 use super::error::FieldError;
 use super::file::*;
-use super::{LumpedParams, Medium, Scene, SphParams};
+use super::{EosKind, LumpedParams, Medium, Scene, SphParams};
 use crate::math::ideal_gas_sound_speed;
 
 /// Most particles an SPH scene may ask for (fluid and boundary together).
@@ -115,6 +115,12 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
                     None
                 }
             };
+            if medium.is_some_and(|m| m.eos != EosKind::IdealGas) {
+                c.err(
+                    "medium.kind",
+                    "the lumped mass model needs an ideal gas (its springs are gas springs)",
+                );
+            }
             match &file.lumped {
                 Some(l) => lumped = check_lumped(&mut c, l, tube, medium.as_ref(), &file),
                 None => c.err("lumped", "method \"lumped\" needs a [lumped] table"),
@@ -166,10 +172,41 @@ fn check_medium(c: &mut Checker, m: &MediumSpec) -> Option<Medium> {
             ok &= c.positive("medium.density", density, "kg/m³");
             ok &= c.positive("medium.pressure", pressure, "Pa");
             ok.then(|| Medium {
+                eos: EosKind::IdealGas,
                 gamma,
                 density,
                 pressure,
                 sound_speed: ideal_gas_sound_speed(gamma, pressure, density),
+            })
+        }
+        MediumSpec::Tait {
+            density,
+            sound_speed,
+            gamma,
+            pressure,
+        } => {
+            let mut ok = c.positive("medium.density", density, "kg/m³");
+            ok &= c.positive("medium.sound_speed", sound_speed, "m/s");
+            if !gamma.is_finite() || !(1.0..=10.0).contains(&gamma) {
+                c.err(
+                    "medium.gamma",
+                    format!("must lie in [1, 10] for Tait, got {gamma}"),
+                );
+                ok = false;
+            }
+            if !pressure.is_finite() || pressure < 0.0 {
+                c.err(
+                    "medium.pressure",
+                    format!("must be a finite number ≥ 0 Pa, got {pressure}"),
+                );
+                ok = false;
+            }
+            ok.then_some(Medium {
+                eos: EosKind::Tait,
+                gamma,
+                density,
+                pressure,
+                sound_speed,
             })
         }
     }
@@ -707,6 +744,27 @@ fn check_sph(
         max: max.clone(),
     };
     if min.len() == dims && max.len() == dims {
+        for (i, b) in spec.fill.iter().enumerate() {
+            c.point_in(&format!("sph.fill[{i}].min"), &b.min, &region);
+            c.point_in(&format!("sph.fill[{i}].max"), &b.max, &region);
+        }
+        for (i, o) in spec.obstacles.iter().enumerate() {
+            c.point_in(&format!("sph.obstacles[{i}].min"), &o.min, &region);
+            if o.max.coords().len() != dims {
+                c.err(
+                    format!("sph.obstacles[{i}].max"),
+                    format!("give {dims} coordinates"),
+                );
+            }
+            if !matches!(o.model, WallModel::Dynamic | WallModel::Adami) {
+                c.err(
+                    format!("sph.obstacles[{i}].model"),
+                    "an obstacle is dynamic or adami; mirror models apply to the domain's faces",
+                );
+            }
+        }
+    }
+    if min.len() == dims && max.len() == dims {
         check_probes_and_lines(c, file, &region);
     }
     for (i, e) in file.excitation.iter().enumerate() {
@@ -780,12 +838,27 @@ fn check_sph(
         _ => 2.0 * h,
     };
     let layers = (support / spec.spacing - 1e-9).ceil() as usize;
-    let fluid: f64 = cells.iter().map(|&n| n as f64).product();
+    let whole: f64 = cells.iter().map(|&n| n as f64).product();
     let shell: f64 = cells
         .iter()
         .map(|&n| (n + 2 * layers) as f64)
         .product::<f64>()
-        - fluid;
+        - whole;
+    // Fluid: the whole domain, or the fill boxes' lattice points (overlaps counted twice).
+    let fluid = if spec.fill.is_empty() {
+        whole
+    } else {
+        spec.fill
+            .iter()
+            .map(|b| {
+                let (lo, hi) = (b.min.coords(), b.max.coords());
+                (0..dims)
+                    .map(|d| ((hi[d] - lo[d]) / spec.spacing).round().max(0.0))
+                    .product::<f64>()
+            })
+            .sum::<f64>()
+            .min(whole)
+    };
     let particles = fluid + shell;
     if particles > MAX_PARTICLES {
         c.err("sph.spacing", format!("{particles:.3e} particles exceeds the limit of {MAX_PARTICLES:.0e}; use a coarser spacing"));

@@ -25,7 +25,9 @@ pub mod neighbors;
 use super::motion::Motion;
 use super::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
-use crate::scene::{DensityMode, ExcitationSpec, Face, PressureMode, Scene, WallModel};
+use crate::scene::{
+    DensityMode, EosKind, ExcitationSpec, Face, Medium, PressureMode, Scene, WallModel,
+};
 use kernel::Kernel;
 use nalgebra::SVector;
 use neighbors::CellGrid;
@@ -38,7 +40,7 @@ const REORDER_INTERVAL: u64 = 20;
 
 /// Throughput `sphonic check` assumes, particle-steps/s, in 1, 2 and 3 dimensions (rough
 /// figures from the 2-core reference machine; `sphonic bench` measures the real ones).
-pub const ESTIMATED_PARTICLE_STEPS_PER_SECOND: [f64; 3] = [2e6, 5e5, 1.5e5];
+pub const ESTIMATED_PARTICLE_STEPS_PER_SECOND: [f64; 3] = [5e6, 1.5e6, 3.5e5];
 
 /// Bytes of solver state per real particle in `dims` dimensions: the arrays `SphSolver`
 /// holds one entry of per particle (mirror images add their interaction copies on top).
@@ -123,6 +125,7 @@ pub struct StageTimes {
 /// The SPH solver in D dimensions.
 pub struct SphSolver<const D: usize> {
     kernel: Kernel,
+    medium: Medium,
     spacing: f64,
     gamma: f64,
     rho0: f64,
@@ -214,7 +217,15 @@ impl<const D: usize> SphSolver<D> {
         let kernel = Kernel::new(spec.kernel, params.smoothing_length, D);
         let lo: [f64; D] = std::array::from_fn(|d| spec.domain.min.coords()[d]);
         let hi: [f64; D] = std::array::from_fn(|d| spec.domain.max.coords()[d]);
-        let e0 = m.pressure / ((m.gamma - 1.0) * m.density);
+        // Specific internal energy at rest; a Tait liquid carries none (its e is not evolved).
+        let e0 = match m.eos {
+            EosKind::IdealGas => m.pressure / ((m.gamma - 1.0) * m.density),
+            EosKind::Tait => 0.0,
+        };
+        let energy_of = |p: f64, rho: f64| match m.eos {
+            EosKind::IdealGas => p / ((m.gamma - 1.0) * rho),
+            EosKind::Tait => 0.0,
+        };
         let piston = spec
             .piston
             .as_ref()
@@ -262,7 +273,27 @@ impl<const D: usize> SphSolver<D> {
                 })
                 .collect();
             if outside.is_empty() {
-                fluid.push(x);
+                let inside = |b: &crate::scene::BoxSpec| {
+                    let (lo_b, hi_b) = (b.min.coords(), b.max.coords());
+                    (0..D).all(|d| x[d] >= lo_b[d] && x[d] <= hi_b[d])
+                };
+                if let Some(o) = spec.obstacles.iter().find(|o| {
+                    inside(&crate::scene::BoxSpec {
+                        min: o.min.clone(),
+                        max: o.max.clone(),
+                    })
+                }) {
+                    let adami = o.model == WallModel::Adami;
+                    boundary.push((
+                        x,
+                        Role::Boundary {
+                            piston: false,
+                            adami,
+                        },
+                    ));
+                } else if spec.fill.is_empty() || spec.fill.iter().any(inside) {
+                    fluid.push(x);
+                }
             } else {
                 let models: Vec<WallModel> = outside.iter().map(|&f| spec.walls.model(f)).collect();
                 let adami = models.contains(&WallModel::Adami);
@@ -335,8 +366,8 @@ impl<const D: usize> SphSolver<D> {
                         let p =
                             m.pressure + amplitude * (-r.norm_squared() / (width * width)).exp();
                         // Adiabatic: ρ/ρ0 = (p/p0)^(1/γ), e = p / ((γ−1) ρ).
-                        rho[a] = m.density * (p / m.pressure).powf(1.0 / m.gamma);
-                        e[a] = p / ((m.gamma - 1.0) * rho[a]);
+                        rho[a] = m.density_at(p);
+                        e[a] = energy_of(p, rho[a]);
                     }
                 }
                 ExcitationSpec::Region {
@@ -352,11 +383,25 @@ impl<const D: usize> SphSolver<D> {
                         if !inside {
                             continue;
                         }
-                        let p = pressure.unwrap_or((m.gamma - 1.0) * rho[a] * e[a]);
-                        if let Some(d) = density {
-                            rho[a] = *d;
+                        match (density, pressure, m.eos) {
+                            (Some(d), Some(p), EosKind::IdealGas) => {
+                                rho[a] = *d;
+                                e[a] = energy_of(*p, *d);
+                            }
+                            (Some(d), None, EosKind::IdealGas) => {
+                                // Keep the pressure: e falls as the density rises.
+                                let p = (m.gamma - 1.0) * rho[a] * e[a];
+                                rho[a] = *d;
+                                e[a] = energy_of(p, *d);
+                            }
+                            (None, Some(p), _) => {
+                                rho[a] = m.density_at(*p);
+                                e[a] = energy_of(*p, rho[a]);
+                            }
+                            // A liquid's density sets its pressure.
+                            (Some(d), _, EosKind::Tait) => rho[a] = *d,
+                            (None, None, _) => {}
                         }
-                        e[a] = p / ((m.gamma - 1.0) * rho[a]);
                         if !velocity.is_empty() {
                             v[a] = vector::<D>(velocity);
                         }
@@ -379,6 +424,7 @@ impl<const D: usize> SphSolver<D> {
         };
         let mut solver = SphSolver {
             kernel,
+            medium: m,
             spacing: s,
             gamma: m.gamma,
             rho0: m.density,
@@ -580,6 +626,9 @@ impl<const D: usize> SphSolver<D> {
         let cell = support / neighbors::CELLS_PER_RADIUS as f64;
         self.grid
             .build(&self.all_pos, cell, self.grid_lo, self.grid_hi);
+        // Cells with fluid (or its images): wall particles elsewhere have nothing to feel.
+        let (n_fluid, n_real) = (self.n_fluid, self.pos.len());
+        self.grid.mark(|i| i < n_fluid || i >= n_real);
     }
 
     /// Stage `walls` (values): copies v, ρ, p, c of real particles and their images from the
@@ -591,13 +640,12 @@ impl<const D: usize> SphSolver<D> {
         self.all_rho.resize(total, 0.0);
         self.all_p.resize(total, 0.0);
         self.all_c.resize(total, 0.0);
-        let g1 = self.gamma - 1.0;
         for a in 0..n {
-            let p = g1 * self.rho_now[a] * self.e_now[a];
+            let p = self.eos_pressure(self.rho_now[a], self.e_now[a]);
             self.all_vel[a] = self.v_now[a];
             self.all_rho[a] = self.rho_now[a];
             self.all_p[a] = p;
-            self.all_c[a] = (self.gamma * p.max(0.0) / self.rho_now[a]).sqrt();
+            self.all_c[a] = self.eos_sound_speed(self.rho_now[a], p);
         }
         for g in 0..self.ghost_src.len() {
             let src = self.ghost_src[g] as usize;
@@ -633,7 +681,7 @@ impl<const D: usize> SphSolver<D> {
         }
         let kernel = self.kernel;
         let support = kernel.support();
-        let (gamma, p0, rho0) = (self.gamma, self.p0, self.rho0);
+        let (gamma, p0) = (self.gamma, self.p0);
         let n_fluid = self.n_fluid;
         let accel = self.piston_acceleration(self.time);
         let (grid, pos, rho, p, roles) = (
@@ -700,14 +748,21 @@ impl<const D: usize> SphSolver<D> {
             })
             .collect();
         for (w, pw, v) in states {
-            let pw = pw.max(1e-6 * p0);
-            let rho_w = rho0 * (pw / p0).powf(1.0 / gamma);
+            // A gas keeps a positive pressure; a liquid may go below ambient (suction).
+            let pw = match self.medium.eos {
+                EosKind::IdealGas => pw.max(1e-6 * p0),
+                EosKind::Tait => pw,
+            };
+            let rho_w = self.medium.density_at(pw);
             self.all_p[w] = pw;
             self.all_rho[w] = rho_w;
-            self.all_c[w] = (gamma * pw / rho_w).sqrt();
+            self.all_c[w] = self.eos_sound_speed(rho_w, pw);
             self.all_vel[w] = v;
             self.rho_now[w] = rho_w;
-            self.e_now[w] = pw / ((gamma - 1.0) * rho_w);
+            self.e_now[w] = match self.medium.eos {
+                EosKind::IdealGas => pw / ((gamma - 1.0) * rho_w),
+                EosKind::Tait => 0.0,
+            };
         }
     }
 
@@ -716,6 +771,26 @@ impl<const D: usize> SphSolver<D> {
         let h = 1e-3 * self.nominal_dt;
         (self.piston_velocity(t + h) - self.piston_velocity((t - h).max(0.0)))
             / (t + h - (t - h).max(0.0))
+    }
+
+    /// Absolute pressure from density and specific internal energy (Eq. 80 or 81).
+    #[inline]
+    fn eos_pressure(&self, rho: f64, e: f64) -> f64 {
+        let m = &self.medium;
+        match m.eos {
+            EosKind::IdealGas => (m.gamma - 1.0) * rho * e,
+            EosKind::Tait => m.pressure + m.tait_b() * ((rho / m.density).powf(m.gamma) - 1.0),
+        }
+    }
+
+    /// Speed of sound at (ρ, p).
+    #[inline]
+    fn eos_sound_speed(&self, rho: f64, p: f64) -> f64 {
+        let m = &self.medium;
+        match m.eos {
+            EosKind::IdealGas => (m.gamma * p.max(0.0) / rho).sqrt(),
+            EosKind::Tait => m.sound_speed * (rho / m.density).powf(0.5 * (m.gamma - 1.0)),
+        }
     }
 
     /// Stage `density` (summation, Eq. 63) for fluid particles; images follow their sources.
@@ -760,12 +835,28 @@ impl<const D: usize> SphSolver<D> {
             &self.all_c,
         );
         let roles = &self.roles;
+        let n_real = roles.len();
         self.rates.par_iter_mut().enumerate().for_each(|(a, out)| {
+            let mut r = Rates::<D>::default();
+            // Adami wall particles take their state from the fluid each step: no rates.
+            if matches!(roles[a], Role::Boundary { adami: true, .. }) {
+                *out = r;
+                return;
+            }
             let (xa, va, rhoa, pa, ca) = (pos[a], vel[a], rho[a], p[a], c[a]);
             let pa_m = (pa - p_ref) / (rhoa * rhoa);
             let pa_e = pa / (rhoa * rhoa);
-            let mut r = Rates::<D>::default();
+            let boundary = a >= n_fluid;
+            if boundary && !grid.marked_near(&xa) {
+                *out = r;
+                return;
+            }
             grid.for_each_neighbor(&xa, pos, support, |b, rab, dist| {
+                // A wall particle feels only the fluid (and its images): wall–wall pairs are
+                // at rest relative to each other, or slide along a piston, which is no flow.
+                if boundary && b >= n_fluid && b < n_real {
+                    return;
+                }
                 r.neighbours += 1;
                 let vab = va - vel[b];
                 let rhob = rho[b];
@@ -833,6 +924,7 @@ impl<const D: usize> SphSolver<D> {
         let v_piston_mid = self.piston_velocity(t_mid);
         let v_piston_next = self.piston_velocity(t_next);
         let x_piston_next = self.piston_displacement(t_next);
+        let liquid = self.medium.eos == EosKind::Tait;
         for a in 0..self.pos.len() {
             let r = self.rates[a];
             let base_rho = if first {
@@ -842,9 +934,11 @@ impl<const D: usize> SphSolver<D> {
             };
             let base_e = if first { self.e_now[a] } else { self.e_half[a] };
             self.rho_half[a] = base_rho + kick * r.drho;
-            self.e_half[a] = base_e + kick * r.de;
+            // A Tait liquid's pressure depends on density alone: its e is not evolved.
+            let de = if liquid { 0.0 } else { r.de };
+            self.e_half[a] = base_e + kick * de;
             self.rho_now[a] = self.rho_half[a] + 0.5 * dt * r.drho;
-            self.e_now[a] = self.e_half[a] + 0.5 * dt * r.de;
+            self.e_now[a] = self.e_half[a] + 0.5 * dt * de;
             match self.roles[a] {
                 Role::Fluid => {
                     let base_v = if first { self.v_now[a] } else { self.v_half[a] };
@@ -894,7 +988,7 @@ impl<const D: usize> SphSolver<D> {
                     format!("density {rho:.4e} kg/m³ is {ratio:.3e} × ρ0, outside 1e-3 .. 1e3"),
                 ));
             }
-            if e <= 0.0 {
+            if e <= 0.0 && self.medium.eos == EosKind::IdealGas {
                 return Err(diverged(
                     a,
                     format!("internal energy {e:.4e} J/kg ≤ 0 (absolute pressure went negative)"),
@@ -1128,7 +1222,6 @@ impl<const D: usize> Simulation for SphSolver<D> {
         frame.positions.clear();
         frame.pressure.clear();
         frame.velocity.clear();
-        let g1 = self.gamma - 1.0;
         for a in 0..self.n_fluid {
             let (x, v) = (self.pos[a], self.v_now[a]);
             frame.positions.push(std::array::from_fn(
@@ -1139,7 +1232,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
             ));
             frame
                 .pressure
-                .push((g1 * self.rho_now[a] * self.e_now[a] - self.p0) as f32);
+                .push((self.eos_pressure(self.rho_now[a], self.e_now[a]) - self.p0) as f32);
         }
         true
     }
@@ -1149,8 +1242,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
         for a in 0..self.n_fluid {
             kinetic += 0.5 * self.mass[a] * self.v_now[a].norm_squared();
             stored += self.mass[a] * (self.e_now[a] - self.e0);
-            max_p =
-                max_p.max(((self.gamma - 1.0) * self.rho_now[a] * self.e_now[a] - self.p0).abs());
+            max_p = max_p.max((self.eos_pressure(self.rho_now[a], self.e_now[a]) - self.p0).abs());
         }
         let max_v = self.v_now[..self.n_fluid]
             .iter()

@@ -19,6 +19,8 @@ pub struct CellGrid<const D: usize> {
     start: Vec<u32>,
     order: Vec<u32>,
     cell_of: Vec<u32>,
+    /// Cells holding at least one marked particle (see `mark`).
+    marked: Vec<bool>,
 }
 
 impl<const D: usize> Default for CellGrid<D> {
@@ -30,6 +32,7 @@ impl<const D: usize> Default for CellGrid<D> {
             start: vec![0, 0],
             order: Vec::new(),
             cell_of: Vec::new(),
+            marked: vec![false],
         }
     }
 }
@@ -63,6 +66,50 @@ impl<const D: usize> CellGrid<D> {
             let slot = &mut fill[c as usize];
             self.order[*slot as usize] = i as u32;
             *slot += 1;
+        }
+    }
+
+    /// Marks the cells that hold a particle for which `pred` is true.
+    pub fn mark(&mut self, pred: impl Fn(usize) -> bool) {
+        self.marked.clear();
+        self.marked.resize(self.start.len() - 1, false);
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            if pred(i) {
+                self.marked[c as usize] = true;
+            }
+        }
+    }
+
+    /// Whether any cell searched around x holds a marked particle.
+    pub fn marked_near(&self, x: &SVector<f64, D>) -> bool {
+        let c = self.coords(x);
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for d in 0..D {
+            lo[d] = c[d].saturating_sub(CELLS_PER_RADIUS);
+            hi[d] = (c[d] + CELLS_PER_RADIUS).min(self.shape[d] - 1);
+        }
+        let mut cur = lo;
+        loop {
+            let mut idx = 0;
+            for d in (0..D).rev() {
+                idx = idx * self.shape[d] + cur[d];
+            }
+            if self.marked.get(idx).copied().unwrap_or(false) {
+                return true;
+            }
+            let mut d = 0;
+            loop {
+                if d == D {
+                    return false;
+                }
+                if cur[d] < hi[d] {
+                    cur[d] += 1;
+                    break;
+                }
+                cur[d] = lo[d];
+                d += 1;
+            }
         }
     }
 
