@@ -272,10 +272,10 @@ fn sph_runs_record_point_cloud_snapshots() {
         let data = base64::engine::general_purpose::STANDARD
             .decode(v["data"].as_str().unwrap())
             .unwrap();
-        assert_eq!(data.len(), 10_000 * stride, "one point per fluid particle");
+        assert_eq!(data.len(), 40_000 * stride, "one point per fluid particle");
         let x0 = f32::from_le_bytes(data[0..4].try_into().unwrap());
         assert!((0.0..=1.0).contains(&x0), "x = {x0}");
         frames += 1;
     }
-    assert_eq!(frames, 6, "field_rate 5000 Hz over 1.1 ms");
+    assert_eq!(frames, 5, "field_rate 5000 Hz over 0.9 ms");
 }

@@ -412,3 +412,76 @@ fn tube_3d_cross_section_is_uniform_with_good_walls() {
         }
     }
 }
+
+/// Reference: the free-field linear solution of the 2-D radial velocity pulse (thesis 6.1,
+/// `analysis::reference::radial_pulse_2d`, a Hankel transform). Measure: relative L2 error
+/// of /lines/horizontal (y = 0.5 m, |x − 0.5| ≤ 0.45 m) at every frame from 0.4 ms until
+/// the run stops (before the front reaches the walls); and the wave speed, as the factor s
+/// for which the analytic field at s·t fits the last frame best (a wave running at s·c0
+/// has travelled as far by t as the exact one by s·t). Tolerances: 5 % (L2), 1 % (|s − 1|).
+#[test]
+fn pulse_2d_matches_the_analytic_solution_before_the_walls() {
+    use sphonic::analysis::reference::radial_pulse_2d;
+    let scene = bundled("sph-pulse-2d.toml");
+    let (rec, summary) = run_in_memory(&scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded);
+    let (rho0, c0) = (scene.medium.density, scene.medium.sound_speed);
+    let (amplitude, width) = (0.01, 0.08);
+    let exact_at = |line: &sphonic::sim::LineFrame, t: f64| -> (Vec<f64>, Vec<f64>) {
+        line.positions
+            .iter()
+            .zip(&line.pressure)
+            .filter(|(x, _)| (x[0] - 0.5).abs() <= 0.45)
+            .map(|(x, p)| {
+                (
+                    *p,
+                    radial_pulse_2d(rho0, c0, amplitude, width, (x[0] - 0.5).abs(), t),
+                )
+            })
+            .unzip()
+    };
+    let frames: Vec<&sphonic::sim::LineFrame> = rec
+        .lines
+        .iter()
+        .map(|f| &f[0])
+        .filter(|l| l.time >= 4e-4)
+        .collect();
+    let mut worst = (0.0f64, 0.0);
+    for line in &frames {
+        let (sim, exact) = exact_at(line, line.time);
+        let e = sphonic::analysis::relative_l2(&sim, &exact);
+        if e > worst.0 {
+            worst = (e, line.time);
+        }
+    }
+    let last = frames.last().unwrap();
+    let (best, best_err) = (0..=120)
+        .map(|i| 0.97 + 0.0005 * i as f64)
+        .map(|s| {
+            let (sim, exact) = exact_at(last, s * last.time);
+            (s, sphonic::analysis::relative_l2(&sim, &exact))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    println!(
+        "2-D pulse: worst relative L2 {:.2} % at t = {:.3e} s over {} frames; best time scale {best:.4} \
+         (wave speed {:+.2} % of c0, L2 there {:.2} %)",
+        worst.0 * 100.0,
+        worst.1,
+        frames.len(),
+        (best - 1.0) * 100.0,
+        best_err * 100.0
+    );
+    assert!(frames.len() >= 5, "only {} frames", frames.len());
+    assert!(
+        worst.0 < 0.05,
+        "relative L2 {:.2} % at t = {:.3e} s exceeds 5 %",
+        worst.0 * 100.0,
+        worst.1
+    );
+    assert!(
+        (best - 1.0).abs() < 0.01,
+        "wave speed off by {:+.2} %",
+        (best - 1.0) * 100.0
+    );
+}

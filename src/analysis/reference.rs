@@ -68,6 +68,52 @@ pub fn dalembert_tube(
     0.5 * (extended(x - c * t) + extended(x + c * t))
 }
 
+/// Bessel J0(x) by the rational and asymptotic approximations of Hart et al. as given in
+/// Numerical Recipes (absolute error about 1e-8 for all x).
+pub fn bessel_j0(x: f64) -> f64 {
+    let ax = x.abs();
+    if ax < 8.0 {
+        let y = x * x;
+        let num = 57_568_490_574.0
+            + y * (-13_362_590_354.0
+                + y * (651_619_640.7
+                    + y * (-11_214_424.18 + y * (77_392.330_17 + y * -184.905_245_6))));
+        let den = 57_568_490_411.0
+            + y * (1_029_532_985.0
+                + y * (9_494_680.718 + y * (59_272.648_53 + y * (267.853_271_2 + y))));
+        num / den
+    } else {
+        let z = 8.0 / ax;
+        let y = z * z;
+        let xx = ax - std::f64::consts::FRAC_PI_4;
+        let p = 1.0
+            + y * (-0.109_862_862_7e-2
+                + y * (0.273_451_040_7e-4 + y * (-0.207_337_063_9e-5 + y * 0.209_388_721_1e-6)));
+        let q = -0.156_249_999_5e-1
+            + y * (0.143_048_876_5e-3
+                + y * (-0.691_114_765_1e-5 + y * (0.762_109_516_1e-6 - y * 0.934_935_152e-7)));
+        (std::f64::consts::FRAC_2_PI / ax).sqrt() * (xx.cos() * p - z * xx.sin() * q)
+    }
+}
+
+/// Linear-acoustics pressure p′(r, t) in 2-D from the radial velocity pulse
+/// v = A (r/w) exp(−r²/w²) r̂ at rest pressure (the `radial-pulse` excitation), free field:
+/// p′ = −(ρ0 c A w³ / 4) ∫₀^∞ k² exp(−k² w² / 4) J0(k r) sin(c k t) dk (a Hankel transform of
+/// p_t(0) = −ρ0 c² ∇·v), by Simpson's rule over k ≤ 14/w.
+pub fn radial_pulse_2d(density: f64, c: f64, amplitude: f64, width: f64, r: f64, t: f64) -> f64 {
+    let n = 6000; // even
+    let k_max = 14.0 / width;
+    let h = k_max / n as f64;
+    let f = |k: f64| {
+        k * k * (-k * k * width * width / 4.0).exp() * bessel_j0(k * r) * (c * k * t).sin()
+    };
+    let mut sum = f(0.0) + f(k_max);
+    for i in 1..n {
+        sum += f(i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
+    }
+    -density * c * amplitude * width.powi(3) / 4.0 * sum * h / 3.0
+}
+
 /// One side of a Riemann problem: density, velocity, pressure.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GasState {
@@ -207,6 +253,36 @@ mod tests {
         assert!((fubini_harmonic(1, 1e-6) - 1.0).abs() < 1e-9);
         // B2(σ = 0.5) = 2 J2(1) / 1 = 0.2298...
         assert!((fubini_harmonic(2, 0.5) - 2.0 * 0.114_903_484_9).abs() < 1e-9);
+    }
+
+    /// Reference: tabulated J0 (Abramowitz & Stegun 9.1); tolerance 1e-7, both branches.
+    #[test]
+    fn bessel_j0_matches_tables_and_the_series() {
+        for (x, want) in [
+            (0.0, 1.0),
+            (1.0, 0.765_197_686_6),
+            (5.0, -0.177_596_771_3),
+            (10.0, -0.245_935_764_5),
+            (25.0, 0.096_266_783_8),
+        ] {
+            assert!(
+                (bessel_j0(x) - want).abs() < 1e-7,
+                "J0({x}) = {}",
+                bessel_j0(x)
+            );
+        }
+        for x in [0.5, 3.0, 7.9] {
+            assert!((bessel_j0(x) - bessel_j(0, x)).abs() < 1e-7, "J0({x})");
+        }
+    }
+
+    /// Reference: p′ ≈ t · p_t(0) = −2 ρ0 c² A t / w at the centre for small t.
+    #[test]
+    fn radial_pulse_starts_as_its_initial_divergence() {
+        let (rho, c, a, w, t) = (1.2, 343.0, 0.01, 0.04, 1e-7);
+        let p = radial_pulse_2d(rho, c, a, w, 0.0, t);
+        let want = -2.0 * rho * c * c * a * t / w;
+        assert!((p - want).abs() < 1e-3 * want.abs(), "{p} vs {want}");
     }
 
     /// Reference: Toro's Table 4.2, test 1 (Sod): p* = 0.30313, u* = 0.92745; tolerance 1e-5.
