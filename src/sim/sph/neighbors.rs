@@ -82,6 +82,18 @@ impl<const D: usize> CellGrid<D> {
 
     /// Whether any cell searched around x holds a marked particle.
     pub fn marked_near(&self, x: &SVector<f64, D>) -> bool {
+        let mut found = false;
+        self.visit_cells(x, |idx| {
+            found = self.marked.get(idx).copied().unwrap_or(false);
+            !found
+        });
+        found
+    }
+
+    /// Calls `f(cell index)` for each cell of the block searched around x, until it returns
+    /// false.
+    #[inline]
+    fn visit_cells(&self, x: &SVector<f64, D>, mut f: impl FnMut(usize) -> bool) {
         let c = self.coords(x);
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
@@ -95,13 +107,14 @@ impl<const D: usize> CellGrid<D> {
             for d in (0..D).rev() {
                 idx = idx * self.shape[d] + cur[d];
             }
-            if self.marked.get(idx).copied().unwrap_or(false) {
-                return true;
+            if !f(idx) {
+                return;
             }
+            // Next cell of the block.
             let mut d = 0;
             loop {
                 if d == D {
-                    return false;
+                    return;
                 }
                 if cur[d] < hi[d] {
                     cur[d] += 1;
@@ -164,20 +177,8 @@ impl<const D: usize> CellGrid<D> {
         coincident: bool,
         mut f: impl FnMut(usize, SVector<f64, D>, f64),
     ) {
-        let c = self.coords(x);
         let r2max = radius * radius;
-        let mut lo = [0usize; D];
-        let mut hi = [0usize; D];
-        for d in 0..D {
-            lo[d] = c[d].saturating_sub(CELLS_PER_RADIUS);
-            hi[d] = (c[d] + CELLS_PER_RADIUS).min(self.shape[d] - 1);
-        }
-        let mut cur = lo;
-        loop {
-            let mut idx = 0;
-            for d in (0..D).rev() {
-                idx = idx * self.shape[d] + cur[d];
-            }
+        self.visit_cells(x, |idx| {
             let (a, b) = (self.start[idx] as usize, self.start[idx + 1] as usize);
             for &j in &self.order[a..b] {
                 let j = j as usize;
@@ -187,20 +188,8 @@ impl<const D: usize> CellGrid<D> {
                     f(j, rij, r2.sqrt());
                 }
             }
-            // Next cell of the 3^D block.
-            let mut d = 0;
-            loop {
-                if d == D {
-                    return;
-                }
-                if cur[d] < hi[d] {
-                    cur[d] += 1;
-                    break;
-                }
-                cur[d] = lo[d];
-                d += 1;
-            }
-        }
+            true
+        });
     }
 }
 
