@@ -431,10 +431,7 @@ fn cmd_bench_sph(
             serde_json::to_string_pretty(&v).expect("serialisable")
         );
     } else {
-        println!(
-            "machine: {} ({} logical cores, {} rayon threads, {})",
-            machine.cpu, machine.logical_cores, machine.threads, machine.os
-        );
+        print_machine(&machine);
         println!(
             "{} ({}-D, {}, kappa {}): {} particles ({} fluid), {} steps in {:.3} s",
             r.scene, r.dims, r.kernel, r.kappa, r.particles, r.fluid_particles, r.steps, r.seconds
@@ -455,6 +452,13 @@ fn cmd_bench_sph(
         println!("  ms per step: {}", stages.join(", "));
     }
     ExitCode::SUCCESS
+}
+
+fn print_machine(machine: &Machine) {
+    println!(
+        "machine: {} ({} logical cores, {} rayon threads, {})",
+        machine.cpu, machine.logical_cores, machine.threads, machine.os
+    );
 }
 
 fn cmd_bench_lumped(
@@ -490,10 +494,7 @@ fn cmd_bench_lumped(
             serde_json::to_string_pretty(&v).expect("serialisable")
         );
     } else {
-        println!(
-            "machine: {} ({} logical cores, {} rayon threads, {})",
-            machine.cpu, machine.logical_cores, machine.threads, machine.os
-        );
+        print_machine(&machine);
         for r in &results {
             println!(
                 "lumped {:<9} {} masses: {:.3e} mass-updates/s ({:.2} ns each), {} steps in {:.3} s, {} bytes/mass",

@@ -24,6 +24,7 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "sph-tube-3d-adami",
     "sph-dam-break-2d",
     "sph-dam-break-3d",
+    "sph-cube-pulse-3d",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).
