@@ -1,20 +1,23 @@
 //! SPH reference solver on the CPU, f64, rayon (PHYSICS.md §2, thesis ch. 4).
 //!
-//! The fluid fills an axis-aligned box on a square lattice; each face is a wall of its own
-//! model (dynamic boundary particles or mirror particles), one face may move as a piston.
+//! The fluid fills an axis-aligned box (or boxes inside it) on a square lattice; each face
+//! is a wall of its own model (dynamic boundary particles, mirror particles with or without
+//! corner images, or Adami wall particles), one face may move as a piston, and solid boxes
+//! of boundary particles may stand inside. Media: ideal gas or Tait liquid.
 //! One step, in order (the same stage names the GPU solver will use):
 //!
 //! 1. `predict`: f(t) = f(t − Δt/2) + Δt/2 · Df(t − Δt) for v, ρ, e (Eq. 86), done at the end
 //!    of the previous step and kept in the `now` arrays;
 //! 2. `walls`: mirror images of fluid near mirror faces (positions built after the last
-//!    drift, values copied now);
+//!    drift, values copied now); Adami wall states extrapolated from the fluid;
 //! 3. `density` (summation mode only, Eq. 63);
 //! 4. `interactions`: momentum with Monaghan viscosity (Eq. 68–71), continuity (Eq. 64),
 //!    energy (Eq. 76–77), XSPH (Eq. 84), gathered per particle over the cell grid;
 //! 5. `time step` (fixed, or CFL Eq. 88–89);
 //! 6. `leapfrog`: kick f(t + Δt/2), drift r(t + Δt) (Eq. 85–87), prescribed boundary motion;
 //! 7. `health`: non-finite values, density range, particles leaving or penetrating;
-//! 8. `neighbours`: mirror positions and the cell grid for the next step and the probes.
+//! 8. `neighbours`: mirror positions and the cell grid for the next step and the probes
+//!    (every 20 steps the fluid is first re-sorted into cell order).
 //!
 //! Pressure in the momentum equation is gauge (p − p0, Eq. 126) by default; the energy
 //! equation always uses absolute pressure, since de = (p/ρ²) dρ needs the whole p.
