@@ -89,6 +89,9 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
         ("sph wall model", sph("default = \"dynamic\"", "default = \"sticky\""), "unknown variant `sticky`"),
         ("tube excitation in SPH", format!("{GOOD_SPH}\n[[excitation]]\nkind = \"impulse\"\nat = 0.5\npressure = 1\n"), "excitation[0].kind"),
         ("sph without table", sph("[sph]", "[sphx]"), "sph"),
+        ("sph empty fill", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\nfill = [{ min = [0.1, 0.05], max = [0.1, 0.05] }]"), "sph.fill"),
+        ("sph tait lumped", format!("{GOOD}\n[medium]\nkind = \"tait\"\ndensity = 1000\nsound_speed = 30\n"), "medium.kind"),
+        ("sph obstacle model", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\nobstacles = [{ min = [0.1, 0.0], max = [0.12, 0.02], model = \"mirror\" }]"), "sph.obstacles[0].model"),
     ]
 }
 

@@ -859,6 +859,13 @@ fn check_sph(
             .sum::<f64>()
             .min(whole)
     };
+    if fluid < 1.0 {
+        c.err(
+            "sph.fill",
+            "the fill boxes span less than one spacing along some axis: they would hold no fluid",
+        );
+        return None;
+    }
     let particles = fluid + shell;
     if particles > MAX_PARTICLES {
         c.err("sph.spacing", format!("{particles:.3e} particles exceeds the limit of {MAX_PARTICLES:.0e}; use a coarser spacing"));

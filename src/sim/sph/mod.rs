@@ -912,7 +912,11 @@ impl<const D: usize> SphSolver<D> {
                 dt = dt.min((h / f).sqrt());
             }
         }
-        self.cfl * dt
+        if dt.is_finite() {
+            self.cfl * dt
+        } else {
+            self.nominal_dt
+        }
     }
 
     /// Stage `leapfrog` (Eq. 85–87): kick to t + Δt/2, drift to t + Δt, predict at t + Δt.
