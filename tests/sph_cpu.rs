@@ -485,3 +485,43 @@ fn pulse_2d_matches_the_analytic_solution_before_the_walls() {
         (best - 1.0) * 100.0
     );
 }
+
+/// Reference: in a gas whose temperature rises linearly along the pipe the speed of sound
+/// is c(x) = c0 √(T(x)/T0), so the front needs ∫ dx / c(x) from one probe to the next.
+/// Setup: the bundled 1-D piston with T from 293.15 K to 393.15 K (c from 343 to 397 m/s).
+/// Measure: the time between the fronts' arrivals (half of each probe's own plateau) at
+/// 0.25 m and 0.75 m, against the integral. Tolerance: 1 %.
+#[test]
+fn temperature_gradient_sets_the_speed_of_sound() {
+    let text = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace(
+            "[[probes]]",
+            "[[excitation]]\nkind = \"temperature-gradient\"\naxis = 0\nfrom = 293.15\nto = 393.15\n\n[[probes]]",
+        );
+    let scene = parse(&text);
+    let (rec, summary) = run_in_memory(&scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded);
+    let c0 = scene.medium.sound_speed;
+    let (t0, slope): (f64, f64) = (293.15, 100.0);
+    // ∫ dx / (c0 √(T/T0)) with T = t0 + slope x.
+    let travel = |x1: f64, x2: f64| {
+        t0.sqrt() / c0 * 2.0 / slope * ((t0 + slope * x2).sqrt() - (t0 + slope * x1).sqrt())
+    };
+    let ramp = 2e-4;
+    let arrival = |probe: usize, x: f64| {
+        let t_est = travel(0.0, x) + 0.5 * ramp;
+        let plateau = mean_between(&rec, probe, t_est + 4e-4, t_est + 6e-4);
+        (crossing(&rec, probe, 0.5 * plateau), plateau)
+    };
+    let ((t1, p1), (t3, p3)) = (arrival(0, 0.25), arrival(2, 0.75));
+    let want = travel(0.25, 0.75);
+    let err = ((t3 - t1) - want) / want;
+    println!(
+        "temperature gradient: Δt = {:.4e} s, ∫dx/c = {want:.4e} s ({:+.3} %), uniform gas would take {:.4e} s; plateaus {p1:.3} → {p3:.3} Pa",
+        t3 - t1,
+        err * 100.0,
+        0.5 / c0
+    );
+    assert!(err.abs() < 0.01, "travel time off by {:+.3} %", err * 100.0);
+}

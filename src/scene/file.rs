@@ -297,6 +297,20 @@ pub enum ExcitationSpec {
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         velocity: Vec<f64>,
     },
+    /// SPH: a gas whose temperature varies linearly along one axis from `from` (at the
+    /// domain's lower face) to `to` (at the upper), at the ambient pressure: e ∝ T and
+    /// ρ ∝ 1/T, so the speed of sound varies as √T (a temperature gradient bends sound).
+    TemperatureGradient {
+        /// 0 = x, 1 = y, 2 = z.
+        axis: usize,
+        /// K at the lower face.
+        from: f64,
+        /// K at the upper face.
+        to: f64,
+        /// K at which the medium has its stated density (20 °C by default).
+        #[serde(default = "default_reference_temperature")]
+        reference: f64,
+    },
     /// SPH: an adiabatic pressure perturbation p' = A exp(−|x − c|²/w²), at rest.
     PressurePulse {
         center: Point,
@@ -540,6 +554,10 @@ pub struct PistonSpec {
     pub face: Face,
     /// Velocity of the face, positive into the domain.
     pub motion: MotionSpec,
+}
+
+fn default_reference_temperature() -> f64 {
+    293.15
 }
 
 /// Direction of travel along the tube.

@@ -477,6 +477,7 @@ fn check_excitations(c: &mut Checker, file: &SceneFile, tube: &TubeSpec, medium:
             }
             ExcitationSpec::RadialPulse { .. }
             | ExcitationSpec::PressurePulse { .. }
+            | ExcitationSpec::TemperatureGradient { .. }
             | ExcitationSpec::Region { .. } => {
                 c.err(
                     format!("{path}.kind"),
@@ -794,6 +795,28 @@ fn check_sph(
                     );
                 }
                 c.positive(&format!("{path}.width"), *width, "m");
+            }
+            ExcitationSpec::TemperatureGradient {
+                axis,
+                from,
+                to,
+                reference,
+            } => {
+                if *axis >= dims {
+                    c.err(
+                        format!("{path}.axis"),
+                        format!("must be below the dimension {dims}, got {axis}"),
+                    );
+                }
+                for (name, t) in [("from", *from), ("to", *to), ("reference", *reference)] {
+                    c.positive(&format!("{path}.{name}"), t, "K");
+                }
+                if medium.is_some_and(|m| m.eos != EosKind::IdealGas) {
+                    c.err(
+                        format!("{path}.kind"),
+                        "a temperature gradient needs an ideal gas",
+                    );
+                }
             }
             ExcitationSpec::Region {
                 min,

@@ -207,6 +207,7 @@ impl LumpedModel {
                 // Validation keeps SPH excitations out of lumped scenes.
                 ExcitationSpec::RadialPulse { .. }
                 | ExcitationSpec::PressurePulse { .. }
+                | ExcitationSpec::TemperatureGradient { .. }
                 | ExcitationSpec::Region { .. } => {}
                 ExcitationSpec::Solitary {
                     center,

@@ -373,6 +373,23 @@ impl<const D: usize> SphSolver<D> {
                         e[a] = energy_of(p, rho[a]);
                     }
                 }
+                ExcitationSpec::TemperatureGradient {
+                    axis,
+                    from,
+                    to,
+                    reference,
+                } => {
+                    // At constant pressure: e ∝ T, ρ ∝ 1/T (so c ∝ √T). Boundary particles
+                    // take the temperature at their position too (clamped to the ends).
+                    let extent = hi[*axis] - lo[*axis];
+                    for a in 0..n {
+                        let w = ((pos[a][*axis] - lo[*axis]) / extent).clamp(0.0, 1.0);
+                        let ratio = (from + (to - from) * w) / reference;
+                        let p = m.pressure;
+                        rho[a] = m.density / ratio;
+                        e[a] = energy_of(p, rho[a]);
+                    }
+                }
                 ExcitationSpec::Region {
                     min,
                     max,
