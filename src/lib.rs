@@ -3,7 +3,8 @@
 //! Modules in data-flow order (shared/DESIGN.md):
 //!
 //! 1. [`scene`]: scene files (TOML/JSON) → a validated [`scene::Scene`], in SI units.
-//! 2. [`sim`]: `build(scene, backend)` → a [`sim::Simulation`] (the lumped mass model now).
+//! 2. [`sim`]: `build(scene, backend)` → a [`sim::Simulation`]: the lumped mass model, or SPH
+//!    on the CPU (`sim::sph`).
 //! 3. [`run`]: the one time loop; owns the sample clock, health checks, progress, cancellation.
 //! 4. [`sink`]: where output goes (MCAP recorder, progress bar, memory).
 //! 5. [`analysis`]: spectra, analytic references, run reports.
