@@ -525,3 +525,45 @@ fn temperature_gradient_sets_the_speed_of_sound() {
     );
     assert!(err.abs() < 0.01, "travel time off by {:+.3} %", err * 100.0);
 }
+
+/// Reference: the piston plateau ρ0 c0 u0 (Eq. 116–124). Thesis 4.7.2 / 6.2: repulsive
+/// walls make SPH noisy, since the kernel support is cut at the wall and the repulsion
+/// then kicks the particles. Measure: the standard deviation of the pressure at 0.25 m over
+/// 1–3 ms (the plateau), as a fraction of ρ0 c0 u0, with Lennard-Jones walls and with
+/// mirror walls. Expect: above 25 % for Lennard-Jones (the failure, pinned), below 1 % for
+/// mirror walls.
+#[test]
+fn repulsive_walls_make_the_piston_plateau_noisy() {
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
+    let mut noise = Vec::new();
+    for walls in ["lennard-jones", "mirror"] {
+        let scene = parse(&base.replace("default = \"mirror\"", &format!("default = \"{walls}\"")));
+        let (rec, summary) = run_in_memory(&scene);
+        assert_eq!(summary.outcome, Outcome::Succeeded, "{walls}");
+        let plateau = scene.medium.density * scene.medium.sound_speed * 0.01;
+        let v: Vec<f64> = rec
+            .frames
+            .iter()
+            .filter(|f| f.time >= 1e-3 && f.time < 3e-3)
+            .map(|f| f.values[0].pressure)
+            .collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        println!(
+            "piston plateau with {walls} walls: mean {:.4} × ρ0c0u0, noise (sd) {:.2} %",
+            mean / plateau,
+            sd / plateau * 100.0
+        );
+        noise.push(sd / plateau);
+    }
+    assert!(
+        noise[0] > 0.25,
+        "Lennard-Jones walls were quiet ({:.2} %): the thesis' failure no longer shows",
+        noise[0] * 100.0
+    );
+    assert!(
+        noise[1] < 0.01,
+        "mirror walls noisy: {:.2} %",
+        noise[1] * 100.0
+    );
+}

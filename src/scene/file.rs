@@ -480,6 +480,12 @@ pub enum WallModel {
     /// Mirror particles with the corner images too (reflections in two or three faces), which
     /// fill the support the plain mirror leaves empty at corners (cf. thesis Fig. 6.16).
     MirrorCorner,
+    /// A repulsive wall (thesis 4.7.2) in Lennard-Jones form along the wall normal:
+    /// a = D [(r0/d)^12 − (r0/d)^4] / d for a fluid particle at distance d < r0 from the
+    /// face, with r0 = half a spacing (the fluid's distance at rest) and D = c0². No
+    /// particles stand beyond the face, so the kernel support is cut there (like a free
+    /// surface) until the force pushes back.
+    LennardJones,
     /// The generalised wall of Adami, Hu & Adams (2012): layers of wall particles whose
     /// pressure is extrapolated from the fluid each step (with the wall's acceleration and
     /// gravity), density from the adiabat; beyond the thesis.

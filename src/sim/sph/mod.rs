@@ -2,7 +2,7 @@
 //!
 //! The fluid fills an axis-aligned box (or boxes inside it) on a square lattice; each face
 //! is a wall of its own model (dynamic boundary particles, mirror particles with or without
-//! corner images, or Adami wall particles), one face may move as a piston, and solid boxes
+//! corner images, Adami wall particles, or a Lennard-Jones repulsive face), one face may move as a piston, and solid boxes
 //! of boundary particles may stand inside. Media: ideal gas or Tait liquid.
 //! One step, in order (the same stage names the GPU solver will use):
 //!
@@ -187,6 +187,8 @@ pub struct SphSolver<const D: usize> {
     stage_times: StageTimes,
     /// Whether any boundary particle is an Adami wall particle.
     has_adami: bool,
+    /// Faces with Lennard-Jones repulsion.
+    repulsive: Vec<Face>,
 }
 
 fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
@@ -237,7 +239,7 @@ impl<const D: usize> SphSolver<D> {
             .iter()
             .filter(|f| f.axis() < D)
             .filter_map(|&face| match spec.walls.model(face) {
-                WallModel::Dynamic | WallModel::Adami => None,
+                WallModel::Dynamic | WallModel::Adami | WallModel::LennardJones => None,
                 WallModel::Mirror => Some(MirrorFace {
                     face,
                     no_slip: false,
@@ -498,6 +500,11 @@ impl<const D: usize> SphSolver<D> {
                 .collect(),
             stage_times: StageTimes::default(),
             has_adami: false,
+            repulsive: Face::ALL
+                .iter()
+                .copied()
+                .filter(|f| f.axis() < D && spec.walls.model(*f) == WallModel::LennardJones)
+                .collect(),
         };
         solver.has_adami = solver
             .roles
@@ -856,6 +863,19 @@ impl<const D: usize> SphSolver<D> {
         );
         let roles = &self.roles;
         let n_real = roles.len();
+        // Lennard-Jones faces now: (axis, plane position, +1 for a min face, −1 for a max).
+        let repulsive: Vec<(usize, f64, f64)> = self
+            .repulsive
+            .iter()
+            .map(|&f| {
+                (
+                    f.axis(),
+                    self.face_position(f, self.time),
+                    if f.is_min() { 1.0 } else { -1.0 },
+                )
+            })
+            .collect();
+        let (lj_r0, lj_d) = (0.5 * self.spacing, self.c0 * self.c0);
         self.rates.par_iter_mut().enumerate().for_each(|(a, out)| {
             let mut r = Rates::<D>::default();
             // Adami wall particles take their state from the fluid each step: no rates.
@@ -902,6 +922,15 @@ impl<const D: usize> SphSolver<D> {
             });
             if a < n_fluid {
                 r.acc += gravity;
+                for &(d, plane, inward) in &repulsive {
+                    // Distance to the face, positive inside the domain.
+                    let dist = inward * (xa[d] - plane);
+                    if dist < lj_r0 {
+                        let q = lj_r0 / dist.max(1e-3 * lj_r0);
+                        r.acc[d] +=
+                            inward * lj_d * (q.powi(12) - q.powi(4)) / dist.max(1e-3 * lj_r0);
+                    }
+                }
             } else {
                 // Boundary particles move as prescribed and keep their energy at rest only
                 // through the energy equation, like the fluid.
