@@ -189,6 +189,8 @@ pub struct SphSolver<const D: usize> {
     has_adami: bool,
     /// Faces with Lennard-Jones repulsion.
     repulsive: Vec<Face>,
+    /// Whether the interaction set's values match the current state (see `refresh_values`).
+    values_fresh: bool,
 }
 
 fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
@@ -500,6 +502,7 @@ impl<const D: usize> SphSolver<D> {
                 .collect(),
             stage_times: StageTimes::default(),
             has_adami: false,
+            values_fresh: false,
             repulsive: Face::ALL
                 .iter()
                 .copied()
@@ -600,6 +603,7 @@ impl<const D: usize> SphSolver<D> {
     }
 
     fn build_images_and_grid(&mut self) {
+        self.values_fresh = false;
         let n = self.pos.len();
         let support = self.kernel.support();
         self.all_pos.clear();
@@ -656,6 +660,17 @@ impl<const D: usize> SphSolver<D> {
         // Cells with fluid (or its images): wall particles elsewhere have nothing to feel.
         let (n_fluid, n_real) = (self.n_fluid, self.pos.len());
         self.grid.mark(|i| i < n_fluid || i >= n_real);
+    }
+
+    /// Brings the interaction set's values (v, ρ, p, c of particles and images, Adami wall
+    /// states) up to date with the `now` arrays, unless nothing changed since the last time:
+    /// the runner samples after every step, and the next step starts from the same state.
+    fn refresh_values(&mut self) {
+        if !self.values_fresh {
+            self.fill_values();
+            self.adami_walls();
+            self.values_fresh = true;
+        }
     }
 
     /// Stage `walls` (values): copies v, ρ, p, c of real particles and their images from the
@@ -826,17 +841,17 @@ impl<const D: usize> SphSolver<D> {
         let support = kernel.support();
         let (grid, mass, all_mass) = (&self.grid, &self.mass, &self.all_mass);
         let all_pos = &self.all_pos;
-        let rho: Vec<f64> = (0..self.n_fluid)
-            .into_par_iter()
-            .map(|a| {
+        self.rho_now[..self.n_fluid]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(a, rho)| {
                 let mut sum = mass[a] * kernel.value(0.0);
                 grid.for_each_neighbor(&all_pos[a], all_pos, support, |b, _, r| {
                     sum += all_mass[b] * kernel.value(r)
                 });
-                sum
-            })
-            .collect();
-        self.rho_now[..self.n_fluid].copy_from_slice(&rho);
+                *rho = sum;
+            });
+        self.values_fresh = false;
     }
 
     /// Stage `interactions`: rates of every real particle, gathered over its neighbours.
@@ -1011,6 +1026,7 @@ impl<const D: usize> SphSolver<D> {
         self.dt_prev = Some(dt);
         self.steps += 1;
         self.time = t_next;
+        self.values_fresh = false;
     }
 
     /// Stage `health`: the first particle whose state left what the method can hold.
@@ -1211,13 +1227,11 @@ impl<const D: usize> Simulation for SphSolver<D> {
             *slot += (now - clock).as_secs_f64();
             clock = now;
         };
-        self.fill_values();
-        self.adami_walls();
+        self.refresh_values();
         lap(&mut self.stage_times.walls);
         if self.density_mode == DensityMode::Summation {
             self.summation_density();
-            self.fill_values();
-            self.adami_walls();
+            self.refresh_values();
             lap(&mut self.stage_times.density);
         }
         self.interactions();
@@ -1247,8 +1261,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
     }
 
     fn sample(&mut self, frame: &mut ProbeFrame) {
-        self.fill_values();
-        self.adami_walls();
+        self.refresh_values();
         frame.time = self.time;
         frame.values.clear();
         for x in &self.probes {
@@ -1257,8 +1270,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
     }
 
     fn sample_lines(&mut self, lines: &mut [LineFrame]) {
-        self.fill_values();
-        self.adami_walls();
+        self.refresh_values();
         for line in lines.iter_mut() {
             line.time = self.time;
             for k in 0..line.positions.len() {
