@@ -127,6 +127,51 @@ fn smoothing_length_study_favours_integer_kappa() {
     }
 }
 
+/// A closed box at 2.5 mm spacing, kappa 1.3, run for exactly 2000 fixed steps of
+/// 0.3 h / c0, with diagnostics at 20 kHz; `extra` adds probes or excitations.
+struct BoxSetup<'a> {
+    dims: usize,
+    min: &'a str,
+    max: &'a str,
+    walls: &'a str,
+    pressure: &'a str,
+    density: &'a str,
+    extra: &'a str,
+}
+
+fn box_scene(b: &BoxSetup) -> sphonic::scene::Scene {
+    let spacing = 0.0025;
+    let dt = 0.3 * 1.3 * spacing / 343.25;
+    parse(&format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = {dims}
+spacing = {spacing}
+kappa = 1.3
+pressure = "{pressure}"
+density = "{density}"
+dt = {dt}
+domain = {{ min = {min}, max = {max} }}
+walls = {{ default = "{walls}" }}
+{extra}
+[output]
+diagnostics_rate = 20000
+sample_rate = 20000
+"#,
+        duration = 2000.0 * dt,
+        dims = b.dims,
+        pressure = b.pressure,
+        density = b.density,
+        min = b.min,
+        max = b.max,
+        walls = b.walls,
+        extra = b.extra,
+    ))
+}
+
 fn resting_box(
     dims: usize,
     walls: &str,
@@ -141,31 +186,16 @@ fn resting_box(
             "[0.002, 0.002, 0.002]",
         ),
     };
-    let spacing = 0.0025;
-    let dt = 0.3 * 1.3 * spacing / 343.25;
-    let scene = parse(&format!(
-        r#"
-version = 1
-method = "sph"
-duration = {duration}
-[sph]
-dims = {dims}
-spacing = {spacing}
-kappa = 1.3
-pressure = "{pressure}"
-density = "{density}"
-dt = {dt}
-domain = {{ min = {min}, max = {max} }}
-walls = {{ default = "{walls}" }}
-[[probes]]
-name = "corner"
-at = {probe}
-[output]
-diagnostics_rate = 20000
-sample_rate = 20000
-"#,
-        duration = 2000.0 * dt
-    ));
+    let extra = format!("[[probes]]\nname = \"corner\"\nat = {probe}");
+    let scene = box_scene(&BoxSetup {
+        dims,
+        min,
+        max,
+        walls,
+        pressure,
+        density,
+        extra: &extra,
+    });
     let (rec, s) = run_in_memory(&scene);
     let max_v = rec
         .diagnostics
@@ -254,31 +284,18 @@ fn closed_box_energy(dims: usize, walls: &str, pressure: &str) -> (f64, u64) {
         1 => ("[0.0]", "[0.2]", "[0.1]"),
         _ => ("[0.0, 0.0]", "[0.1, 0.1]", "[0.05, 0.05]"),
     };
-    let spacing = 0.0025;
-    let dt = 0.3 * 1.3 * spacing / 343.25;
-    let scene = parse(&format!(
-        r#"
-version = 1
-method = "sph"
-duration = {duration}
-[sph]
-dims = {dims}
-spacing = {spacing}
-kappa = 1.3
-pressure = "{pressure}"
-dt = {dt}
-domain = {{ min = {min}, max = {max} }}
-walls = {{ default = "{walls}" }}
-[[excitation]]
-kind = "pressure-pulse"
-center = {c}
-amplitude = 100.0
-width = 0.01
-[output]
-diagnostics_rate = 20000
-"#,
-        duration = 2000.0 * dt
-    ));
+    let extra = format!(
+        "[[excitation]]\nkind = \"pressure-pulse\"\ncenter = {c}\namplitude = 100.0\nwidth = 0.01"
+    );
+    let scene = box_scene(&BoxSetup {
+        dims,
+        min,
+        max,
+        walls,
+        pressure,
+        density: "continuity",
+        extra: &extra,
+    });
     let (rec, s) = run_in_memory(&scene);
     assert_eq!(s.outcome, Outcome::Succeeded);
     let d = &rec.diagnostics;
@@ -320,23 +337,11 @@ fn closed_box_conserves_energy_without_viscosity() {
 /// Tolerance: 5 %.
 #[test]
 fn sod_shock_tube_matches_the_riemann_solution() {
-    use sphonic::analysis::reference::{GasState, RiemannSolution};
+    use sphonic::analysis::reference::RiemannSolution;
     let scene = bundled("sph-sod-1d.toml");
     let (rec, summary) = run_in_memory(&scene);
     assert_eq!(summary.outcome, Outcome::Succeeded);
-    let exact = RiemannSolution::new(
-        GasState {
-            density: 1.0,
-            velocity: 0.0,
-            pressure: 1.0,
-        },
-        GasState {
-            density: 0.125,
-            velocity: 0.0,
-            pressure: 0.1,
-        },
-        scene.medium.gamma,
-    );
+    let exact = RiemannSolution::sod(scene.medium.gamma);
     let line = &rec.lines.last().unwrap()[0];
     assert!(
         (line.time - 0.2).abs() < 1e-3,

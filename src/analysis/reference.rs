@@ -171,6 +171,23 @@ impl RiemannSolution {
         }
     }
 
+    /// Sod's shock tube (PHYSICS.md §4): ρ = 1, p = 1 left; ρ = 0.125, p = 0.1 right; at rest.
+    pub fn sod(gamma: f64) -> RiemannSolution {
+        RiemannSolution::new(
+            GasState {
+                density: 1.0,
+                velocity: 0.0,
+                pressure: 1.0,
+            },
+            GasState {
+                density: 0.125,
+                velocity: 0.0,
+                pressure: 0.1,
+            },
+            gamma,
+        )
+    }
+
     /// (density, velocity, pressure) at x − x0 = xi · t, i.e. at speed xi = (x − x0) / t.
     pub fn sample(&self, xi: f64) -> GasState {
         let g = self.gamma;
@@ -289,19 +306,7 @@ mod tests {
     /// And the sampled profile at t = 0.25: the shock at x − x0 = 1.75216 t (Toro Table 4.3).
     #[test]
     fn sod_star_state_matches_toro() {
-        let s = RiemannSolution::new(
-            GasState {
-                density: 1.0,
-                velocity: 0.0,
-                pressure: 1.0,
-            },
-            GasState {
-                density: 0.125,
-                velocity: 0.0,
-                pressure: 0.1,
-            },
-            1.4,
-        );
+        let s = RiemannSolution::sod(1.4);
         assert!((s.p_star - 0.30313).abs() < 1e-5, "p* = {}", s.p_star);
         assert!((s.u_star - 0.92745).abs() < 1e-5, "u* = {}", s.u_star);
         assert_eq!(s.sample(1.76).density, 0.125);
