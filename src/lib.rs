@@ -6,8 +6,10 @@
 //! 2. [`sim`]: `build(scene, backend)` → a [`sim::Simulation`]: the lumped mass model, or SPH
 //!    on the CPU (`sim::sph`).
 //! 3. [`run`]: the one time loop; owns the sample clock, health checks, progress, cancellation.
-//! 4. [`sink`]: where output goes (MCAP recorder, progress bar, memory).
+//! 4. [`sink`]: where output goes (MCAP recorder, live probe log, progress bar, memory).
 //! 5. [`analysis`]: spectra, analytic references, run reports.
+//! 6. [`service`]: the HTTP API, run queue, workers and live probe streams (the only async
+//!    module).
 //!
 //! [`bench`] measures solver throughput; [`math`] holds the numeric types and constants.
 //! Dependencies point down this list only.
@@ -17,5 +19,6 @@ pub mod bench;
 pub mod math;
 pub mod run;
 pub mod scene;
+pub mod service;
 pub mod sim;
 pub mod sink;

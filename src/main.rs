@@ -101,6 +101,43 @@ enum Command {
     },
     /// Print the JSON Schema of the scene format (api/scene.schema.json).
     Schema,
+    /// Run the HTTP service (API in api/openapi.yaml) until SIGTERM or Ctrl-C.
+    Serve(ServeArgs),
+}
+
+#[derive(clap::Args)]
+struct ServeArgs {
+    /// Address to listen on; loopback unless told otherwise. Port 0 picks a free port.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    bind: std::net::SocketAddr,
+    /// Directory of the store (sphonic.db) and the run files (runs/).
+    #[arg(long, default_value = "sphonic-data")]
+    data: PathBuf,
+    /// Require `Authorization: Bearer <token>` on every request.
+    #[arg(long, env = "SPHONIC_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// CPU workers for lumped and FDTD runs [default: cores - 1, at least 1].
+    #[arg(long)]
+    cpu_workers: Option<usize>,
+    /// What SIGTERM does to running runs: stop them (they are requeued at the next start)
+    /// or let them finish.
+    #[arg(long, value_enum, default_value = "cancel")]
+    on_shutdown: sphonic::service::OnShutdown,
+    /// Largest request body, bytes.
+    #[arg(long, default_value_t = 1 << 20)]
+    max_body_bytes: usize,
+    /// Most SPH particles per scene.
+    #[arg(long, default_value_t = 20_000_000)]
+    max_particles: usize,
+    /// Most solver steps per scene.
+    #[arg(long, default_value_t = 100_000_000)]
+    max_steps: u64,
+    /// Most queued runs per client address.
+    #[arg(long, default_value_t = 100)]
+    max_queued_per_client: i64,
+    /// Most open probe WebSockets.
+    #[arg(long, default_value_t = 256)]
+    max_websockets: usize,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -118,11 +155,18 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    // The service logs what it does; one-shot commands only warnings.
+    let default_log = if matches!(cli.command, Command::Serve(_)) {
+        "info"
+    } else {
+        "warn"
+    };
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("SPHONIC_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_log)),
         )
         .init();
     match cli.command {
@@ -160,10 +204,80 @@ fn main() -> ExitCode {
                 cmd_bench_sph(source, backend, steps, seconds, json)
             }
         },
+        Command::Serve(args) => cmd_serve(args),
         Command::Schema => {
             print!("{}", sphonic::scene::json_schema());
             ExitCode::SUCCESS
         }
+    }
+}
+
+fn cmd_serve(args: ServeArgs) -> ExitCode {
+    use sphonic::service::{Config, serve};
+    let mut config = Config::new(&args.data);
+    config.token = args.token.filter(|t| !t.is_empty());
+    if let Some(n) = args.cpu_workers {
+        config.cpu_workers = n.max(1);
+    }
+    config.on_shutdown = args.on_shutdown;
+    config.limits.max_body_bytes = args.max_body_bytes;
+    config.limits.max_particles = args.max_particles;
+    config.limits.max_steps = args.max_steps;
+    config.limits.max_queued_per_client = args.max_queued_per_client;
+    config.limits.max_websockets = args.max_websockets;
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let result = runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(args.bind)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
+        let addr = listener.local_addr()?;
+        if !addr.ip().is_loopback() && config.token.is_none() {
+            eprintln!(
+                "warning: listening on {addr} without --token: anyone who can reach it can run jobs"
+            );
+        }
+        println!(
+            "sphonic serve: listening on http://{addr} (data in {})",
+            args.data.display()
+        );
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        serve(listener, config, shutdown_signal()).await
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
     }
 }
 

@@ -258,7 +258,7 @@ pub fn parse_file(text: &str, format: Format) -> Result<(SceneFile, Vec<FieldErr
                     format: Format::Json.name(),
                     line: Some(inner.line()).filter(|&l| l > 0),
                     column: Some(inner.column()).filter(|&c| c > 0),
-                    path: Some(path),
+                    path: Some(path).filter(|p| p != "."),
                     message: strip_json_location(&inner.to_string()),
                 }
             })

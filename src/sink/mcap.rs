@@ -14,7 +14,7 @@
 
 use super::Sink;
 use crate::run::{Diagnostics, RunStart, RunSummary};
-use crate::sim::{FieldFrame, LineFrame, ProbeFrame};
+use crate::sim::{FieldFrame, LineFrame, ProbeFrame, ProbeValue};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use serde::Serialize;
@@ -89,11 +89,31 @@ const POINT_CLOUD_SCHEMA: &str = r#"{
   }
 }"#;
 
+/// Writes the JSON of one probe reading at time `t`, velocity cut to `dims` components.
+pub fn encode_probe(
+    out: &mut Vec<u8>,
+    t: f64,
+    v: &ProbeValue,
+    dims: usize,
+) -> Result<(), serde_json::Error> {
+    serde_json::to_writer(
+        out,
+        &ProbeMessage {
+            t,
+            pressure: v.pressure,
+            velocity: &v.velocity[..dims],
+            density: v.density,
+            displacement: v.displacement.as_ref().map(|x| &x[..dims]),
+        },
+    )
+}
+
 /// The fields of a /field point, each a little-endian f32.
 const POINT_FIELDS: [&str; 7] = ["x", "y", "z", "pressure", "vx", "vy", "vz"];
 /// foxglove.NumericType FLOAT32.
 const FLOAT32: u32 = 7;
 
+/// One `/probes/<name>` message (DESIGN.md "MCAP layout"); the live stream sends the same.
 #[derive(Serialize)]
 struct ProbeMessage<'a> {
     t: f64,
@@ -285,20 +305,10 @@ impl Sink for McapRecorder {
     }
 
     fn probes(&mut self, frame: &ProbeFrame) -> Result<(), String> {
-        let d = self.dims;
         for (i, v) in frame.values.iter().enumerate() {
             self.buf.clear();
-            serde_json::to_writer(
-                &mut self.buf,
-                &ProbeMessage {
-                    t: frame.time,
-                    pressure: v.pressure,
-                    velocity: &v.velocity[..d],
-                    density: v.density,
-                    displacement: v.displacement.as_ref().map(|x| &x[..d]),
-                },
-            )
-            .map_err(|e| mcap_err("encode", e))?;
+            encode_probe(&mut self.buf, frame.time, v, self.dims)
+                .map_err(|e| mcap_err("encode", e))?;
             self.write(Which::Probe(i), frame.time)?;
         }
         Ok(())

@@ -1,0 +1,388 @@
+openapi: 3.1.0
+info:
+  title: sphonic
+  version: "1"
+  summary: Simulate sound with particles (SPH) and lumped masses, as a service.
+  description: |
+    POST a scene to start a run, follow its pressure probes live over a WebSocket, and
+    download the whole run as an MCAP file (Foxglove opens the URL directly; Python reads it
+    with the `mcap` package, see api/examples/client.py).
+
+    Scenes are TOML or JSON in the format of api/scene.schema.json. SPH runs queue for the
+    one GPU worker (they run on `sph-cpu` where no GPU solver is available); lumped runs go
+    to a pool of CPU workers and run beside them.
+
+    Every error is an RFC 9457 problem (`application/problem+json`) whose `type` is
+    `urn:sphonic:problem:<slug>`; scene errors list every problem in `errors`, each naming
+    its field. When the server has a token, every request needs
+    `Authorization: Bearer <token>` (401 otherwise). This document is the source of truth:
+    a test checks that the router serves exactly these routes.
+servers:
+  - url: http://127.0.0.1:8080
+paths:
+  /v1/runs:
+    post:
+      operationId: createRun
+      summary: Submit a scene; the run is queued.
+      parameters:
+        - name: backend
+          in: query
+          description: Solver implementation; `auto` picks the best for the scene's method.
+          schema: {type: string, enum: [auto, lumped, sph-cpu], default: auto}
+        - name: max_attempts
+          in: query
+          description: |
+            Attempts in all: a run that a crash or shutdown interrupts is requeued as a new
+            run (`attempt` + 1, `retry_of`) while attempts are left.
+          schema: {type: integer, minimum: 1, maximum: 5, default: 2}
+        - name: Idempotency-Key
+          in: header
+          description: A retried POST with the same key and scene returns the same run.
+          schema: {type: string, minLength: 1, maxLength: 255}
+      requestBody:
+        required: true
+        description: A scene; the format follows Content-Type, or is sniffed without one.
+        content:
+          application/toml:
+            schema: {type: string}
+          application/json:
+            schema: {$ref: "scene.schema.json"}
+      responses:
+        "202":
+          description: Queued (or, with a reused Idempotency-Key, the earlier run).
+          headers:
+            Location: {description: The run's URL., schema: {type: string}}
+            Idempotent-Replayed: {description: "`true` when this is an earlier run.", schema: {type: string}}
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Run"}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "413": {$ref: "#/components/responses/Problem"}
+        "415": {$ref: "#/components/responses/Problem"}
+        "422": {$ref: "#/components/responses/Problem"}
+        "429": {$ref: "#/components/responses/Problem"}
+        "503": {$ref: "#/components/responses/Problem"}
+    get:
+      operationId: listRuns
+      summary: Runs, newest first, filtered, in pages.
+      parameters:
+        - {name: state, in: query, schema: {$ref: "#/components/schemas/RunState"}}
+        - {name: method, in: query, schema: {type: string, enum: [lumped, sph]}}
+        - {name: scene, in: query, description: Scene name., schema: {type: string}}
+        - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 200, default: 50}}
+        - {name: cursor, in: query, description: "`next_cursor` of the previous page.", schema: {type: string}}
+      responses:
+        "200":
+          description: One page.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [runs, next_cursor]
+                properties:
+                  runs: {type: array, items: {$ref: "#/components/schemas/Run"}}
+                  next_cursor: {type: [string, "null"]}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+  /v1/runs/{id}:
+    parameters:
+      - $ref: "#/components/parameters/RunId"
+    get:
+      operationId: getRun
+      summary: A run's state, progress, queue position, error or divergence diagnosis.
+      responses:
+        "200":
+          description: The run.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Run"}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
+  /v1/runs/{id}/cancel:
+    parameters:
+      - $ref: "#/components/parameters/RunId"
+    post:
+      operationId: cancelRun
+      summary: Cancel a queued run (at once) or a running one (at its next solver step).
+      description: A cancelled running run keeps its partial MCAP file.
+      responses:
+        "200":
+          description: The run was queued and is now cancelled.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Run"}
+        "202":
+          description: The run is running; it stops at its next step (`cancel_requested`).
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/Run"}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
+        "409": {$ref: "#/components/responses/Problem"}
+  /v1/runs/{id}/result.mcap:
+    parameters:
+      - $ref: "#/components/parameters/RunId"
+    get:
+      operationId: getResult
+      summary: The run file (MCAP), once the run has ended, whatever the outcome.
+      description: |
+        Single byte ranges (`bytes=a-b`, `bytes=a-`, `bytes=-n`) answer 206; several ranges
+        are answered with the whole file. `If-None-Match` answers 304, `If-Range` with a stale
+        ETag gives the whole file. CORS headers let a browser app (Foxglove) read it.
+        A run that was interrupted or cancelled serves its partial file.
+      parameters:
+        - {name: Range, in: header, schema: {type: string}}
+        - {name: If-None-Match, in: header, schema: {type: string}}
+        - {name: If-Range, in: header, schema: {type: string}}
+      responses:
+        "200":
+          description: The whole file.
+          headers:
+            ETag: {schema: {type: string}}
+            Accept-Ranges: {schema: {type: string, const: bytes}}
+            Content-Length: {schema: {type: integer}}
+          content:
+            application/octet-stream:
+              schema: {type: string, format: binary}
+        "206":
+          description: The requested range.
+          headers:
+            Content-Range: {schema: {type: string}}
+          content:
+            application/octet-stream:
+              schema: {type: string, format: binary}
+        "304": {description: Not modified (If-None-Match matched).}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
+        "409": {$ref: "#/components/responses/Problem"}
+        "416": {$ref: "#/components/responses/Problem"}
+  /v1/runs/{id}/probes:
+    parameters:
+      - $ref: "#/components/parameters/RunId"
+    get:
+      operationId: streamProbes
+      summary: The run's probe samples over a WebSocket (upgrade).
+      description: |
+        JSON text messages, each with `seq`:
+        `{"type":"start","seq":from,"run":id,"state":..,"probes":[names],"every":n}`, then
+        `{"type":"sample","seq":k,"t":s,"probes":{"<name>":<the /probes/<name> MCAP message>}}`
+        for frames k = from, from+1, … (only k % every == 0), interleaved with
+        `{"type":"heartbeat","seq":next}` when idle and `{"type":"lagged","seq":next,"skipped":n}`
+        when the client fell more than the server's lag allowance behind the live head, and
+        finally `{"type":"status","seq":frames,"state":..,"run":<Run>}`, after which the server
+        closes with 1000. A late client gets every recorded frame first; reconnect with
+        `from_seq` = last seq + 1 to resume with no gap and no duplicate. A queued run's
+        stream waits for it to start. A server shutdown closes with 1001.
+      parameters:
+        - {name: probes, in: query, description: Comma-separated probe names (default all)., schema: {type: string}}
+        - {name: every, in: query, description: Send frames with seq % every == 0., schema: {type: integer, minimum: 1, default: 1}}
+        - {name: from_seq, in: query, description: First frame to send., schema: {type: integer, minimum: 0, default: 0}}
+      responses:
+        "101": {description: Switching to the WebSocket protocol.}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
+        "426": {$ref: "#/components/responses/Problem"}
+        "503": {$ref: "#/components/responses/Problem"}
+  /v1/scenes:
+    get:
+      operationId: listScenes
+      summary: The bundled scenes, with what each shows, its cost estimate and its text.
+      responses:
+        "200":
+          description: Bundled scenes.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [scenes]
+                properties:
+                  scenes:
+                    type: array
+                    items:
+                      type: object
+                      required: [name, method, dims, description, estimate, source]
+                      properties:
+                        name: {type: string}
+                        method: {type: string}
+                        dims: {type: integer}
+                        description: {type: string}
+                        estimate: {$ref: "#/components/schemas/Estimate"}
+                        source: {type: string, description: The scene's TOML text.}
+        "401": {$ref: "#/components/responses/Problem"}
+  /v1/scenes/check:
+    post:
+      operationId: checkScene
+      summary: Validate a scene and estimate its cost, without running it.
+      parameters:
+        - name: backend
+          in: query
+          schema: {type: string, enum: [auto, lumped, sph-cpu], default: auto}
+      requestBody:
+        required: true
+        content:
+          application/toml:
+            schema: {type: string}
+          application/json:
+            schema: {$ref: "scene.schema.json"}
+      responses:
+        "200":
+          description: Valid. `runnable` is false when it exceeds this server's limits.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [valid, runnable, name, method, backend, warnings, limit_errors, estimate]
+                properties:
+                  valid: {type: boolean, const: true}
+                  runnable: {type: boolean}
+                  name: {type: string}
+                  method: {type: string}
+                  backend: {type: string}
+                  warnings: {type: array, items: {type: string}}
+                  limit_errors: {type: array, items: {$ref: "#/components/schemas/FieldError"}}
+                  estimate: {$ref: "#/components/schemas/Estimate"}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "413": {$ref: "#/components/responses/Problem"}
+        "415": {$ref: "#/components/responses/Problem"}
+        "422": {$ref: "#/components/responses/Problem"}
+  /healthz:
+    get:
+      operationId: health
+      summary: Liveness, version, workers and queue depths.
+      responses:
+        "200":
+          description: The server answers; `status` is `stopping` during shutdown.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status, version, uptime_seconds, workers, queue_depth]
+                properties:
+                  status: {type: string, enum: [ok, stopping]}
+                  version: {type: string}
+                  uptime_seconds: {type: number}
+                  workers:
+                    type: object
+                    properties: {gpu: {type: integer}, cpu: {type: integer}}
+                  queue_depth:
+                    type: object
+                    properties: {gpu: {type: integer}, cpu: {type: integer}}
+        "401": {$ref: "#/components/responses/Problem"}
+  /metrics:
+    get:
+      operationId: metrics
+      summary: Prometheus text metrics.
+      description: |
+        `sphonic_queue_depth{queue}`, `sphonic_runs{state}`,
+        `sphonic_run_steps_per_second{run}`, `sphonic_websocket_clients`.
+      responses:
+        "200":
+          description: Metrics in the Prometheus text format 0.0.4.
+          content:
+            text/plain:
+              schema: {type: string}
+        "401": {$ref: "#/components/responses/Problem"}
+components:
+  parameters:
+    RunId:
+      name: id
+      in: path
+      required: true
+      description: The run's id (a UUID); anything else is 400.
+      schema: {type: string, format: uuid}
+  responses:
+    Problem:
+      description: An RFC 9457 problem.
+      content:
+        application/problem+json:
+          schema: {$ref: "#/components/schemas/Problem"}
+  schemas:
+    RunState:
+      type: string
+      enum: [queued, running, succeeded, failed, diverged, cancelled, interrupted]
+    FieldError:
+      type: object
+      required: [path, message]
+      properties:
+        path: {type: string, description: "Field path, as `probes[1].at`; empty for the whole scene."}
+        message: {type: string}
+    Problem:
+      type: object
+      required: [type, title, status, detail]
+      properties:
+        type: {type: string, description: "`urn:sphonic:problem:<slug>`"}
+        title: {type: string}
+        status: {type: integer}
+        detail: {type: string}
+        errors: {type: array, items: {$ref: "#/components/schemas/FieldError"}}
+    Estimate:
+      type: object
+      description: Cost of a scene before running it.
+      properties:
+        method: {type: string}
+        elements: {type: integer}
+        element_name: {type: string}
+        dims: {type: integer}
+        dt: {type: number}
+        steps: {type: integer}
+        memory_bytes: {type: integer}
+        probe_samples: {type: integer}
+        seconds: {type: number, description: Wall time at the assumed throughput.}
+        assumed_rate: {type: number}
+    Progress:
+      type: object
+      properties:
+        sim_time: {type: number}
+        duration: {type: number}
+        fraction: {type: number}
+        steps: {type: integer}
+        steps_per_second: {type: number}
+        elapsed: {type: number}
+        eta: {type: [number, "null"]}
+    Run:
+      type: object
+      required: [id, scene, method, backend, queue, state, created_at, links, attempt, max_attempts]
+      properties:
+        id: {type: string, format: uuid}
+        scene: {type: string}
+        method: {type: string}
+        backend: {type: string, description: Backend asked for.}
+        backend_used: {type: [string, "null"], description: Backend that ran it.}
+        adapter: {type: [string, "null"], description: Device that ran it.}
+        queue: {type: string, enum: [gpu, cpu]}
+        state: {$ref: "#/components/schemas/RunState"}
+        queue_position: {type: [integer, "null"], description: 1 = next to start; null unless queued.}
+        cancel_requested: {type: boolean}
+        progress:
+          oneOf: [{$ref: "#/components/schemas/Progress"}, {type: "null"}]
+        estimate: {$ref: "#/components/schemas/Estimate"}
+        created_at: {type: string, format: date-time}
+        started_at: {type: [string, "null"], format: date-time}
+        finished_at: {type: [string, "null"], format: date-time}
+        error: {type: [string, "null"]}
+        divergence:
+          description: Where and why a diverged run left the method's range.
+          type: [object, "null"]
+          properties:
+            step: {type: integer}
+            time: {type: number}
+            location: {type: string}
+            cause: {type: string}
+        summary: {type: [object, "null"], description: The run summary once it ended.}
+        attempt: {type: integer}
+        max_attempts: {type: integer}
+        links:
+          type: object
+          properties:
+            self: {type: string}
+            probes: {type: string}
+            result: {type: string}
+            cancel: {type: string}
+            retry: {type: string}
+            retry_of: {type: string}

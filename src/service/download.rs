@@ -1,0 +1,192 @@
+//! `GET /v1/runs/{id}/result.mcap`: the run file, with single byte ranges (206), a strong
+//! ETag, `If-None-Match` (304) and `If-Range`, so Foxglove can open the URL directly and a
+//! broken download can resume.
+
+use super::Shared;
+use super::error::ApiError;
+use super::http::{find_run, query_pairs};
+use super::store::RunRow;
+use axum::body::Body;
+use axum::extract::{Path, RawQuery, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use std::io::SeekFrom;
+use std::ops::Range;
+use std::path::PathBuf;
+use std::sync::Arc;
+use tokio::io::{AsyncReadExt, AsyncSeekExt};
+use tokio_util::io::ReaderStream;
+
+pub fn result_path(shared: &Shared, row: &RunRow) -> PathBuf {
+    super::worker::run_file(shared, &row.id)
+}
+
+/// What a `Range` header asks of a file of `len` bytes.
+#[derive(Debug, PartialEq, Eq)]
+pub enum RangeRequest {
+    /// No usable range: the whole file (RFC 9110 lets a server ignore what it cannot serve).
+    Full,
+    Partial(Range<u64>),
+    /// Syntactically fine but outside the file: 416.
+    Unsatisfiable,
+}
+
+/// Parses `bytes=a-b`, `bytes=a-` and `bytes=-n`; several ranges are served as the whole.
+pub fn parse_range(value: &str, len: u64) -> RangeRequest {
+    let Some(spec) = value.trim().strip_prefix("bytes=") else {
+        return RangeRequest::Full;
+    };
+    if spec.contains(',') {
+        return RangeRequest::Full;
+    }
+    let Some((a, b)) = spec.trim().split_once('-') else {
+        return RangeRequest::Full;
+    };
+    let (a, b) = (a.trim(), b.trim());
+    let parsed = match (a.is_empty(), b.is_empty()) {
+        (true, true) => return RangeRequest::Full,
+        (true, false) => match b.parse::<u64>() {
+            Ok(0) => return RangeRequest::Unsatisfiable,
+            Ok(n) => Some(len.saturating_sub(n)..len),
+            Err(_) => None,
+        },
+        (false, _) => match (a.parse::<u64>(), b.parse::<u64>()) {
+            (Ok(s), _) if s >= len => return RangeRequest::Unsatisfiable,
+            (Ok(s), Ok(e)) if e >= s => Some(s..(e + 1).min(len)),
+            (Ok(s), Err(_)) if b.is_empty() => Some(s..len),
+            _ => None,
+        },
+    };
+    match parsed {
+        Some(r) if !r.is_empty() => RangeRequest::Partial(r),
+        Some(_) => RangeRequest::Unsatisfiable,
+        None => RangeRequest::Full,
+    }
+}
+
+pub async fn result_mcap(
+    State(shared): State<Arc<Shared>>,
+    Path(id): Path<String>,
+    RawQuery(raw): RawQuery,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    query_pairs(raw.as_deref(), &[])?;
+    let row = find_run(&shared, &id)?;
+    if !row.state.is_final() {
+        return Err(ApiError::conflict(
+            "run-not-finished",
+            format!(
+                "run {} is {}; its file is complete when the run ends (stream /v1/runs/{}/probes meanwhile)",
+                row.id,
+                row.state.as_str(),
+                row.id
+            ),
+        ));
+    }
+    let path = result_path(&shared, &row);
+    let missing = || {
+        ApiError::not_found(format!(
+            "run {} ended {} before recording anything",
+            row.id,
+            row.state.as_str()
+        ))
+    };
+    let mut file = tokio::fs::File::open(&path).await.map_err(|_| missing())?;
+    let meta = file.metadata().await.map_err(ApiError::internal)?;
+    let len = meta.len();
+    let mtime = meta
+        .modified()
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or(0, |d| d.as_nanos());
+    let etag = format!("\"{}-{len:x}-{mtime:x}\"", row.id);
+    let header_str = |name: header::HeaderName| headers.get(name).and_then(|v| v.to_str().ok());
+    if header_str(header::IF_NONE_MATCH)
+        .is_some_and(|v| v == "*" || v.split(',').any(|t| t.trim() == etag))
+    {
+        let mut r = StatusCode::NOT_MODIFIED.into_response();
+        r.headers_mut()
+            .insert(header::ETAG, HeaderValue::from_str(&etag).expect("ascii"));
+        return Ok(r);
+    }
+    let range_applies = header_str(header::IF_RANGE).is_none_or(|v| v.trim() == etag);
+    let range = match header_str(header::RANGE) {
+        Some(v) if range_applies => parse_range(v, len),
+        _ => RangeRequest::Full,
+    };
+    let (status, span) = match range {
+        RangeRequest::Full => (StatusCode::OK, 0..len),
+        RangeRequest::Partial(r) => (StatusCode::PARTIAL_CONTENT, r),
+        RangeRequest::Unsatisfiable => {
+            return Err(ApiError::new(
+                StatusCode::RANGE_NOT_SATISFIABLE,
+                "range-not-satisfiable",
+                "Range not satisfiable",
+                format!("the run file has {len} bytes; the requested range lies outside it"),
+            )
+            .with_header(header::CONTENT_RANGE, format!("bytes */{len}")));
+        }
+    };
+    file.seek(SeekFrom::Start(span.start))
+        .await
+        .map_err(ApiError::internal)?;
+    let body = Body::from_stream(ReaderStream::new(file.take(span.end - span.start)));
+    let mut response = (status, body).into_response();
+    let h = response.headers_mut();
+    let set = |h: &mut HeaderMap, name: header::HeaderName, v: String| {
+        h.insert(name, HeaderValue::from_str(&v).expect("ascii header"));
+    };
+    set(h, header::CONTENT_TYPE, "application/octet-stream".into());
+    set(
+        h,
+        header::CONTENT_LENGTH,
+        (span.end - span.start).to_string(),
+    );
+    set(h, header::ACCEPT_RANGES, "bytes".into());
+    set(h, header::ETAG, etag);
+    let name: String = row
+        .scene_name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    set(
+        h,
+        header::CONTENT_DISPOSITION,
+        format!("attachment; filename=\"{name}-{}.mcap\"", &row.id[..8]),
+    );
+    if status == StatusCode::PARTIAL_CONTENT {
+        set(
+            h,
+            header::CONTENT_RANGE,
+            format!("bytes {}-{}/{len}", span.start, span.end - 1),
+        );
+    }
+    Ok(response)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges() {
+        use RangeRequest::*;
+        assert_eq!(parse_range("bytes=0-9", 100), Partial(0..10));
+        assert_eq!(parse_range("bytes=90-", 100), Partial(90..100));
+        assert_eq!(parse_range("bytes=-10", 100), Partial(90..100));
+        assert_eq!(parse_range("bytes=-500", 100), Partial(0..100));
+        assert_eq!(parse_range("bytes=50-500", 100), Partial(50..100));
+        assert_eq!(parse_range("bytes=100-", 100), Unsatisfiable);
+        assert_eq!(parse_range("bytes=-0", 100), Unsatisfiable);
+        assert_eq!(parse_range("bytes=5-2", 100), Full);
+        assert_eq!(parse_range("bytes=0-1,5-6", 100), Full);
+        assert_eq!(parse_range("items=0-1", 100), Full);
+        assert_eq!(parse_range("bytes=x-y", 100), Full);
+    }
+}

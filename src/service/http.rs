@@ -1,0 +1,728 @@
+//! The HTTP routes (api/openapi.yaml is their contract): runs, scenes, health, metrics.
+//!
+//! Every error is problem+json ([`ApiError`]); query strings and bodies are parsed here by
+//! hand so that a bad parameter is named in the answer instead of a framework's text.
+
+use super::error::ApiError;
+use super::store::{Inserted, ListFilter, NewRun, Queue, RunRow, RunState};
+use super::{Shared, download, ws};
+use crate::scene::{FieldError, Format, Method, Scene, SceneError, bundled};
+use crate::sim::{self, Backend};
+use axum::Router;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{ConnectInfo, DefaultBodyLimit, Path, RawQuery, Request, State};
+use axum::http::{HeaderMap, HeaderValue, Method as HttpMethod, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{MethodRouter, get, post};
+use base64::Engine;
+use base64::engine::general_purpose::URL_SAFE_NO_PAD;
+use clap::ValueEnum;
+use serde_json::{Value, json};
+use std::fmt::Write;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use tower_http::cors::{Any, CorsLayer};
+
+type Shr = State<Arc<Shared>>;
+
+/// The router and the (method, path) pairs it serves, built from one list.
+pub struct RouteTable {
+    router: Router<Arc<Shared>>,
+    pub entries: Vec<(&'static str, &'static str)>,
+}
+
+impl RouteTable {
+    fn add(
+        mut self,
+        path: &'static str,
+        methods: &[&'static str],
+        route: MethodRouter<Arc<Shared>>,
+    ) -> Self {
+        self.entries.extend(methods.iter().map(|m| (*m, path)));
+        self.router = self.router.route(path, route);
+        self
+    }
+}
+
+/// Every route of API v1.
+pub fn route_table() -> RouteTable {
+    RouteTable {
+        router: Router::new(),
+        entries: Vec::new(),
+    }
+    .add(
+        "/v1/runs",
+        &["get", "post"],
+        get(list_runs).post(create_run),
+    )
+    .add("/v1/runs/{id}", &["get"], get(get_run))
+    .add("/v1/runs/{id}/cancel", &["post"], post(cancel_run))
+    .add(
+        "/v1/runs/{id}/result.mcap",
+        &["get"],
+        get(download::result_mcap),
+    )
+    .add("/v1/runs/{id}/probes", &["get"], get(ws::probes))
+    .add("/v1/scenes", &["get"], get(list_scenes))
+    .add("/v1/scenes/check", &["post"], post(check_scene))
+    .add("/healthz", &["get"], get(healthz))
+    .add("/metrics", &["get"], get(metrics))
+}
+
+/// The service's router, with authentication, CORS and the body limit.
+pub fn router(shared: Arc<Shared>) -> Router {
+    let cors = CorsLayer::new()
+        .allow_origin(Any)
+        .allow_methods([HttpMethod::GET, HttpMethod::POST, HttpMethod::OPTIONS])
+        .allow_headers([
+            header::AUTHORIZATION,
+            header::CONTENT_TYPE,
+            header::RANGE,
+            header::IF_NONE_MATCH,
+            header::IF_RANGE,
+            header::HeaderName::from_static("idempotency-key"),
+        ])
+        .expose_headers([
+            header::CONTENT_RANGE,
+            header::CONTENT_LENGTH,
+            header::ACCEPT_RANGES,
+            header::ETAG,
+            header::LOCATION,
+        ]);
+    route_table()
+        .router
+        .fallback(|| async { ApiError::not_found("no such route; see api/openapi.yaml") })
+        .method_not_allowed_fallback(|| async {
+            ApiError::new(
+                StatusCode::METHOD_NOT_ALLOWED,
+                "method-not-allowed",
+                "Method not allowed",
+                "this route does not take that method; see api/openapi.yaml",
+            )
+        })
+        .layer(DefaultBodyLimit::max(shared.config.limits.max_body_bytes))
+        .layer(middleware::from_fn_with_state(shared.clone(), authenticate))
+        // CORS outermost: preflights carry no token and must be answered before auth.
+        .layer(cors)
+        .with_state(shared)
+}
+
+async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Response {
+    if let Some(token) = &shared.config.token {
+        let given = request
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        if !given.is_some_and(|g| constant_time_eq(g.as_bytes(), token.as_bytes())) {
+            return ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "Unauthorized",
+                "this server needs `Authorization: Bearer <token>` on every request",
+            )
+            .with_header(header::WWW_AUTHENTICATE, "Bearer realm=\"sphonic\"")
+            .into_response();
+        }
+    }
+    next.run(request).await
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// Query parameters as pairs; unknown names are refused by name.
+pub fn query_pairs(raw: Option<&str>, allowed: &[&str]) -> Result<Vec<(String, String)>, ApiError> {
+    let pairs: Vec<(String, String)> = serde_urlencoded::from_str(raw.unwrap_or(""))
+        .map_err(|e| ApiError::bad_request("bad-query", format!("malformed query string: {e}")))?;
+    if let Some((k, _)) = pairs.iter().find(|(k, _)| !allowed.contains(&k.as_str())) {
+        return Err(ApiError::bad_request(
+            "bad-query",
+            format!(
+                "unknown query parameter `{k}`; this route takes: {}",
+                if allowed.is_empty() {
+                    "none".to_string()
+                } else {
+                    allowed.join(", ")
+                }
+            ),
+        ));
+    }
+    Ok(pairs)
+}
+
+pub fn param<'a>(pairs: &'a [(String, String)], name: &str) -> Option<&'a str> {
+    pairs
+        .iter()
+        .rev()
+        .find(|(k, _)| k == name)
+        .map(|(_, v)| v.as_str())
+}
+
+/// A query integer within `lo..=hi`, named in the error.
+pub fn int_param(
+    pairs: &[(String, String)],
+    name: &str,
+    lo: u64,
+    hi: u64,
+) -> Result<Option<u64>, ApiError> {
+    let Some(v) = param(pairs, name) else {
+        return Ok(None);
+    };
+    match v.parse::<u64>() {
+        Ok(n) if (lo..=hi).contains(&n) => Ok(Some(n)),
+        _ => Err(ApiError::bad_request(
+            "bad-query",
+            format!("query parameter `{name}` must be an integer in {lo}..={hi}, got `{v}`"),
+        )),
+    }
+}
+
+/// A run id from the path: a UUID, or 400.
+pub fn run_id(raw: &str) -> Result<String, ApiError> {
+    uuid::Uuid::parse_str(raw)
+        .map(|u| u.to_string())
+        .map_err(|_| {
+            ApiError::bad_request(
+                "invalid-id",
+                format!("`{raw}` is not a run id (run ids are UUIDs)"),
+            )
+        })
+}
+
+/// The run with this id, or 400/404.
+pub fn find_run(shared: &Shared, raw: &str) -> Result<RunRow, ApiError> {
+    let id = run_id(raw)?;
+    shared
+        .store
+        .get(&id)?
+        .ok_or_else(|| ApiError::not_found(format!("no run with id {id}")))
+}
+
+/// Reads a scene from a request body: JSON or TOML by Content-Type, sniffed when absent.
+fn scene_from_body(
+    headers: &HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+    limit: usize,
+) -> Result<(Scene, Format, String), ApiError> {
+    let body = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::new(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "body-too-large",
+                "Request body too large",
+                format!("the body is larger than this server's limit of {limit} bytes"),
+            )
+        } else {
+            ApiError::bad_request("bad-body", format!("cannot read the request body: {e}"))
+        }
+    })?;
+    let text = String::from_utf8(body.to_vec())
+        .map_err(|e| ApiError::bad_request("bad-body", format!("the body is not UTF-8: {e}")))?;
+    let media = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .map(|v| {
+            v.split(';')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_ascii_lowercase()
+        });
+    let sniffed = if text.trim_start().starts_with('{') {
+        Format::Json
+    } else {
+        Format::Toml
+    };
+    let format = match media.as_deref() {
+        None | Some("") | Some("text/plain") => sniffed,
+        Some("application/json") => Format::Json,
+        Some(m) if m.ends_with("+json") => Format::Json,
+        Some("application/toml" | "text/toml" | "application/x-toml") => Format::Toml,
+        Some(other) => {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-media-type",
+                "Unsupported media type",
+                format!("a scene is application/json or application/toml, not `{other}`"),
+            ));
+        }
+    };
+    let scene = Scene::parse(&text, format).map_err(|e| match e {
+        SceneError::Io { .. } => ApiError::internal(e),
+        other => ApiError::invalid_scene(other.field_errors()),
+    })?;
+    Ok((scene, format, text))
+}
+
+/// Field errors for a scene that is valid but bigger than this server takes.
+fn limit_errors(shared: &Shared, scene: &Scene, est: &sim::CostEstimate) -> Vec<FieldError> {
+    let l = &shared.config.limits;
+    let mut errors = Vec::new();
+    let (max, field) = match scene.method() {
+        Method::Sph => (l.max_particles, "sph.spacing"),
+        Method::Lumped => (l.max_masses, "lumped.masses"),
+    };
+    if est.elements > max {
+        errors.push(FieldError::new(
+            field,
+            format!(
+                "the scene has {} {}; this server takes at most {max}",
+                est.elements, est.element_name
+            ),
+        ));
+    }
+    if est.steps > l.max_steps {
+        errors.push(FieldError::new(
+            "duration",
+            format!(
+                "{} s takes {} steps of {:.3e} s; this server runs at most {} steps",
+                scene.duration(),
+                est.steps,
+                est.dt,
+                l.max_steps
+            ),
+        ));
+    }
+    if est.probe_samples > l.max_probe_samples {
+        errors.push(FieldError::new(
+            "output.sample_rate",
+            format!(
+                "the run would record {} probe samples; this server keeps at most {}",
+                est.probe_samples, l.max_probe_samples
+            ),
+        ));
+    }
+    errors
+}
+
+fn parse_backend(pairs: &[(String, String)], method: Method) -> Result<Backend, ApiError> {
+    let backend = match param(pairs, "backend") {
+        None => Backend::Auto,
+        Some(b) => Backend::from_str(b, true).map_err(|_| {
+            let names: Vec<String> = Backend::value_variants()
+                .iter()
+                .map(|v| v.as_str().to_string())
+                .collect();
+            ApiError::bad_request(
+                "bad-query",
+                format!(
+                    "query parameter `backend`: unknown backend `{b}` (one of {})",
+                    names.join(", ")
+                ),
+            )
+        })?,
+    };
+    sim::resolve_backend(method, backend).map_err(|e| {
+        ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "backend-mismatch",
+            "Backend cannot run this scene",
+            format!("query parameter `backend`: {e}"),
+        )
+    })?;
+    Ok(backend)
+}
+
+fn client_of(addr: &SocketAddr) -> String {
+    addr.ip().to_string()
+}
+
+async fn create_run(
+    State(shared): Shr,
+    ConnectInfo(addr): ConnectInfo<SocketAddr>,
+    RawQuery(raw): RawQuery,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    if !shared.intake_open.load(Ordering::Acquire) {
+        return Err(ApiError::unavailable(
+            "the server is shutting down and takes no new runs",
+        ));
+    }
+    let pairs = query_pairs(raw.as_deref(), &["backend", "max_attempts"])?;
+    let key = idempotency_key(&headers)?;
+    let (scene, format, text) =
+        scene_from_body(&headers, body, shared.config.limits.max_body_bytes)?;
+    let backend = parse_backend(&pairs, scene.method())?;
+    let max_attempts = int_param(&pairs, "max_attempts", 1, 5)?.unwrap_or(2) as i64;
+    let est = sim::estimate(&scene);
+    let too_big = limit_errors(&shared, &scene, &est);
+    if !too_big.is_empty() {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "scene-too-large",
+            "The scene is larger than this server runs",
+            "the scene is valid but exceeds this server's limits; each is listed in `errors`",
+        )
+        .with_errors(too_big));
+    }
+    let client = client_of(&addr);
+    let queued = shared.store.queued_by_client(&client)?;
+    if queued >= shared.config.limits.max_queued_per_client {
+        return Err(ApiError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "too-many-queued",
+            "Too many queued runs",
+            format!(
+                "you have {queued} runs queued; this server queues at most {} per client",
+                shared.config.limits.max_queued_per_client
+            ),
+        )
+        .with_header(header::RETRY_AFTER, "30"));
+    }
+    let new = NewRun {
+        id: uuid::Uuid::new_v4().to_string(),
+        client,
+        idempotency_key: key,
+        scene_name: scene.name.clone(),
+        method: est.method.to_string(),
+        queue: match scene.method() {
+            Method::Sph => Queue::Gpu,
+            Method::Lumped => Queue::Cpu,
+        },
+        backend: backend.as_str().to_string(),
+        source: text,
+        format: if format == Format::Json {
+            "json"
+        } else {
+            "toml"
+        }
+        .to_string(),
+        estimate: serde_json::to_string(&est).expect("estimate serialises"),
+        max_attempts,
+    };
+    let (row, replayed) = match shared.store.insert(&new)? {
+        Inserted::New(row) => (row, false),
+        Inserted::Existing(row) if row.source == new.source && row.backend == new.backend => {
+            (row, true)
+        }
+        Inserted::Existing(row) => {
+            return Err(ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "idempotency-key-reused",
+                "Idempotency key reused",
+                format!(
+                    "header `Idempotency-Key` was already used for run {} with a different scene or backend",
+                    row.id
+                ),
+            ));
+        }
+    };
+    if !replayed {
+        tracing::info!(run = %row.id, scene = %row.scene_name, queue = row.queue.as_str(), "run queued");
+        shared.board.notify();
+    }
+    let body = resource(&shared, &row)?;
+    let mut response = (StatusCode::ACCEPTED, axum::Json(body)).into_response();
+    let h = response.headers_mut();
+    h.insert(
+        header::LOCATION,
+        HeaderValue::from_str(&format!("/v1/runs/{}", row.id)).expect("ascii"),
+    );
+    if replayed {
+        h.insert("idempotent-replayed", HeaderValue::from_static("true"));
+    }
+    Ok(response)
+}
+
+fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
+    let Some(v) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
+    match v.to_str() {
+        Ok(s) if !s.is_empty() && s.len() <= 255 => Ok(Some(s.to_string())),
+        _ => Err(ApiError::bad_request(
+            "bad-header",
+            "header `Idempotency-Key` must be 1 to 255 visible ASCII characters",
+        )),
+    }
+}
+
+fn parse_json(text: Option<&str>) -> Value {
+    text.and_then(|t| serde_json::from_str(t).ok())
+        .unwrap_or(Value::Null)
+}
+
+/// The run resource (see the `Run` schema in api/openapi.yaml).
+pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
+    let active = shared.active(&row.id);
+    let progress = match active
+        .as_ref()
+        .and_then(|a| a.progress.lock().unwrap_or_else(|p| p.into_inner()).clone())
+    {
+        Some(p) => serde_json::to_value(p).expect("progress serialises"),
+        None => parse_json(row.progress.as_deref()),
+    };
+    let backend = active
+        .as_ref()
+        .and_then(|a| a.backend.lock().unwrap_or_else(|p| p.into_inner()).clone())
+        .or_else(|| row.backend_used.clone());
+    let cancel_requested = active
+        .as_ref()
+        .is_some_and(|a| a.cancel.load(Ordering::Relaxed));
+    let base = format!("/v1/runs/{}", row.id);
+    let mut links = json!({
+        "self": base,
+        "probes": format!("{base}/probes"),
+    });
+    if row.state.is_final() && download::result_path(shared, row).exists() {
+        links["result"] = json!(format!("{base}/result.mcap"));
+    }
+    if !row.state.is_final() {
+        links["cancel"] = json!(format!("{base}/cancel"));
+    }
+    if let Some(r) = &row.retried_as {
+        links["retry"] = json!(format!("/v1/runs/{r}"));
+    }
+    if let Some(r) = &row.retry_of {
+        links["retry_of"] = json!(format!("/v1/runs/{r}"));
+    }
+    Ok(json!({
+        "id": row.id,
+        "scene": row.scene_name,
+        "method": row.method,
+        "backend": row.backend,
+        "backend_used": backend,
+        "adapter": row.adapter,
+        "queue": row.queue.as_str(),
+        "state": row.state.as_str(),
+        "queue_position": shared.store.queue_position(row)?,
+        "cancel_requested": cancel_requested,
+        "progress": progress,
+        "estimate": parse_json(Some(&row.estimate)),
+        "created_at": row.created_at,
+        "started_at": row.started_at,
+        "finished_at": row.finished_at,
+        "error": row.error,
+        "divergence": parse_json(row.divergence.as_deref()),
+        "summary": parse_json(row.summary.as_deref()),
+        "attempt": row.attempt,
+        "max_attempts": row.max_attempts,
+        "links": links,
+    }))
+}
+
+async fn get_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let row = find_run(&shared, &id)?;
+    Ok(axum::Json(resource(&shared, &row)?).into_response())
+}
+
+const MAX_PAGE: u64 = 200;
+
+async fn list_runs(State(shared): Shr, RawQuery(raw): RawQuery) -> Result<Response, ApiError> {
+    let pairs = query_pairs(
+        raw.as_deref(),
+        &["state", "method", "scene", "limit", "cursor"],
+    )?;
+    let state = match param(&pairs, "state") {
+        None => None,
+        Some(s) => Some(RunState::parse(s).ok_or_else(|| {
+            let names: Vec<&str> = RunState::ALL.iter().map(|s| s.as_str()).collect();
+            ApiError::bad_request(
+                "bad-query",
+                format!(
+                    "query parameter `state`: unknown state `{s}` (one of {})",
+                    names.join(", ")
+                ),
+            )
+        })?),
+    };
+    let before_seq = match param(&pairs, "cursor") {
+        None => None,
+        Some(c) => Some(decode_cursor(c).ok_or_else(|| {
+            ApiError::bad_request(
+                "bad-query",
+                "query parameter `cursor` is not a cursor this server gave",
+            )
+        })?),
+    };
+    let limit = int_param(&pairs, "limit", 1, MAX_PAGE)?.unwrap_or(50) as usize;
+    let filter = ListFilter {
+        state,
+        method: param(&pairs, "method").map(String::from),
+        scene: param(&pairs, "scene").map(String::from),
+        before_seq,
+        limit: limit + 1,
+    };
+    let mut rows = shared.store.list(&filter)?;
+    let more = rows.len() > limit;
+    rows.truncate(limit);
+    let next = more
+        .then(|| rows.last().map(|r| encode_cursor(r.seq)))
+        .flatten();
+    let runs = rows
+        .iter()
+        .map(|r| resource(&shared, r))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(axum::Json(json!({ "runs": runs, "next_cursor": next })).into_response())
+}
+
+fn encode_cursor(seq: i64) -> String {
+    URL_SAFE_NO_PAD.encode(format!("seq:{seq}"))
+}
+
+fn decode_cursor(c: &str) -> Option<i64> {
+    let bytes = URL_SAFE_NO_PAD.decode(c).ok()?;
+    std::str::from_utf8(&bytes)
+        .ok()?
+        .strip_prefix("seq:")?
+        .parse()
+        .ok()
+}
+
+async fn cancel_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let row = find_run(&shared, &id)?;
+    if row.state == RunState::Queued && shared.store.cancel_queued(&row.id)? {
+        let row = find_run(&shared, &id)?;
+        return Ok(axum::Json(resource(&shared, &row)?).into_response());
+    }
+    if let Some(active) = shared.active(&row.id) {
+        active.stop(super::worker::StopReason::Cancelled);
+        let row = find_run(&shared, &id)?;
+        return Ok((StatusCode::ACCEPTED, axum::Json(resource(&shared, &row)?)).into_response());
+    }
+    let row = find_run(&shared, &id)?;
+    Err(ApiError::conflict(
+        "run-finished",
+        format!(
+            "run {} has already ended ({}); there is nothing to cancel",
+            row.id,
+            row.state.as_str()
+        ),
+    ))
+}
+
+/// The first comment paragraph of a bundled scene: what it shows.
+fn description(text: &str) -> String {
+    let mut out = String::new();
+    for line in text.lines() {
+        let Some(c) = line.strip_prefix('#') else {
+            break;
+        };
+        let c = c.trim();
+        if c.is_empty() {
+            break;
+        }
+        if !out.is_empty() {
+            out.push(' ');
+        }
+        out.push_str(c);
+    }
+    out
+}
+
+async fn list_scenes() -> Result<Response, ApiError> {
+    let mut scenes = Vec::new();
+    for name in bundled::names() {
+        let text = bundled::find(name).expect("listed scene exists");
+        let scene = Scene::parse(text, Format::Toml)
+            .map_err(|e| ApiError::internal(format!("bundled scene {name}: {e}")))?;
+        let est = sim::estimate(&scene);
+        scenes.push(json!({
+            "name": name,
+            "method": est.method,
+            "dims": est.dims,
+            "description": description(text),
+            "estimate": est,
+            "source": text,
+        }));
+    }
+    Ok(axum::Json(json!({ "scenes": scenes })).into_response())
+}
+
+async fn check_scene(
+    State(shared): Shr,
+    RawQuery(raw): RawQuery,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    let pairs = query_pairs(raw.as_deref(), &["backend"])?;
+    let (scene, _, _) = scene_from_body(&headers, body, shared.config.limits.max_body_bytes)?;
+    let backend = parse_backend(&pairs, scene.method())?;
+    let est = sim::estimate(&scene);
+    let limits = limit_errors(&shared, &scene, &est);
+    Ok(axum::Json(json!({
+        "valid": true,
+        "runnable": limits.is_empty(),
+        "name": scene.name,
+        "method": est.method,
+        "backend": backend.as_str(),
+        "warnings": scene.warnings,
+        "limit_errors": limits,
+        "estimate": est,
+    }))
+    .into_response())
+}
+
+async fn healthz(State(shared): Shr) -> Result<Response, ApiError> {
+    let stopping = !shared.intake_open.load(Ordering::Acquire);
+    Ok(axum::Json(json!({
+        "status": if stopping { "stopping" } else { "ok" },
+        "version": env!("CARGO_PKG_VERSION"),
+        "uptime_seconds": shared.started.elapsed().as_secs_f64(),
+        "workers": { "gpu": 1, "cpu": shared.config.cpu_workers.max(1) },
+        "queue_depth": {
+            "gpu": shared.store.queue_depth(Queue::Gpu)?,
+            "cpu": shared.store.queue_depth(Queue::Cpu)?,
+        },
+    }))
+    .into_response())
+}
+
+async fn metrics(State(shared): Shr) -> Result<Response, ApiError> {
+    let mut m = String::new();
+    let _ = writeln!(
+        m,
+        "# HELP sphonic_queue_depth Runs waiting, by queue.\n# TYPE sphonic_queue_depth gauge"
+    );
+    for q in [Queue::Gpu, Queue::Cpu] {
+        let _ = writeln!(
+            m,
+            "sphonic_queue_depth{{queue=\"{}\"}} {}",
+            q.as_str(),
+            shared.store.queue_depth(q)?
+        );
+    }
+    let _ = writeln!(
+        m,
+        "# HELP sphonic_runs Runs in the store, by state.\n# TYPE sphonic_runs gauge"
+    );
+    for (state, n) in shared.store.count_by_state()? {
+        let _ = writeln!(m, "sphonic_runs{{state=\"{}\"}} {n}", state.as_str());
+    }
+    let _ = writeln!(
+        m,
+        "# HELP sphonic_run_steps_per_second Solver steps per second of each running run.\n# TYPE sphonic_run_steps_per_second gauge"
+    );
+    for run in shared.active_runs() {
+        let rate = run
+            .progress
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+            .map_or(0.0, |p| p.steps_per_second);
+        let _ = writeln!(
+            m,
+            "sphonic_run_steps_per_second{{run=\"{}\"}} {rate}",
+            run.id
+        );
+    }
+    let _ = writeln!(
+        m,
+        "# HELP sphonic_websocket_clients Open probe WebSockets.\n# TYPE sphonic_websocket_clients gauge\nsphonic_websocket_clients {}",
+        shared.ws_clients.load(Ordering::Relaxed)
+    );
+    Ok((
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
+        m,
+    )
+        .into_response())
+}

@@ -1,0 +1,271 @@
+//! The simulation service: HTTP API, a run queue with one GPU worker and a pool of CPU
+//! workers, live probe streams over WebSocket, MCAP downloads (DESIGN.md "HTTP API").
+//!
+//! The last stage of the data flow and the only async one. Handlers validate and store;
+//! workers (threads, see [`worker`]) claim runs from the [`store`] and drive them through
+//! `run::run` with an MCAP recorder and a live log as sinks; WebSocket clients read the
+//! live log at their own pace ([`ws`]). [`serve`] takes its own shutdown future, so tests
+//! and the CLI (SIGTERM/Ctrl-C) stop it the same way.
+
+pub mod download;
+pub mod error;
+pub mod http;
+pub mod store;
+pub mod time;
+pub mod worker;
+pub mod ws;
+
+use crate::sink::live::LiveLog;
+use std::collections::{HashMap, VecDeque};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use store::{Queue, Store};
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use worker::{ActiveRun, JobBoard, StopReason};
+
+/// What the service refuses, so that no request can crash it or run it out of memory.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Request body, bytes.
+    pub max_body_bytes: usize,
+    /// SPH particles per scene.
+    pub max_particles: usize,
+    /// Lumped masses per scene.
+    pub max_masses: usize,
+    /// Solver steps per scene.
+    pub max_steps: u64,
+    /// Probe samples per scene (they are held in memory for live streams).
+    pub max_probe_samples: u64,
+    /// Queued runs per client.
+    pub max_queued_per_client: i64,
+    /// Open WebSockets, all clients together.
+    pub max_websockets: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_body_bytes: 1 << 20,
+            max_particles: 20_000_000,
+            max_masses: 50_000_000,
+            max_steps: 100_000_000,
+            max_probe_samples: 20_000_000,
+            max_queued_per_client: 100,
+            max_websockets: 256,
+        }
+    }
+}
+
+/// What to do with running runs when the server is told to stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnShutdown {
+    /// Stop them now; they end `interrupted` and are requeued for the next start.
+    Cancel,
+    /// Let them finish first (queued runs stay queued).
+    Finish,
+}
+
+/// Service settings; `Config::new(dir)` gives the embedded defaults.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The store (`sphonic.db`) and run files (`runs/`) live here.
+    pub data_dir: PathBuf,
+    /// When set, every request must carry `Authorization: Bearer <token>`.
+    pub token: Option<String>,
+    /// Size of the CPU worker pool.
+    pub cpu_workers: usize,
+    pub limits: Limits,
+    pub on_shutdown: OnShutdown,
+    /// Interval of WebSocket heartbeats.
+    pub heartbeat: Duration,
+    /// Frames a live client may fall behind before it is told `lagged` and skips ahead.
+    pub max_client_lag: u64,
+    /// How often a running run's progress is written to the store.
+    pub progress_write_interval: Duration,
+    /// Finished runs whose probe log stays in memory for late WebSocket clients.
+    pub kept_logs: usize,
+}
+
+impl Config {
+    pub fn new(data_dir: impl Into<PathBuf>) -> Config {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+        Config {
+            data_dir: data_dir.into(),
+            token: None,
+            cpu_workers: cores.saturating_sub(1).max(1),
+            limits: Limits::default(),
+            on_shutdown: OnShutdown::Cancel,
+            heartbeat: Duration::from_secs(15),
+            max_client_lag: 8192,
+            progress_write_interval: Duration::from_secs(2),
+            kept_logs: 16,
+        }
+    }
+}
+
+/// State shared by handlers and workers.
+pub struct Shared {
+    pub config: Config,
+    pub store: Store,
+    pub runs_dir: PathBuf,
+    pub board: JobBoard,
+    /// Runs a worker is executing, by id.
+    active: Mutex<HashMap<String, Arc<ActiveRun>>>,
+    /// Probe logs of recently finished runs, oldest first.
+    kept: Mutex<VecDeque<(String, Arc<LiveLog>)>>,
+    /// POST /v1/runs accepted.
+    pub intake_open: AtomicBool,
+    /// Workers take no new runs.
+    pub stopping: AtomicBool,
+    /// Set once WebSockets should close (1001).
+    pub closing: watch::Sender<bool>,
+    pub ws_clients: AtomicUsize,
+    pub started: std::time::Instant,
+}
+
+impl Shared {
+    fn activate(&self, run: Arc<ActiveRun>) {
+        self.lock_active().insert(run.id.clone(), run);
+    }
+
+    /// Moves a finished run's live log to the kept logs, ended.
+    fn retire(&self, id: &str) {
+        let Some(run) = self.lock_active().remove(id) else {
+            return;
+        };
+        run.live.end();
+        let mut kept = self.kept.lock().unwrap_or_else(|p| p.into_inner());
+        kept.push_back((id.to_string(), run.live.clone()));
+        while kept.len() > self.config.kept_logs {
+            kept.pop_front();
+        }
+    }
+
+    fn lock_active(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<ActiveRun>>> {
+        self.active.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    pub fn active(&self, id: &str) -> Option<Arc<ActiveRun>> {
+        self.lock_active().get(id).cloned()
+    }
+
+    pub fn active_runs(&self) -> Vec<Arc<ActiveRun>> {
+        self.lock_active().values().cloned().collect()
+    }
+
+    /// The probe log of a running or recently finished run.
+    pub fn live_log(&self, id: &str) -> Option<Arc<LiveLog>> {
+        if let Some(a) = self.active(id) {
+            return Some(a.live.clone());
+        }
+        let kept = self.kept.lock().unwrap_or_else(|p| p.into_inner());
+        kept.iter().find(|(k, _)| k == id).map(|(_, l)| l.clone())
+    }
+}
+
+/// A started service: its shared state and worker threads.
+pub struct Service {
+    pub shared: Arc<Shared>,
+    workers: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Service {
+    /// Opens the store, recovers runs a dead process left running, starts the workers.
+    pub fn start(config: Config) -> anyhow::Result<Service> {
+        let runs_dir = config.data_dir.join("runs");
+        std::fs::create_dir_all(&runs_dir)
+            .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", runs_dir.display()))?;
+        let db = config.data_dir.join("sphonic.db");
+        let store = Store::open(&db)
+            .map_err(|e| anyhow::anyhow!("cannot open the store {}: {e}", db.display()))?;
+        let recovered = store.recover()?;
+        if !recovered.is_empty() {
+            tracing::warn!(
+                runs = ?recovered,
+                "runs left running by an earlier process are marked interrupted"
+            );
+        }
+        let cpu_workers = config.cpu_workers.max(1);
+        let shared = Arc::new(Shared {
+            config,
+            store,
+            runs_dir,
+            board: JobBoard::default(),
+            active: Mutex::new(HashMap::new()),
+            kept: Mutex::new(VecDeque::new()),
+            intake_open: AtomicBool::new(true),
+            stopping: AtomicBool::new(false),
+            closing: watch::Sender::new(false),
+            ws_clients: AtomicUsize::new(0),
+            started: std::time::Instant::now(),
+        });
+        let mut workers = Vec::new();
+        let queues = std::iter::once(("gpu-worker".to_string(), Queue::Gpu))
+            .chain((0..cpu_workers).map(|i| (format!("cpu-worker-{i}"), Queue::Cpu)));
+        for (name, queue) in queues {
+            let s = shared.clone();
+            workers.push(
+                std::thread::Builder::new()
+                    .name(name)
+                    .spawn(move || worker::work(s, queue))?,
+            );
+        }
+        Ok(Service { shared, workers })
+    }
+
+    /// Stops intake, stops or drains running runs (per `on_shutdown`), closes WebSockets
+    /// with 1001 and waits for the workers.
+    pub async fn stop(self) {
+        let shared = self.shared.clone();
+        shared.intake_open.store(false, Ordering::Release);
+        shared.stopping.store(true, Ordering::Release);
+        if shared.config.on_shutdown == OnShutdown::Cancel {
+            // Streams close with 1001 first: the runs they follow are being cut short.
+            shared.closing.send_replace(true);
+            for run in shared.active_runs() {
+                run.stop(StopReason::Shutdown);
+            }
+        }
+        shared.board.notify();
+        let workers = self.workers;
+        let _ = tokio::task::spawn_blocking(move || {
+            for w in workers {
+                let _ = w.join();
+            }
+        })
+        .await;
+        shared.closing.send_replace(true);
+    }
+}
+
+/// Serves the API on `listener` until `shutdown` resolves, then stops cleanly: no new runs,
+/// running runs stopped or finished, WebSockets closed with 1001, workers joined.
+pub async fn serve(
+    listener: TcpListener,
+    config: Config,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let service = Service::start(config)?;
+    let app = http::router(service.shared.clone());
+    let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel::<()>();
+    let stopper = tokio::spawn(async move {
+        shutdown.await;
+        tracing::info!("shutting down");
+        service.stop().await;
+        let _ = stopped_tx.send(());
+    });
+    axum::serve(
+        listener,
+        app.into_make_service_with_connect_info::<SocketAddr>(),
+    )
+    .with_graceful_shutdown(async move {
+        let _ = stopped_rx.await;
+    })
+    .await?;
+    stopper.await?;
+    Ok(())
+}

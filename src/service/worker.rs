@@ -1,0 +1,277 @@
+//! Workers: plain threads that claim runs from the store and drive them through
+//! `run::run`, never on the async runtime. One thread serves the GPU queue (SPH, one run
+//! at a time: it owns the GPU), a pool serves the CPU queue (lumped, FDTD).
+
+use super::Shared;
+use super::store::{Finish, Queue, RunRow, RunState};
+use crate::run::{Outcome, Progress, RunOptions, RunSummary};
+use crate::scene::{Format, Scene};
+use crate::sim::{self, Backend};
+use crate::sink::Sink;
+use crate::sink::live::{LiveLog, LiveSink};
+use crate::sink::mcap::McapRecorder;
+use clap::ValueEnum;
+use std::panic::AssertUnwindSafe;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+/// Wakes idle workers when a run is queued.
+#[derive(Default)]
+pub struct JobBoard {
+    generation: Mutex<u64>,
+    posted: Condvar,
+}
+
+impl JobBoard {
+    pub fn notify(&self) {
+        *self.generation.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+        self.posted.notify_all();
+    }
+
+    /// Waits until something is posted or `timeout` passes.
+    fn wait(&self, seen: u64, timeout: Duration) -> u64 {
+        let guard = self.generation.lock().unwrap_or_else(|p| p.into_inner());
+        let (guard, _) = self
+            .posted
+            .wait_timeout_while(guard, timeout, |g| *g == seen)
+            .unwrap_or_else(|p| p.into_inner());
+        *guard
+    }
+
+    fn generation(&self) -> u64 {
+        *self.generation.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// Why a running run was asked to stop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// `POST /v1/runs/{id}/cancel`.
+    Cancelled,
+    /// The server is shutting down.
+    Shutdown,
+}
+
+/// A run a worker is executing, as the HTTP side sees it.
+pub struct ActiveRun {
+    pub id: String,
+    pub cancel: Arc<AtomicBool>,
+    pub reason: Mutex<Option<StopReason>>,
+    pub live: Arc<LiveLog>,
+    pub progress: Mutex<Option<Progress>>,
+    pub backend: Mutex<Option<String>>,
+}
+
+impl ActiveRun {
+    pub fn stop(&self, reason: StopReason) {
+        let mut r = self.reason.lock().unwrap_or_else(|p| p.into_inner());
+        r.get_or_insert(reason);
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Path of a run's MCAP file.
+pub fn run_file(shared: &Shared, id: &str) -> PathBuf {
+    shared.runs_dir.join(format!("{id}.mcap"))
+}
+
+/// The worker thread body: claim, run, record, until the service stops.
+pub fn work(shared: Arc<Shared>, queue: Queue) {
+    let mut seen = shared.board.generation();
+    while !shared.stopping.load(Ordering::Acquire) {
+        match shared.store.claim_next(queue) {
+            Ok(Some(row)) => {
+                let id = row.id.clone();
+                let result = std::panic::catch_unwind(AssertUnwindSafe(|| execute(&shared, row)));
+                if result.is_err() {
+                    tracing::error!(run = %id, "worker panicked while running the run");
+                    let _ = shared.store.finish(
+                        &id,
+                        RunState::Failed,
+                        &Finish {
+                            error: Some("internal error in the solver (see server log)".into()),
+                            ..Finish::default()
+                        },
+                    );
+                    shared.retire(&id);
+                }
+            }
+            Ok(None) => seen = shared.board.wait(seen, Duration::from_millis(250)),
+            Err(e) => {
+                tracing::error!("store: cannot claim a run: {e}");
+                std::thread::sleep(Duration::from_secs(1));
+            }
+        }
+    }
+}
+
+fn execute(shared: &Arc<Shared>, row: RunRow) {
+    let active = Arc::new(ActiveRun {
+        id: row.id.clone(),
+        cancel: Arc::new(AtomicBool::new(false)),
+        reason: Mutex::new(None),
+        live: Arc::new(LiveLog::new()),
+        progress: Mutex::new(None),
+        backend: Mutex::new(None),
+    });
+    shared.activate(active.clone());
+    // A shutdown that began between claim and activation still stops this run.
+    if shared.stopping.load(Ordering::Acquire) {
+        active.stop(StopReason::Shutdown);
+    }
+    tracing::info!(run = %row.id, scene = %row.scene_name, "run started");
+    let (state, finish) = match prepare(shared, &row) {
+        Ok((scene, mut solver)) => {
+            let info = solver.info();
+            *active.backend.lock().unwrap_or_else(|p| p.into_inner()) =
+                Some(info.backend.to_string());
+            drive(shared, &active, &row, &scene, solver.as_mut())
+        }
+        Err(error) => (
+            RunState::Failed,
+            Finish {
+                error: Some(error),
+                ..Finish::default()
+            },
+        ),
+    };
+    tracing::info!(run = %row.id, state = state.as_str(), "run ended");
+    let stored = if state == RunState::Interrupted {
+        shared
+            .store
+            .finish(&row.id, RunState::Running, &finish)
+            .and_then(|()| {
+                shared
+                    .store
+                    .interrupt(&row.id, "the server shut down while the run was running")
+                    .map(|_| ())
+            })
+    } else {
+        shared.store.finish(&row.id, state, &finish)
+    };
+    if let Err(e) = stored {
+        tracing::error!(run = %row.id, "store: cannot record the run's end: {e}");
+    }
+    shared.board.notify();
+    shared.retire(&row.id);
+}
+
+type Prepared = (Scene, Box<dyn sim::Simulation>);
+
+fn prepare(shared: &Shared, row: &RunRow) -> Result<Prepared, String> {
+    let format = if row.format == "json" {
+        Format::Json
+    } else {
+        Format::Toml
+    };
+    let scene = Scene::parse(&row.source, format)
+        .map_err(|e| format!("the stored scene no longer validates: {e}"))?;
+    let backend = Backend::from_str(&row.backend, true)
+        .map_err(|_| format!("unknown backend `{}`", row.backend))?;
+    let solver = sim::build(&scene, backend).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&shared.runs_dir)
+        .map_err(|e| format!("cannot create {}: {e}", shared.runs_dir.display()))?;
+    Ok((scene, solver))
+}
+
+fn drive(
+    shared: &Arc<Shared>,
+    active: &Arc<ActiveRun>,
+    row: &RunRow,
+    scene: &Scene,
+    solver: &mut dyn sim::Simulation,
+) -> (RunState, Finish) {
+    let path = run_file(shared, &row.id);
+    let mut recorder = match McapRecorder::create(&path) {
+        Ok(r) => r,
+        Err(e) => {
+            let finish = Finish {
+                error: Some(e),
+                ..Finish::default()
+            };
+            return (RunState::Failed, finish);
+        }
+    };
+    let mut live = LiveSink::new(active.live.clone());
+    let mut job = JobSink {
+        shared: shared.clone(),
+        active: active.clone(),
+        last_write: Instant::now(),
+    };
+    let options = RunOptions {
+        cancel: active.cancel.clone(),
+        progress_interval: Duration::from_millis(200),
+    };
+    let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder, &mut live, &mut job];
+    let summary = crate::run::run(scene, solver, &mut sinks, &options);
+    let reason = *active.reason.lock().unwrap_or_else(|p| p.into_inner());
+    ending(&summary, reason, active)
+}
+
+fn ending(
+    summary: &RunSummary,
+    reason: Option<StopReason>,
+    active: &ActiveRun,
+) -> (RunState, Finish) {
+    let progress = active
+        .progress
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone()
+        .map(|mut p| {
+            p.sim_time = summary.sim_time;
+            p.steps = summary.steps;
+            p.fraction = (summary.sim_time / p.duration.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+            p.eta = None;
+            p
+        });
+    let mut finish = Finish {
+        backend_used: Some(summary.info.backend.to_string()),
+        adapter: Some(summary.info.adapter.clone()),
+        progress: progress.map(|p| serde_json::to_string(&p).expect("progress serialises")),
+        summary: Some(serde_json::to_string(summary).expect("summary serialises")),
+        ..Finish::default()
+    };
+    let state = match &summary.outcome {
+        Outcome::Succeeded => RunState::Succeeded,
+        Outcome::Diverged(d) => {
+            finish.error = Some(d.to_string());
+            finish.divergence = Some(serde_json::to_string(d).expect("divergence serialises"));
+            RunState::Diverged
+        }
+        Outcome::Cancelled if reason == Some(StopReason::Shutdown) => RunState::Interrupted,
+        Outcome::Cancelled => RunState::Cancelled,
+        Outcome::Failed { error } => {
+            finish.error = Some(error.clone());
+            RunState::Failed
+        }
+    };
+    (state, finish)
+}
+
+/// Keeps the job record's progress current.
+struct JobSink {
+    shared: Arc<Shared>,
+    active: Arc<ActiveRun>,
+    last_write: Instant,
+}
+
+impl Sink for JobSink {
+    fn progress(&mut self, p: &Progress) {
+        *self
+            .active
+            .progress
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = Some(p.clone());
+        // The store sees progress now and then, so a restart shows where a run had got.
+        if self.last_write.elapsed() >= self.shared.config.progress_write_interval {
+            self.last_write = Instant::now();
+            let json = serde_json::to_string(p).expect("progress serialises");
+            if let Err(e) = self.shared.store.set_progress(&self.active.id, &json) {
+                tracing::warn!(run = %self.active.id, "store: cannot record progress: {e}");
+            }
+        }
+    }
+}

@@ -1,0 +1,327 @@
+//! `GET /v1/runs/{id}/probes`: a run's probe samples over a WebSocket.
+//!
+//! Each client reads the run's live log with its own cursor (see `sink::live`), so it first
+//! gets what was already recorded, then the live stream, with no gap and no duplicate, and
+//! the solver never waits for it. Messages are JSON text, each with `seq`:
+//!
+//! - `start`: the selection (probes, decimation, first seq) and the run's state;
+//! - `sample`: one probe frame, `seq` = frame index, `probes.<name>` = the exact JSON of that
+//!   probe's `/probes/<name>` MCAP message;
+//! - `lagged`: the client fell more than `max_client_lag` frames behind the live head and
+//!   skips to `seq`;
+//! - `heartbeat`: nothing new for a while (also a WebSocket ping);
+//! - `status`: the run ended (`seq` = frames recorded); the server then closes with 1000.
+//!
+//! Query: `probes=a,b` (default all), `every=n` (frames with seq % n == 0), `from_seq=n`
+//! (resume: frames with seq ≥ n). A server shutdown closes with 1001.
+
+use super::Shared;
+use super::error::ApiError;
+use super::http::{find_run, int_param, param, query_pairs, resource};
+use super::store::RunRow;
+use crate::scene::{Format, Scene};
+use crate::sink::live::{Frame, LiveLog};
+use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, close_code};
+use axum::extract::{Path, RawQuery, State};
+use axum::http::StatusCode;
+use axum::response::Response;
+use futures_util::{SinkExt, StreamExt};
+use mcap::read::{MessageStream, Options};
+use serde_json::json;
+use std::fmt::Write;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+/// A client whose socket takes longer than this to accept one message is dropped.
+const WRITE_TIMEOUT: Duration = Duration::from_secs(30);
+/// Frames read from the log per batch.
+const BATCH: usize = 512;
+
+/// What one client asked for.
+struct Selection {
+    /// Indices into the scene's probes, in scene order.
+    probes: Vec<usize>,
+    names: Vec<String>,
+    every: u64,
+    from_seq: u64,
+}
+
+pub async fn probes(
+    State(shared): State<Arc<Shared>>,
+    Path(id): Path<String>,
+    RawQuery(raw): RawQuery,
+    upgrade: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+) -> Result<Response, ApiError> {
+    let pairs = query_pairs(raw.as_deref(), &["probes", "every", "from_seq"])?;
+    let row = find_run(&shared, &id)?;
+    let names = probe_names(&row)?;
+    let probes = match param(&pairs, "probes") {
+        None => (0..names.len()).collect(),
+        Some(list) => list
+            .split(',')
+            .filter(|s| !s.is_empty())
+            .map(|want| {
+                names.iter().position(|n| n == want).ok_or_else(|| {
+                    ApiError::bad_request(
+                        "bad-query",
+                        format!(
+                            "query parameter `probes`: the scene has no probe `{want}` (it has {})",
+                            names.join(", ")
+                        ),
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    let selection = Selection {
+        names: probes.iter().map(|&i| names[i].clone()).collect(),
+        probes,
+        every: int_param(&pairs, "every", 1, 1 << 32)?.unwrap_or(1),
+        from_seq: int_param(&pairs, "from_seq", 0, u64::MAX >> 1)?.unwrap_or(0),
+    };
+    let upgrade = upgrade.map_err(|e| {
+        ApiError::new(
+            StatusCode::UPGRADE_REQUIRED,
+            "websocket-required",
+            "WebSocket required",
+            format!("this route is a WebSocket; connect with a WebSocket client ({e})"),
+        )
+    })?;
+    // Count the client before the upgrade so concurrent connects cannot overshoot the limit.
+    let open = shared.ws_clients.fetch_add(1, Ordering::AcqRel);
+    if open >= shared.config.limits.max_websockets {
+        shared.ws_clients.fetch_sub(1, Ordering::AcqRel);
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "too-many-websockets",
+            "Too many WebSockets",
+            format!(
+                "this server has {} probe streams open, its limit",
+                shared.config.limits.max_websockets
+            ),
+        )
+        .with_header(axum::http::header::RETRY_AFTER, "10"));
+    }
+    let guard = ClientGuard(shared.clone());
+    Ok(upgrade.on_upgrade(move |socket| async move {
+        let _guard = guard;
+        let id = row.id.clone();
+        if let Err(e) = stream(shared, row, selection, socket).await {
+            tracing::debug!(run = %id, "probe stream ended: {e}");
+        }
+    }))
+}
+
+struct ClientGuard(Arc<Shared>);
+
+impl Drop for ClientGuard {
+    fn drop(&mut self) {
+        self.0.ws_clients.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+fn probe_names(row: &RunRow) -> Result<Vec<String>, ApiError> {
+    let format = if row.format == "json" {
+        Format::Json
+    } else {
+        Format::Toml
+    };
+    let scene = Scene::parse(&row.source, format)
+        .map_err(|e| ApiError::internal(format!("stored scene of {}: {e}", row.id)))?;
+    Ok(scene.file.probes.iter().map(|p| p.name.clone()).collect())
+}
+
+type Sender = futures_util::stream::SplitSink<WebSocket, Message>;
+
+async fn send(tx: &mut Sender, text: String) -> Result<(), String> {
+    match tokio::time::timeout(WRITE_TIMEOUT, tx.send(Message::Text(text.into()))).await {
+        Ok(Ok(())) => Ok(()),
+        Ok(Err(e)) => Err(format!("send: {e}")),
+        Err(_) => Err("client too slow to read; dropped".into()),
+    }
+}
+
+async fn close(tx: &mut Sender, code: u16, reason: &'static str) {
+    let frame = CloseFrame {
+        code,
+        reason: Utf8Bytes::from_static(reason),
+    };
+    let _ =
+        tokio::time::timeout(Duration::from_secs(5), tx.send(Message::Close(Some(frame)))).await;
+}
+
+fn sample_message(frame: &Frame, sel: &Selection) -> String {
+    let mut s = String::with_capacity(64 + 128 * sel.probes.len());
+    let _ = write!(
+        s,
+        "{{\"type\":\"sample\",\"seq\":{},\"t\":{},\"probes\":{{",
+        frame.seq,
+        serde_json::to_string(&frame.t).expect("a time serialises")
+    );
+    for (k, (&i, name)) in sel.probes.iter().zip(&sel.names).enumerate() {
+        if k > 0 {
+            s.push(',');
+        }
+        s.push_str(&serde_json::to_string(name).expect("a name serialises"));
+        s.push(':');
+        s.push_str(frame.probes.get(i).map_or("null", |p| p));
+    }
+    s.push_str("}}");
+    s
+}
+
+/// The log to stream: the live one, a kept one, or one read back from the run file; waits
+/// while the run is queued. `None`: the run ended without recording.
+async fn wait_for_log(
+    shared: &Arc<Shared>,
+    id: &str,
+    closing: &mut tokio::sync::watch::Receiver<bool>,
+) -> Result<Option<Arc<LiveLog>>, ApiError> {
+    loop {
+        if let Some(log) = shared.live_log(id) {
+            return Ok(Some(log));
+        }
+        let row = shared
+            .store
+            .get(id)?
+            .ok_or_else(|| ApiError::not_found(id))?;
+        if row.state.is_final() {
+            let path = super::worker::run_file(shared, id);
+            let names = probe_names(&row)?;
+            let log = tokio::task::spawn_blocking(move || replay_log(&path, names))
+                .await
+                .map_err(ApiError::internal)?;
+            return Ok(log.map(Arc::new));
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(100)) => {}
+            _ = closing.changed() => return Ok(None),
+        }
+    }
+}
+
+/// A finished run's probe frames, read back from its (possibly truncated) run file.
+pub fn replay_log(path: &std::path::Path, names: Vec<String>) -> Option<LiveLog> {
+    let buf = std::fs::read(path).ok()?;
+    let complete = buf.len() >= 16 && buf[buf.len() - 8..] == *mcap::MAGIC;
+    let mut options = Options::ValidateChunkCrcs.into();
+    if !complete {
+        options |= Options::IgnoreEndMagic;
+    }
+    let mut per_probe: Vec<Vec<(f64, Arc<str>)>> = vec![Vec::new(); names.len()];
+    for message in MessageStream::new_with_options(&buf, options).ok()? {
+        let Ok(m) = message else { break };
+        let Some(name) = m.channel.topic.strip_prefix("/probes/") else {
+            continue;
+        };
+        let Some(i) = names.iter().position(|n| n == name) else {
+            continue;
+        };
+        let Ok(text) = std::str::from_utf8(&m.data) else {
+            continue;
+        };
+        let t = serde_json::from_str::<serde_json::Value>(text)
+            .ok()
+            .and_then(|v| v["t"].as_f64())
+            .unwrap_or(f64::NAN);
+        per_probe[i].push((t, Arc::from(text)));
+    }
+    // A file cut short may end mid-frame: keep whole frames only.
+    let n = per_probe.iter().map(Vec::len).min().unwrap_or(0);
+    let frames = (0..n)
+        .map(|k| {
+            let t = per_probe.first().map_or(0.0, |p| p[k].0);
+            (t, per_probe.iter().map(|p| p[k].1.clone()).collect())
+        })
+        .collect();
+    Some(LiveLog::from_frames(names, frames))
+}
+
+async fn stream(
+    shared: Arc<Shared>,
+    row: RunRow,
+    sel: Selection,
+    socket: WebSocket,
+) -> Result<(), String> {
+    let (mut tx, mut rx) = socket.split();
+    let mut closing = shared.closing.subscribe();
+    // Incoming frames: only Close matters (pongs and text are ignored).
+    let (gone_tx, mut gone) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(async move {
+        while let Some(Ok(m)) = rx.next().await {
+            if matches!(m, Message::Close(_)) {
+                break;
+            }
+        }
+        let _ = gone_tx.send(());
+    });
+    let start = json!({
+        "type": "start", "seq": sel.from_seq, "run": row.id, "state": row.state.as_str(),
+        "probes": sel.names, "every": sel.every,
+    });
+    send(&mut tx, start.to_string()).await?;
+    let log = match wait_for_log(&shared, &row.id, &mut closing).await {
+        Ok(log) => log,
+        Err(e) => return Err(e.to_string()),
+    };
+    let Some(log) = log else {
+        if *closing.borrow() {
+            close(&mut tx, close_code::AWAY, "server shutting down").await;
+            return Ok(());
+        }
+        return finish(&shared, &row.id, &mut tx, 0).await;
+    };
+    let mut head_rx = log.subscribe();
+    let join_head = log.head().frames;
+    let mut cursor = sel.from_seq;
+    let every = sel.every;
+    let mut heartbeat = tokio::time::interval(shared.config.heartbeat);
+    heartbeat.tick().await;
+    loop {
+        let head = log.head();
+        if cursor >= join_head && head.frames.saturating_sub(cursor) > shared.config.max_client_lag
+        {
+            let skipped = head.frames - cursor;
+            cursor = head.frames;
+            let msg = json!({"type": "lagged", "seq": cursor, "skipped": skipped});
+            send(&mut tx, msg.to_string()).await?;
+        }
+        let (frames, next) = log.read(cursor, BATCH, |s| s % every == 0);
+        for f in &frames {
+            send(&mut tx, sample_message(f, &sel)).await?;
+        }
+        cursor = next;
+        if !frames.is_empty() {
+            heartbeat.reset();
+        }
+        if cursor < head.frames {
+            continue;
+        }
+        if head.ended {
+            return finish(&shared, &row.id, &mut tx, head.frames).await;
+        }
+        tokio::select! {
+            changed = head_rx.changed() => { if changed.is_err() { return Ok(()); } }
+            _ = heartbeat.tick() => {
+                send(&mut tx, json!({"type": "heartbeat", "seq": cursor}).to_string()).await?;
+                let _ = tx.send(Message::Ping(Default::default())).await;
+            }
+            _ = closing.changed() => {
+                close(&mut tx, close_code::AWAY, "server shutting down").await;
+                return Ok(());
+            }
+            _ = &mut gone => return Ok(()),
+        }
+    }
+}
+
+async fn finish(shared: &Shared, id: &str, tx: &mut Sender, frames: u64) -> Result<(), String> {
+    let run = find_run(shared, id)
+        .and_then(|r| resource(shared, &r))
+        .map_err(|e| e.to_string())?;
+    let msg = json!({"type": "status", "seq": frames, "state": run["state"], "run": run});
+    send(tx, msg.to_string()).await?;
+    close(tx, close_code::NORMAL, "run ended").await;
+    Ok(())
+}

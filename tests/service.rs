@@ -1,0 +1,1051 @@
+//! The service against real sockets: a server on an ephemeral port (in this process, with
+//! its own shutdown), HTTP through reqwest, probe streams through tokio-tungstenite.
+//!
+//! References: the MCAP file the same run recorded (streams must equal it sample for
+//! sample), the run's own sequence numbers (no gap, no duplicate), and the contract in
+//! api/openapi.yaml (router and document agree; every error is problem+json, never a 5xx).
+
+mod common;
+
+use futures_util::StreamExt;
+use serde_json::Value;
+use sphonic::analysis::report::RunFile;
+use sphonic::service::{Config, serve};
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+
+struct Server {
+    addr: SocketAddr,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    task: tokio::task::JoinHandle<anyhow::Result<()>>,
+    http: reqwest::Client,
+    token: Option<String>,
+}
+
+impl Server {
+    async fn start(dir: &std::path::Path, configure: impl FnOnce(&mut Config)) -> Server {
+        let mut config = Config::new(dir);
+        config.cpu_workers = 1;
+        configure(&mut config);
+        let token = config.token.clone();
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(serve(listener, config, async {
+            let _ = rx.await;
+        }));
+        Server {
+            addr,
+            stop: Some(tx),
+            task,
+            http: reqwest::Client::new(),
+            token,
+        }
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("http://{}{path}", self.addr)
+    }
+
+    fn req(&self, method: reqwest::Method, path: &str) -> reqwest::RequestBuilder {
+        let r = self.http.request(method, self.url(path));
+        match &self.token {
+            Some(t) => r.bearer_auth(t),
+            None => r,
+        }
+    }
+
+    async fn submit(&self, scene: &str) -> Value {
+        let r = self
+            .req(reqwest::Method::POST, "/v1/runs")
+            .header("content-type", "application/toml")
+            .body(scene.to_string())
+            .send()
+            .await
+            .unwrap();
+        let status = r.status();
+        let body: Value = r.json().await.unwrap();
+        assert_eq!(status, 202, "submit: {body}");
+        body
+    }
+
+    async fn run(&self, id: &str) -> Value {
+        self.req(reqwest::Method::GET, &format!("/v1/runs/{id}"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap()
+    }
+
+    /// Polls a run until `done` holds, failing after `limit`.
+    async fn wait_for(&self, id: &str, limit: Duration, done: impl Fn(&Value) -> bool) -> Value {
+        let t0 = Instant::now();
+        loop {
+            let r = self.run(id).await;
+            if done(&r) {
+                return r;
+            }
+            assert!(t0.elapsed() < limit, "run {id} did not get there: {r}");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    async fn download(&self, id: &str) -> Vec<u8> {
+        let r = self
+            .req(reqwest::Method::GET, &format!("/v1/runs/{id}/result.mcap"))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+        r.bytes().await.unwrap().to_vec()
+    }
+
+    async fn ws(
+        &self,
+        id: &str,
+        query: &str,
+    ) -> tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>
+    {
+        let url = format!("ws://{}/v1/runs/{id}/probes{query}", self.addr);
+        let mut request = url.into_client_request().unwrap();
+        if let Some(t) = &self.token {
+            request
+                .headers_mut()
+                .insert("authorization", format!("Bearer {t}").parse().unwrap());
+        }
+        tokio_tungstenite::connect_async(request).await.unwrap().0
+    }
+
+    async fn stop(mut self) {
+        let _ = self.stop.take().unwrap().send(());
+        self.task.await.unwrap().unwrap();
+    }
+}
+
+fn finished(r: &Value) -> bool {
+    !matches!(r["state"].as_str(), Some("queued" | "running"))
+}
+
+fn running_with_steps(r: &Value) -> bool {
+    r["state"] == "running" && r["progress"]["steps"].as_u64().unwrap_or(0) > 0
+}
+
+/// The open-tube lumped scene over `duration` simulated seconds, sampled at `rate` Hz.
+fn lumped_scene(duration: f64, rate: u32) -> String {
+    let text = std::fs::read_to_string(common::repo("scenes/lumped-open-tube.toml")).unwrap();
+    text.replace("duration = 1.0", &format!("duration = {duration}"))
+        .replace("sample_rate = 20000", &format!("sample_rate = {rate}"))
+}
+
+/// What a probe stream delivered.
+#[derive(Default)]
+struct Received {
+    samples: Vec<Value>,
+    status: Option<Value>,
+    close_code: Option<u16>,
+    lagged: u64,
+}
+
+async fn read_stream<S>(ws: &mut S, stop_after: Option<usize>) -> Received
+where
+    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    let mut got = Received::default();
+    while let Some(m) = tokio::time::timeout(Duration::from_secs(60), ws.next())
+        .await
+        .expect("stream silent for 60 s")
+    {
+        match m.expect("websocket error") {
+            Message::Text(t) => {
+                let v: Value = serde_json::from_str(&t).unwrap();
+                match v["type"].as_str() {
+                    Some("sample") => got.samples.push(v),
+                    Some("status") => got.status = Some(v),
+                    Some("lagged") => got.lagged += 1,
+                    _ => {}
+                }
+                if stop_after.is_some_and(|n| got.samples.len() >= n) {
+                    return got;
+                }
+            }
+            Message::Close(frame) => {
+                got.close_code = frame.map(|f| u16::from(f.code));
+                break;
+            }
+            _ => {}
+        }
+    }
+    got
+}
+
+/// `/probes/<name>` messages of a run file, parsed, per probe.
+fn recorded_probes(bytes: &[u8]) -> BTreeMap<String, Vec<Value>> {
+    let mut out: BTreeMap<String, Vec<Value>> = BTreeMap::new();
+    let options = mcap::read::Options::ValidateChunkCrcs.into();
+    for m in mcap::read::MessageStream::new_with_options(bytes, options).unwrap() {
+        let m = m.unwrap();
+        if let Some(name) = m.channel.topic.strip_prefix("/probes/") {
+            out.entry(name.to_string())
+                .or_default()
+                .push(serde_json::from_slice(&m.data).unwrap());
+        }
+    }
+    out
+}
+
+fn seqs(samples: &[Value]) -> Vec<u64> {
+    samples.iter().map(|s| s["seq"].as_u64().unwrap()).collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn streamed_samples_equal_the_recorded_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let run = server.submit(&lumped_scene(0.2, 20000)).await;
+    let id = run["id"].as_str().unwrap();
+    let mut ws = server.ws(id, "").await;
+    let got = read_stream(&mut ws, None).await;
+    let status = got.status.expect("a final status message");
+    assert_eq!(status["state"], "succeeded", "{status}");
+    assert_eq!(got.close_code, Some(1000));
+    let recorded = recorded_probes(&server.download(id).await);
+    let mic = &recorded["near-end"];
+    // Reference: the MCAP file; measure: every streamed sample against its recorded twin.
+    assert_eq!(
+        got.samples.len(),
+        mic.len(),
+        "streamed {} samples, recorded {}",
+        got.samples.len(),
+        mic.len()
+    );
+    assert_eq!(
+        seqs(&got.samples),
+        (0..mic.len() as u64).collect::<Vec<_>>()
+    );
+    for (k, (s, r)) in got.samples.iter().zip(mic).enumerate() {
+        assert_eq!(&s["probes"]["near-end"], r, "sample {k} differs");
+    }
+    assert_eq!(status["seq"].as_u64(), Some(mic.len() as u64));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn late_subscriber_and_resume_miss_nothing_and_repeat_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let run = server.submit(&lumped_scene(3.0, 4000)).await;
+    let id = run["id"].as_str().unwrap().to_string();
+    // Join late: the run has recorded frames already.
+    server
+        .wait_for(&id, Duration::from_secs(60), |r| {
+            r["progress"]["fraction"].as_f64().unwrap_or(0.0) > 0.1
+        })
+        .await;
+    let late = tokio::spawn({
+        let mut ws = server.ws(&id, "").await;
+        async move { read_stream(&mut ws, None).await }
+    });
+    // A second client reads 500 frames, drops the connection, resumes from the next seq.
+    let mut first = server.ws(&id, "").await;
+    let part = read_stream(&mut first, Some(500)).await;
+    drop(first);
+    let last = *seqs(&part.samples).last().unwrap();
+    let mut again = server.ws(&id, &format!("?from_seq={}", last + 1)).await;
+    let rest = read_stream(&mut again, None).await;
+    let late = late.await.unwrap();
+    let total = rest.status.as_ref().expect("final status")["seq"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        late.status.as_ref().unwrap()["state"] == "succeeded",
+        "{:?}",
+        late.status
+    );
+    let all: Vec<u64> = (0..total).collect();
+    assert_eq!(
+        seqs(&late.samples),
+        all,
+        "late subscriber: gap or duplicate"
+    );
+    let mut resumed = seqs(&part.samples);
+    resumed.extend(seqs(&rest.samples));
+    assert_eq!(resumed, all, "resumed stream: gap or duplicate");
+    assert_eq!(late.lagged + rest.lagged, 0);
+    // Decimation and probe choice.
+    let mut every = server.ws(&id, "?every=100&probes=near-end").await;
+    let dec = read_stream(&mut every, None).await;
+    assert_eq!(
+        seqs(&dec.samples),
+        (0..total).step_by(100).collect::<Vec<_>>()
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn cancel_queued_and_running_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let long = lumped_scene(30.0, 2000);
+    let a = server.submit(&long).await;
+    let b = server.submit(&long).await;
+    let (a, b) = (a["id"].as_str().unwrap(), b["id"].as_str().unwrap());
+    server
+        .wait_for(a, Duration::from_secs(30), running_with_steps)
+        .await;
+    let queued = server.run(b).await;
+    assert_eq!(queued["state"], "queued");
+    assert_eq!(queued["queue_position"], 1);
+    // Queued: cancelled at once, nothing recorded.
+    let r = server
+        .req(reqwest::Method::POST, &format!("/v1/runs/{b}/cancel"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.json::<Value>().await.unwrap()["state"], "cancelled");
+    // Running: stops within a step batch and keeps its partial run file.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let r = server
+        .req(reqwest::Method::POST, &format!("/v1/runs/{a}/cancel"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let t0 = Instant::now();
+    let done = server.wait_for(a, Duration::from_secs(10), finished).await;
+    assert_eq!(done["state"], "cancelled", "{done}");
+    assert!(
+        t0.elapsed() < Duration::from_secs(2),
+        "cancel took {:?}",
+        t0.elapsed()
+    );
+    let file = RunFile::from_bytes(&server.download(a).await).unwrap();
+    let n = file.probes["near-end"].t.len();
+    assert!(n > 0 && !file.truncated, "partial file: {n} samples");
+    assert_eq!(file.metadata["run"]["outcome"], "cancelled");
+    let again = server
+        .req(reqwest::Method::POST, &format!("/v1/runs/{a}/cancel"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(again.status(), 409);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn one_gpu_worker_runs_sph_jobs_one_at_a_time_beside_cpu_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let sph = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace("duration = 0.0045", "duration = 0.02");
+    assert!(sph.contains("duration = 0.02"), "test scene edit failed");
+    let s1 = server.submit(&sph).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let s2 = server.submit(&sph).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&s1, Duration::from_secs(30), running_with_steps)
+        .await;
+    let l = server.submit(&lumped_scene(0.05, 2000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mut lumped_ran_beside_sph = false;
+    loop {
+        let list: Value = server
+            .req(reqwest::Method::GET, "/v1/runs?state=running")
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let running: Vec<&str> = list["runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["method"].as_str().unwrap())
+            .collect();
+        let sph_running = running.iter().filter(|m| **m == "sph").count();
+        assert!(sph_running <= 1, "{sph_running} SPH runs at once");
+        lumped_ran_beside_sph |= sph_running == 1 && running.contains(&"lumped");
+        if finished(&server.run(&s2).await) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let (r1, r2) = (server.run(&s1).await, server.run(&s2).await);
+    assert_eq!(
+        (r1["state"].as_str(), r2["state"].as_str()),
+        (Some("succeeded"), Some("succeeded"))
+    );
+    // FIFO on the GPU queue: the second started after the first ended.
+    assert!(r2["started_at"].as_str() >= r1["finished_at"].as_str());
+    let rl = server.wait_for(&l, Duration::from_secs(30), finished).await;
+    assert_eq!(rl["state"], "succeeded");
+    assert!(
+        lumped_ran_beside_sph || rl["finished_at"].as_str() < r2["finished_at"].as_str(),
+        "the lumped job waited for the SPH jobs: {rl}"
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn idempotency_key_returns_the_same_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let scene = lumped_scene(0.01, 2000);
+    let post = |body: String| {
+        server
+            .req(reqwest::Method::POST, "/v1/runs")
+            .header("idempotency-key", "abc-1")
+            .body(body)
+            .send()
+    };
+    let a: Value = post(scene.clone()).await.unwrap().json().await.unwrap();
+    let r = post(scene.clone()).await.unwrap();
+    assert_eq!(r.headers()["idempotent-replayed"], "true");
+    let b: Value = r.json().await.unwrap();
+    assert_eq!(a["id"], b["id"]);
+    let other = post(lumped_scene(0.02, 2000)).await.unwrap();
+    assert_eq!(other.status(), 422);
+    let list: Value = server
+        .req(reqwest::Method::GET, "/v1/runs")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(list["runs"].as_array().unwrap().len(), 1);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn list_pages_with_a_cursor() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let mut ids = Vec::new();
+    for _ in 0..5 {
+        ids.push(server.submit(&lumped_scene(0.001, 2000)).await["id"].clone());
+    }
+    let mut seen = Vec::new();
+    let mut path = "/v1/runs?limit=2".to_string();
+    loop {
+        let page: Value = server
+            .req(reqwest::Method::GET, &path)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        seen.extend(
+            page["runs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| r["id"].clone()),
+        );
+        match page["next_cursor"].as_str() {
+            Some(c) => path = format!("/v1/runs?limit=2&cursor={c}"),
+            None => break,
+        }
+    }
+    ids.reverse();
+    assert_eq!(seen, ids, "newest first, each once");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn shutdown_closes_streams_with_1001_and_a_restart_requeues() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let id = server.submit(&lumped_scene(30.0, 2000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let queued = server.submit(&lumped_scene(0.01, 2000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&id, Duration::from_secs(30), running_with_steps)
+        .await;
+    let mut ws = server.ws(&id, "").await;
+    let reader = tokio::spawn(async move { read_stream(&mut ws, None).await });
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    server.stop().await;
+    let got = reader.await.unwrap();
+    assert_eq!(got.close_code, Some(1001));
+    assert!(!got.samples.is_empty());
+
+    let server = Server::start(dir.path(), |_| {}).await;
+    let cut = server.run(&id).await;
+    assert_eq!(cut["state"], "interrupted", "{cut}");
+    let retry = cut["links"]["retry"]
+        .as_str()
+        .expect("requeued")
+        .to_string();
+    let retry_id = retry.rsplit('/').next().unwrap();
+    let r = server.run(retry_id).await;
+    assert_eq!(r["attempt"], 2);
+    assert!(matches!(r["state"].as_str(), Some("queued" | "running")));
+    // The queued run survived the restart and runs.
+    let q = server
+        .wait_for(&queued, Duration::from_secs(60), |r| r["state"] != "queued")
+        .await;
+    assert_ne!(q["state"], "interrupted");
+    let partial = RunFile::from_bytes(&server.download(&id).await).unwrap();
+    assert!(!partial.probes["near-end"].t.is_empty());
+    let _ = server
+        .req(
+            reqwest::Method::POST,
+            &format!("/v1/runs/{retry_id}/cancel"),
+        )
+        .send()
+        .await;
+    server.stop().await;
+}
+
+/// One row of the bad-request table: what was sent and what must come back.
+struct Bad {
+    what: &'static str,
+    method: reqwest::Method,
+    path: String,
+    headers: Vec<(&'static str, String)>,
+    body: Option<Vec<u8>>,
+    status: u16,
+    slug: &'static str,
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn bad_requests_get_the_right_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| {
+        c.token = Some("s3cret".into());
+        c.limits.max_body_bytes = 64 * 1024;
+        c.limits.max_queued_per_client = 3;
+        c.limits.max_masses = 10_000;
+    })
+    .await;
+    let done = server.submit(&lumped_scene(0.001, 2000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&done, Duration::from_secs(30), finished)
+        .await;
+    let auth = || ("authorization", "Bearer s3cret".to_string());
+    let toml = |case: &str| {
+        vec![
+            auth(),
+            ("content-type", "application/toml".to_string()),
+            ("x-case", case.to_string()),
+        ]
+    };
+    let json_h = vec![auth(), ("content-type", "application/json".to_string())];
+    let good = lumped_scene(0.001, 2000);
+    use reqwest::Method as M;
+    let rows = vec![
+        Bad {
+            what: "no token",
+            method: M::GET,
+            path: "/v1/runs".into(),
+            headers: vec![],
+            body: None,
+            status: 401,
+            slug: "unauthorized",
+        },
+        Bad {
+            what: "wrong token",
+            method: M::GET,
+            path: "/healthz".into(),
+            headers: vec![("authorization", "Bearer nope".into())],
+            body: None,
+            status: 401,
+            slug: "unauthorized",
+        },
+        Bad {
+            what: "malformed JSON",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: json_h.clone(),
+            body: Some(b"{\"version\": 1,".to_vec()),
+            status: 422,
+            slug: "invalid-scene",
+        },
+        Bad {
+            what: "malformed TOML",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: toml("toml"),
+            body: Some(b"version = = 1".to_vec()),
+            status: 422,
+            slug: "invalid-scene",
+        },
+        Bad {
+            what: "unknown field",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: toml("unknown"),
+            body: Some(
+                good.replace("[lumped]", "[lumped]\nmassez = 3")
+                    .into_bytes(),
+            ),
+            status: 422,
+            slug: "invalid-scene",
+        },
+        Bad {
+            what: "wrong type",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: toml("type"),
+            body: Some(
+                good.replace("masses = 300", "masses = \"many\"")
+                    .into_bytes(),
+            ),
+            status: 422,
+            slug: "invalid-scene",
+        },
+        Bad {
+            what: "huge body",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: toml("huge"),
+            body: Some(vec![b'#'; 200 * 1024]),
+            status: 413,
+            slug: "body-too-large",
+        },
+        Bad {
+            what: "not UTF-8",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: toml("utf8"),
+            body: Some(vec![0xff, 0xfe, 0x00]),
+            status: 400,
+            slug: "bad-body",
+        },
+        Bad {
+            what: "media type",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: vec![auth(), ("content-type", "image/png".into())],
+            body: Some(good.clone().into_bytes()),
+            status: 415,
+            slug: "unsupported-media-type",
+        },
+        Bad {
+            what: "too large a scene",
+            method: M::POST,
+            path: "/v1/runs".into(),
+            headers: toml("big"),
+            body: Some(good.replace("masses = 300", "masses = 20000").into_bytes()),
+            status: 422,
+            slug: "scene-too-large",
+        },
+        Bad {
+            what: "unknown backend",
+            method: M::POST,
+            path: "/v1/runs?backend=quantum".into(),
+            headers: toml("backend"),
+            body: Some(good.clone().into_bytes()),
+            status: 400,
+            slug: "bad-query",
+        },
+        Bad {
+            what: "backend mismatch",
+            method: M::POST,
+            path: "/v1/runs?backend=sph-cpu".into(),
+            headers: toml("mismatch"),
+            body: Some(good.clone().into_bytes()),
+            status: 422,
+            slug: "backend-mismatch",
+        },
+        Bad {
+            what: "unknown query",
+            method: M::POST,
+            path: "/v1/runs?priority=high".into(),
+            headers: toml("query"),
+            body: Some(good.clone().into_bytes()),
+            status: 400,
+            slug: "bad-query",
+        },
+        Bad {
+            what: "bad id",
+            method: M::GET,
+            path: "/v1/runs/not-a-uuid".into(),
+            headers: vec![auth()],
+            body: None,
+            status: 400,
+            slug: "invalid-id",
+        },
+        Bad {
+            what: "unknown id",
+            method: M::GET,
+            path: format!("/v1/runs/{}", uuid::Uuid::nil()),
+            headers: vec![auth()],
+            body: None,
+            status: 404,
+            slug: "not-found",
+        },
+        Bad {
+            what: "bad id on cancel",
+            method: M::POST,
+            path: "/v1/runs/42/cancel".into(),
+            headers: vec![auth()],
+            body: None,
+            status: 400,
+            slug: "invalid-id",
+        },
+        Bad {
+            what: "range out of bounds",
+            method: M::GET,
+            path: format!("/v1/runs/{done}/result.mcap"),
+            headers: vec![auth(), ("range", "bytes=999999999-".into())],
+            body: None,
+            status: 416,
+            slug: "range-not-satisfiable",
+        },
+        Bad {
+            what: "bad state filter",
+            method: M::GET,
+            path: "/v1/runs?state=done".into(),
+            headers: vec![auth()],
+            body: None,
+            status: 400,
+            slug: "bad-query",
+        },
+        Bad {
+            what: "bad limit",
+            method: M::GET,
+            path: "/v1/runs?limit=0".into(),
+            headers: vec![auth()],
+            body: None,
+            status: 400,
+            slug: "bad-query",
+        },
+        Bad {
+            what: "forged cursor",
+            method: M::GET,
+            path: "/v1/runs?cursor=zzz".into(),
+            headers: vec![auth()],
+            body: None,
+            status: 400,
+            slug: "bad-query",
+        },
+        Bad {
+            what: "probes without upgrade",
+            method: M::GET,
+            path: format!("/v1/runs/{done}/probes"),
+            headers: vec![auth()],
+            body: None,
+            status: 426,
+            slug: "websocket-required",
+        },
+        Bad {
+            what: "unknown probe",
+            method: M::GET,
+            path: format!("/v1/runs/{done}/probes?probes=nope"),
+            headers: vec![auth()],
+            body: None,
+            status: 400,
+            slug: "bad-query",
+        },
+        Bad {
+            what: "cancel a finished run",
+            method: M::POST,
+            path: format!("/v1/runs/{done}/cancel"),
+            headers: vec![auth()],
+            body: None,
+            status: 409,
+            slug: "run-finished",
+        },
+        Bad {
+            what: "unknown route",
+            method: M::GET,
+            path: "/v2/runs".into(),
+            headers: vec![auth()],
+            body: None,
+            status: 404,
+            slug: "not-found",
+        },
+        Bad {
+            what: "wrong method",
+            method: M::DELETE,
+            path: "/v1/runs".into(),
+            headers: vec![auth()],
+            body: None,
+            status: 405,
+            slug: "method-not-allowed",
+        },
+        Bad {
+            what: "invalid check",
+            method: M::POST,
+            path: "/v1/scenes/check".into(),
+            headers: toml("check"),
+            body: Some(b"version = 1\nmethod = \"lumped\"\nduration = -1\n".to_vec()),
+            status: 422,
+            slug: "invalid-scene",
+        },
+    ];
+    for row in rows {
+        let mut r = server
+            .http
+            .request(row.method.clone(), server.url(&row.path));
+        for (k, v) in &row.headers {
+            r = r.header(*k, v);
+        }
+        if let Some(b) = row.body {
+            r = r.body(b);
+        }
+        let resp = r.send().await.unwrap();
+        let status = resp.status().as_u16();
+        let ctype = resp
+            .headers()
+            .get("content-type")
+            .map(|v| v.to_str().unwrap().to_string());
+        let body = resp.text().await.unwrap();
+        assert_eq!(status, row.status, "{}: got {status}: {body}", row.what);
+        assert_eq!(
+            ctype.as_deref(),
+            Some("application/problem+json"),
+            "{}",
+            row.what
+        );
+        let p: Value = serde_json::from_str(&body).unwrap();
+        assert_eq!(
+            p["type"],
+            format!("urn:sphonic:problem:{}", row.slug),
+            "{}: {body}",
+            row.what
+        );
+        assert_eq!(p["status"], row.status);
+        assert!(!p["detail"].as_str().unwrap().is_empty());
+    }
+    // Field errors name their fields.
+    let r = server
+        .req(M::POST, "/v1/runs")
+        .body(
+            good.replace("masses = 300", "masses = 1")
+                .replace("[lumped]", "[lumped]\ncolour = 2"),
+        )
+        .send()
+        .await
+        .unwrap();
+    let p: Value = r.json().await.unwrap();
+    let paths: Vec<&str> = p["errors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["path"].as_str().unwrap())
+        .collect();
+    assert!(
+        paths.contains(&"lumped.colour") && paths.contains(&"lumped.masses"),
+        "{p}"
+    );
+    // Per-client queue limit: 3 queued, the 4th is refused with 429.
+    let long = lumped_scene(30.0, 2000);
+    let mut ids = Vec::new();
+    for _ in 0..4 {
+        ids.push(
+            server.submit(&long).await["id"]
+                .as_str()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    let r = server
+        .req(M::POST, "/v1/runs")
+        .body(long.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 429, "{}", r.text().await.unwrap());
+    for id in ids {
+        let _ = server
+            .req(M::POST, &format!("/v1/runs/{id}/cancel"))
+            .send()
+            .await;
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn results_download_in_ranges_with_etag() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let id = server.submit(&lumped_scene(0.01, 2000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let early = server
+        .req(reqwest::Method::GET, &format!("/v1/runs/{id}/result.mcap"))
+        .send()
+        .await
+        .unwrap();
+    assert!(
+        matches!(early.status().as_u16(), 200 | 409),
+        "{}",
+        early.status()
+    );
+    server
+        .wait_for(&id, Duration::from_secs(30), finished)
+        .await;
+    let whole = server.download(&id).await;
+    let path = format!("/v1/runs/{id}/result.mcap");
+    let r = server
+        .req(reqwest::Method::GET, &path)
+        .header("range", "bytes=10-19")
+        .header("origin", "https://app.foxglove.dev")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 206);
+    let h = r.headers().clone();
+    assert_eq!(
+        h["content-range"],
+        format!("bytes 10-19/{}", whole.len()).as_str()
+    );
+    assert_eq!(h["accept-ranges"], "bytes");
+    assert_eq!(h["access-control-allow-origin"], "*");
+    assert!(
+        h["access-control-expose-headers"]
+            .to_str()
+            .unwrap()
+            .contains("content-range")
+    );
+    assert_eq!(r.bytes().await.unwrap().as_ref(), &whole[10..20]);
+    let etag = h["etag"].to_str().unwrap().to_string();
+    let r = server
+        .req(reqwest::Method::GET, &path)
+        .header("if-none-match", &etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 304);
+    let r = server
+        .req(reqwest::Method::GET, &path)
+        .header("range", "bytes=-8")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.bytes().await.unwrap().as_ref(), &whole[whole.len() - 8..]);
+    // A preflight from a browser (Foxglove) asking to send Range.
+    let r = server
+        .http
+        .request(reqwest::Method::OPTIONS, server.url(&path))
+        .header("origin", "https://app.foxglove.dev")
+        .header("access-control-request-method", "GET")
+        .header("access-control-request-headers", "range")
+        .send()
+        .await
+        .unwrap();
+    assert!(r.status().is_success());
+    assert!(
+        r.headers()["access-control-allow-headers"]
+            .to_str()
+            .unwrap()
+            .contains("range")
+    );
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn slow_client_is_told_it_lagged_and_the_run_does_not_wait() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.max_client_lag = 200).await;
+    let id = server.submit(&lumped_scene(2.0, 20000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&id, Duration::from_secs(30), running_with_steps)
+        .await;
+    // A client that never reads.
+    let _idle = server.ws(&id, "").await;
+    // A client that reads slowly.
+    let mut slow = server.ws(&id, "").await;
+    let mut lagged = 0;
+    let mut last_seq = None;
+    let mut duplicates_or_reversals = 0;
+    loop {
+        let m = tokio::time::timeout(Duration::from_secs(60), slow.next())
+            .await
+            .unwrap();
+        let Some(Ok(Message::Text(t))) = m else { break };
+        let v: Value = serde_json::from_str(&t).unwrap();
+        match v["type"].as_str() {
+            Some("lagged") => lagged += 1,
+            Some("sample") => {
+                let s = v["seq"].as_u64().unwrap();
+                if last_seq.is_some_and(|l| s <= l) {
+                    duplicates_or_reversals += 1;
+                }
+                last_seq = Some(s);
+                tokio::time::sleep(Duration::from_millis(1)).await;
+            }
+            Some("status") => break,
+            _ => {}
+        }
+    }
+    assert!(
+        lagged > 0,
+        "a client 200 frames behind was never told it lagged"
+    );
+    assert_eq!(duplicates_or_reversals, 0);
+    let done = server
+        .wait_for(&id, Duration::from_secs(60), finished)
+        .await;
+    assert_eq!(done["state"], "succeeded");
+    let _ = slow.close(None).await;
+    server.stop().await;
+}
+
+#[tokio::test]
+async fn openapi_document_and_router_agree() {
+    let text = std::fs::read_to_string(common::repo("api/openapi.yaml")).unwrap();
+    let doc: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).unwrap();
+    let mut documented = Vec::new();
+    for (path, item) in doc["paths"].as_mapping().expect("paths") {
+        for (method, _) in item.as_mapping().unwrap() {
+            let m = method.as_str().unwrap();
+            if ["get", "post", "put", "patch", "delete"].contains(&m) {
+                documented.push((m.to_string(), path.as_str().unwrap().to_string()));
+            }
+        }
+    }
+    let mut served: Vec<(String, String)> = sphonic::service::http::route_table()
+        .entries
+        .iter()
+        .map(|(m, p)| (m.to_string(), p.to_string()))
+        .collect();
+    documented.sort();
+    served.sort();
+    assert_eq!(documented, served, "api/openapi.yaml and the router differ");
+    // Every documented route is answered by the router (not 404/405).
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let id = uuid::Uuid::new_v4();
+    for (m, p) in &documented {
+        let path = p.replace("{id}", &id.to_string());
+        let method = reqwest::Method::from_bytes(m.to_uppercase().as_bytes()).unwrap();
+        let r = server.req(method, &path).send().await.unwrap();
+        let status = r.status().as_u16();
+        let body = r.text().await.unwrap();
+        let route_missing = status == 405 || (status == 404 && body.contains("no such route"));
+        assert!(!route_missing, "{m} {p}: {status} {body}");
+        assert!(status < 500, "{m} {p}: {status} {body}");
+    }
+    server.stop().await;
+}
