@@ -95,6 +95,12 @@ enum Command {
         /// Least timed wall time per figure, s.
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
+        /// Service: probe WebSockets open during the loaded runs (one never reads).
+        #[arg(long, default_value_t = 50)]
+        clients: usize,
+        /// Service: runs with and without clients, alternating.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -144,6 +150,8 @@ struct ServeArgs {
 enum BenchMethod {
     Lumped,
     Sph,
+    /// The service: a run's steps/s with and without live probe clients.
+    Service,
 }
 
 fn main() -> ExitCode {
@@ -189,8 +197,11 @@ fn main() -> ExitCode {
             spring,
             steps,
             seconds,
+            clients,
+            repeats,
             json,
         } => match method {
+            BenchMethod::Service => cmd_bench_service(scene.as_deref(), clients, repeats, json),
             BenchMethod::Lumped => cmd_bench_lumped(masses, &spring, steps, seconds, json),
             BenchMethod::Sph => {
                 let source = match &scene {
@@ -225,7 +236,7 @@ fn cmd_serve(args: ServeArgs) -> ExitCode {
     config.limits.max_steps = args.max_steps;
     config.limits.max_queued_per_client = args.max_queued_per_client;
     config.limits.max_websockets = args.max_websockets;
-    let runtime = match tokio::runtime::Runtime::new() {
+    let runtime = match sphonic::service::runtime() {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: cannot start the async runtime: {e}");
@@ -573,6 +584,68 @@ fn print_machine(machine: &Machine) {
         "machine: {} ({} logical cores, {} rayon threads, {})",
         machine.cpu, machine.logical_cores, machine.threads, machine.os
     );
+}
+
+fn cmd_bench_service(scene: Option<&Path>, clients: usize, repeats: usize, json: bool) -> ExitCode {
+    let scene = match load_scene(scene.unwrap_or(Path::new("lumped-open-tube"))) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    if repeats == 0 {
+        eprintln!("error: --repeats must be at least 1");
+        return ExitCode::from(EXIT_USAGE);
+    }
+    let machine = Machine::detect();
+    let runtime = match sphonic::service::runtime() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let r = match runtime.block_on(sphonic::service::bench::bench_live_clients(
+        &scene, clients, repeats,
+    )) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: service benchmark failed: {e:#}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    if json {
+        let v = serde_json::json!({ "method": "service", "machine": machine, "result": r });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        print_machine(&machine);
+        let fmt = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.4e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        println!(
+            "service {}: {} steps, {} probe frames per run",
+            r.scene, r.steps, r.frames
+        );
+        println!(
+            "  no clients:        steps/s {}",
+            fmt(&r.baseline_steps_per_second)
+        );
+        println!(
+            "  {} clients ({} idle): steps/s {}",
+            r.clients,
+            r.idle_clients,
+            fmt(&r.loaded_steps_per_second)
+        );
+        println!(
+            "  ratio of medians (loaded / none): {:.3}; delivered {:?} samples, {:?} lagged notices",
+            r.ratio, r.messages_delivered, r.lagged_notices
+        );
+    }
+    ExitCode::SUCCESS
 }
 
 fn cmd_bench_lumped(

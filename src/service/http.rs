@@ -332,26 +332,27 @@ fn client_of(addr: &SocketAddr) -> String {
     addr.ip().to_string()
 }
 
-async fn create_run(
-    State(shared): Shr,
-    ConnectInfo(addr): ConnectInfo<SocketAddr>,
-    RawQuery(raw): RawQuery,
-    headers: HeaderMap,
-    body: Result<Bytes, BytesRejection>,
-) -> Result<Response, ApiError> {
+/// A run submission, however it arrived.
+pub struct Submission {
+    pub scene: Scene,
+    pub format: Format,
+    pub text: String,
+    pub backend: Backend,
+    pub max_attempts: i64,
+    pub client: String,
+    pub idempotency_key: Option<String>,
+}
+
+/// Checks limits and queues a run; returns it and whether it is an earlier run replayed
+/// for the same idempotency key.
+pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError> {
     if !shared.intake_open.load(Ordering::Acquire) {
         return Err(ApiError::unavailable(
             "the server is shutting down and takes no new runs",
         ));
     }
-    let pairs = query_pairs(raw.as_deref(), &["backend", "max_attempts"])?;
-    let key = idempotency_key(&headers)?;
-    let (scene, format, text) =
-        scene_from_body(&headers, body, shared.config.limits.max_body_bytes)?;
-    let backend = parse_backend(&pairs, scene.method())?;
-    let max_attempts = int_param(&pairs, "max_attempts", 1, 5)?.unwrap_or(2) as i64;
-    let est = sim::estimate(&scene);
-    let too_big = limit_errors(&shared, &scene, &est);
+    let est = sim::estimate(&s.scene);
+    let too_big = limit_errors(shared, &s.scene, &est);
     if !too_big.is_empty() {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -361,8 +362,7 @@ async fn create_run(
         )
         .with_errors(too_big));
     }
-    let client = client_of(&addr);
-    let queued = shared.store.queued_by_client(&client)?;
+    let queued = shared.store.queued_by_client(&s.client)?;
     if queued >= shared.config.limits.max_queued_per_client {
         return Err(ApiError::new(
             StatusCode::TOO_MANY_REQUESTS,
@@ -377,46 +377,76 @@ async fn create_run(
     }
     let new = NewRun {
         id: uuid::Uuid::new_v4().to_string(),
-        client,
-        idempotency_key: key,
-        scene_name: scene.name.clone(),
+        client: s.client,
+        idempotency_key: s.idempotency_key,
+        scene_name: s.scene.name.clone(),
         method: est.method.to_string(),
-        queue: match scene.method() {
+        queue: match s.scene.method() {
             Method::Sph => Queue::Gpu,
             Method::Lumped => Queue::Cpu,
         },
-        backend: backend.as_str().to_string(),
-        source: text,
-        format: if format == Format::Json {
+        backend: s.backend.as_str().to_string(),
+        source: s.text,
+        format: if s.format == Format::Json {
             "json"
         } else {
             "toml"
         }
         .to_string(),
         estimate: serde_json::to_string(&est).expect("estimate serialises"),
-        max_attempts,
+        max_attempts: s.max_attempts,
     };
-    let (row, replayed) = match shared.store.insert(&new)? {
-        Inserted::New(row) => (row, false),
+    match shared.store.insert(&new)? {
+        Inserted::New(row) => {
+            tracing::info!(run = %row.id, scene = %row.scene_name, queue = row.queue.as_str(), "run queued");
+            shared.board.notify();
+            Ok((row, false))
+        }
         Inserted::Existing(row) if row.source == new.source && row.backend == new.backend => {
-            (row, true)
+            Ok((row, true))
         }
-        Inserted::Existing(row) => {
-            return Err(ApiError::new(
-                StatusCode::UNPROCESSABLE_ENTITY,
-                "idempotency-key-reused",
-                "Idempotency key reused",
-                format!(
-                    "header `Idempotency-Key` was already used for run {} with a different scene or backend",
-                    row.id
-                ),
-            ));
-        }
-    };
-    if !replayed {
-        tracing::info!(run = %row.id, scene = %row.scene_name, queue = row.queue.as_str(), "run queued");
-        shared.board.notify();
+        Inserted::Existing(row) => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "idempotency-key-reused",
+            "Idempotency key reused",
+            format!(
+                "header `Idempotency-Key` was already used for run {} with a different scene or backend",
+                row.id
+            ),
+        )),
     }
+}
+
+async fn create_run(
+    State(shared): Shr,
+    ConnectInfo(addr): ConnectInfo<SocketAddr>,
+    RawQuery(raw): RawQuery,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, ApiError> {
+    if !shared.intake_open.load(Ordering::Acquire) {
+        return Err(ApiError::unavailable(
+            "the server is shutting down and takes no new runs",
+        ));
+    }
+    let pairs = query_pairs(raw.as_deref(), &["backend", "max_attempts"])?;
+    let idempotency_key = idempotency_key(&headers)?;
+    let (scene, format, text) =
+        scene_from_body(&headers, body, shared.config.limits.max_body_bytes)?;
+    let backend = parse_backend(&pairs, scene.method())?;
+    let max_attempts = int_param(&pairs, "max_attempts", 1, 5)?.unwrap_or(2) as i64;
+    let (row, replayed) = submit(
+        &shared,
+        Submission {
+            scene,
+            format,
+            text,
+            backend,
+            max_attempts,
+            client: client_of(&addr),
+            idempotency_key,
+        },
+    )?;
     let body = resource(&shared, &row)?;
     let mut response = (StatusCode::ACCEPTED, axum::Json(body)).into_response();
     let h = response.headers_mut();

@@ -7,6 +7,7 @@
 //! live log at their own pace ([`ws`]). [`serve`] takes its own shutdown future, so tests
 //! and the CLI (SIGTERM/Ctrl-C) stop it the same way.
 
+pub mod bench;
 pub mod download;
 pub mod error;
 pub mod http;
@@ -53,7 +54,8 @@ impl Default for Limits {
             max_particles: 20_000_000,
             max_masses: 50_000_000,
             max_steps: 100_000_000,
-            max_probe_samples: 20_000_000,
+            // About 150 bytes each in memory while the run streams.
+            max_probe_samples: 4_000_000,
             max_queued_per_client: 100,
             max_websockets: 256,
         }
@@ -86,8 +88,11 @@ pub struct Config {
     pub max_client_lag: u64,
     /// How often a running run's progress is written to the store.
     pub progress_write_interval: Duration,
-    /// Finished runs whose probe log stays in memory for late WebSocket clients.
+    /// Finished runs whose probe log stays in memory for late WebSocket clients (older ones
+    /// are read back from their run files).
     pub kept_logs: usize,
+    /// Bytes those kept logs may hold together.
+    pub kept_log_bytes: usize,
 }
 
 impl Config {
@@ -103,6 +108,7 @@ impl Config {
             max_client_lag: 8192,
             progress_write_interval: Duration::from_secs(2),
             kept_logs: 16,
+            kept_log_bytes: 256 << 20,
         }
     }
 }
@@ -140,7 +146,11 @@ impl Shared {
         run.live.end();
         let mut kept = self.kept.lock().unwrap_or_else(|p| p.into_inner());
         kept.push_back((id.to_string(), run.live.clone()));
-        while kept.len() > self.config.kept_logs {
+        let total =
+            |k: &VecDeque<(String, Arc<LiveLog>)>| k.iter().map(|(_, l)| l.bytes()).sum::<usize>();
+        while kept.len() > self.config.kept_logs
+            || (kept.len() > 1 && total(&kept) > self.config.kept_log_bytes)
+        {
             kept.pop_front();
         }
     }
@@ -239,6 +249,24 @@ impl Service {
         })
         .await;
         shared.closing.send_replace(true);
+    }
+}
+
+/// The async runtime of the service. Its threads run at a lower CPU priority than the
+/// worker threads (Unix nice +10), so on a busy machine serving HTTP and WebSockets yields
+/// to the solvers: a run's speed does not depend on how many clients watch it.
+pub fn runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .on_thread_start(lower_priority)
+        .build()
+}
+
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority with who = 0 changes only the calling thread's nice value.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
     }
 }
 

@@ -288,8 +288,20 @@ async fn stream(
             send(&mut tx, msg.to_string()).await?;
         }
         let (frames, next) = log.read(cursor, BATCH, |s| s % every == 0);
-        for f in &frames {
-            send(&mut tx, sample_message(f, &sel)).await?;
+        if !frames.is_empty() {
+            // One flush (one write to the socket) per batch, not per message.
+            let batch = async {
+                for f in &frames {
+                    tx.feed(Message::Text(sample_message(f, &sel).into()))
+                        .await?;
+                }
+                tx.flush().await
+            };
+            match tokio::time::timeout(WRITE_TIMEOUT, batch).await {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => return Err(format!("send: {e}")),
+                Err(_) => return Err("client too slow to read; dropped".into()),
+            }
         }
         cursor = next;
         if !frames.is_empty() {
