@@ -135,9 +135,15 @@ struct ServeArgs {
     /// Most SPH particles per scene.
     #[arg(long, default_value_t = 20_000_000)]
     max_particles: usize,
+    /// Most lumped masses per scene.
+    #[arg(long, default_value_t = 50_000_000)]
+    max_masses: usize,
     /// Most solver steps per scene.
     #[arg(long, default_value_t = 100_000_000)]
     max_steps: u64,
+    /// Most probe samples per scene (held in memory while a run streams, ~150 B each).
+    #[arg(long, default_value_t = 4_000_000)]
+    max_probe_samples: u64,
     /// Most queued runs per client address.
     #[arg(long, default_value_t = 100)]
     max_queued_per_client: i64,
@@ -233,7 +239,9 @@ fn cmd_serve(args: ServeArgs) -> ExitCode {
     config.on_shutdown = args.on_shutdown;
     config.limits.max_body_bytes = args.max_body_bytes;
     config.limits.max_particles = args.max_particles;
+    config.limits.max_masses = args.max_masses;
     config.limits.max_steps = args.max_steps;
+    config.limits.max_probe_samples = args.max_probe_samples;
     config.limits.max_queued_per_client = args.max_queued_per_client;
     config.limits.max_websockets = args.max_websockets;
     let runtime = match sphonic::service::runtime() {

@@ -488,10 +488,13 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         Some(p) => serde_json::to_value(p).expect("progress serialises"),
         None => parse_json(row.progress.as_deref()),
     };
-    let backend = active
+    let (backend, adapter) = match active
         .as_ref()
         .and_then(|a| a.backend.lock().unwrap_or_else(|p| p.into_inner()).clone())
-        .or_else(|| row.backend_used.clone());
+    {
+        Some((b, a)) => (Some(b), Some(a)),
+        None => (row.backend_used.clone(), row.adapter.clone()),
+    };
     let cancel_requested = active
         .as_ref()
         .is_some_and(|a| a.cancel.load(Ordering::Relaxed));
@@ -518,7 +521,7 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         "method": row.method,
         "backend": row.backend,
         "backend_used": backend,
-        "adapter": row.adapter,
+        "adapter": adapter,
         "queue": row.queue.as_str(),
         "state": row.state.as_str(),
         "queue_position": shared.store.queue_position(row)?,

@@ -61,7 +61,8 @@ pub struct ActiveRun {
     pub reason: Mutex<Option<StopReason>>,
     pub live: Arc<LiveLog>,
     pub progress: Mutex<Option<Progress>>,
-    pub backend: Mutex<Option<String>>,
+    /// Backend and device, once the solver is built.
+    pub backend: Mutex<Option<(String, String)>>,
 }
 
 impl ActiveRun {
@@ -126,7 +127,7 @@ fn execute(shared: &Arc<Shared>, row: RunRow) {
         Ok((scene, mut solver)) => {
             let info = solver.info();
             *active.backend.lock().unwrap_or_else(|p| p.into_inner()) =
-                Some(info.backend.to_string());
+                Some((info.backend.to_string(), info.adapter.clone()));
             drive(shared, &active, &row, &scene, solver.as_mut())
         }
         Err(error) => (
