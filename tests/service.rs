@@ -1049,3 +1049,30 @@ async fn openapi_document_and_router_agree() {
     }
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn websocket_limit_refuses_with_a_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.limits.max_websockets = 1).await;
+    let id = server.submit(&lumped_scene(30.0, 2000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let _first = server.ws(&id, "").await;
+    let url = format!("ws://{}/v1/runs/{id}/probes", server.addr);
+    match tokio_tungstenite::connect_async(url).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => {
+            assert_eq!(r.status(), 503);
+            assert_eq!(
+                r.headers()["content-type"],
+                sphonic::service::error::PROBLEM_JSON
+            );
+        }
+        other => panic!("a second WebSocket beyond the limit was not refused: {other:?}"),
+    }
+    let _ = server
+        .req(reqwest::Method::POST, &format!("/v1/runs/{id}/cancel"))
+        .send()
+        .await;
+    server.stop().await;
+}
