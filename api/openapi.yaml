@@ -28,7 +28,7 @@ paths:
         - name: backend
           in: query
           description: Solver implementation; `auto` picks the best for the scene's method.
-          schema: {type: string, enum: [auto, lumped, sph-cpu], default: auto}
+          schema: {type: string, enum: [auto, lumped, sph-cpu, sph-gpu], default: auto}
         - name: max_attempts
           in: query
           description: |
@@ -221,7 +221,7 @@ paths:
       parameters:
         - name: backend
           in: query
-          schema: {type: string, enum: [auto, lumped, sph-cpu], default: auto}
+          schema: {type: string, enum: [auto, lumped, sph-cpu, sph-gpu], default: auto}
       requestBody:
         required: true
         content:

@@ -113,6 +113,8 @@ pub fn bench_lumped(
 pub struct SphBench {
     pub scene: String,
     pub backend: &'static str,
+    /// The device: "cpu (N threads)" or the GPU adapter with its driver.
+    pub adapter: String,
     pub dims: usize,
     pub kernel: String,
     pub kappa: f64,
@@ -126,8 +128,10 @@ pub struct SphBench {
     pub interactions_per_second: f64,
     pub giga_interactions_per_second: f64,
     pub neighbours_per_particle: f64,
+    /// Solver state per particle (sph-cpu), or device memory per particle (sph-gpu: every
+    /// buffer of the run, grid and image buffers included, over all particles).
     pub bytes_per_particle: usize,
-    /// Milliseconds per step in each stage.
+    /// Milliseconds per step in each stage (sph-cpu; sph-gpu has no timestamp queries yet).
     pub stage_ms_per_step: std::collections::BTreeMap<&'static str, f64>,
 }
 
@@ -221,6 +225,7 @@ fn bench_sph_dims<const D: usize>(
     Ok(SphBench {
         scene: scene.name.clone(),
         backend: "sph-cpu",
+        adapter: format!("cpu ({} threads)", rayon::current_num_threads()),
         dims: D,
         kernel: format!("{:?}", spec.kernel),
         kappa: spec.kappa,
@@ -234,5 +239,52 @@ fn bench_sph_dims<const D: usize>(
         neighbours_per_particle: interactions / (steps as f64 * particles as f64),
         bytes_per_particle: bytes_per_particle(D),
         stage_ms_per_step,
+    })
+}
+
+/// Steps an SPH scene on the GPU solver (any adapter, software included) for at least
+/// `min_steps` and `min_seconds`, after two warm-up steps.
+pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<SphBench, String> {
+    use crate::sim::Simulation;
+    use crate::sim::sph::gpu::{Formulation, GpuSph, device};
+    let spec = scene
+        .file
+        .sph
+        .as_ref()
+        .ok_or("the scene is not an SPH scene")?;
+    let gpu = device::acquire(true).map_err(|e| e.to_string())?;
+    let mut solver = GpuSph::new(scene, gpu, Formulation::Perturbation)?;
+    for _ in 0..2 {
+        solver.step().map_err(|e| e.to_string())?;
+    }
+    let pairs_before = solver.pairs();
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while steps < min_steps || start.elapsed().as_secs_f64() < min_seconds {
+        solver.step().map_err(|e| e.to_string())?;
+        steps += 1;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let interactions = (solver.pairs() - pairs_before) as f64;
+    let info = solver.info();
+    let (fluid, particles) = solver.particle_counts();
+    let (_, per_particle) = solver.device_bytes();
+    Ok(SphBench {
+        scene: scene.name.clone(),
+        backend: "sph-gpu",
+        adapter: solver.adapter(),
+        dims: info.dims,
+        kernel: format!("{:?}", spec.kernel),
+        kappa: spec.kappa,
+        particles,
+        fluid_particles: fluid,
+        steps,
+        seconds,
+        particle_steps_per_second: particles as f64 * steps as f64 / seconds,
+        interactions_per_second: interactions / seconds,
+        giga_interactions_per_second: interactions / seconds / 1e9,
+        neighbours_per_particle: interactions / (steps as f64 * particles as f64),
+        bytes_per_particle: per_particle.round() as usize,
+        stage_ms_per_step: Default::default(),
     })
 }

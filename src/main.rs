@@ -517,9 +517,9 @@ fn cmd_bench_sph(
     seconds: f64,
     json: bool,
 ) -> ExitCode {
-    if !matches!(backend, Backend::SphCpu | Backend::Auto) {
+    if !matches!(backend, Backend::SphCpu | Backend::SphGpu | Backend::Auto) {
         eprintln!(
-            "error: --backend {} cannot run SPH; use sph-cpu",
+            "error: --backend {} cannot run SPH; use sph-cpu or sph-gpu",
             backend.as_str()
         );
         return ExitCode::from(EXIT_USAGE);
@@ -550,7 +550,12 @@ fn cmd_bench_sph(
         },
     };
     let machine = Machine::detect();
-    let r = match sphonic::bench::bench_sph(&scene, steps, seconds) {
+    let result = if backend == Backend::SphGpu {
+        sphonic::bench::bench_sph_gpu(&scene, steps, seconds)
+    } else {
+        sphonic::bench::bench_sph(&scene, steps, seconds)
+    };
+    let r = match result {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: benchmark run failed: {e}");
@@ -565,6 +570,7 @@ fn cmd_bench_sph(
         );
     } else {
         print_machine(&machine);
+        println!("{} on {}", r.backend, r.adapter);
         println!(
             "{} ({}-D, {}, kappa {}): {} particles ({} fluid), {} steps in {:.3} s",
             r.scene, r.dims, r.kernel, r.kappa, r.particles, r.fluid_particles, r.steps, r.seconds
@@ -582,7 +588,9 @@ fn cmd_bench_sph(
             .iter()
             .map(|(k, v)| format!("{k} {v:.3}"))
             .collect();
-        println!("  ms per step: {}", stages.join(", "));
+        if !stages.is_empty() {
+            println!("  ms per step: {}", stages.join(", "));
+        }
     }
     ExitCode::SUCCESS
 }

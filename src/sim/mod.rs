@@ -61,6 +61,8 @@ pub enum Backend {
     Lumped,
     /// The SPH reference solver on the CPU (f64, rayon).
     SphCpu,
+    /// The SPH solver on a GPU (wgpu, float32 with perturbation variables).
+    SphGpu,
 }
 
 impl Backend {
@@ -69,6 +71,7 @@ impl Backend {
             Backend::Auto => "auto",
             Backend::Lumped => "lumped",
             Backend::SphCpu => "sph-cpu",
+            Backend::SphGpu => "sph-gpu",
         }
     }
 }
@@ -120,6 +123,9 @@ pub enum BuildError {
         method: &'static str,
         supported: &'static str,
     },
+    /// `sph-gpu` was asked for and cannot run here or cannot run this scene.
+    #[error("sph-gpu: {0}")]
+    Gpu(String),
 }
 
 /// Picks the backend `auto` stands for.
@@ -127,6 +133,7 @@ pub fn resolve_backend(method: Method, backend: Backend) -> Result<Backend, Buil
     match (method, backend) {
         (Method::Lumped, Backend::Auto | Backend::Lumped) => Ok(Backend::Lumped),
         (Method::Sph, Backend::Auto | Backend::SphCpu) => Ok(Backend::SphCpu),
+        (Method::Sph, Backend::SphGpu) => Ok(Backend::SphGpu),
         (Method::Lumped, other) => Err(BuildError::Unsupported {
             backend: other.as_str(),
             method: "lumped",
@@ -135,22 +142,44 @@ pub fn resolve_backend(method: Method, backend: Backend) -> Result<Backend, Buil
         (Method::Sph, other) => Err(BuildError::Unsupported {
             backend: other.as_str(),
             method: "sph",
-            supported: "--backend sph-cpu (or auto)",
+            supported: "--backend sph-cpu or sph-gpu (or auto)",
         }),
     }
 }
 
-/// Builds the solver for a validated scene.
+/// Builds the solver for a validated scene. `auto` runs SPH on a hardware GPU when one is
+/// present and the scene is one `sph-gpu` runs, else on `sph-cpu`.
 pub fn build(scene: &Scene, backend: Backend) -> Result<Box<dyn Simulation>, BuildError> {
-    match resolve_backend(scene.method(), backend)? {
+    use sph::gpu::{Formulation, GpuSph, device};
+    let cpu = |scene: &Scene| -> Box<dyn Simulation> {
+        let dims = scene.sph.as_ref().map_or(1, |p| p.dims);
+        match dims {
+            1 => Box::new(sph::SphSolver::<1>::new(scene)),
+            2 => Box::new(sph::SphSolver::<2>::new(scene)),
+            _ => Box::new(sph::SphSolver::<3>::new(scene)),
+        }
+    };
+    let resolved = resolve_backend(scene.method(), backend)?;
+    match resolved {
         Backend::Lumped | Backend::Auto => Ok(Box::new(lumped::LumpedModel::new(scene))),
-        Backend::SphCpu => {
-            let dims = scene.sph.as_ref().map_or(1, |p| p.dims);
-            Ok(match dims {
-                1 => Box::new(sph::SphSolver::<1>::new(scene)),
-                2 => Box::new(sph::SphSolver::<2>::new(scene)),
-                _ => Box::new(sph::SphSolver::<3>::new(scene)),
-            })
+        Backend::SphCpu if backend == Backend::Auto => {
+            match device::acquire(false)
+                .map_err(|e| e.to_string())
+                .and_then(|gpu| GpuSph::new(scene, gpu, Formulation::Perturbation))
+            {
+                Ok(gpu) => Ok(Box::new(gpu)),
+                Err(why) => {
+                    tracing::debug!("auto: SPH on sph-cpu ({why})");
+                    Ok(cpu(scene))
+                }
+            }
+        }
+        Backend::SphCpu => Ok(cpu(scene)),
+        Backend::SphGpu => {
+            let gpu = device::acquire(true).map_err(|e| BuildError::Gpu(e.to_string()))?;
+            let solver =
+                GpuSph::new(scene, gpu, Formulation::Perturbation).map_err(BuildError::Gpu)?;
+            Ok(Box::new(solver))
         }
     }
 }

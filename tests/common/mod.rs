@@ -10,7 +10,12 @@ use std::path::PathBuf;
 
 /// Path of a file in the repository.
 pub fn repo(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(path)
+    // At run time first: a test binary copied to another machine (scripts/gpu-check) finds
+    // the repository where it runs.
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+        .join(path)
 }
 
 /// Loads a bundled scene.

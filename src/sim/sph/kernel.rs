@@ -63,6 +63,11 @@ impl Kernel {
         self.support
     }
 
+    /// The normalisation σ / h^D.
+    pub fn norm(&self) -> f64 {
+        self.norm
+    }
+
     /// W(r).
     #[inline(always)]
     pub fn value(&self, r: f64) -> f64 {

@@ -22,6 +22,7 @@
 //! Pressure in the momentum equation is gauge (p − p0, Eq. 126) by default; the energy
 //! equation always uses absolute pressure, since de = (p/ρ²) dρ needs the whole p.
 
+pub mod gpu;
 pub mod kernel;
 pub mod neighbors;
 
@@ -191,6 +192,48 @@ pub struct SphSolver<const D: usize> {
     repulsive: Vec<Face>,
     /// Whether the interaction set's values match the current state (see `refresh_values`).
     values_fresh: bool,
+}
+
+/// A solver's initial state and parameters, in three components, for the GPU solver to
+/// upload: both solvers start from the same particles.
+pub(crate) struct Setup {
+    pub dims: usize,
+    pub pos: Vec<[f64; 3]>,
+    pub vel: Vec<[f64; 3]>,
+    pub rho: Vec<f64>,
+    pub e: Vec<f64>,
+    pub mass: Vec<f64>,
+    /// 0 fluid, 1 boundary, 2 boundary on the piston, 3 Adami wall particle.
+    pub role: Vec<u32>,
+    pub n_fluid: usize,
+    pub kernel: Kernel,
+    pub spacing: f64,
+    pub medium: Medium,
+    pub e0: f64,
+    pub alpha: f64,
+    pub beta: f64,
+    pub xsph: f64,
+    pub fixed_dt: Option<f64>,
+    pub cfl: f64,
+    pub nominal_dt: f64,
+    pub gravity: [f64; 3],
+    pub lo: [f64; 3],
+    pub hi: [f64; 3],
+    pub grid_lo: [f64; 3],
+    pub grid_hi: [f64; 3],
+    /// Mirror faces: (face, no-slip, corner).
+    pub mirrors: Vec<(Face, bool, bool)>,
+    pub piston: Option<(Face, Motion)>,
+    pub probes: Vec<[f64; 3]>,
+    pub density_mode: DensityMode,
+    pub pressure_mode: PressureMode,
+    pub lennard_jones: bool,
+    /// Mirror images the initial state has.
+    pub images: usize,
+}
+
+fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
+    std::array::from_fn(|d| if d < D { v[d] } else { 0.0 })
 }
 
 fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
@@ -515,6 +558,56 @@ impl<const D: usize> SphSolver<D> {
             .any(|r| matches!(r, Role::Boundary { adami: true, .. }));
         solver.neighbours();
         solver
+    }
+
+    /// The initial state and parameters, for the GPU solver.
+    pub(crate) fn setup(&self) -> Setup {
+        let pad = |a: &[f64; D]| std::array::from_fn(|d| if d < D { a[d] } else { 0.0 });
+        Setup {
+            dims: D,
+            pos: self.pos.iter().map(to3).collect(),
+            vel: self.v_now.iter().map(to3).collect(),
+            rho: self.rho_now.clone(),
+            e: self.e_now.clone(),
+            mass: self.mass.clone(),
+            role: self
+                .roles
+                .iter()
+                .map(|r| match r {
+                    Role::Fluid => 0,
+                    Role::Boundary { adami: true, .. } => 3,
+                    Role::Boundary { piston: true, .. } => 2,
+                    Role::Boundary { .. } => 1,
+                })
+                .collect(),
+            n_fluid: self.n_fluid,
+            kernel: self.kernel,
+            spacing: self.spacing,
+            medium: self.medium,
+            e0: self.e0,
+            alpha: self.alpha,
+            beta: self.beta,
+            xsph: self.xsph,
+            fixed_dt: self.fixed_dt,
+            cfl: self.cfl,
+            nominal_dt: self.nominal_dt,
+            gravity: to3(&self.gravity),
+            lo: pad(&self.lo),
+            hi: pad(&self.hi),
+            grid_lo: pad(&self.grid_lo),
+            grid_hi: pad(&self.grid_hi),
+            mirrors: self
+                .mirrors
+                .iter()
+                .map(|m| (m.face, m.no_slip, m.corner))
+                .collect(),
+            piston: self.piston.clone(),
+            probes: self.probes.iter().map(to3).collect(),
+            density_mode: self.density_mode,
+            pressure_mode: self.pressure_mode,
+            lennard_jones: !self.repulsive.is_empty(),
+            images: self.ghost_src.len(),
+        }
     }
 
     /// Current position of a face's plane.

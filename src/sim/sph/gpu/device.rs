@@ -1,0 +1,121 @@
+//! Getting a GPU: adapter choice and the device, in one place (STYLE.md "GPU code").
+//!
+//! `SPHONIC_ADAPTER=<part of a name>` picks an adapter by name. Otherwise the best hardware
+//! adapter wins (discrete, integrated, virtual); a software adapter (Mesa's lavapipe) is
+//! taken only when asked for by backend name (`sph-gpu`), never by `auto`.
+
+/// A device to run kernels on.
+pub struct Gpu {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+}
+
+impl Gpu {
+    /// "NAME (Vulkan, driver DRIVER INFO)", for the run record.
+    pub fn describe(&self) -> String {
+        describe(&self.info)
+    }
+
+    pub fn is_software(&self) -> bool {
+        self.info.device_type == wgpu::DeviceType::Cpu
+    }
+}
+
+pub fn describe(info: &wgpu::AdapterInfo) -> String {
+    let driver = [info.driver.as_str(), info.driver_info.as_str()]
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ");
+    if driver.is_empty() {
+        format!("{} ({:?})", info.name, info.backend)
+    } else {
+        format!("{} ({:?}, driver {driver})", info.name, info.backend)
+    }
+}
+
+/// Why no device could be had.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpuError {
+    #[error(
+        "no GPU adapter found{0} (on Linux, install a Vulkan driver: mesa-vulkan-drivers gives the software adapter lavapipe)"
+    )]
+    NoAdapter(String),
+    #[error("no adapter named like SPHONIC_ADAPTER={wanted:?}; adapters here: {found}")]
+    NoSuchAdapter { wanted: String, found: String },
+    #[error("only a software adapter ({0}) is available; ask for it with --backend sph-gpu")]
+    SoftwareOnly(String),
+    #[error("the adapter refused a device: {0}")]
+    Device(String),
+}
+
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+/// Every adapter wgpu finds here.
+pub fn adapters() -> Vec<wgpu::Adapter> {
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+}
+
+/// Picks an adapter and opens a device with everything the adapter allows (the default
+/// limits' 8 storage buffers per stage are too few for the SPH kernels).
+pub fn acquire(allow_software: bool) -> Result<Gpu, GpuError> {
+    let mut all = adapters();
+    if all.is_empty() {
+        return Err(GpuError::NoAdapter(String::new()));
+    }
+    all.sort_by_key(|a| rank(a.get_info().device_type));
+    let adapter = match std::env::var("SPHONIC_ADAPTER") {
+        Ok(wanted) if !wanted.is_empty() => {
+            let w = wanted.to_lowercase();
+            let names: Vec<String> = all.iter().map(|a| describe(&a.get_info())).collect();
+            let i = all
+                .iter()
+                .position(|a| a.get_info().name.to_lowercase().contains(&w))
+                .ok_or(GpuError::NoSuchAdapter {
+                    wanted,
+                    found: names.join("; "),
+                })?;
+            all.swap_remove(i)
+        }
+        _ => {
+            let best = all.remove(0);
+            if best.get_info().device_type == wgpu::DeviceType::Cpu && !allow_software {
+                return Err(GpuError::SoftwareOnly(describe(&best.get_info())));
+            }
+            best
+        }
+    };
+    let limits = adapter.limits();
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("sphonic"),
+        required_features: wgpu::Features::empty(),
+        required_limits: limits.clone(),
+        ..Default::default()
+    }))
+    .map_err(|e| GpuError::Device(e.to_string()))?;
+    Ok(Gpu {
+        device,
+        queue,
+        info: adapter.get_info(),
+        limits,
+    })
+}
+
+/// Whether a hardware (not software) adapter is present, for `--backend auto`.
+pub fn hardware_present() -> bool {
+    adapters()
+        .iter()
+        .any(|a| a.get_info().device_type != wgpu::DeviceType::Cpu)
+}

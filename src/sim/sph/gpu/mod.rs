@@ -1,0 +1,1061 @@
+//! `sph-gpu`: the SPH solver on wgpu compute shaders, float32 with perturbation variables.
+//!
+//! The step is the CPU solver's list of stages, each a WGSL kernel (shaders/*.wgsl, one per
+//! kernel, all appended to common.wgsl): `interactions`, `time_step` (a reduction), then
+//! `leapfrog` (with the health check) and `neighbours` (mirror images, cell index and count,
+//! prefix sum, counting sort). Particle arrays never leave the device during a run; the
+//! host reads back the time step and health flags each step (a few bytes), probe samples,
+//! and, when asked, diagnostics and snapshots.
+//!
+//! Both solvers start from the same particles: `SphSolver::setup` builds them. What this
+//! backend runs: continuity density, artificial viscosity, energy, ideal gas (gauge) and
+//! Tait, XSPH, gravity, CFL or fixed dt, pistons, dynamic, mirror (free-slip, no-slip,
+//! corner) walls. Scenes that need Adami walls, Lennard-Jones walls or summation density
+//! are refused with a clear error (they run on `sph-cpu`).
+
+pub mod device;
+pub mod params;
+
+use super::{Setup, SphSolver};
+use crate::scene::{DensityMode, EosKind, Face, PressureMode, Scene};
+use crate::sim::motion::Motion;
+use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
+use crate::sim::{Divergence, SimError, SimInfo, Simulation, StepStats};
+use device::Gpu;
+use params::{N_POINTS_OFFSET, Params, counter, flag};
+use wgpu::util::DeviceExt;
+
+const WG: u32 = 256;
+const COMMON: &str = include_str!("shaders/common.wgsl");
+
+/// Every kernel: (file stem, entry point, source without the common header).
+pub const KERNELS: [(&str, &str, &str); 10] = [
+    (
+        "images",
+        "images_build",
+        include_str!("shaders/images.wgsl"),
+    ),
+    ("cells", "cells_count", include_str!("shaders/cells.wgsl")),
+    ("scan", "scan_blocks", include_str!("shaders/scan.wgsl")),
+    ("scan", "scan_sums", include_str!("shaders/scan.wgsl")),
+    ("scan", "scan_add", include_str!("shaders/scan.wgsl")),
+    ("scatter", "scatter", include_str!("shaders/scatter.wgsl")),
+    (
+        "interactions",
+        "interactions",
+        include_str!("shaders/interactions.wgsl"),
+    ),
+    (
+        "time_step",
+        "time_step",
+        include_str!("shaders/time_step.wgsl"),
+    ),
+    (
+        "leapfrog",
+        "leapfrog",
+        include_str!("shaders/leapfrog.wgsl"),
+    ),
+    (
+        "sample",
+        "sample_points",
+        include_str!("shaders/sample.wgsl"),
+    ),
+];
+
+/// The full WGSL text of a kernel file (the common header, then the kernel).
+pub fn shader_source(kernel: &str) -> String {
+    format!("{COMMON}\n{kernel}")
+}
+
+/// Storage bindings 1..=19 of common.wgsl.
+const STORAGE_BINDINGS: u32 = 19;
+
+/// How the float32 state is held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Formulation {
+    /// Lattice origin + displacement, ρ − ρ0, e − e0, gauge pressure (the default).
+    Perturbation,
+    /// Absolute positions, density, energy and pressure: the thesis' failing float32 form.
+    Naive,
+}
+
+/// Why a scene cannot run on this backend.
+pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
+    if setup.role.contains(&3) {
+        return Some("Adami walls are not ported to sph-gpu yet; use sph-cpu".into());
+    }
+    if setup.lennard_jones {
+        return Some("Lennard-Jones walls are not ported to sph-gpu yet; use sph-cpu".into());
+    }
+    if setup.density_mode == DensityMode::Summation {
+        return Some("summation density is not ported to sph-gpu yet; use sph-cpu".into());
+    }
+    None
+}
+
+fn setup_of(scene: &Scene) -> Setup {
+    let dims = scene.sph.as_ref().map_or(1, |p| p.dims);
+    match dims {
+        1 => SphSolver::<1>::new(scene).setup(),
+        2 => SphSolver::<2>::new(scene).setup(),
+        _ => SphSolver::<3>::new(scene).setup(),
+    }
+}
+
+/// Fluid particles read back: positions, velocities, stored (ρ½, e½, ρ, e).
+type Particles = (Vec<[f64; 3]>, Vec<[f32; 4]>, Vec<[f32; 4]>);
+
+/// Device buffers of one run.
+struct Buffers {
+    params: wgpu::Buffer,
+    params_now: wgpu::Buffer,
+    origin: wgpu::Buffer,
+    disp: wgpu::Buffer,
+    vel_now: wgpu::Buffer,
+    thermo: wgpu::Buffer,
+    counters: wgpu::Buffer,
+    cell_count: wgpu::Buffer,
+    points: wgpu::Buffer,
+    samples: wgpu::Buffer,
+    /// Every storage buffer, in binding order (the bind group refers to them).
+    _all: Vec<wgpu::Buffer>,
+    /// Bytes of device memory in all.
+    bytes: u64,
+}
+
+/// The SPH solver on a GPU.
+pub struct GpuSph {
+    gpu: Gpu,
+    pipelines: Vec<wgpu::ComputePipeline>,
+    /// Bind groups with the parameters of the state before (0) and after (1) the leapfrog.
+    bind: [wgpu::BindGroup; 2],
+    /// Probe samples read back with step `.0`.
+    cached: Option<(u64, Vec<ProbeValue>)>,
+    buf: Buffers,
+    p: Params,
+    formulation: Formulation,
+    n: usize,
+    n_fluid: usize,
+    dims: usize,
+    cells: u32,
+    time: f64,
+    steps: u64,
+    dt_prev: Option<f64>,
+    fixed_dt: Option<f64>,
+    cfl: f64,
+    nominal_dt: f64,
+    piston: Option<(Face, Motion)>,
+    mirrors: Vec<(Face, bool, bool)>,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    probes: Vec<[f64; 3]>,
+    rho0: f64,
+    p0: f64,
+    e0: f64,
+    c0: f64,
+    mass_host: Vec<f64>,
+    pairs: u64,
+    images: u32,
+}
+
+fn kernel_code(kind: crate::scene::KernelKind) -> u32 {
+    match kind {
+        crate::scene::KernelKind::CubicSpline => 0,
+        crate::scene::KernelKind::Gaussian => 1,
+        crate::scene::KernelKind::WendlandC2 => 2,
+    }
+}
+
+fn v4(v: [f64; 3]) -> [f32; 4] {
+    [v[0] as f32, v[1] as f32, v[2] as f32, 0.0]
+}
+
+fn groups(items: u32) -> (u32, u32) {
+    let g = items.div_ceil(WG).max(1);
+    let x = g.min(65_535);
+    (x, g.div_ceil(x))
+}
+
+/// Sizes a scene needs on the device, checked against the adapter before anything is made.
+fn check_fits(gpu: &Gpu, largest: u64, total: u64) -> Result<(), String> {
+    let max = gpu.limits.max_storage_buffer_binding_size;
+    if largest > max {
+        return Err(format!(
+            "the scene needs a {largest}-byte buffer ({total} bytes of device memory in all); \
+             {} binds at most {max} bytes per buffer: use a coarser spacing or sph-cpu",
+            gpu.describe()
+        ));
+    }
+    if gpu.limits.max_storage_buffers_per_shader_stage < STORAGE_BINDINGS {
+        return Err(format!(
+            "{} offers {} storage buffers per shader stage; the SPH kernels need {STORAGE_BINDINGS}",
+            gpu.describe(),
+            gpu.limits.max_storage_buffers_per_shader_stage
+        ));
+    }
+    Ok(())
+}
+
+impl GpuSph {
+    /// Builds the solver for a scene on `gpu`.
+    pub fn new(scene: &Scene, gpu: Gpu, formulation: Formulation) -> Result<GpuSph, String> {
+        let s = setup_of(scene);
+        if let Some(why) = unsupported(&s) {
+            return Err(why);
+        }
+        let naive = formulation == Formulation::Naive;
+        let n = s.pos.len();
+        let n_fluid = s.n_fluid;
+        let m = s.medium;
+        let support = s.kernel.support();
+        // Cell grid over the whole travel of the particles and images.
+        let mut cells = [1u32; 4];
+        for (d, c) in cells.iter_mut().enumerate().take(s.dims) {
+            *c = ((s.grid_hi[d] - s.grid_lo[d]) / support).ceil().max(1.0) as u32;
+        }
+        cells[3] = cells[0] * cells[1] * cells[2];
+        let image_capacity = (2 * s.images + 1024).min(8 * n_fluid.max(1)) as u32;
+        let (rho_ref, e_ref) = if naive { (0.0, 0.0) } else { (m.density, s.e0) };
+        let liquid = m.eos == EosKind::Tait;
+        let mut p = Params {
+            n: n as u32,
+            n_fluid: n_fluid as u32,
+            dims: s.dims as u32,
+            image_capacity,
+            cells,
+            grid_lo: v4(s.grid_lo),
+            kernel: kernel_code(s.kernel.kind),
+            naive: naive as u32,
+            liquid: liquid as u32,
+            n_mirrors: s.mirrors.len() as u32,
+            h: s.kernel.smoothing_length as f32,
+            support: support as f32,
+            inv_cell: (1.0 / support) as f32,
+            norm: s.kernel.norm() as f32,
+            alpha: s.alpha as f32,
+            beta: s.beta as f32,
+            xsph: s.xsph as f32,
+            gamma: m.gamma as f32,
+            rho0: m.density as f32,
+            e0: s.e0 as f32,
+            p0: m.pressure as f32,
+            tait_b: if liquid { m.tait_b() as f32 } else { 0.0 },
+            rho_ref: rho_ref as f32,
+            e_ref: e_ref as f32,
+            p_offset: match (naive, s.pressure_mode) {
+                (false, PressureMode::Gauge) => 0.0,
+                _ => m.pressure as f32,
+            },
+            n_points: 0,
+            gravity: v4(s.gravity),
+            check_tolerance: (0.5 * s.spacing) as f32,
+            ..Params::default()
+        };
+        if s.mirrors.len() > 6 {
+            return Err("more than 6 mirror faces".into());
+        }
+        // Initial state in split form.
+        let mut origin = Vec::with_capacity(n);
+        let mut disp = Vec::with_capacity(n);
+        for a in 0..n {
+            let x = s.pos[a];
+            let split = !naive || s.role[a] == 2;
+            let o: [f32; 4] = if split { v4(x) } else { [0.0; 4] };
+            let d: [f32; 4] = std::array::from_fn(|k| {
+                if k < 3 {
+                    (x[k] - o[k] as f64) as f32
+                } else {
+                    0.0
+                }
+            });
+            origin.push(o);
+            disp.push(d);
+        }
+        let vel: Vec<[f32; 4]> = s.vel.iter().map(|v| v4(*v)).collect();
+        let thermo: Vec<[f32; 4]> = (0..n)
+            .map(|a| {
+                let r = (s.rho[a] - rho_ref) as f32;
+                let e = (s.e[a] - e_ref) as f32;
+                [r, e, r, e]
+            })
+            .collect();
+        let mass: Vec<f32> = s.mass.iter().map(|&x| x as f32).collect();
+        let n_points = s
+            .probes
+            .len()
+            .max(scene.file.lines.iter().map(|l| l.points).max().unwrap_or(0))
+            .max(1);
+        let items = n + image_capacity as usize;
+        let vec_bytes = 16 * n as u64;
+        let blocks = (cells[3] as u64).div_ceil(WG as u64);
+        let largest = vec_bytes
+            .max(4 * cells[3] as u64 + 4)
+            .max(8 * image_capacity as u64)
+            .max(4 * items as u64);
+        let total_estimate = 7 * vec_bytes
+            + 12 * n as u64
+            + 8 * image_capacity as u64
+            + 8 * items as u64
+            + 8 * cells[3] as u64
+            + 4 * blocks;
+        check_fits(&gpu, largest, total_estimate)?;
+
+        let dev = &gpu.device;
+        let usage = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC;
+        let init = |label: &str, bytes: &[u8]| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytes,
+                usage,
+            })
+        };
+        let zeroed = |label: &str, size: u64| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16),
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        let params_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params"),
+            contents: bytemuck::bytes_of(&p),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        let roles: Vec<u32> = s.role.clone();
+        let buffers = vec![
+            init("origin", bytemuck::cast_slice(&origin)),
+            init("disp", bytemuck::cast_slice(&disp)),
+            init("vel_half", bytemuck::cast_slice(&vel)),
+            init("vel_now", bytemuck::cast_slice(&vel)),
+            init("thermo", bytemuck::cast_slice(&thermo)),
+            init("mass", bytemuck::cast_slice(&mass)),
+            init("role", bytemuck::cast_slice(&roles)),
+            zeroed("rates_a", vec_bytes),
+            zeroed("rates_b", vec_bytes),
+            zeroed("max_mu", 4 * n as u64),
+            zeroed("images", 8 * image_capacity as u64),
+            zeroed("counters", 4 * counter::COUNT as u64),
+            zeroed("cell_of", 4 * items as u64),
+            zeroed("cell_count", 4 * cells[3] as u64),
+            zeroed("cell_start", 4 * (cells[3] as u64 + 1)),
+            zeroed("sorted", 4 * items as u64),
+            zeroed("block_sums", 4 * blocks),
+            zeroed("points", 16 * n_points as u64),
+            zeroed("samples", 32 * n_points as u64),
+        ];
+        let bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + params_buf.size();
+        let mut entries = vec![wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        }];
+        for b in 1..=STORAGE_BINDINGS {
+            entries.push(wgpu::BindGroupLayoutEntry {
+                binding: b,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: false },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            });
+        }
+        let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("sph"),
+            entries: &entries,
+        });
+        let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("sph"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipelines = KERNELS
+            .iter()
+            .map(|(stem, entry, src)| {
+                let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some(stem),
+                    source: wgpu::ShaderSource::Wgsl(shader_source(src).into()),
+                });
+                dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(entry),
+                    layout: Some(&pipeline_layout),
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    cache: None,
+                })
+            })
+            .collect();
+        let params_now = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params-now"),
+            contents: bytemuck::bytes_of(&p),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        let bind = [
+            bind_group(dev, &layout, &params_now, &buffers),
+            bind_group(dev, &layout, &params_buf, &buffers),
+        ];
+        let pick = |i: usize| buffers[i].clone();
+        let buf = Buffers {
+            origin: pick(0),
+            disp: pick(1),
+            vel_now: pick(3),
+            thermo: pick(4),
+            counters: pick(11),
+            cell_count: pick(13),
+            points: pick(17),
+            samples: pick(18),
+            params: params_buf,
+            params_now,
+            _all: buffers,
+            bytes,
+        };
+        p.n_points = s.probes.len() as u32;
+        let probe_points: Vec<[f32; 4]> = s.probes.iter().map(|x| v4(*x)).collect();
+        if !probe_points.is_empty() {
+            gpu.queue
+                .write_buffer(&buf.points, 0, bytemuck::cast_slice(&probe_points));
+        }
+        let mut solver = GpuSph {
+            gpu,
+            pipelines,
+            bind,
+            cached: None,
+            buf,
+            p,
+            formulation,
+            n,
+            n_fluid,
+            dims: s.dims,
+            cells: cells[3],
+            time: 0.0,
+            steps: 0,
+            dt_prev: None,
+            fixed_dt: s.fixed_dt,
+            cfl: s.cfl,
+            nominal_dt: s.nominal_dt,
+            piston: s.piston.clone(),
+            mirrors: s.mirrors.clone(),
+            lo: s.lo,
+            hi: s.hi,
+            probes: s.probes.clone(),
+            rho0: m.density,
+            p0: m.pressure,
+            e0: s.e0,
+            c0: m.sound_speed,
+            mass_host: s.mass.clone(),
+            pairs: 0,
+            images: 0,
+        };
+        solver.set_planes(0.0);
+        solver.initial_neighbours()?;
+        Ok(solver)
+    }
+
+    pub fn formulation(&self) -> Formulation {
+        self.formulation
+    }
+
+    /// Bytes of device memory the run holds, and per particle.
+    pub fn device_bytes(&self) -> (u64, f64) {
+        (self.buf.bytes, self.buf.bytes as f64 / self.n.max(1) as f64)
+    }
+
+    /// Neighbour pairs visited in `interactions` so far (each pair counted from both sides).
+    pub fn pairs(&self) -> u64 {
+        self.pairs
+    }
+
+    /// (fluid, all) particles.
+    pub fn particle_counts(&self) -> (usize, usize) {
+        (self.n_fluid, self.n)
+    }
+
+    pub fn adapter(&self) -> String {
+        self.gpu.describe()
+    }
+
+    fn face_position(&self, face: Face, t: f64) -> f64 {
+        let d = face.axis();
+        let rest = if face.is_min() {
+            self.lo[d]
+        } else {
+            self.hi[d]
+        };
+        rest + self.face_shift(face, t)
+    }
+
+    /// How far a face has moved from rest at t (signed along its axis).
+    fn face_shift(&self, face: Face, t: f64) -> f64 {
+        match &self.piston {
+            Some((pf, motion)) if *pf == face => {
+                let sign = if face.is_min() { 1.0 } else { -1.0 };
+                sign * motion.displacement(t)
+            }
+            _ => 0.0,
+        }
+    }
+
+    fn face_velocity(&self, face: Face, t: f64) -> f64 {
+        match &self.piston {
+            Some((pf, motion)) if *pf == face => {
+                let sign = if face.is_min() { 1.0 } else { -1.0 };
+                sign * motion.velocity(t)
+            }
+            _ => 0.0,
+        }
+    }
+
+    fn piston_vector(&self, t: f64, what: impl Fn(&Motion, f64) -> f64) -> [f32; 4] {
+        let mut v = [0.0f32; 4];
+        if let Some((face, motion)) = &self.piston {
+            let sign = if face.is_min() { 1.0 } else { -1.0 };
+            v[face.axis()] = (sign * what(motion, t)) as f32;
+        }
+        v
+    }
+
+    /// Mirror planes and wall planes at time t, into the parameters.
+    fn set_planes(&mut self, t: f64) {
+        let naive = self.formulation == Formulation::Naive;
+        for (k, &(face, no_slip, corner)) in self.mirrors.iter().enumerate() {
+            let d = face.axis();
+            let rest = if face.is_min() {
+                self.lo[d]
+            } else {
+                self.hi[d]
+            };
+            let shift = self.face_shift(face, t);
+            let (r, s) = if naive {
+                (0.0, (rest + shift) as f32)
+            } else {
+                (rest as f32, shift as f32)
+            };
+            self.p.mirror_a[k] = [d as f32, r, s, self.face_velocity(face, t) as f32];
+            self.p.mirror_b[k] = [no_slip as u8 as f32, corner as u8 as f32, 0.0, 0.0];
+        }
+        for d in 0..3 {
+            if d < self.dims {
+                self.p.face_lo[d] = self.face_position(face_of(d, true), t) as f32;
+                self.p.face_hi[d] = self.face_position(face_of(d, false), t) as f32;
+            }
+        }
+    }
+
+    /// Writes the parameters of the state the next kernels produce ("next"); `now` is the
+    /// state interactions read (planes at t), kept in its own uniform buffer so that one
+    /// submission can hold a whole step.
+    fn write_params(&self) {
+        self.gpu
+            .queue
+            .write_buffer(&self.buf.params, 0, bytemuck::bytes_of(&self.p));
+    }
+
+    fn write_params_now(&self) {
+        self.gpu
+            .queue
+            .write_buffer(&self.buf.params_now, 0, bytemuck::bytes_of(&self.p));
+    }
+
+    fn write_counters(&self, values: &[(usize, u32)]) {
+        for &(i, v) in values {
+            self.gpu
+                .queue
+                .write_buffer(&self.buf.counters, 4 * i as u64, &v.to_le_bytes());
+        }
+    }
+
+    /// Records one kernel over `items` invocations; `next` picks the parameters of the state
+    /// after the leapfrog (else those of the state before it).
+    fn dispatch(&self, pass: &mut wgpu::ComputePass, kernel: usize, items: u32, next: bool) {
+        let (x, y) = groups(items);
+        pass.set_pipeline(&self.pipelines[kernel]);
+        pass.set_bind_group(0, &self.bind[next as usize], &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Submits `record`'s passes (after `clear_cells` clears the cell counts, when set), then
+    /// copies each `(buffer, bytes)` into one staging buffer, waits and returns the bytes.
+    fn submit_and_read(
+        &self,
+        label: &str,
+        clear_cells: bool,
+        record: impl FnOnce(&mut wgpu::ComputePass),
+        copies: &[(&wgpu::Buffer, u64)],
+    ) -> Vec<Vec<u8>> {
+        let dev = &self.gpu.device;
+        let total: u64 = copies.iter().map(|c| c.1).sum();
+        let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: total.max(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc =
+            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        if clear_cells {
+            enc.clear_buffer(&self.buf.cell_count, 0, None);
+        }
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(label),
+                timestamp_writes: None,
+            });
+            record(&mut pass);
+        }
+        let mut offset = 0;
+        for (src, bytes) in copies {
+            enc.copy_buffer_to_buffer(src, 0, &staging, offset, *bytes);
+            offset += bytes;
+        }
+        self.gpu.queue.submit(Some(enc.finish()));
+        if total == 0 {
+            let _ = dev.poll(wgpu::PollType::wait_indefinitely());
+            return Vec::new();
+        }
+        let slice = staging.slice(..total);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        let _ = dev.poll(wgpu::PollType::wait_indefinitely());
+        // A failed map means the device is lost: nothing of the run can continue.
+        match rx.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => panic!("sph-gpu: reading back {label} failed: {e}"),
+            Err(_) => panic!("sph-gpu: reading back {label} never completed"),
+        }
+        let data = slice
+            .get_mapped_range()
+            .unwrap_or_else(|e| panic!("sph-gpu: mapping {label}: {e}"))
+            .to_vec();
+        staging.unmap();
+        let mut out = Vec::new();
+        let mut offset = 0usize;
+        for (_, bytes) in copies {
+            out.push(data[offset..offset + *bytes as usize].to_vec());
+            offset += *bytes as usize;
+        }
+        out
+    }
+
+    fn run_and_read(
+        &self,
+        label: &str,
+        record: impl FnOnce(&mut wgpu::ComputePass),
+        src: &wgpu::Buffer,
+        bytes: u64,
+    ) -> Vec<u8> {
+        self.submit_and_read(label, false, record, &[(src, bytes)])
+            .pop()
+            .unwrap_or_default()
+    }
+
+    fn counters_of(data: &[u8]) -> [u32; counter::COUNT] {
+        let words: &[u32] = bytemuck::cast_slice(data);
+        std::array::from_fn(|i| words[i])
+    }
+
+    /// Records stage `neighbours` (images, cells, prefix sum, counting sort) and the probe
+    /// samples of the new state, all with the "next" parameters.
+    fn record_neighbours_and_probes(&self, pass: &mut wgpu::ComputePass) {
+        let items = (self.n + self.p.image_capacity as usize) as u32;
+        let (n_fluid, cells) = (self.n_fluid as u32, self.cells);
+        self.dispatch(pass, 0, n_fluid, true);
+        self.dispatch(pass, 1, items, true);
+        self.dispatch(pass, 2, cells, true);
+        pass.set_pipeline(&self.pipelines[3]);
+        pass.set_bind_group(0, &self.bind[1], &[]);
+        pass.dispatch_workgroups(1, 1, 1);
+        self.dispatch(pass, 4, cells, true);
+        self.dispatch(pass, 5, items, true);
+        if !self.probes.is_empty() {
+            self.dispatch(pass, 9, self.probes.len() as u32, true);
+        }
+    }
+
+    /// What a step's readback holds: counters, then the probe samples.
+    fn step_copies(&self) -> Vec<(&wgpu::Buffer, u64)> {
+        let mut c = vec![(&self.buf.counters, 4 * counter::COUNT as u64)];
+        if !self.probes.is_empty() {
+            c.push((&self.buf.samples, 32 * self.probes.len() as u64));
+        }
+        c
+    }
+
+    /// Takes in a step's readback: image count and overflow, probe samples.
+    fn absorb(&mut self, data: &[Vec<u8>]) -> Result<[u32; counter::COUNT], String> {
+        let c = Self::counters_of(&data[0]);
+        if c[counter::OVERFLOW] > 0 {
+            return Err(format!(
+                "{} mirror images needed, the buffer holds {}",
+                c[counter::IMAGES],
+                self.p.image_capacity
+            ));
+        }
+        self.images = c[counter::IMAGES];
+        let values = data
+            .get(1)
+            .map(|d| self.decode_samples(d, self.probes.len()))
+            .unwrap_or_default();
+        self.cached = Some((self.steps, values));
+        Ok(c)
+    }
+
+    /// The initial stage `neighbours` (and probes) of the state at t = 0.
+    fn initial_neighbours(&mut self) -> Result<(), String> {
+        self.write_params();
+        self.write_params_now();
+        self.write_counters(&[(counter::IMAGES, 0), (counter::OVERFLOW, 0)]);
+        let copies = self.step_copies();
+        let data = self.submit_and_read(
+            "neighbours",
+            true,
+            |pass| self.record_neighbours_and_probes(pass),
+            &copies,
+        );
+        self.absorb(&data).map(|_| ())
+    }
+
+    /// Reads every fluid particle's (origin + displacement, velocity, stored thermo).
+    fn read_particles(&self) -> Particles {
+        let bytes = 16 * self.n_fluid as u64;
+        let read = |b: &wgpu::Buffer| -> Vec<[f32; 4]> {
+            if bytes == 0 {
+                return Vec::new();
+            }
+            bytemuck::cast_slice(&self.run_and_read("readback", |_| {}, b, bytes)).to_vec()
+        };
+        let (o, d) = (read(&self.buf.origin), read(&self.buf.disp));
+        let pos = o
+            .iter()
+            .zip(&d)
+            .map(|(o, d)| std::array::from_fn(|k| o[k] as f64 + d[k] as f64))
+            .collect();
+        (pos, read(&self.buf.vel_now), read(&self.buf.thermo))
+    }
+
+    fn gauge(&self, rho_s: f32, e_s: f32) -> f64 {
+        let p = &self.p;
+        let (rho_s, e_s) = (rho_s as f64, e_s as f64);
+        let gamma = p.gamma as f64;
+        if p.liquid == 1 {
+            let rho = p.rho_ref as f64 + rho_s;
+            return p.tait_b as f64 * ((rho / self.rho0).powf(gamma) - 1.0);
+        }
+        if p.naive == 1 {
+            (gamma - 1.0) * rho_s * e_s - self.p0
+        } else {
+            (gamma - 1.0) * (self.rho0 * e_s + rho_s * self.e0 + rho_s * e_s)
+        }
+    }
+
+    /// Per point (Σw, Σw p', Σw ρ_s, ·), (Σw v, ·) → probe values.
+    fn decode_samples(&self, data: &[u8], count: usize) -> Vec<ProbeValue> {
+        let s: &[[f32; 4]] = bytemuck::cast_slice(data);
+        (0..count)
+            .map(|k| {
+                let (a, v) = (s[2 * k], s[2 * k + 1]);
+                let w = a[0] as f64;
+                let mut velocity = [0.0; 3];
+                if w > 0.0 {
+                    for d in 0..self.dims {
+                        velocity[d] = v[d] as f64 / w;
+                    }
+                    let stored = a[2] as f64 / w;
+                    ProbeValue {
+                        pressure: a[1] as f64 / w,
+                        density: if self.p.naive == 1 {
+                            stored
+                        } else {
+                            self.rho0 + stored
+                        },
+                        velocity,
+                        displacement: None,
+                    }
+                } else {
+                    ProbeValue {
+                        pressure: 0.0,
+                        density: self.rho0,
+                        velocity,
+                        displacement: None,
+                    }
+                }
+            })
+            .collect()
+    }
+
+    /// Shepard samples at `points` of the current state (then the probes' points again).
+    fn sample_points(&mut self, points: &[[f64; 3]]) -> Vec<ProbeValue> {
+        if points.is_empty() {
+            return Vec::new();
+        }
+        let set = |pts: &[[f64; 3]]| {
+            let v: Vec<[f32; 4]> = pts.iter().map(|x| v4(*x)).collect();
+            let q = &self.gpu.queue;
+            q.write_buffer(&self.buf.points, 0, bytemuck::cast_slice(&v));
+            q.write_buffer(
+                &self.buf.params,
+                N_POINTS_OFFSET,
+                &(pts.len() as u32).to_le_bytes(),
+            );
+        };
+        set(points);
+        let np = points.len() as u32;
+        let data = self.run_and_read(
+            "sample",
+            |pass| self.dispatch(pass, 9, np, true),
+            &self.buf.samples,
+            32 * points.len() as u64,
+        );
+        set(&self.probes);
+        self.decode_samples(&data, points.len())
+    }
+
+    fn diverged(&self, flags: u32, first: u32) -> Divergence {
+        let cause = if flags & flag::NOT_FINITE != 0 {
+            "a position, velocity, density or energy is not finite".to_string()
+        } else if flags & flag::DENSITY_RANGE != 0 {
+            "the density left 1e-3 .. 1e3 × ρ0".to_string()
+        } else if flags & flag::ENERGY != 0 {
+            "the internal energy fell to ≤ 0 (absolute pressure went negative)".to_string()
+        } else {
+            "a fluid particle penetrated a wall or left the domain".to_string()
+        };
+        Divergence {
+            step: self.steps,
+            time: self.time,
+            location: format!("particle {first}"),
+            cause,
+        }
+    }
+}
+
+fn face_of(axis: usize, min: bool) -> Face {
+    match (axis, min) {
+        (0, true) => Face::XMin,
+        (0, false) => Face::XMax,
+        (1, true) => Face::YMin,
+        (1, false) => Face::YMax,
+        (2, true) => Face::ZMin,
+        _ => Face::ZMax,
+    }
+}
+
+fn bind_group(
+    dev: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    params: &wgpu::Buffer,
+    buffers: &[wgpu::Buffer],
+) -> wgpu::BindGroup {
+    let mut entries = vec![wgpu::BindGroupEntry {
+        binding: 0,
+        resource: params.as_entire_binding(),
+    }];
+    for (i, b) in buffers.iter().enumerate() {
+        entries.push(wgpu::BindGroupEntry {
+            binding: i as u32 + 1,
+            resource: b.as_entire_binding(),
+        });
+    }
+    dev.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("sph"),
+        layout,
+        entries: &entries,
+    })
+}
+
+impl Simulation for GpuSph {
+    fn info(&self) -> SimInfo {
+        SimInfo {
+            method: "sph",
+            backend: "sph-gpu",
+            adapter: self.gpu.describe(),
+            dims: self.dims,
+            elements: self.n,
+            element_name: "particles",
+            dt: self.fixed_dt.unwrap_or(self.nominal_dt),
+        }
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// One step in one submission (two when dt comes from the CFL condition, which the host
+    /// needs before the leapfrog): interactions and time step on the state at t, leapfrog
+    /// with the health check, neighbours and probe samples of the state at t + dt.
+    fn step(&mut self) -> Result<StepStats, SimError> {
+        self.write_params_now();
+        self.write_counters(&[
+            (counter::DT_BITS, f32::MAX.to_bits()),
+            (counter::PAIRS, 0),
+            (counter::FLAGS, 0),
+            (counter::FIRST_BAD, u32::MAX),
+        ]);
+        let (n, n_fluid) = (self.n as u32, self.n_fluid as u32);
+        let dt = match self.fixed_dt {
+            Some(dt) => dt,
+            None => {
+                let c = Self::counters_of(&self.run_and_read(
+                    "interactions",
+                    |pass| {
+                        self.dispatch(pass, 6, n, false);
+                        self.dispatch(pass, 7, n_fluid, false);
+                    },
+                    &self.buf.counters,
+                    4 * counter::COUNT as u64,
+                ));
+                let raw = f32::from_bits(c[counter::DT_BITS]);
+                if raw == f32::MAX {
+                    self.nominal_dt
+                } else {
+                    self.cfl * raw as f64
+                }
+            }
+        };
+        if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
+            return Err(SimError::Diverged(Divergence {
+                step: self.steps + 1,
+                time: self.time,
+                location: "whole domain".into(),
+                cause: format!(
+                    "the CFL time step collapsed to {dt:.3e} s (nominal {:.3e} s)",
+                    self.nominal_dt
+                ),
+            }));
+        }
+        let kick = match self.dt_prev {
+            None => 0.5 * dt,
+            Some(prev) => 0.5 * (prev + dt),
+        };
+        let (t_mid, t_next) = (self.time + 0.5 * dt, self.time + dt);
+        self.p.dt = dt as f32;
+        self.p.kick = kick as f32;
+        self.p.first = self.dt_prev.is_none() as u32;
+        self.p.piston_v_mid = self.piston_vector(t_mid, |m, t| m.velocity(t));
+        self.p.piston_v_next = self.piston_vector(t_next, |m, t| m.velocity(t));
+        self.p.piston_x_next = self.piston_vector(t_next, |m, t| m.displacement(t));
+        self.set_planes(t_next);
+        self.write_params();
+        self.write_counters(&[(counter::IMAGES, 0), (counter::OVERFLOW, 0)]);
+        let fixed = self.fixed_dt.is_some();
+        let copies = self.step_copies();
+        let data = self.submit_and_read(
+            "step",
+            true,
+            |pass| {
+                if fixed {
+                    self.dispatch(pass, 6, n, false);
+                }
+                self.dispatch(pass, 8, n, true);
+                self.record_neighbours_and_probes(pass);
+            },
+            &copies,
+        );
+        self.dt_prev = Some(dt);
+        self.steps += 1;
+        self.time = t_next;
+        let c = match self.absorb(&data) {
+            Ok(c) => c,
+            Err(e) => {
+                return Err(SimError::Diverged(Divergence {
+                    step: self.steps,
+                    time: self.time,
+                    location: "mirror walls".into(),
+                    cause: format!("sph-gpu ran out of image buffer: {e}"),
+                }));
+            }
+        };
+        self.pairs += c[counter::PAIRS] as u64;
+        if c[counter::FLAGS] != 0 {
+            return Err(SimError::Diverged(
+                self.diverged(c[counter::FLAGS], c[counter::FIRST_BAD]),
+            ));
+        }
+        Ok(StepStats { dt })
+    }
+
+    fn sample(&mut self, frame: &mut ProbeFrame) {
+        frame.time = self.time;
+        frame.values = match &self.cached {
+            Some((steps, values)) if *steps == self.steps => values.clone(),
+            _ => {
+                let probes = self.probes.clone();
+                self.sample_points(&probes)
+            }
+        };
+    }
+
+    fn sample_lines(&mut self, lines: &mut [LineFrame]) {
+        for line in lines.iter_mut() {
+            line.time = self.time;
+            let values = self.sample_points(&line.positions);
+            for (k, v) in values.into_iter().enumerate() {
+                line.pressure[k] = v.pressure;
+                line.density[k] = v.density;
+                line.velocity[k] = v.velocity;
+            }
+        }
+    }
+
+    fn snapshot(&mut self, frame: &mut FieldFrame) -> bool {
+        let (pos, vel, thermo) = self.read_particles();
+        frame.time = self.time;
+        frame.positions = pos.iter().map(|x| x.map(|c| c as f32)).collect();
+        frame.velocity = vel.iter().map(|v| [v[0], v[1], v[2]]).collect();
+        frame.pressure = thermo
+            .iter()
+            .map(|t| self.gauge(t[2], t[3]) as f32)
+            .collect();
+        true
+    }
+
+    fn health(&self) -> Health {
+        let (_, vel, thermo) = self.read_particles();
+        let (mut kinetic, mut stored, mut max_p, mut max_v) = (0.0, 0.0, 0.0f64, 0.0f64);
+        for a in 0..self.n_fluid {
+            let v = vel[a];
+            let v2 = (0..3).map(|k| (v[k] as f64).powi(2)).sum::<f64>();
+            kinetic += 0.5 * self.mass_host[a] * v2;
+            let e_dev = self.p.e_ref as f64 + thermo[a][3] as f64 - self.e0;
+            stored += self.mass_host[a] * e_dev;
+            max_p = max_p.max(self.gauge(thermo[a][2], thermo[a][3]).abs());
+            max_v = max_v.max(v2.sqrt());
+        }
+        Health {
+            kinetic_energy: kinetic,
+            stored_energy: stored,
+            mass: self.mass_host[..self.n_fluid].iter().sum(),
+            max_abs_pressure: max_p,
+            figures: vec![
+                ("max_speed", max_v),
+                ("max_speed_over_c0", max_v / self.c0),
+                ("images", self.images as f64),
+                ("boundary_particles", (self.n - self.n_fluid) as f64),
+            ],
+        }
+    }
+}
+
+impl std::fmt::Debug for GpuSph {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuSph")
+            .field("adapter", &self.gpu.describe())
+            .field("particles", &self.n)
+            .finish()
+    }
+}

@@ -1,0 +1,238 @@
+// Shared by every SPH kernel: the parameters (mirrored by `Params` in params.rs), the
+// buffers (one bind group, the same bindings in every kernel), the smoothing kernels and the
+// equation of state. Each kernel's file is appended to this text.
+//
+// float32 done right: a particle's position is its lattice origin plus a small displacement,
+// pair distances are (o_a - o_b) + (d_a - d_b); density and energy are stored as deviations
+// from rho_ref and e_ref, and pressure is computed in gauge form (PHYSICS.md Eq. 126). The
+// naive formulation (naive = 1) keeps absolute positions, density, energy and pressure, to
+// show the thesis' single-precision failure.
+
+const WG: u32 = 256u;
+
+struct Params {
+    n: u32,              // real particles (fluid first, then boundary)
+    n_fluid: u32,
+    dims: u32,
+    image_capacity: u32,
+    cells: vec4<u32>,    // cells per axis (x, y, z), w = all cells
+    grid_lo: vec4<f32>,  // lower corner of the cell grid
+    kernel: u32,         // 0 cubic spline, 1 Gaussian, 2 Wendland C2
+    naive: u32,
+    liquid: u32,         // 1: Tait liquid (e not evolved)
+    n_mirrors: u32,
+    h: f32,
+    support: f32,
+    inv_cell: f32,
+    norm: f32,           // kernel normalisation sigma / h^D
+    alpha: f32,
+    beta: f32,
+    xsph: f32,
+    gamma: f32,
+    rho0: f32,
+    e0: f32,
+    p0: f32,
+    tait_b: f32,
+    rho_ref: f32,        // stored density = rho - rho_ref
+    e_ref: f32,          // stored energy = e - e_ref
+    p_offset: f32,       // added to p' in the momentum equation: 0 (gauge), p0 (absolute)
+    n_points: u32,
+    gravity: vec4<f32>,
+    // Step values, written before the leapfrog.
+    dt: f32,
+    kick: f32,
+    first: u32,
+    check_tolerance: f32, // half a spacing: how far a fluid particle may pass a wall
+    piston_v_mid: vec4<f32>,
+    piston_v_next: vec4<f32>,
+    piston_x_next: vec4<f32>,
+    face_lo: vec4<f32>,  // walls' current planes, for the health check
+    face_hi: vec4<f32>,
+    // Mirror faces: (axis, plane rest position, plane displacement, wall normal velocity)
+    // and (no-slip, corner, 0, 0).
+    mirror_a: array<vec4<f32>, 6>,
+    mirror_b: array<vec4<f32>, 6>,
+};
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read_write> origin: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> disp: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> vel_half: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> vel_now: array<vec4<f32>>;
+// (rho_half, e_half, rho_now, e_now), stored as deviations (see above).
+@group(0) @binding(5) var<storage, read_write> thermo: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> mass: array<f32>;
+// 0 fluid, 1 boundary, 2 boundary moving with the piston.
+@group(0) @binding(7) var<storage, read_write> role: array<u32>;
+// (acceleration xyz, drho/dt) and (XSPH correction xyz, de/dt).
+@group(0) @binding(8) var<storage, read_write> rates_a: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read_write> rates_b: array<vec4<f32>>;
+@group(0) @binding(10) var<storage, read_write> max_mu: array<f32>;
+// Mirror images: (source particle, bit set of mirror faces).
+@group(0) @binding(11) var<storage, read_write> images: array<vec2<u32>>;
+// 0 images, 1 dt bits (atomicMin), 2 health flags, 3 first bad particle, 4 pairs visited,
+// 5 image overflow.
+@group(0) @binding(12) var<storage, read_write> counters: array<atomic<u32>>;
+@group(0) @binding(13) var<storage, read_write> cell_of: array<u32>;
+@group(0) @binding(14) var<storage, read_write> cell_count: array<atomic<u32>>;
+@group(0) @binding(15) var<storage, read_write> cell_start: array<u32>;
+@group(0) @binding(16) var<storage, read_write> sorted: array<u32>;
+@group(0) @binding(17) var<storage, read_write> block_sums: array<u32>;
+@group(0) @binding(18) var<storage, read_write> points: array<vec4<f32>>;
+@group(0) @binding(19) var<storage, read_write> samples: array<vec4<f32>>;
+
+// A flat invocation index over a 2-D dispatch (past 65 535 workgroups in x).
+fn flat_index(wg: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {
+    return (wg.y * nwg.x + wg.x) * WG + lid.x;
+}
+
+fn kernel_value(r: f32) -> f32 {
+    let q = r / P.h;
+    if (P.kernel == 0u) {
+        if (q < 1.0) { return P.norm * (1.0 - 1.5 * q * q + 0.75 * q * q * q); }
+        if (q < 2.0) { let t = 2.0 - q; return P.norm * 0.25 * t * t * t; }
+        return 0.0;
+    }
+    if (P.kernel == 1u) {
+        if (q < 3.0) { return P.norm * (exp(-q * q) - 1.2340980408667955e-4); }
+        return 0.0;
+    }
+    if (q < 2.0) {
+        let t = 1.0 - 0.5 * q;
+        if (P.dims == 1u) { return P.norm * t * t * t * (1.5 * q + 1.0); }
+        return P.norm * t * t * t * t * (2.0 * q + 1.0);
+    }
+    return 0.0;
+}
+
+fn kernel_derivative(r: f32) -> f32 {
+    let q = r / P.h;
+    let s = P.norm / P.h;
+    if (P.kernel == 0u) {
+        if (q < 1.0) { return s * (-3.0 * q + 2.25 * q * q); }
+        if (q < 2.0) { let t = 2.0 - q; return s * (-0.75 * t * t); }
+        return 0.0;
+    }
+    if (P.kernel == 1u) {
+        if (q < 3.0) { return s * (-2.0 * q * exp(-q * q)); }
+        return 0.0;
+    }
+    if (q < 2.0) {
+        let t = 1.0 - 0.5 * q;
+        if (P.dims == 1u) { return s * (-3.0 * q * t * t); }
+        return s * (-5.0 * q * t * t * t);
+    }
+    return 0.0;
+}
+
+// (1 + x)^g - 1 without cancellation for small x.
+fn pow1p_m1(x: f32, g: f32) -> f32 {
+    if (abs(x) < 1e-3) {
+        return x * g * (1.0 + x * (g - 1.0) * 0.5 * (1.0 + x * (g - 2.0) / 3.0));
+    }
+    return pow(1.0 + x, g) - 1.0;
+}
+
+// Gauge pressure p - p0 from stored density and energy.
+fn gauge_pressure(rho_s: f32, e_s: f32) -> f32 {
+    if (P.naive == 1u) {
+        if (P.liquid == 1u) {
+            return P.tait_b * (pow(rho_s / P.rho0, P.gamma) - 1.0);
+        }
+        return (P.gamma - 1.0) * rho_s * e_s - P.p0;
+    }
+    if (P.liquid == 1u) {
+        return P.tait_b * pow1p_m1(rho_s / P.rho0, P.gamma);
+    }
+    // (gamma - 1)(rho e - rho0 e0) with rho = rho0 + rho', e = e0 + e'.
+    return (P.gamma - 1.0) * (P.rho0 * e_s + rho_s * P.e0 + rho_s * e_s);
+}
+
+fn sound_speed(rho: f32, p_abs: f32) -> f32 {
+    if (P.liquid == 1u) {
+        return sqrt(P.gamma * (p_abs - P.p0 + P.tait_b) / rho);
+    }
+    return sqrt(P.gamma * max(p_abs, 0.0) / rho);
+}
+
+// Mirror plane k's position now, as (rest, displacement).
+fn plane(k: u32) -> vec2<f32> {
+    return P.mirror_a[k].yz;
+}
+
+fn axis_of(k: u32) -> u32 {
+    return u32(P.mirror_a[k].x);
+}
+
+// One item of the interaction set (a real particle or a mirror image), in split form.
+struct Item {
+    origin: vec3<f32>,
+    disp: vec3<f32>,
+    vel: vec3<f32>,
+    rho_s: f32,
+    e_s: f32,
+    mass: f32,
+    real: u32, // index of the real particle it is (or images)
+    image: bool,
+};
+
+fn item(i: u32) -> Item {
+    var it: Item;
+    if (i < P.n) {
+        it.origin = origin[i].xyz;
+        it.disp = disp[i].xyz;
+        it.vel = vel_now[i].xyz;
+        let t = thermo[i];
+        it.rho_s = t.z;
+        it.e_s = t.w;
+        it.mass = mass[i];
+        it.real = i;
+        it.image = false;
+        return it;
+    }
+    let img = images[i - P.n];
+    let src = img.x;
+    it.origin = origin[src].xyz;
+    it.disp = disp[src].xyz;
+    it.vel = vel_now[src].xyz;
+    for (var k = 0u; k < P.n_mirrors; k++) {
+        if ((img.y & (1u << k)) == 0u) { continue; }
+        let d = axis_of(k);
+        let pl = plane(k);
+        it.origin[d] = 2.0 * pl.x - it.origin[d];
+        it.disp[d] = 2.0 * pl.y - it.disp[d];
+        let vw = P.mirror_a[k].w;
+        if (P.mirror_b[k].x > 0.5) {
+            var wall = vec3<f32>(0.0);
+            wall[d] = vw;
+            it.vel = 2.0 * wall - it.vel;
+        } else {
+            it.vel[d] = 2.0 * vw - it.vel[d];
+        }
+    }
+    let t = thermo[src];
+    it.rho_s = t.z;
+    it.e_s = t.w;
+    it.mass = mass[src];
+    it.real = src;
+    it.image = true;
+    return it;
+}
+
+fn absolute(o: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
+    return o + d;
+}
+
+// The grid cell of an absolute position (clamped into the grid).
+fn cell_coords(x: vec3<f32>) -> vec3<i32> {
+    var c = vec3<i32>(0);
+    for (var d = 0u; d < P.dims; d++) {
+        let k = i32(floor((x[d] - P.grid_lo[d]) * P.inv_cell));
+        c[d] = clamp(k, 0, i32(P.cells[d]) - 1);
+    }
+    return c;
+}
+
+fn cell_index(c: vec3<i32>) -> u32 {
+    return (u32(c.z) * P.cells.y + u32(c.y)) * P.cells.x + u32(c.x);
+}

@@ -1,0 +1,66 @@
+// Stage `leapfrog` (Eq. 85-87): kick to t + dt/2, drift to t + dt, predict at t + dt; then
+// the health check of the new state (flags in counters[2], first offender in counters[3]).
+// Boundary particles keep their place, or move with the piston.
+
+fn flag(a: u32, bit: u32) {
+    atomicOr(&counters[2], bit);
+    atomicMin(&counters[3], a);
+}
+
+@compute @workgroup_size(256)
+fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+            @builtin(local_invocation_id) lid: vec3<u32>) {
+    let a = flat_index(wg, nwg, lid);
+    if (a >= P.n) { return; }
+    let ra = rates_a[a];
+    let rb = rates_b[a];
+    let dt = P.dt;
+    let kick = P.kick;
+    var t = thermo[a];
+    if (P.first == 1u) {
+        t.x = t.z;
+        t.y = t.w;
+    }
+    var de = rb.w;
+    if (P.liquid == 1u) { de = 0.0; }
+    t.x = t.x + kick * ra.w;
+    t.y = t.y + kick * de;
+    t.z = t.x + 0.5 * dt * ra.w;
+    t.w = t.y + 0.5 * dt * de;
+    thermo[a] = t;
+    let r = role[a];
+    var x = disp[a].xyz;
+    if (r == 0u) {
+        var vh = vel_half[a].xyz;
+        if (P.first == 1u) { vh = vel_now[a].xyz; }
+        vh = vh + ra.xyz * kick;
+        vel_half[a] = vec4<f32>(vh, 0.0);
+        x = x + (vh + rb.xyz) * dt;
+        disp[a] = vec4<f32>(x, 0.0);
+        vel_now[a] = vec4<f32>(vh + ra.xyz * (0.5 * dt), 0.0);
+    } else if (r == 2u) {
+        vel_half[a] = P.piston_v_mid;
+        vel_now[a] = P.piston_v_next;
+        x = P.piston_x_next.xyz;
+        disp[a] = vec4<f32>(x, 0.0);
+    }
+    // Health: finite values, density within 1e-3 .. 1e3 rho0, positive internal energy,
+    // fluid inside its walls.
+    let rho = P.rho_ref + t.z;
+    let e = P.e_ref + t.w;
+    let v = vel_now[a].xyz;
+    let finite = abs(rho) < 3.0e38 && abs(e) < 3.0e38 && all(abs(x) < vec3<f32>(3.0e38))
+        && all(abs(v) < vec3<f32>(3.0e38)) && rho == rho && e == e;
+    if (!finite) { flag(a, 1u); return; }
+    let ratio = rho / P.rho0;
+    if (ratio < 1e-3 || ratio > 1e3) { flag(a, 2u); }
+    if (P.liquid == 0u && e <= 0.0) { flag(a, 4u); }
+    if (r == 0u) {
+        let xa = absolute(origin[a].xyz, x);
+        for (var d = 0u; d < P.dims; d++) {
+            if (xa[d] < P.face_lo[d] - P.check_tolerance || xa[d] > P.face_hi[d] + P.check_tolerance) {
+                flag(a, 8u);
+            }
+        }
+    }
+}

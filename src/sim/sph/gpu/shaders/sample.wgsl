@@ -1,0 +1,40 @@
+// Probes and line points: Shepard interpolation (PHYSICS.md "Probes") of fluid particles
+// and their images around each point; dynamic boundary particles carry no probe values.
+// Writes per point (sum w, sum w p', sum w rho_s, 0) and (sum w v, 0).
+
+@compute @workgroup_size(256)
+fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                 @builtin(local_invocation_id) lid: vec3<u32>) {
+    let k = flat_index(wg, nwg, lid);
+    if (k >= P.n_points) { return; }
+    let xp = points[k].xyz;
+    let c = cell_coords(xp);
+    var lo = vec3<i32>(0);
+    var hi = vec3<i32>(0);
+    for (var d = 0u; d < P.dims; d++) {
+        lo[d] = max(c[d] - 1, 0);
+        hi[d] = min(c[d] + 1, i32(P.cells[d]) - 1);
+    }
+    var acc = vec4<f32>(0.0);
+    var vsum = vec3<f32>(0.0);
+    for (var z = lo.z; z <= hi.z; z++) {
+    for (var y = lo.y; y <= hi.y; y++) {
+    for (var x = lo.x; x <= hi.x; x++) {
+        let cell = cell_index(vec3<i32>(x, y, z));
+        for (var s = cell_start[cell]; s < cell_start[cell + 1u]; s++) {
+            let b = sorted[s];
+            if (b >= P.n_fluid && b < P.n) { continue; }
+            let B = item(b);
+            // (x_probe - o_b) - d_b: the probe's offset from the lattice site first.
+            let r = length((xp - B.origin) - B.disp);
+            if (r >= P.support) { continue; }
+            let w = B.mass / (P.rho_ref + B.rho_s) * kernel_value(r);
+            acc += vec4<f32>(w, w * gauge_pressure(B.rho_s, B.e_s), w * B.rho_s, 0.0);
+            vsum += B.vel * w;
+        }
+    }
+    }
+    }
+    samples[2u * k] = acc;
+    samples[2u * k + 1u] = vec4<f32>(vsum, 0.0);
+}

@@ -1,0 +1,327 @@
+//! `sph-gpu` against its references: the WGSL kernels validate (naga, no adapter needed), and
+//! on an adapter (Mesa's lavapipe in CI) the GPU solver's probe signals equal the CPU
+//! reference solver's (`sph-cpu`, f64) at acoustic amplitudes, while the naive float32
+//! formulation does not.
+//!
+//! Without an adapter these tests say they are skipped and why; with
+//! `SPHONIC_REQUIRE_GPU=1` (set by .ci/run) a missing adapter fails them.
+
+mod common;
+
+use common::parse;
+use sphonic::run::{Outcome, RunOptions, RunSummary};
+use sphonic::scene::Scene;
+use sphonic::sim::sph::gpu::{self, Formulation, GpuSph, device};
+use sphonic::sim::{self, Backend, Simulation};
+use sphonic::sink::Sink;
+use sphonic::sink::memory::MemorySink;
+
+/// Reference: naga's WGSL front end and validator. Every kernel file (with the common
+/// header) parses and validates, and the uniform `Params` has the size of the Rust struct.
+#[test]
+fn every_shader_validates_and_params_match_the_rust_struct() {
+    for (stem, entry, src) in gpu::KERNELS {
+        let text = gpu::shader_source(src);
+        let module = naga::front::wgsl::parse_str(&text)
+            .unwrap_or_else(|e| panic!("{stem}.wgsl: {}", e.emit_to_string(&text)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{stem}.wgsl: {}", e.emit_to_string(&text)));
+        assert!(
+            module.entry_points.iter().any(|e| e.name == entry),
+            "{stem}.wgsl has no entry point {entry}"
+        );
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        let (_, params) = module
+            .global_variables
+            .iter()
+            .find(|(_, g)| g.name.as_deref() == Some("P"))
+            .expect("P");
+        let size = layouter[params.ty].size as usize;
+        assert_eq!(
+            size,
+            std::mem::size_of::<gpu::params::Params>(),
+            "{stem}.wgsl: WGSL Params is {size} bytes, the Rust struct {}",
+            std::mem::size_of::<gpu::params::Params>()
+        );
+    }
+}
+
+/// A device for the tests, or None (skipped) when the machine has no adapter at all.
+fn gpu() -> Option<device::Gpu> {
+    // Mesa's loader wants a runtime directory; CI containers often have none.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        // SAFETY: set once, before any thread of this test reads the environment.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir()) };
+    }
+    match device::acquire(true) {
+        Ok(g) => Some(g),
+        Err(e) if std::env::var_os("SPHONIC_REQUIRE_GPU").is_some() => {
+            panic!("SPHONIC_REQUIRE_GPU is set but there is no GPU adapter: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipped: no GPU adapter ({e})");
+            None
+        }
+    }
+}
+
+fn run(scene: &Scene, solver: &mut dyn Simulation) -> (MemorySink, RunSummary) {
+    let mut sink = MemorySink::default();
+    let summary = {
+        let mut sinks: Vec<&mut dyn Sink> = vec![&mut sink];
+        sphonic::run::run(scene, solver, &mut sinks, &RunOptions::default())
+    };
+    (sink, summary)
+}
+
+/// Largest relative L2 difference, over the scene's probes, of `gpu` against `cpu`.
+fn worst_l2(cpu: &MemorySink, gpu: &MemorySink, n_probes: usize) -> f64 {
+    (0..n_probes)
+        .map(|i| sphonic::analysis::relative_l2(&gpu.pressure(i), &cpu.pressure(i)))
+        .fold(0.0, f64::max)
+}
+
+/// Runs a scene on sph-cpu and on sph-gpu (both formulations); returns
+/// (steps, L2 of the perturbation form, L2 of the naive form, peak |p'| of the CPU run).
+fn compare(scene: &Scene, g: device::Gpu, naive_too: bool) -> (u64, f64, Option<f64>, f64) {
+    let mut cpu = sim::build(scene, Backend::SphCpu).unwrap();
+    let (c, cs) = run(scene, cpu.as_mut());
+    assert_eq!(cs.outcome, Outcome::Succeeded);
+    let n = scene.file.probes.len();
+    let peak = (0..n)
+        .map(|i| sphonic::analysis::peak(&c.pressure(i)))
+        .fold(0.0, f64::max);
+    let mut solver = GpuSph::new(scene, g, Formulation::Perturbation).unwrap();
+    let (gp, gs) = run(scene, &mut solver);
+    assert_eq!(gs.outcome, Outcome::Succeeded, "{:?}", gs.outcome);
+    assert_eq!(gs.probe_samples, cs.probe_samples);
+    let l2 = worst_l2(&c, &gp, n);
+    let naive = naive_too.then(|| {
+        let g = device::acquire(true).unwrap();
+        let mut solver = GpuSph::new(scene, g, Formulation::Naive).unwrap();
+        let (gn, ns) = run(scene, &mut solver);
+        if ns.outcome != Outcome::Succeeded {
+            return f64::INFINITY;
+        }
+        worst_l2(&c, &gn, n)
+    });
+    (cs.steps, l2, naive, peak)
+}
+
+/// The bundled 1-D piston scene with the piston speed for a 1 Pa (94 dB) step.
+fn piston_1pa() -> Scene {
+    let text = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
+    let u0 = 1.0 / (1.204 * 343.25);
+    parse(&text.replace("velocity = 0.01,", &format!("velocity = {u0},")))
+}
+
+/// Reference: sph-cpu (f64) on the same particles. Measure: relative L2 of every probe's
+/// pressure over 2060 steps, 1-D piston at 1 Pa, mirror walls. Tolerance: 1e-3 for the
+/// perturbation form; the naive float32 form (absolute positions, density, energy,
+/// pressure) must miss it: the thesis' single-precision failure.
+#[test]
+fn piston_1d_matches_the_cpu_at_1_pa_and_the_naive_form_does_not() {
+    let Some(g) = gpu() else { return };
+    let scene = piston_1pa();
+    let (steps, l2, naive, peak) = compare(&scene, g, true);
+    let naive = naive.unwrap();
+    println!(
+        "1-D piston, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e} (perturbation), {naive:.3e} (naive float32)"
+    );
+    assert!(steps >= 2000);
+    assert!(l2 < 1e-3, "perturbation form: relative L2 {l2:.3e} ≥ 1e-3");
+    assert!(
+        naive > 1e-3,
+        "the naive float32 form matched the CPU ({naive:.3e}); the test no longer shows the failure"
+    );
+}
+
+/// A closed box, 2000 fixed steps of 0.3 h / c0 at 5 mm (2-D, 20 cm square) or 2.5 mm
+/// (3-D, 4 × 1.5 × 1.5 cm), a 1 Pa
+/// Gaussian pressure pulse in the middle, probes on the way to the walls, artificial
+/// viscosity α = 0.1 (inviscid, these small 3-D boxes grow a mode after ~1000 steps on both
+/// solvers alike: |p'| reaches 40 Pa by step 2000).
+fn pulse_box(dims: usize, walls: &str) -> Scene {
+    let (spacing, min, max, center, probes) = match dims {
+        2 => (
+            0.005,
+            "[0.0, 0.0]",
+            "[0.2, 0.2]",
+            "[0.1, 0.1]",
+            ["[0.15, 0.1]", "[0.1, 0.18]", "[0.17, 0.17]"],
+        ),
+        _ => (
+            0.0025,
+            "[0.0, 0.0, 0.0]",
+            "[0.04, 0.015, 0.015]",
+            "[0.02, 0.0075, 0.0075]",
+            [
+                "[0.027, 0.0075, 0.0075]",
+                "[0.036, 0.0075, 0.0075]",
+                "[0.032, 0.004, 0.011]",
+            ],
+        ),
+    };
+    let width = 4.0 * spacing;
+    let dt = 0.3 * 1.3 * spacing / 343.25;
+    let mut text = format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = {dims}
+spacing = {spacing}
+kappa = 1.3
+dt = {dt}
+viscosity = {{ alpha = 0.1, beta = 0.0 }}
+domain = {{ min = {min}, max = {max} }}
+walls = {{ default = "{walls}" }}
+[[excitation]]
+kind = "pressure-pulse"
+center = {center}
+amplitude = 1.0
+width = {width}
+[output]
+sample_rate = 50000
+diagnostics_rate = 5000
+"#,
+        duration = 2000.0 * dt,
+    );
+    for (k, p) in probes.iter().enumerate() {
+        text.push_str(&format!("[[probes]]\nname = \"p{k}\"\nat = {p}\n"));
+    }
+    parse(&text)
+}
+
+/// Reference: sph-cpu. Measure: worst relative L2 of the probes over 2000 steps of a 1 Pa
+/// pulse in a closed box (α = 0.1), 2-D dynamic walls and 3-D dynamic and corner mirror
+/// walls. Tolerance: 1e-3.
+#[test]
+fn pulses_in_2d_and_3d_boxes_match_the_cpu_at_1_pa() {
+    let Some(_) = gpu() else { return };
+    for (dims, walls) in [(2, "dynamic"), (3, "dynamic"), (3, "mirror-corner")] {
+        let scene = pulse_box(dims, walls);
+        let g = device::acquire(true).unwrap();
+        let (steps, l2, _, peak) = compare(&scene, g, false);
+        println!(
+            "{dims}-D {walls} pulse, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+        );
+        assert!(steps >= 2000);
+        assert!(l2 < 1e-3, "{dims}-D {walls}: relative L2 {l2:.3e} ≥ 1e-3");
+    }
+}
+
+/// Reference: a closed box of gas at rest stays at rest (the CPU issue's resting-box test,
+/// with continuity density: summation density is not ported). Measure: max |v| / c0 over
+/// 2000 steps, 2-D and 3-D dynamic walls. Tolerance: 1e-4, as on the CPU.
+#[test]
+fn resting_box_stays_at_rest_on_the_gpu() {
+    let Some(_) = gpu() else { return };
+    for (dims, min, max) in [
+        (2, "[0.0, 0.0]", "[0.1, 0.1]"),
+        (3, "[0.0, 0.0, 0.0]", "[0.02, 0.02, 0.02]"),
+    ] {
+        let dt = 0.3 * 1.3 * 0.0025 / 343.25;
+        let scene = parse(&format!(
+            r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = {dims}
+spacing = 0.0025
+kappa = 1.3
+dt = {dt}
+domain = {{ min = {min}, max = {max} }}
+walls = {{ default = "dynamic" }}
+[output]
+diagnostics_rate = 20000
+"#,
+            duration = 2000.0 * dt
+        ));
+        let mut solver = GpuSph::new(
+            &scene,
+            device::acquire(true).unwrap(),
+            Formulation::Perturbation,
+        )
+        .unwrap();
+        let (rec, s) = run(&scene, &mut solver);
+        let max_v = rec
+            .diagnostics
+            .iter()
+            .map(|d| d.figures["max_speed_over_c0"].as_f64().unwrap())
+            .fold(0.0, f64::max);
+        println!(
+            "{dims}-D resting box on the GPU: {} steps, max |v|/c0 = {max_v:.3e}",
+            s.steps
+        );
+        assert_eq!(s.outcome, Outcome::Succeeded);
+        assert!(s.steps >= 2000);
+        assert!(max_v < 1e-4, "{dims}-D: max |v|/c0 = {max_v:.3e} ≥ 1e-4");
+    }
+}
+
+/// Reference: without viscosity the SPH equations conserve kinetic + internal energy (the
+/// CPU issue's energy test). Measure: largest |E(t) − E(0)| / E(0) over 2000 steps of a
+/// 100 Pa pulse in a closed 1-D box with mirror walls. Tolerance: 1e-6, as on the CPU.
+#[test]
+fn closed_box_conserves_energy_on_the_gpu() {
+    let Some(g) = gpu() else { return };
+    let dt = 0.3 * 1.3 * 0.0025 / 343.25;
+    let scene = parse(&format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = 1
+spacing = 0.0025
+kappa = 1.3
+dt = {dt}
+viscosity = {{ alpha = 0.0, beta = 0.0 }}
+domain = {{ min = [0.0], max = [0.2] }}
+walls = {{ default = "mirror" }}
+[[excitation]]
+kind = "pressure-pulse"
+center = [0.1]
+amplitude = 100.0
+width = 0.01
+[output]
+diagnostics_rate = 20000
+"#,
+        duration = 2000.0 * dt
+    ));
+    let mut solver = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+    let (rec, s) = run(&scene, &mut solver);
+    assert_eq!(s.outcome, Outcome::Succeeded);
+    let e0 = scene.medium.pressure / ((scene.medium.gamma - 1.0) * scene.medium.density);
+    let d = &rec.diagnostics;
+    let total = |k: usize| d[k].total_energy + d[k].mass * e0;
+    let drift = (0..d.len())
+        .map(|k| ((total(k) - total(0)) / total(0)).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "1-D mirror box on the GPU: relative energy drift {drift:.3e} over {} steps",
+        s.steps
+    );
+    assert!(s.steps >= 2000);
+    assert!(drift < 1e-6, "energy drift {drift:.3e} ≥ 1e-6");
+}
+
+/// The backend refuses what it does not run, naming it, instead of running something else.
+#[test]
+fn unported_features_are_refused_by_name() {
+    let Some(_) = gpu() else { return };
+    let text = std::fs::read_to_string(common::repo("scenes/sph-tube-3d-adami.toml")).unwrap();
+    let scene = parse(&text);
+    match sim::build(&scene, Backend::SphGpu) {
+        Err(e) => assert!(e.to_string().contains("Adami"), "{e}"),
+        Ok(_) => panic!("sph-gpu accepted an Adami-wall scene"),
+    }
+}
