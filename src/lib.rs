@@ -4,7 +4,7 @@
 //!
 //! 1. [`scene`]: scene files (TOML/JSON) → a validated [`scene::Scene`], in SI units.
 //! 2. [`sim`]: `build(scene, backend)` → a [`sim::Simulation`]: the lumped mass model, or SPH
-//!    on the CPU (`sim::sph`).
+//!    on the CPU (`sim::sph`) or on a GPU (`sim::sph::gpu`, wgpu).
 //! 3. [`run`]: the one time loop; owns the sample clock, health checks, progress, cancellation.
 //! 4. [`sink`]: where output goes (MCAP recorder, live probe log, progress bar, memory).
 //! 5. [`analysis`]: spectra, analytic references, run reports.
