@@ -251,6 +251,19 @@ diagnostics_rate = 20000
             Formulation::Perturbation,
         )
         .unwrap();
+        let (bytes, per_particle) = solver.device_bytes();
+        let (fluid, all) = solver.particle_counts();
+        println!(
+            "{dims}-D box: {bytes} bytes of device memory, {per_particle:.1} per particle, {:.1} per fluid particle ({fluid} of {all})",
+            bytes as f64 / fluid as f64
+        );
+        // Budget (issue 4): at most 128 bytes per particle in 3-D.
+        if dims == 3 {
+            assert!(
+                per_particle <= 128.0,
+                "{per_particle:.1} bytes per particle"
+            );
+        }
         let (rec, s) = run(&scene, &mut solver);
         let max_v = rec
             .diagnostics

@@ -67,8 +67,8 @@ pub fn shader_source(kernel: &str) -> String {
     format!("{COMMON}\n{kernel}")
 }
 
-/// Storage bindings 1..=19 of common.wgsl.
-const STORAGE_BINDINGS: u32 = 19;
+/// Storage bindings 1..=16 of common.wgsl.
+const STORAGE_BINDINGS: u32 = 16;
 
 /// How the float32 state is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -260,14 +260,15 @@ impl GpuSph {
         for a in 0..n {
             let x = s.pos[a];
             let split = !naive || s.role[a] == 2;
-            let o: [f32; 4] = if split { v4(x) } else { [0.0; 4] };
+            let mut o: [f32; 4] = if split { v4(x) } else { [0.0; 4] };
             let d: [f32; 4] = std::array::from_fn(|k| {
                 if k < 3 {
                     (x[k] - o[k] as f64) as f32
                 } else {
-                    0.0
+                    s.role[a] as f32
                 }
             });
+            o[3] = s.mass[a] as f32;
             origin.push(o);
             disp.push(d);
         }
@@ -279,7 +280,6 @@ impl GpuSph {
                 [r, e, r, e]
             })
             .collect();
-        let mass: Vec<f32> = s.mass.iter().map(|&x| x as f32).collect();
         let n_points = s
             .probes
             .len()
@@ -293,7 +293,6 @@ impl GpuSph {
             .max(8 * image_capacity as u64)
             .max(4 * items as u64);
         let total_estimate = 7 * vec_bytes
-            + 12 * n as u64
             + 8 * image_capacity as u64
             + 8 * items as u64
             + 8 * cells[3] as u64
@@ -324,18 +323,14 @@ impl GpuSph {
             contents: bytemuck::bytes_of(&p),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
-        let roles: Vec<u32> = s.role.clone();
         let buffers = vec![
             init("origin", bytemuck::cast_slice(&origin)),
             init("disp", bytemuck::cast_slice(&disp)),
             init("vel_half", bytemuck::cast_slice(&vel)),
             init("vel_now", bytemuck::cast_slice(&vel)),
             init("thermo", bytemuck::cast_slice(&thermo)),
-            init("mass", bytemuck::cast_slice(&mass)),
-            init("role", bytemuck::cast_slice(&roles)),
             zeroed("rates_a", vec_bytes),
             zeroed("rates_b", vec_bytes),
-            zeroed("max_mu", 4 * n as u64),
             zeroed("images", 8 * image_capacity as u64),
             zeroed("counters", 4 * counter::COUNT as u64),
             zeroed("cell_of", 4 * items as u64),
@@ -410,10 +405,10 @@ impl GpuSph {
             disp: pick(1),
             vel_now: pick(3),
             thermo: pick(4),
-            counters: pick(11),
-            cell_count: pick(13),
-            points: pick(17),
-            samples: pick(18),
+            counters: pick(8),
+            cell_count: pick(10),
+            points: pick(14),
+            samples: pick(15),
             params: params_buf,
             params_now,
             _all: buffers,

@@ -55,31 +55,32 @@ struct Params {
 };
 
 @group(0) @binding(0) var<uniform> P: Params;
+// Lattice origin (xyz) and mass (w).
 @group(0) @binding(1) var<storage, read_write> origin: array<vec4<f32>>;
+// Displacement from the origin (xyz) and role (w: 0 fluid, 1 boundary, 2 boundary moving
+// with the piston).
 @group(0) @binding(2) var<storage, read_write> disp: array<vec4<f32>>;
+// Velocity at t - dt/2 (xyz); w carries the largest viscous mu from `interactions` to
+// `time_step`.
 @group(0) @binding(3) var<storage, read_write> vel_half: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> vel_now: array<vec4<f32>>;
 // (rho_half, e_half, rho_now, e_now), stored as deviations (see above).
 @group(0) @binding(5) var<storage, read_write> thermo: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read_write> mass: array<f32>;
-// 0 fluid, 1 boundary, 2 boundary moving with the piston.
-@group(0) @binding(7) var<storage, read_write> role: array<u32>;
 // (acceleration xyz, drho/dt) and (XSPH correction xyz, de/dt).
-@group(0) @binding(8) var<storage, read_write> rates_a: array<vec4<f32>>;
-@group(0) @binding(9) var<storage, read_write> rates_b: array<vec4<f32>>;
-@group(0) @binding(10) var<storage, read_write> max_mu: array<f32>;
+@group(0) @binding(6) var<storage, read_write> rates_a: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> rates_b: array<vec4<f32>>;
 // Mirror images: (source particle, bit set of mirror faces).
-@group(0) @binding(11) var<storage, read_write> images: array<vec2<u32>>;
+@group(0) @binding(8) var<storage, read_write> images: array<vec2<u32>>;
 // 0 images, 1 dt bits (atomicMin), 2 health flags, 3 first bad particle, 4 pairs visited,
 // 5 image overflow.
-@group(0) @binding(12) var<storage, read_write> counters: array<atomic<u32>>;
-@group(0) @binding(13) var<storage, read_write> cell_of: array<u32>;
-@group(0) @binding(14) var<storage, read_write> cell_count: array<atomic<u32>>;
-@group(0) @binding(15) var<storage, read_write> cell_start: array<u32>;
-@group(0) @binding(16) var<storage, read_write> sorted: array<u32>;
-@group(0) @binding(17) var<storage, read_write> block_sums: array<u32>;
-@group(0) @binding(18) var<storage, read_write> points: array<vec4<f32>>;
-@group(0) @binding(19) var<storage, read_write> samples: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read_write> counters: array<atomic<u32>>;
+@group(0) @binding(10) var<storage, read_write> cell_of: array<u32>;
+@group(0) @binding(11) var<storage, read_write> cell_count: array<atomic<u32>>;
+@group(0) @binding(12) var<storage, read_write> cell_start: array<u32>;
+@group(0) @binding(13) var<storage, read_write> sorted: array<u32>;
+@group(0) @binding(14) var<storage, read_write> block_sums: array<u32>;
+@group(0) @binding(15) var<storage, read_write> points: array<vec4<f32>>;
+@group(0) @binding(16) var<storage, read_write> samples: array<vec4<f32>>;
 
 // A flat invocation index over a 2-D dispatch (past 65 535 workgroups in x).
 fn flat_index(wg: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {
@@ -185,7 +186,7 @@ fn item(i: u32) -> Item {
         let t = thermo[i];
         it.rho_s = t.z;
         it.e_s = t.w;
-        it.mass = mass[i];
+        it.mass = origin[i].w;
         it.real = i;
         it.image = false;
         return it;
@@ -213,7 +214,7 @@ fn item(i: u32) -> Item {
     let t = thermo[src];
     it.rho_s = t.z;
     it.e_s = t.w;
-    it.mass = mass[src];
+    it.mass = origin[src].w;
     it.real = src;
     it.image = true;
     return it;

@@ -90,6 +90,6 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     }
     rates_a[a] = vec4<f32>(acc, drho);
     rates_b[a] = vec4<f32>(xs, de);
-    max_mu[a] = mu_max;
+    vel_half[a].w = mu_max;
     atomicAdd(&counters[4], visited);
 }

@@ -28,7 +28,7 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     t.z = t.x + 0.5 * dt * ra.w;
     t.w = t.y + 0.5 * dt * de;
     thermo[a] = t;
-    let r = role[a];
+    let r = u32(disp[a].w);
     var x = disp[a].xyz;
     if (r == 0u) {
         var vh = vel_half[a].xyz;
@@ -36,13 +36,13 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         vh = vh + ra.xyz * kick;
         vel_half[a] = vec4<f32>(vh, 0.0);
         x = x + (vh + rb.xyz) * dt;
-        disp[a] = vec4<f32>(x, 0.0);
+        disp[a] = vec4<f32>(x, disp[a].w);
         vel_now[a] = vec4<f32>(vh + ra.xyz * (0.5 * dt), 0.0);
     } else if (r == 2u) {
         vel_half[a] = P.piston_v_mid;
         vel_now[a] = P.piston_v_next;
         x = P.piston_x_next.xyz;
-        disp[a] = vec4<f32>(x, 0.0);
+        disp[a] = vec4<f32>(x, disp[a].w);
     }
     // Health: finite values, density within 1e-3 .. 1e3 rho0, positive internal energy,
     // fluid inside its walls.

@@ -14,7 +14,7 @@ fn time_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
         let rho = P.rho_ref + t.z;
         let p = P.p0 + gauge_pressure(t.z, t.w);
         let c = sound_speed(rho, p);
-        let mu = max_mu[a];
+        let mu = vel_half[a].w;
         bound = P.h / (c + 0.6 * (P.alpha * c + P.beta * mu));
         let f = length(rates_a[a].xyz);
         if (f > 0.0) {
