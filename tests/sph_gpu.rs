@@ -200,12 +200,17 @@ diagnostics_rate = 5000
 }
 
 /// Reference: sph-cpu. Measure: worst relative L2 of the probes over 2000 steps of a 1 Pa
-/// pulse in a closed box (α = 0.1), 2-D dynamic walls and 3-D dynamic and corner mirror
-/// walls. Tolerance: 1e-3.
+/// pulse in a closed box (α = 0.1), 2-D dynamic walls and 3-D dynamic, corner mirror and
+/// Adami walls. Tolerance: 1e-3.
 #[test]
 fn pulses_in_2d_and_3d_boxes_match_the_cpu_at_1_pa() {
     let Some(_) = gpu() else { return };
-    for (dims, walls) in [(2, "dynamic"), (3, "dynamic"), (3, "mirror-corner")] {
+    for (dims, walls) in [
+        (2, "dynamic"),
+        (3, "dynamic"),
+        (3, "mirror-corner"),
+        (3, "adami"),
+    ] {
         let scene = pulse_box(dims, walls);
         let g = device::acquire(true).unwrap();
         let (steps, l2, _, peak) = compare(&scene, g, false);
@@ -331,10 +336,16 @@ diagnostics_rate = 20000
 #[test]
 fn unported_features_are_refused_by_name() {
     let Some(_) = gpu() else { return };
-    let text = std::fs::read_to_string(common::repo("scenes/sph-tube-3d-adami.toml")).unwrap();
-    let scene = parse(&text);
-    match sim::build(&scene, Backend::SphGpu) {
-        Err(e) => assert!(e.to_string().contains("Adami"), "{e}"),
-        Ok(_) => panic!("sph-gpu accepted an Adami-wall scene"),
+    let text = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
+    let lj = parse(&text.replace(
+        "walls = { default = \"mirror\" }",
+        "walls = { default = \"lennard-jones\" }",
+    ));
+    let summation = parse(&text.replace("kappa = 1.0", "kappa = 1.0\ndensity = \"summation\""));
+    for (scene, what) in [(lj, "Lennard-Jones"), (summation, "summation")] {
+        match sim::build(&scene, Backend::SphGpu) {
+            Err(e) => assert!(e.to_string().contains(what), "{e}"),
+            Ok(_) => panic!("sph-gpu accepted a scene with {what}"),
+        }
     }
 }

@@ -203,7 +203,7 @@ pub(crate) struct Setup {
     pub rho: Vec<f64>,
     pub e: Vec<f64>,
     pub mass: Vec<f64>,
-    /// 0 fluid, 1 boundary, 2 boundary on the piston, 3 Adami wall particle.
+    /// 0 fluid; boundary particles: bit 0 set, bit 1 on the piston, bit 2 Adami.
     pub role: Vec<u32>,
     pub n_fluid: usize,
     pub kernel: Kernel,
@@ -575,9 +575,9 @@ impl<const D: usize> SphSolver<D> {
                 .iter()
                 .map(|r| match r {
                     Role::Fluid => 0,
-                    Role::Boundary { adami: true, .. } => 3,
-                    Role::Boundary { piston: true, .. } => 2,
-                    Role::Boundary { .. } => 1,
+                    Role::Boundary { adami, piston } => {
+                        1 | (*piston as u32) << 1 | (*adami as u32) << 2
+                    }
                 })
                 .collect(),
             n_fluid: self.n_fluid,

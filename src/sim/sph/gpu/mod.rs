@@ -10,8 +10,8 @@
 //! Both solvers start from the same particles: `SphSolver::setup` builds them. What this
 //! backend runs: continuity density, artificial viscosity, energy, ideal gas (gauge) and
 //! Tait, XSPH, gravity, CFL or fixed dt, pistons, dynamic, mirror (free-slip, no-slip,
-//! corner) walls. Scenes that need Adami walls, Lennard-Jones walls or summation density
-//! are refused with a clear error (they run on `sph-cpu`).
+//! corner) and Adami walls. Scenes that need Lennard-Jones walls or summation density are
+//! refused with a clear error (they run on `sph-cpu`).
 
 pub mod device;
 pub mod params;
@@ -29,7 +29,7 @@ const WG: u32 = 256;
 const COMMON: &str = include_str!("shaders/common.wgsl");
 
 /// Every kernel: (file stem, entry point, source without the common header).
-pub const KERNELS: [(&str, &str, &str); 10] = [
+pub const KERNELS: [(&str, &str, &str); 11] = [
     (
         "images",
         "images_build",
@@ -60,6 +60,7 @@ pub const KERNELS: [(&str, &str, &str); 10] = [
         "sample_points",
         include_str!("shaders/sample.wgsl"),
     ),
+    ("walls", "adami_walls", include_str!("shaders/walls.wgsl")),
 ];
 
 /// The full WGSL text of a kernel file (the common header, then the kernel).
@@ -81,9 +82,6 @@ pub enum Formulation {
 
 /// Why a scene cannot run on this backend.
 pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
-    if setup.role.contains(&3) {
-        return Some("Adami walls are not ported to sph-gpu yet; use sph-cpu".into());
-    }
     if setup.lennard_jones {
         return Some("Lennard-Jones walls are not ported to sph-gpu yet; use sph-cpu".into());
     }
@@ -154,6 +152,8 @@ pub struct GpuSph {
     e0: f64,
     c0: f64,
     mass_host: Vec<f64>,
+    /// Whether any boundary particle is an Adami wall particle (stage `walls` runs).
+    adami: bool,
     pairs: u64,
     images: u32,
 }
@@ -259,7 +259,7 @@ impl GpuSph {
         let mut disp = Vec::with_capacity(n);
         for a in 0..n {
             let x = s.pos[a];
-            let split = !naive || s.role[a] == 2;
+            let split = !naive || s.role[a] & 2 != 0;
             let mut o: [f32; 4] = if split { v4(x) } else { [0.0; 4] };
             let d: [f32; 4] = std::array::from_fn(|k| {
                 if k < 3 {
@@ -448,6 +448,7 @@ impl GpuSph {
             e0: s.e0,
             c0: m.sound_speed,
             mass_host: s.mass.clone(),
+            adami: s.role.iter().any(|r| r & 4 != 0),
             pairs: 0,
             images: 0,
         };
@@ -538,11 +539,22 @@ impl GpuSph {
             self.p.mirror_a[k] = [d as f32, r, s, self.face_velocity(face, t) as f32];
             self.p.mirror_b[k] = [no_slip as u8 as f32, corner as u8 as f32, 0.0, 0.0];
         }
+        for d in 0..self.dims.min(3) {
+            self.p.face_lo[d] = self.face_position(face_of(d, true), t) as f32;
+            self.p.face_hi[d] = self.face_position(face_of(d, false), t) as f32;
+            // Velocities along +axis (a max face moving in has a negative one).
+            self.p.face_v_lo[d] = self.face_velocity(face_of(d, true), t) as f32;
+            self.p.face_v_hi[d] = -self.face_velocity(face_of(d, false), t) as f32;
+        }
+        // Piston acceleration (central difference of its velocity), for Adami walls on it.
+        let h = 1e-3 * self.nominal_dt;
+        let (t0, t1) = ((t - h).max(0.0), t + h);
+        let (v0, v1) = (
+            self.piston_vector(t0, |m, t| m.velocity(t)),
+            self.piston_vector(t1, |m, t| m.velocity(t)),
+        );
         for d in 0..3 {
-            if d < self.dims {
-                self.p.face_lo[d] = self.face_position(face_of(d, true), t) as f32;
-                self.p.face_hi[d] = self.face_position(face_of(d, false), t) as f32;
-            }
+            self.p.piston_accel[d] = ((v1[d] - v0[d]) as f64 / (t1 - t0)) as f32;
         }
     }
 
@@ -902,12 +914,16 @@ impl Simulation for GpuSph {
             (counter::FIRST_BAD, u32::MAX),
         ]);
         let (n, n_fluid) = (self.n as u32, self.n_fluid as u32);
+        let adami = self.adami;
         let dt = match self.fixed_dt {
             Some(dt) => dt,
             None => {
                 let c = Self::counters_of(&self.run_and_read(
                     "interactions",
                     |pass| {
+                        if adami {
+                            self.dispatch(pass, 10, n, false);
+                        }
                         self.dispatch(pass, 6, n, false);
                         self.dispatch(pass, 7, n_fluid, false);
                     },
@@ -954,6 +970,9 @@ impl Simulation for GpuSph {
             true,
             |pass| {
                 if fixed {
+                    if adami {
+                        self.dispatch(pass, 10, n, false);
+                    }
                     self.dispatch(pass, 6, n, false);
                 }
                 self.dispatch(pass, 8, n, true);
@@ -1026,7 +1045,12 @@ impl Simulation for GpuSph {
             let v = vel[a];
             let v2 = (0..3).map(|k| (v[k] as f64).powi(2)).sum::<f64>();
             kinetic += 0.5 * self.mass_host[a] * v2;
-            let e_dev = self.p.e_ref as f64 + thermo[a][3] as f64 - self.e0;
+            // Stored energy is e − e0 (f64 e0) in the perturbation form, e in the naive one.
+            let e_dev = if self.p.naive == 1 {
+                thermo[a][3] as f64 - self.e0
+            } else {
+                thermo[a][3] as f64
+            };
             stored += self.mass_host[a] * e_dev;
             max_p = max_p.max(self.gauge(thermo[a][2], thermo[a][3]).abs());
             max_v = max_v.max(v2.sqrt());

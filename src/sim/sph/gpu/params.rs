@@ -44,6 +44,9 @@ pub struct Params {
     pub piston_x_next: [f32; 4],
     pub face_lo: [f32; 4],
     pub face_hi: [f32; 4],
+    pub face_v_lo: [f32; 4],
+    pub face_v_hi: [f32; 4],
+    pub piston_accel: [f32; 4],
     /// (axis, plane rest position, plane displacement, wall velocity) per mirror face.
     pub mirror_a: [[f32; 4]; 6],
     /// (no-slip, corner, 0, 0) per mirror face.

@@ -48,6 +48,9 @@ struct Params {
     piston_x_next: vec4<f32>,
     face_lo: vec4<f32>,  // walls' current planes, for the health check
     face_hi: vec4<f32>,
+    face_v_lo: vec4<f32>, // walls' velocities along +axis
+    face_v_hi: vec4<f32>,
+    piston_accel: vec4<f32>,
     // Mirror faces: (axis, plane rest position, plane displacement, wall normal velocity)
     // and (no-slip, corner, 0, 0).
     mirror_a: array<vec4<f32>, 6>,
@@ -57,8 +60,8 @@ struct Params {
 @group(0) @binding(0) var<uniform> P: Params;
 // Lattice origin (xyz) and mass (w).
 @group(0) @binding(1) var<storage, read_write> origin: array<vec4<f32>>;
-// Displacement from the origin (xyz) and role (w: 0 fluid, 1 boundary, 2 boundary moving
-// with the piston).
+// Displacement from the origin (xyz) and role (w: 0 fluid; boundary particles have bit 0,
+// bit 1 when they move with the piston, bit 2 when they are Adami wall particles).
 @group(0) @binding(2) var<storage, read_write> disp: array<vec4<f32>>;
 // Velocity at t - dt/2 (xyz); w carries the largest viscous mu from `interactions` to
 // `time_step`.

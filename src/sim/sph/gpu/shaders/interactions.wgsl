@@ -8,6 +8,13 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);
     if (a >= P.n) { return; }
+    // Adami wall particles take their state from the fluid each step (stage `walls`).
+    if ((u32(disp[a].w) & 4u) != 0u) {
+        rates_a[a] = vec4<f32>(0.0);
+        rates_b[a] = vec4<f32>(0.0);
+        vel_half[a].w = 0.0;
+        return;
+    }
     let A = item(a);
     let boundary = a >= P.n_fluid;
     let rhoa = P.rho_ref + A.rho_s;

@@ -38,7 +38,7 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         x = x + (vh + rb.xyz) * dt;
         disp[a] = vec4<f32>(x, disp[a].w);
         vel_now[a] = vec4<f32>(vh + ra.xyz * (0.5 * dt), 0.0);
-    } else if (r == 2u) {
+    } else if ((r & 2u) != 0u) {
         vel_half[a] = P.piston_v_mid;
         vel_now[a] = P.piston_v_next;
         x = P.piston_x_next.xyz;

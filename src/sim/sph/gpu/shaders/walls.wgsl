@@ -1,0 +1,89 @@
+// Stage `walls` (Adami, Hu & Adams 2012, Eq. 27): each Adami wall particle takes the
+// Shepard average of its fluid neighbours' gauge pressure plus the hydrostatic term
+// (g - a_w) . sum rho_f r_wf W_wf, the density and energy of the adiabat through that
+// pressure, and a free-slip velocity (the fluid's, its normal part mirrored about the
+// wall's motion). The same as SphSolver::adami_walls, in gauge form.
+
+@compute @workgroup_size(256)
+fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+               @builtin(local_invocation_id) lid: vec3<u32>) {
+    let w = flat_index(wg, nwg, lid);
+    if (w < P.n_fluid || w >= P.n) { return; }
+    let r = u32(disp[w].w);
+    if ((r & 4u) == 0u) { return; }
+    var body = P.gravity.xyz;
+    if ((r & 2u) != 0u) { body = body - P.piston_accel.xyz; }
+    let W = item(w);
+    let xw = absolute(W.origin, W.disp);
+    let c = cell_coords(xw);
+    var lo = vec3<i32>(0);
+    var hi = vec3<i32>(0);
+    for (var d = 0u; d < P.dims; d++) {
+        lo[d] = max(c[d] - 1, 0);
+        hi[d] = min(c[d] + 1, i32(P.cells[d]) - 1);
+    }
+    var num = 0.0;
+    var den = 0.0;
+    var v = vec3<f32>(0.0);
+    for (var z = lo.z; z <= hi.z; z++) {
+    for (var y = lo.y; y <= hi.y; y++) {
+    for (var x = lo.x; x <= hi.x; x++) {
+        let cell = cell_index(vec3<i32>(x, y, z));
+        for (var s = cell_start[cell]; s < cell_start[cell + 1u]; s++) {
+            let f = sorted[s];
+            // Fluid particles and their images, not other walls.
+            if (f >= P.n_fluid && f < P.n) { continue; }
+            let F = item(f);
+            var rwf: vec3<f32>;
+            if (P.naive == 1u) {
+                rwf = xw - absolute(F.origin, F.disp);
+            } else {
+                rwf = (W.origin - F.origin) + (W.disp - F.disp);
+            }
+            let dist = length(rwf);
+            if (dist >= P.support) { continue; }
+            let k = kernel_value(dist);
+            let rho_f = P.rho_ref + F.rho_s;
+            num += (gauge_pressure(F.rho_s, F.e_s) + rho_f * dot(body, rwf)) * k;
+            v += F.vel * k;
+            den += k;
+        }
+    }
+    }
+    }
+    if (den == 0.0) {
+        return; // keeps its state
+    }
+    var pw = num / den;
+    v = v / den;
+    for (var d = 0u; d < P.dims; d++) {
+        if (xw[d] < P.face_lo[d]) {
+            v[d] = 2.0 * P.face_v_lo[d] - v[d];
+        } else if (xw[d] > P.face_hi[d]) {
+            v[d] = 2.0 * P.face_v_hi[d] - v[d];
+        }
+    }
+    // The adiabat through p0 + pw, as deviations: rho' and e'.
+    var rho_s: f32;
+    var e_s: f32;
+    if (P.liquid == 1u) {
+        rho_s = P.rho0 * pow1p_m1(pw / P.tait_b, 1.0 / P.gamma);
+        e_s = 0.0;
+    } else {
+        // A gas keeps a positive pressure.
+        pw = max(pw, 1e-6 * P.p0 - P.p0);
+        rho_s = P.rho0 * pow1p_m1(pw / P.p0, 1.0 / P.gamma);
+        let rho = P.rho0 + rho_s;
+        // e - e0 = (p' rho0 - p0 rho') / ((gamma - 1) rho0 rho)
+        e_s = (pw * P.rho0 - P.p0 * rho_s) / ((P.gamma - 1.0) * P.rho0 * rho);
+    }
+    if (P.naive == 1u) {
+        rho_s = rho_s + P.rho0;
+        e_s = e_s + P.e0;
+    }
+    var t = thermo[w];
+    t.z = rho_s;
+    t.w = e_s;
+    thermo[w] = t;
+    vel_now[w] = vec4<f32>(v, vel_now[w].w);
+}
