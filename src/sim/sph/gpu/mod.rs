@@ -736,19 +736,30 @@ impl GpuSph {
     /// Reads every fluid particle's (origin + displacement, velocity, stored thermo).
     fn read_particles(&self) -> Particles {
         let bytes = 16 * self.n_fluid as u64;
-        let read = |b: &wgpu::Buffer| -> Vec<[f32; 4]> {
-            if bytes == 0 {
-                return Vec::new();
-            }
-            bytemuck::cast_slice(&self.run_and_read("readback", |_| {}, b, bytes)).to_vec()
-        };
-        let (o, d) = (read(&self.buf.origin), read(&self.buf.disp));
+        if bytes == 0 {
+            return (Vec::new(), Vec::new(), Vec::new());
+        }
+        // One submission, one wait: the four arrays side by side in one staging buffer.
+        let b = &self.buf;
+        let data = self.submit_and_read(
+            "readback",
+            false,
+            |_| {},
+            &[
+                (&b.origin, bytes),
+                (&b.disp, bytes),
+                (&b.vel_now, bytes),
+                (&b.thermo, bytes),
+            ],
+        );
+        let arr = |k: usize| -> Vec<[f32; 4]> { bytemuck::cast_slice(&data[k]).to_vec() };
+        let (o, d) = (arr(0), arr(1));
         let pos = o
             .iter()
             .zip(&d)
             .map(|(o, d)| std::array::from_fn(|k| o[k] as f64 + d[k] as f64))
             .collect();
-        (pos, read(&self.buf.vel_now), read(&self.buf.thermo))
+        (pos, arr(2), arr(3))
     }
 
     fn gauge(&self, rho_s: f32, e_s: f32) -> f64 {
