@@ -29,7 +29,12 @@ pub fn parse(text: &str) -> Scene {
 
 /// Runs a scene to the end in memory.
 pub fn run_in_memory(scene: &Scene) -> (MemorySink, RunSummary) {
-    let mut solver = sim::build(scene, Backend::Auto).expect("buildable");
+    // The CPU reference for SPH: `auto` would take a hardware GPU where there is one.
+    let backend = match scene.method() {
+        sphonic::scene::Method::Sph => Backend::SphCpu,
+        _ => Backend::Auto,
+    };
+    let mut solver = sim::build(scene, backend).expect("buildable");
     let mut sink = MemorySink::default();
     let summary = {
         let mut sinks: Vec<&mut dyn Sink> = vec![&mut sink];
