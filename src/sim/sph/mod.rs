@@ -618,24 +618,12 @@ impl<const D: usize> SphSolver<D> {
         } else {
             self.hi[d]
         };
-        match &self.piston {
-            Some((pf, motion)) if *pf == face => {
-                let sign = if face.is_min() { 1.0 } else { -1.0 };
-                rest + sign * motion.displacement(t)
-            }
-            _ => rest,
-        }
+        rest + face_shift(self.piston.as_ref(), face, t)
     }
 
     /// Velocity of a face along its axis (+ into the domain is +x for a min face).
     fn face_velocity(&self, face: Face, t: f64) -> f64 {
-        match &self.piston {
-            Some((pf, motion)) if *pf == face => {
-                let sign = if face.is_min() { 1.0 } else { -1.0 };
-                sign * motion.velocity(t)
-            }
-            _ => 0.0,
-        }
+        face_velocity(self.piston.as_ref(), face, t)
     }
 
     /// Piston velocity vector at t (zero without a piston).
@@ -1236,7 +1224,29 @@ impl<const D: usize> SphSolver<D> {
     }
 }
 
-fn face_of(axis: usize, min: bool) -> Face {
+/// How far a face has moved from rest at t, along its axis (only a piston face moves).
+pub(crate) fn face_shift(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
+    match piston {
+        Some((pf, motion)) if *pf == face => {
+            let sign = if face.is_min() { 1.0 } else { -1.0 };
+            sign * motion.displacement(t)
+        }
+        _ => 0.0,
+    }
+}
+
+/// A face's velocity along its axis at t (+ into the domain is +x for a min face).
+pub(crate) fn face_velocity(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
+    match piston {
+        Some((pf, motion)) if *pf == face => {
+            let sign = if face.is_min() { 1.0 } else { -1.0 };
+            sign * motion.velocity(t)
+        }
+        _ => 0.0,
+    }
+}
+
+pub(crate) fn face_of(axis: usize, min: bool) -> Face {
     match (axis, min) {
         (0, true) => Face::XMin,
         (0, false) => Face::XMax,

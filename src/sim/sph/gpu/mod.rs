@@ -16,7 +16,7 @@
 pub mod device;
 pub mod params;
 
-use super::{Setup, SphSolver};
+use super::{Setup, SphSolver, face_of};
 use crate::scene::{DensityMode, EosKind, Face, PressureMode, Scene};
 use crate::sim::motion::Motion;
 use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
@@ -490,25 +490,12 @@ impl GpuSph {
         rest + self.face_shift(face, t)
     }
 
-    /// How far a face has moved from rest at t (signed along its axis).
     fn face_shift(&self, face: Face, t: f64) -> f64 {
-        match &self.piston {
-            Some((pf, motion)) if *pf == face => {
-                let sign = if face.is_min() { 1.0 } else { -1.0 };
-                sign * motion.displacement(t)
-            }
-            _ => 0.0,
-        }
+        super::face_shift(self.piston.as_ref(), face, t)
     }
 
     fn face_velocity(&self, face: Face, t: f64) -> f64 {
-        match &self.piston {
-            Some((pf, motion)) if *pf == face => {
-                let sign = if face.is_min() { 1.0 } else { -1.0 };
-                sign * motion.velocity(t)
-            }
-            _ => 0.0,
-        }
+        super::face_velocity(self.piston.as_ref(), face, t)
     }
 
     fn piston_vector(&self, t: f64, what: impl Fn(&Motion, f64) -> f64) -> [f32; 4] {
@@ -855,17 +842,6 @@ impl GpuSph {
             location: format!("particle {first}"),
             cause,
         }
-    }
-}
-
-fn face_of(axis: usize, min: bool) -> Face {
-    match (axis, min) {
-        (0, true) => Face::XMin,
-        (0, false) => Face::XMax,
-        (1, true) => Face::YMin,
-        (1, false) => Face::YMax,
-        (2, true) => Face::ZMin,
-        _ => Face::ZMax,
     }
 }
 
