@@ -5,21 +5,15 @@
 use super::Shared;
 use super::error::ApiError;
 use super::http::{find_run, query_pairs};
-use super::store::RunRow;
 use axum::body::Body;
 use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use std::io::SeekFrom;
 use std::ops::Range;
-use std::path::PathBuf;
 use std::sync::Arc;
 use tokio::io::{AsyncReadExt, AsyncSeekExt};
 use tokio_util::io::ReaderStream;
-
-pub fn result_path(shared: &Shared, row: &RunRow) -> PathBuf {
-    super::worker::run_file(shared, &row.id)
-}
 
 /// What a `Range` header asks of a file of `len` bytes.
 #[derive(Debug, PartialEq, Eq)]
@@ -83,7 +77,7 @@ pub async fn result_mcap(
             ),
         ));
     }
-    let path = result_path(&shared, &row);
+    let path = super::worker::run_file(&shared, &row.id);
     let missing = || {
         ApiError::not_found(format!(
             "run {} ended {} before recording anything",

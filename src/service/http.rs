@@ -387,12 +387,7 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
         },
         backend: s.backend.as_str().to_string(),
         source: s.text,
-        format: if s.format == Format::Json {
-            "json"
-        } else {
-            "toml"
-        }
-        .to_string(),
+        format: super::store::format_name(s.format).to_string(),
         estimate: serde_json::to_string(&est).expect("estimate serialises"),
         max_attempts: s.max_attempts,
     };
@@ -503,7 +498,7 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         "self": base,
         "probes": format!("{base}/probes"),
     });
-    if row.state.is_final() && download::result_path(shared, row).exists() {
+    if row.state.is_final() && super::worker::run_file(shared, &row.id).exists() {
         links["result"] = json!(format!("{base}/result.mcap"));
     }
     if !row.state.is_final() {

@@ -7,6 +7,7 @@
 //! one process owns the queue.
 
 use super::time;
+use crate::scene::{Format, Scene, SceneError};
 use rusqlite::{Connection, OptionalExtension, Row, params};
 use serde::Serialize;
 use std::path::Path;
@@ -117,6 +118,26 @@ pub struct RunRow {
     pub created_at: String,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
+}
+
+impl RunRow {
+    /// The stored scene, parsed and validated again.
+    pub fn scene(&self) -> Result<Scene, SceneError> {
+        let format = if self.format == "json" {
+            Format::Json
+        } else {
+            Format::Toml
+        };
+        Scene::parse(&self.source, format)
+    }
+}
+
+/// How a scene's format is stored.
+pub fn format_name(format: Format) -> &'static str {
+    match format {
+        Format::Json => "json",
+        Format::Toml => "toml",
+    }
 }
 
 /// What a submission stores.

@@ -5,7 +5,7 @@
 use super::Shared;
 use super::store::{Finish, Queue, RunRow, RunState};
 use crate::run::{Outcome, Progress, RunOptions, RunSummary};
-use crate::scene::{Format, Scene};
+use crate::scene::Scene;
 use crate::sim::{self, Backend};
 use crate::sink::Sink;
 use crate::sink::live::{LiveLog, LiveSink};
@@ -162,12 +162,8 @@ fn execute(shared: &Arc<Shared>, row: RunRow) {
 type Prepared = (Scene, Box<dyn sim::Simulation>);
 
 fn prepare(shared: &Shared, row: &RunRow) -> Result<Prepared, String> {
-    let format = if row.format == "json" {
-        Format::Json
-    } else {
-        Format::Toml
-    };
-    let scene = Scene::parse(&row.source, format)
+    let scene = row
+        .scene()
         .map_err(|e| format!("the stored scene no longer validates: {e}"))?;
     let backend = Backend::from_str(&row.backend, true)
         .map_err(|_| format!("unknown backend `{}`", row.backend))?;

@@ -19,7 +19,6 @@ use super::Shared;
 use super::error::ApiError;
 use super::http::{find_run, int_param, param, query_pairs, resource};
 use super::store::RunRow;
-use crate::scene::{Format, Scene};
 use crate::sink::live::{Frame, LiveLog};
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, close_code};
 use axum::extract::{Path, RawQuery, State};
@@ -122,12 +121,8 @@ impl Drop for ClientGuard {
 }
 
 fn probe_names(row: &RunRow) -> Result<Vec<String>, ApiError> {
-    let format = if row.format == "json" {
-        Format::Json
-    } else {
-        Format::Toml
-    };
-    let scene = Scene::parse(&row.source, format)
+    let scene = row
+        .scene()
         .map_err(|e| ApiError::internal(format!("stored scene of {}: {e}", row.id)))?;
     Ok(scene.file.probes.iter().map(|p| p.name.clone()).collect())
 }
@@ -235,7 +230,7 @@ pub fn replay_log(path: &std::path::Path, names: Vec<String>) -> Option<LiveLog>
             (t, per_probe.iter().map(|p| p[k].1.clone()).collect())
         })
         .collect();
-    Some(LiveLog::from_frames(names, frames))
+    Some(LiveLog::from_frames(frames))
 }
 
 async fn stream(

@@ -55,7 +55,6 @@ fn frame_bytes(probes: &[Arc<str>]) -> usize {
 
 /// The in-memory log of one run's probe frames (one writer, any number of readers).
 pub struct LiveLog {
-    probe_names: RwLock<Vec<String>>,
     chunks: RwLock<Vec<Arc<[Slot]>>>,
     /// Published frames: every slot below it is filled.
     len: AtomicU64,
@@ -73,7 +72,6 @@ impl Default for LiveLog {
 impl LiveLog {
     pub fn new() -> LiveLog {
         LiveLog {
-            probe_names: RwLock::new(Vec::new()),
             chunks: RwLock::new(Vec::new()),
             len: AtomicU64::new(0),
             ended: AtomicBool::new(false),
@@ -83,22 +81,14 @@ impl LiveLog {
     }
 
     /// A log of frames already recorded (a finished run read back from its file), ended.
-    pub fn from_frames(probe_names: Vec<String>, frames: Vec<(f64, Vec<Arc<str>>)>) -> LiveLog {
+    /// Frames are in scene probe order, like the live ones.
+    pub fn from_frames(frames: Vec<(f64, Vec<Arc<str>>)>) -> LiveLog {
         let log = LiveLog::new();
-        log.set_probe_names(probe_names);
         for (t, probes) in frames {
             log.push(t, probes);
         }
         log.end();
         log
-    }
-
-    pub fn set_probe_names(&self, names: Vec<String>) {
-        *self.probe_names.write().expect("live log lock") = names;
-    }
-
-    pub fn probe_names(&self) -> Vec<String> {
-        self.probe_names.read().expect("live log lock").clone()
     }
 
     fn chunk(&self, index: usize) -> Option<Arc<[Slot]>> {
@@ -211,15 +201,6 @@ impl LiveSink {
 impl Sink for LiveSink {
     fn begin(&mut self, start: &RunStart) -> Result<(), String> {
         self.dims = start.info.dims;
-        self.log.set_probe_names(
-            start
-                .scene
-                .file
-                .probes
-                .iter()
-                .map(|p| p.name.clone())
-                .collect(),
-        );
         Ok(())
     }
 
