@@ -306,6 +306,12 @@ async fn stream(
             continue;
         }
         if head.ended {
+            // A run cut short by this server's shutdown ends its streams with 1001 (clients
+            // reconnect to the restarted server), not with the 1000 of a run that ended.
+            if *closing.borrow() {
+                close(&mut tx, close_code::AWAY, "server shutting down").await;
+                return Ok(());
+            }
             return finish(&shared, &row.id, &mut tx, head.frames).await;
         }
         tokio::select! {
