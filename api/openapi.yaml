@@ -28,7 +28,7 @@ paths:
         - name: backend
           in: query
           description: Solver implementation; `auto` picks the best for the scene's method.
-          schema: {type: string, enum: [auto, lumped, sph-cpu, sph-gpu], default: auto}
+          schema: {type: string, enum: [auto, lumped, sph-cpu, sph-gpu, fdtd], default: auto}
         - name: max_attempts
           in: query
           description: |
@@ -68,7 +68,7 @@ paths:
       summary: Runs, newest first, filtered, in pages.
       parameters:
         - {name: state, in: query, schema: {$ref: "#/components/schemas/RunState"}}
-        - {name: method, in: query, schema: {type: string, enum: [lumped, sph]}}
+        - {name: method, in: query, schema: {type: string, enum: [lumped, sph, fdtd]}}
         - {name: scene, in: query, description: Scene name., schema: {type: string}}
         - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 200, default: 50}}
         - {name: cursor, in: query, description: "`next_cursor` of the previous page.", schema: {type: string}}
@@ -221,7 +221,7 @@ paths:
       parameters:
         - name: backend
           in: query
-          schema: {type: string, enum: [auto, lumped, sph-cpu, sph-gpu], default: auto}
+          schema: {type: string, enum: [auto, lumped, sph-cpu, sph-gpu, fdtd], default: auto}
       requestBody:
         required: true
         content:

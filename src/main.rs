@@ -138,6 +138,9 @@ struct ServeArgs {
     /// Most lumped masses per scene.
     #[arg(long, default_value_t = 50_000_000)]
     max_masses: usize,
+    /// Most FDTD grid cells per scene.
+    #[arg(long, default_value_t = 200_000_000)]
+    max_cells: usize,
     /// Most solver steps per scene.
     #[arg(long, default_value_t = 100_000_000)]
     max_steps: u64,
@@ -240,6 +243,7 @@ fn cmd_serve(args: ServeArgs) -> ExitCode {
     config.limits.max_body_bytes = args.max_body_bytes;
     config.limits.max_particles = args.max_particles;
     config.limits.max_masses = args.max_masses;
+    config.limits.max_cells = args.max_cells;
     config.limits.max_steps = args.max_steps;
     config.limits.max_probe_samples = args.max_probe_samples;
     config.limits.max_queued_per_client = args.max_queued_per_client;

@@ -37,6 +37,19 @@ name = "p"
 at = [0.1, 0.05]
 "#;
 
+const GOOD_FDTD: &str = r#"
+version = 1
+method = "fdtd"
+duration = 0.0001
+[fdtd]
+dims = 2
+spacing = 0.01
+domain = { min = [0.0, 0.0], max = [0.2, 0.1] }
+[[probes]]
+name = "p"
+at = [0.1, 0.05]
+"#;
+
 /// (what is wrong, the scene, a fragment the error message must contain)
 fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
     let with = |from: &str, to: &str| {
@@ -49,6 +62,13 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
             "table entry does not apply: {from}"
         );
         GOOD_SPH.replacen(from, to, 1)
+    };
+    let fdtd = |from: &str, to: &str| {
+        assert!(
+            GOOD_FDTD.contains(from),
+            "table entry does not apply: {from}"
+        );
+        GOOD_FDTD.replacen(from, to, 1)
     };
     vec![
         ("TOML syntax", with("[tube]", "[tube"), "line 5"),
@@ -92,6 +112,16 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
         ("sph empty fill", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\nfill = [{ min = [0.1, 0.05], max = [0.1, 0.05] }]"), "sph.fill"),
         ("sph tait lumped", format!("{GOOD}\n[medium]\nkind = \"tait\"\ndensity = 1000\nsound_speed = 30\n"), "medium.kind"),
         ("sph obstacle model", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\nobstacles = [{ min = [0.1, 0.0], max = [0.12, 0.02], model = \"mirror\" }]"), "sph.obstacles[0].model"),
+        ("fdtd dims", fdtd("dims = 2", "dims = 0"), "fdtd.dims"),
+        ("fdtd spacing", fdtd("spacing = 0.01", "spacing = 0.03"), "fdtd.spacing: axis 0"),
+        ("fdtd courant", fdtd("spacing = 0.01", "spacing = 0.01\ncourant = -1"), "fdtd.courant"),
+        ("fdtd domain", fdtd("max = [0.2, 0.1]", "max = [0.2, -0.1]"), "fdtd.domain.max: must exceed fdtd.domain.min"),
+        ("fdtd probe outside", fdtd("at = [0.1, 0.05]", "at = [0.1, 0.5]"), "probes[0].at: [0.1, 0.5] m lies outside the domain"),
+        ("fdtd piston face", fdtd("max = [0.2, 0.1] }", "max = [0.2, 0.1] }\npiston = { face = \"z-max\", motion = { kind = \"constant\", velocity = 1 } }"), "fdtd.piston.face"),
+        ("fdtd nonlinear excitation", format!("{GOOD_FDTD}\n[[excitation]]\nkind = \"region\"\nmin = [0.0, 0.0]\nmax = [0.1, 0.1]\npressure = 2e5\n"), "excitation[0].kind: FDTD (linear acoustics) takes"),
+        ("fdtd without table", fdtd("[fdtd]", "[fdtdx]"), "fdtd"),
+        ("fdtd with sph table", format!("{GOOD_FDTD}\n[sph]\ndims = 2\nspacing = 0.01\ndomain = {{ min = [0.0, 0.0], max = [0.2, 0.1] }}\n"), "sph: [sph] belongs to method"),
+        ("fdtd table in sph", format!("{GOOD_SPH}\n[fdtd]\ndims = 2\nspacing = 0.01\ndomain = {{ min = [0.0, 0.0], max = [0.2, 0.1] }}\n"), "fdtd: [fdtd] belongs to method"),
     ]
 }
 

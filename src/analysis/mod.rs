@@ -6,6 +6,7 @@
 pub mod reference;
 pub mod report;
 pub mod spectrum;
+pub mod study;
 
 /// Relative L2 error ‖a − b‖ / ‖b‖ of `a` against the reference `b`.
 pub fn relative_l2(a: &[f64], b: &[f64]) -> f64 {

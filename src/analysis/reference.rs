@@ -101,17 +101,163 @@ pub fn bessel_j0(x: f64) -> f64 {
 /// p′ = −(ρ0 c A w³ / 4) ∫₀^∞ k² exp(−k² w² / 4) J0(k r) sin(c k t) dk (a Hankel transform of
 /// p_t(0) = −ρ0 c² ∇·v), by Simpson's rule over k ≤ 14/w.
 pub fn radial_pulse_2d(density: f64, c: f64, amplitude: f64, width: f64, r: f64, t: f64) -> f64 {
-    let n = 6000; // even
-    let k_max = 14.0 / width;
-    let h = k_max / n as f64;
     let f = |k: f64| {
         k * k * (-k * k * width * width / 4.0).exp() * bessel_j0(k * r) * (c * k * t).sin()
     };
+    -density * c * amplitude * width.powi(3) / 4.0 * simpson(f, 14.0 / width)
+}
+
+/// Linear-acoustics pressure p′(r, t) in 2-D from the pressure pulse p′ = A exp(−r²/w²) at
+/// rest, free field: p′ = (A w² / 2) ∫₀^∞ k exp(−k² w² / 4) J0(k r) cos(c k t) dk.
+pub fn pressure_pulse_2d(c: f64, amplitude: f64, width: f64, r: f64, t: f64) -> f64 {
+    let f =
+        |k: f64| k * (-k * k * width * width / 4.0).exp() * bessel_j0(k * r) * (c * k * t).cos();
+    amplitude * width * width / 2.0 * simpson(f, 14.0 / width)
+}
+
+/// ∫₀^k_max f by Simpson's rule on 6000 intervals.
+fn simpson(f: impl Fn(f64) -> f64, k_max: f64) -> f64 {
+    let n = 6000; // even
+    let h = k_max / n as f64;
     let mut sum = f(0.0) + f(k_max);
     for i in 1..n {
         sum += f(i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
     }
-    -density * c * amplitude * width.powi(3) / 4.0 * sum * h / 3.0
+    sum * h / 3.0
+}
+
+/// Linear-acoustics pressure p′(r, t) in 3-D from the radial velocity pulse
+/// v = A (r/w) exp(−r²/w²) r̂ at rest pressure, free field. v = ∇φ with
+/// φ0 = −(A w / 2) exp(−r²/w²); r φ is a sum of waves in r ± ct, so with ψ(s) = s φ0(s):
+/// p′ = (ρ0 c / 2r) [ψ′(r − ct) − ψ′(r + ct)], ψ′(s) = −(A w / 2) exp(−s²/w²)(1 − 2 s²/w²),
+/// and p′(0, t) = −ρ0 c ψ″(ct).
+pub fn radial_pulse_3d(density: f64, c: f64, amplitude: f64, width: f64, r: f64, t: f64) -> f64 {
+    let w2 = width * width;
+    let dpsi = |s: f64| -0.5 * amplitude * width * (-s * s / w2).exp() * (1.0 - 2.0 * s * s / w2);
+    if r < 1e-9 * width {
+        let s = c * t;
+        let ddpsi = amplitude * s / width * (-s * s / w2).exp() * (3.0 - 2.0 * s * s / w2);
+        return -density * c * ddpsi;
+    }
+    density * c / (2.0 * r) * (dpsi(r - c * t) - dpsi(r + c * t))
+}
+
+/// Linear-acoustics pressure p′(r, t) in 3-D from the pressure pulse p′ = A exp(−r²/w²) at
+/// rest, free field: r p′ = ½ [(r − ct) p0(r − ct) + (r + ct) p0(r + ct)].
+pub fn pressure_pulse_3d(c: f64, amplitude: f64, width: f64, r: f64, t: f64) -> f64 {
+    let w2 = width * width;
+    let p0 = |s: f64| amplitude * (-s * s / w2).exp();
+    if r < 1e-9 * width {
+        let s = c * t;
+        return p0(s) * (1.0 - 2.0 * s * s / w2);
+    }
+    let (a, b) = (r - c * t, r + c * t);
+    0.5 * (a * p0(a) + b * p0(b)) / r
+}
+
+/// The free-field solution of one `radial-pulse` or `pressure-pulse` in 1, 2 or 3
+/// dimensions (valid until the pulse's reflections from the walls reach the point).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreeFieldPulse {
+    pub dims: usize,
+    /// true: radial velocity pulse; false: pressure pulse.
+    pub radial: bool,
+    pub center: [f64; 3],
+    pub amplitude: f64,
+    pub width: f64,
+    pub density: f64,
+    pub sound_speed: f64,
+}
+
+impl FreeFieldPulse {
+    /// The scene's pulse, when it is the scene's only excitation and the medium is
+    /// uniform; otherwise why there is no analytic solution.
+    pub fn from_scene(scene: &crate::scene::Scene) -> Result<FreeFieldPulse, String> {
+        use crate::scene::ExcitationSpec as E;
+        let dims = match (&scene.sph, &scene.fdtd) {
+            (Some(s), _) => s.dims,
+            (_, Some(f)) => f.dims,
+            _ => return Err("only SPH and FDTD scenes have a free-field pulse".into()),
+        };
+        let [e] = scene.file.excitation.as_slice() else {
+            return Err(format!(
+                "the analytic reference needs exactly one pulse excitation, the scene has {}",
+                scene.file.excitation.len()
+            ));
+        };
+        let (radial, center, amplitude, width) = match e {
+            E::RadialPulse {
+                center,
+                amplitude,
+                width,
+            } => (true, center, amplitude, width),
+            E::PressurePulse {
+                center,
+                amplitude,
+                width,
+            } => (false, center, amplitude, width),
+            _ => return Err("the analytic reference knows radial-pulse and pressure-pulse".into()),
+        };
+        if scene.file.sph.as_ref().is_some_and(|s| s.piston.is_some())
+            || scene.file.fdtd.as_ref().is_some_and(|s| s.piston.is_some())
+        {
+            return Err("a piston's wave has no free-field pulse solution".into());
+        }
+        Ok(FreeFieldPulse {
+            dims,
+            radial,
+            center: crate::sim::probe::to3(&center.coords()),
+            amplitude: *amplitude,
+            width: *width,
+            density: scene.medium.density,
+            sound_speed: scene.medium.sound_speed,
+        })
+    }
+
+    /// p′ at point x (3-D, unused coordinates ignored) and time t.
+    pub fn pressure(&self, x: [f64; 3], t: f64) -> f64 {
+        let r = (0..self.dims)
+            .map(|d| (x[d] - self.center[d]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let (rho, c, a, w) = (self.density, self.sound_speed, self.amplitude, self.width);
+        match (self.dims, self.radial) {
+            (1, true) => {
+                // Riemann invariants p′ ± ρ0 c u travel apart: p′ = (ρ0 c / 2)[v0(x − ct) − v0(x + ct)].
+                let s = x[0] - self.center[0];
+                let v0 = |y: f64| a * y / w * (-y * y / (w * w)).exp();
+                0.5 * rho * c * (v0(s - c * t) - v0(s + c * t))
+            }
+            (1, false) => {
+                let s = x[0] - self.center[0];
+                let p0 = |y: f64| a * (-y * y / (w * w)).exp();
+                0.5 * (p0(s - c * t) + p0(s + c * t))
+            }
+            (2, true) => radial_pulse_2d(rho, c, a, w, r, t),
+            (2, false) => pressure_pulse_2d(c, a, w, r, t),
+            (_, true) => radial_pulse_3d(rho, c, a, w, r, t),
+            (_, false) => pressure_pulse_3d(c, a, w, r, t),
+        }
+    }
+
+    /// When the earliest wall reflection can reach point x: (distance from the centre to
+    /// the nearest face + that face to x − 3w) / c; the free field holds before it.
+    pub fn valid_until(&self, x: [f64; 3], domain_min: [f64; 3], domain_max: [f64; 3]) -> f64 {
+        let mut best = f64::INFINITY;
+        for d in 0..self.dims {
+            for wall in [domain_min[d], domain_max[d]] {
+                // Path via the mirror image of the centre in this wall.
+                let mut image = self.center;
+                image[d] = 2.0 * wall - self.center[d];
+                let r = (0..self.dims)
+                    .map(|k| (x[k] - image[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                best = best.min(r);
+            }
+        }
+        ((best - 3.0 * self.width) / self.sound_speed).max(0.0)
+    }
 }
 
 /// One side of a Riemann problem: density, velocity, pressure.
@@ -300,6 +446,42 @@ mod tests {
         let p = radial_pulse_2d(rho, c, a, w, 0.0, t);
         let want = -2.0 * rho * c * c * a * t / w;
         assert!((p - want).abs() < 1e-3 * want.abs(), "{p} vs {want}");
+    }
+
+    /// Reference: the 3-D closed forms against their own limits: p′(r, 0) is the initial
+    /// field (0 for the velocity pulse), p′(0, t) from the r → 0 branch matches r = 1e-6 w,
+    /// and at early t the velocity pulse's p′_t = −ρ0 c² ∇·v(0) = −3 ρ0 c² A / w at r = 0.
+    #[test]
+    fn pulse_3d_closed_forms_hold_their_limits() {
+        let (rho, c, a, w) = (1.2, 343.0, 0.01, 0.08);
+        assert!(radial_pulse_3d(rho, c, a, w, 0.1, 0.0).abs() < 1e-15);
+        let p0 = pressure_pulse_3d(c, 2.0, w, 0.05, 0.0);
+        assert!((p0 - 2.0 * (-0.05f64.powi(2) / (w * w)).exp()).abs() < 1e-12);
+        for t in [1e-5, 1e-4, 3e-4] {
+            let near = radial_pulse_3d(rho, c, a, w, 1e-6 * w, t);
+            let at = radial_pulse_3d(rho, c, a, w, 0.0, t);
+            assert!(
+                (near - at).abs() < 1e-6 * at.abs().max(1e-3),
+                "{near} vs {at}"
+            );
+            let near = pressure_pulse_3d(c, 1.0, w, 1e-6 * w, t);
+            let at = pressure_pulse_3d(c, 1.0, w, 0.0, t);
+            assert!((near - at).abs() < 1e-6, "{near} vs {at}");
+        }
+        let t = 1e-8;
+        let want = -3.0 * rho * c * c * a / w * t;
+        let got = radial_pulse_3d(rho, c, a, w, 0.0, t);
+        assert!((got - want).abs() < 1e-4 * want.abs(), "{got} vs {want}");
+    }
+
+    /// Reference: the 2-D Hankel integral of the pressure pulse at t = 0 is the pulse.
+    #[test]
+    fn pressure_pulse_2d_starts_as_the_pulse() {
+        for r in [0.0, 0.02, 0.05] {
+            let got = pressure_pulse_2d(343.0, 1.0, 0.04, r, 0.0);
+            let want = (-(r * r) / 0.0016f64).exp();
+            assert!((got - want).abs() < 1e-6, "r = {r}: {got} vs {want}");
+        }
     }
 
     /// Reference: Toro's Table 4.2, test 1 (Sod): p* = 0.30313, u* = 0.92745; tolerance 1e-5.

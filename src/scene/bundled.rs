@@ -25,6 +25,8 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "sph-dam-break-2d",
     "sph-dam-break-3d",
     "sph-cube-pulse-3d",
+    "fdtd-pulse-2d",
+    "fdtd-pulse-3d",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).

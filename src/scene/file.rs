@@ -40,6 +40,9 @@ pub struct SceneFile {
     /// Parameters, domain and walls of an SPH scene (method = "sph").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sph: Option<SphSpec>,
+    /// Grid, domain and time step of a linear-acoustics FDTD scene (method = "fdtd").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fdtd: Option<FdtdSpec>,
     /// Initial conditions and impulses, summed where they overlap.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub excitation: Vec<ExcitationSpec>,
@@ -55,12 +58,14 @@ pub struct SceneFile {
 }
 
 /// Numerical method: `lumped`, the 1-D lumped mass model (PHYSICS.md §1); `sph`, smoothed
-/// particle hydrodynamics in 1, 2 or 3 dimensions (PHYSICS.md §2).
+/// particle hydrodynamics in 1, 2 or 3 dimensions (PHYSICS.md §2); `fdtd`, linear acoustics
+/// on a staggered grid (the reference for the other two where sound is small).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     Lumped,
     Sph,
+    Fdtd,
 }
 
 impl Method {
@@ -68,6 +73,7 @@ impl Method {
         match self {
             Method::Lumped => "lumped",
             Method::Sph => "sph",
+            Method::Fdtd => "fdtd",
         }
     }
 }
@@ -369,6 +375,34 @@ pub struct SphSpec {
     /// Solid boxes inside the domain, filled with boundary particles of the given model.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub obstacles: Vec<ObstacleSpec>,
+}
+
+/// Linear acoustics by finite differences in time and space (Yee's staggered grid): pressure
+/// at cell centres, each velocity component on the cell faces normal to it, leapfrog in time.
+/// The domain's faces are rigid walls; a piston face is a prescribed normal velocity (the
+/// linearised piston: the face does not move). Excitations: `radial-pulse`, `pressure-pulse`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct FdtdSpec {
+    /// Spatial dimension: 1, 2 or 3.
+    pub dims: usize,
+    /// Cell size Δx, m; the domain's extent must be a whole number of cells.
+    pub spacing: f64,
+    /// Courant number c0 Δt / Δx; stable up to 1/√dims. Ignored when `dt` is given.
+    #[serde(default = "default_fdtd_courant")]
+    pub courant: f64,
+    /// Fixed time step, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// The box the grid fills.
+    pub domain: BoxSpec,
+    /// A face of the domain with a prescribed normal velocity.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub piston: Option<PistonSpec>,
+}
+
+fn default_fdtd_courant() -> f64 {
+    0.5
 }
 
 /// A solid box of boundary particles inside the domain.

@@ -96,6 +96,26 @@ pub struct SphParams {
     pub dt: f64,
 }
 
+/// FDTD parameters derived from the scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FdtdParams {
+    pub dims: usize,
+    /// Cell size, m.
+    pub spacing: f64,
+    /// Cells per axis (1 past `dims`).
+    pub cells: [usize; 3],
+    /// Time step, s.
+    pub dt: f64,
+    /// c0 dt / dx.
+    pub courant: f64,
+}
+
+impl FdtdParams {
+    pub fn cell_count(&self) -> usize {
+        self.cells.iter().product()
+    }
+}
+
 /// The original text of a scene, kept to attach to the run file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneSource {
@@ -113,6 +133,8 @@ pub struct Scene {
     pub lumped: Option<LumpedParams>,
     /// Resolved parameters when `method = "sph"`.
     pub sph: Option<SphParams>,
+    /// Resolved parameters when `method = "fdtd"`.
+    pub fdtd: Option<FdtdParams>,
     /// Things that are allowed but probably not what the user meant.
     pub warnings: Vec<String>,
     /// The original text, when the scene came from text.

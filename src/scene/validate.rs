@@ -3,7 +3,7 @@
 
 use super::error::FieldError;
 use super::file::*;
-use super::{EosKind, LumpedParams, Medium, Scene, SphParams};
+use super::{EosKind, FdtdParams, LumpedParams, Medium, Scene, SphParams};
 use crate::math::ideal_gas_sound_speed;
 
 /// Most particles an SPH scene may ask for (fluid and boundary together).
@@ -12,6 +12,8 @@ pub const MAX_PARTICLES: f64 = 2e8;
 pub const MAX_MASSES: usize = 100_000_000;
 /// Most solver work (steps × masses or particles) one scene may ask for.
 pub const MAX_WORK: f64 = 1e13;
+/// Most FDTD cells a scene may have (about 32 GB of f64 state).
+pub const MAX_CELLS: f64 = 1e9;
 /// Most probe samples one scene may record (samples × probes).
 pub const MAX_SAMPLES: f64 = 2e8;
 /// Most points in one line.
@@ -91,7 +93,34 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
 
     let mut lumped = None;
     let mut sph = None;
+    let mut fdtd = None;
+    if file.method != Method::Fdtd && file.fdtd.is_some() {
+        c.err("fdtd", "[fdtd] belongs to method \"fdtd\"");
+    }
     match file.method {
+        Method::Fdtd => {
+            match &file.fdtd {
+                Some(spec) => fdtd = check_fdtd(&mut c, spec, &file, medium.as_ref()),
+                None => c.err("fdtd", "method \"fdtd\" needs an [fdtd] table"),
+            }
+            for (present, table, why) in [
+                (
+                    file.tube.is_some(),
+                    "tube",
+                    "an FDTD scene sets its geometry in [fdtd.domain], not [tube]",
+                ),
+                (
+                    file.lumped.is_some(),
+                    "lumped",
+                    "[lumped] belongs to method \"lumped\"",
+                ),
+                (file.sph.is_some(), "sph", "[sph] belongs to method \"sph\""),
+            ] {
+                if present {
+                    c.err(table, why);
+                }
+            }
+        }
         Method::Sph => {
             match &file.sph {
                 Some(spec) => sph = check_sph(&mut c, spec, &file, medium.as_ref()),
@@ -148,6 +177,7 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
         medium: medium.expect("medium checked"),
         lumped,
         sph,
+        fdtd,
         warnings: c.warnings,
         source: None,
         file,
@@ -625,6 +655,194 @@ fn check_probes_and_lines(c: &mut Checker, file: &SceneFile, region: &Region) {
     }
 }
 
+/// A domain box of `dims` coordinates that is a whole number of `spacing`s along each axis:
+/// its corners and cells per axis (`cells` is short when something is wrong).
+fn check_domain(
+    c: &mut Checker,
+    table: &str,
+    dims: usize,
+    spacing: f64,
+    domain: &BoxSpec,
+) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
+    let (min, max) = (domain.min.coords(), domain.max.coords());
+    for (path, p) in [
+        (format!("{table}.domain.min"), &min),
+        (format!("{table}.domain.max"), &max),
+    ] {
+        if p.len() != dims {
+            c.err(
+                path,
+                format!(
+                    "give {dims} coordinates for a {dims}-D scene, got {}",
+                    p.len()
+                ),
+            );
+        } else if p.iter().any(|x| !x.is_finite()) {
+            c.err(path, "must be finite");
+        }
+    }
+    let mut cells = Vec::new();
+    if min.len() == dims && max.len() == dims && spacing > 0.0 {
+        for d in 0..dims {
+            let extent = max[d] - min[d];
+            if extent.is_nan() || extent <= 0.0 {
+                c.err(
+                    format!("{table}.domain.max"),
+                    format!(
+                        "must exceed {table}.domain.min in every coordinate (axis {d}: {} ≤ {})",
+                        max[d], min[d]
+                    ),
+                );
+                continue;
+            }
+            let n = extent / spacing;
+            if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+                c.err(
+                    format!("{table}.spacing"),
+                    format!("axis {d}: the domain's extent {extent} m is {n:.4} spacings; make it a whole number"),
+                );
+            }
+            cells.push(n.round().max(1.0) as usize);
+        }
+    }
+    (min, max, cells)
+}
+
+/// A radial velocity pulse or a pressure pulse inside `region`.
+fn check_pulse(
+    c: &mut Checker,
+    path: &str,
+    e: &ExcitationSpec,
+    region: &Region,
+    medium: Option<&Medium>,
+) {
+    match e {
+        ExcitationSpec::RadialPulse {
+            center,
+            amplitude,
+            width,
+        } => {
+            c.point_in(&format!("{path}.center"), center, region);
+            c.finite(&format!("{path}.amplitude"), *amplitude);
+            c.positive(&format!("{path}.width"), *width, "m");
+        }
+        ExcitationSpec::PressurePulse {
+            center,
+            amplitude,
+            width,
+        } => {
+            c.point_in(&format!("{path}.center"), center, region);
+            if c.finite(&format!("{path}.amplitude"), *amplitude)
+                && medium.is_some_and(|m| *amplitude <= -m.pressure)
+            {
+                c.err(
+                    format!("{path}.amplitude"),
+                    "absolute pressure would be ≤ 0",
+                );
+            }
+            c.positive(&format!("{path}.width"), *width, "m");
+        }
+        _ => {}
+    }
+}
+
+fn check_fdtd(
+    c: &mut Checker,
+    spec: &FdtdSpec,
+    file: &SceneFile,
+    medium: Option<&Medium>,
+) -> Option<FdtdParams> {
+    let before = c.errors.len();
+    let dims = spec.dims;
+    if !(1..=3).contains(&dims) {
+        c.err("fdtd.dims", format!("must be 1, 2 or 3, got {dims}"));
+        return None;
+    }
+    c.positive("fdtd.spacing", spec.spacing, "m");
+    if let Some(dt) = spec.dt {
+        c.positive("fdtd.dt", dt, "s");
+    } else if !spec.courant.is_finite() || spec.courant <= 0.0 || spec.courant > 2.0 {
+        c.err(
+            "fdtd.courant",
+            format!("must lie in (0, 2], got {}", spec.courant),
+        );
+    }
+    let (min, max, cells) = check_domain(c, "fdtd", dims, spec.spacing, &spec.domain);
+    if let Some(piston) = &spec.piston {
+        if piston.face.axis() >= dims {
+            c.err(
+                "fdtd.piston.face",
+                format!("a {dims}-D domain has no {} face", piston.face.name()),
+            );
+        }
+        check_motion(c, "fdtd.piston.motion", &piston.motion);
+    }
+    let region = Region {
+        what: "the domain",
+        min,
+        max,
+    };
+    if region.min.len() == dims && region.max.len() == dims {
+        check_probes_and_lines(c, file, &region);
+        for (i, e) in file.excitation.iter().enumerate() {
+            let path = format!("excitation[{i}]");
+            match e {
+                ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {
+                    check_pulse(c, &path, e, &region, medium)
+                }
+                _ => c.err(
+                    format!("{path}.kind"),
+                    "FDTD (linear acoustics) takes radial-pulse and pressure-pulse excitations",
+                ),
+            }
+        }
+    }
+    if c.errors.len() > before || cells.len() != dims {
+        return None;
+    }
+    let medium = medium?;
+    let mut all = [1usize; 3];
+    all[..dims].copy_from_slice(&cells);
+    let count: f64 = all.iter().map(|&n| n as f64).product();
+    if count > MAX_CELLS {
+        c.err(
+            "fdtd.spacing",
+            format!(
+                "{count:.3e} cells exceeds the limit of {MAX_CELLS:.0e}; use a coarser spacing"
+            ),
+        );
+        return None;
+    }
+    let limit = 1.0 / (dims as f64).sqrt();
+    let dt = spec
+        .dt
+        .unwrap_or(spec.courant * spec.spacing / medium.sound_speed);
+    let courant = medium.sound_speed * dt / spec.spacing;
+    if courant > limit * (1.0 + 1e-12) {
+        c.warnings.push(format!(
+            "the Courant number c0 dt / dx = {courant:.4} exceeds the {dims}-D stability limit \
+             1/√{dims} = {limit:.4}: expect the run to diverge"
+        ));
+    }
+    let steps = (file.duration / dt).ceil();
+    if steps * count > MAX_WORK {
+        c.err(
+            "fdtd.spacing",
+            format!(
+                "{count:.3e} cells × {steps:.3e} steps exceeds the work limit of {MAX_WORK:.0e}"
+            ),
+        );
+        return None;
+    }
+    Some(FdtdParams {
+        dims,
+        spacing: spec.spacing,
+        cells: all,
+        dt,
+        courant,
+    })
+}
+
 fn check_sph(
     c: &mut Checker,
     spec: &SphSpec,
@@ -677,44 +895,7 @@ fn check_sph(
             c.err("sph.gravity", "must be finite");
         }
     }
-    let (min, max) = (spec.domain.min.coords(), spec.domain.max.coords());
-    for (path, p) in [("sph.domain.min", &min), ("sph.domain.max", &max)] {
-        if p.len() != dims {
-            c.err(
-                path,
-                format!(
-                    "give {dims} coordinates for a {dims}-D scene, got {}",
-                    p.len()
-                ),
-            );
-        } else if p.iter().any(|x| !x.is_finite()) {
-            c.err(path, "must be finite");
-        }
-    }
-    let mut cells = Vec::new();
-    if min.len() == dims && max.len() == dims && spec.spacing > 0.0 {
-        for d in 0..dims {
-            let extent = max[d] - min[d];
-            if extent.is_nan() || extent <= 0.0 {
-                c.err(
-                    "sph.domain.max",
-                    format!(
-                        "must exceed sph.domain.min in every coordinate (axis {d}: {} ≤ {})",
-                        max[d], min[d]
-                    ),
-                );
-                continue;
-            }
-            let n = extent / spec.spacing;
-            if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
-                c.err(
-                    "sph.spacing",
-                    format!("axis {d}: the domain's extent {extent} m is {n:.4} spacings; make it a whole number"),
-                );
-            }
-            cells.push(n.round().max(1.0) as usize);
-        }
-    }
+    let (min, max, cells) = check_domain(c, "sph", dims, spec.spacing, &spec.domain);
     for face in Face::ALL.iter().filter(|f| f.axis() >= dims) {
         let named = match face {
             Face::YMin => spec.walls.y_min,
@@ -771,30 +952,8 @@ fn check_sph(
     for (i, e) in file.excitation.iter().enumerate() {
         let path = format!("excitation[{i}]");
         match e {
-            ExcitationSpec::RadialPulse {
-                center,
-                amplitude,
-                width,
-            } => {
-                c.point_in(&format!("{path}.center"), center, &region);
-                c.finite(&format!("{path}.amplitude"), *amplitude);
-                c.positive(&format!("{path}.width"), *width, "m");
-            }
-            ExcitationSpec::PressurePulse {
-                center,
-                amplitude,
-                width,
-            } => {
-                c.point_in(&format!("{path}.center"), center, &region);
-                if c.finite(&format!("{path}.amplitude"), *amplitude)
-                    && medium.is_some_and(|m| *amplitude <= -m.pressure)
-                {
-                    c.err(
-                        format!("{path}.amplitude"),
-                        "absolute pressure would be ≤ 0",
-                    );
-                }
-                c.positive(&format!("{path}.width"), *width, "m");
+            ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {
+                check_pulse(c, &path, e, &region, medium)
             }
             ExcitationSpec::TemperatureGradient {
                 axis,

@@ -266,6 +266,7 @@ fn limit_errors(shared: &Shared, scene: &Scene, est: &sim::CostEstimate) -> Vec<
     let (max, field) = match scene.method() {
         Method::Sph => (l.max_particles, "sph.spacing"),
         Method::Lumped => (l.max_masses, "lumped.masses"),
+        Method::Fdtd => (l.max_cells, "fdtd.spacing"),
     };
     if est.elements > max {
         errors.push(FieldError::new(
@@ -383,7 +384,7 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
         method: est.method.to_string(),
         queue: match s.scene.method() {
             Method::Sph => Queue::Gpu,
-            Method::Lumped => Queue::Cpu,
+            Method::Lumped | Method::Fdtd => Queue::Cpu,
         },
         backend: s.backend.as_str().to_string(),
         source: s.text,

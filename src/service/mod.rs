@@ -37,6 +37,8 @@ pub struct Limits {
     pub max_particles: usize,
     /// Lumped masses per scene.
     pub max_masses: usize,
+    /// FDTD grid cells per scene.
+    pub max_cells: usize,
     /// Solver steps per scene.
     pub max_steps: u64,
     /// Probe samples per scene (they are held in memory for live streams).
@@ -53,6 +55,7 @@ impl Default for Limits {
             max_body_bytes: 1 << 20,
             max_particles: 20_000_000,
             max_masses: 50_000_000,
+            max_cells: 200_000_000,
             max_steps: 100_000_000,
             // About 150 bytes each in memory while the run streams.
             max_probe_samples: 4_000_000,

@@ -4,6 +4,7 @@
 //! clock of samples, snapshots, progress and cancellation belongs to `run::Runner`, so every
 //! method behaves the same to every sink. Solvers never see sinks or the service.
 
+pub mod fdtd;
 pub mod lumped;
 pub mod motion;
 pub mod probe;
@@ -63,6 +64,8 @@ pub enum Backend {
     SphCpu,
     /// The SPH solver on a GPU (wgpu, float32 with perturbation variables).
     SphGpu,
+    /// Linear acoustics on a staggered grid on the CPU (f64, rayon).
+    Fdtd,
 }
 
 impl Backend {
@@ -72,6 +75,7 @@ impl Backend {
             Backend::Lumped => "lumped",
             Backend::SphCpu => "sph-cpu",
             Backend::SphGpu => "sph-gpu",
+            Backend::Fdtd => "fdtd",
         }
     }
 }
@@ -134,6 +138,12 @@ pub fn resolve_backend(method: Method, backend: Backend) -> Result<Backend, Buil
         (Method::Lumped, Backend::Auto | Backend::Lumped) => Ok(Backend::Lumped),
         (Method::Sph, Backend::Auto | Backend::SphCpu) => Ok(Backend::SphCpu),
         (Method::Sph, Backend::SphGpu) => Ok(Backend::SphGpu),
+        (Method::Fdtd, Backend::Auto | Backend::Fdtd) => Ok(Backend::Fdtd),
+        (Method::Fdtd, other) => Err(BuildError::Unsupported {
+            backend: other.as_str(),
+            method: "fdtd",
+            supported: "--backend fdtd (or auto)",
+        }),
         (Method::Lumped, other) => Err(BuildError::Unsupported {
             backend: other.as_str(),
             method: "lumped",
@@ -175,6 +185,7 @@ pub fn build(scene: &Scene, backend: Backend) -> Result<Box<dyn Simulation>, Bui
             }
         }
         Backend::SphCpu => Ok(cpu(scene)),
+        Backend::Fdtd => Ok(Box::new(fdtd::Fdtd::new(scene))),
         Backend::SphGpu => {
             let gpu = device::acquire(true).map_err(|e| BuildError::Gpu(e.to_string()))?;
             let solver =
@@ -222,6 +233,24 @@ pub fn estimate(scene: &Scene) -> CostEstimate {
                 memory_bytes: (p.masses * lumped::BYTES_PER_MASS) as u64,
                 probe_samples,
                 seconds: steps as f64 * p.masses as f64 / rate,
+                assumed_rate: rate,
+            }
+        }
+        Method::Fdtd => {
+            let p = scene.fdtd.as_ref().expect("validated FDTD scene");
+            let steps = (scene.duration() / p.dt).ceil() as u64;
+            let rate = fdtd::ESTIMATED_CELL_UPDATES_PER_SECOND;
+            let cells = p.cell_count();
+            CostEstimate {
+                method: "fdtd",
+                elements: cells,
+                element_name: "cells",
+                dims: p.dims,
+                dt: p.dt,
+                steps,
+                memory_bytes: (cells * fdtd::bytes_per_cell(p.dims)) as u64,
+                probe_samples,
+                seconds: steps as f64 * cells as f64 / rate,
                 assumed_rate: rate,
             }
         }
