@@ -288,3 +288,107 @@ pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<
         stage_ms_per_step: Default::default(),
     })
 }
+
+/// FDTD throughput figures of one grid.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FdtdBench {
+    pub dims: usize,
+    pub cells: usize,
+    pub steps: u64,
+    pub seconds: f64,
+    pub cell_updates_per_second: f64,
+    pub ns_per_cell_update: f64,
+    /// Solver state per cell.
+    pub bytes_per_cell: usize,
+    /// Bytes a step streams per cell at the least (each array read once per pass that
+    /// needs it, each written once): 8 (2 + dims) for the pressure pass, 24 per axis for the
+    /// velocity pass.
+    pub bytes_moved_per_cell_update: usize,
+    /// cell_updates_per_second × bytes_moved_per_cell_update, GB/s.
+    pub effective_gb_per_second: f64,
+    /// A STREAM-like triad a = b + s c on this machine's threads, GB/s (24 B per element).
+    pub triad_gb_per_second: f64,
+    /// effective / triad: how much of the memory bandwidth FDTD uses.
+    pub fraction_of_triad: f64,
+}
+
+/// An FDTD scene of about `cells` cells in `dims` dimensions (a cube of side n cells with
+/// a pressure pulse), for benchmarking.
+pub fn fdtd_scene(dims: usize, cells: usize) -> Result<Scene, String> {
+    if !(1..=3).contains(&dims) {
+        return Err(format!("--dims must be 1, 2 or 3, got {dims}"));
+    }
+    let n = ((cells as f64).powf(1.0 / dims as f64).round() as usize).max(4);
+    let spacing = 1.0 / n as f64;
+    let v = |x: f64| vec![x; dims];
+    let text = serde_json::json!({
+        "version": 1, "name": "bench-fdtd", "method": "fdtd", "duration": 1e-4,
+        "fdtd": {"dims": dims, "spacing": spacing, "courant": 0.5,
+                  "domain": {"min": v(0.0), "max": v(1.0)}},
+        "excitation": [{"kind": "pressure-pulse", "center": v(0.5), "amplitude": 1.0, "width": 0.1}],
+    })
+    .to_string();
+    Scene::parse(&text, Format::Json).map_err(|e| e.to_string())
+}
+
+/// GB/s of a = b + s c over arrays of 2^23 f64 (64 MiB each), best of five.
+pub fn triad_bandwidth() -> f64 {
+    use rayon::prelude::*;
+    let n = 1 << 23;
+    let (b, c) = (vec![1.0f64; n], vec![2.0f64; n]);
+    let mut a = vec![0.0f64; n];
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t = Instant::now();
+        a.par_chunks_mut(1 << 14)
+            .zip(b.par_chunks(1 << 14).zip(c.par_chunks(1 << 14)))
+            .for_each(|(a, (b, c))| {
+                for i in 0..a.len() {
+                    a[i] = b[i] + 3.0 * c[i];
+                }
+            });
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    std::hint::black_box(&a);
+    24.0 * n as f64 / best / 1e9
+}
+
+/// Steps an FDTD grid for at least `min_seconds` (and `min_steps`).
+pub fn bench_fdtd(
+    dims: usize,
+    cells: usize,
+    min_steps: u64,
+    min_seconds: f64,
+) -> Result<FdtdBench, String> {
+    let scene = fdtd_scene(dims, cells)?;
+    let mut solver = crate::sim::fdtd::Fdtd::new(&scene);
+    let cells = solver.info().elements;
+    for _ in 0..3 {
+        solver.step().map_err(|e| e.to_string())?;
+    }
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while steps < min_steps || start.elapsed().as_secs_f64() < min_seconds {
+        solver.step().map_err(|e| e.to_string())?;
+        steps += 1;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let updates = steps as f64 * cells as f64;
+    let rate = updates / seconds;
+    let moved = 8 * (2 + dims) + 24 * dims;
+    let triad = triad_bandwidth();
+    let effective = rate * moved as f64 / 1e9;
+    Ok(FdtdBench {
+        dims,
+        cells,
+        steps,
+        seconds,
+        cell_updates_per_second: rate,
+        ns_per_cell_update: 1e9 / rate,
+        bytes_per_cell: crate::sim::fdtd::bytes_per_cell(dims),
+        bytes_moved_per_cell_update: moved,
+        effective_gb_per_second: effective,
+        triad_gb_per_second: triad,
+        fraction_of_triad: effective / triad,
+    })
+}

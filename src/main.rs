@@ -83,6 +83,9 @@ enum Command {
         /// SPH: h / spacing of the synthetic scene.
         #[arg(long, default_value_t = 1.3)]
         kappa: f64,
+        /// FDTD: grid cells (rounded to a square or cube of `--dims`).
+        #[arg(long, default_value_t = 8_000_000)]
+        cells: usize,
         /// Lumped: number of masses.
         #[arg(long, default_value_t = 1_000_000)]
         masses: usize,
@@ -159,6 +162,8 @@ struct ServeArgs {
 enum BenchMethod {
     Lumped,
     Sph,
+    /// Linear acoustics on a staggered grid: cell-updates/s against the memory bandwidth.
+    Fdtd,
     /// The service: a run's steps/s with and without live probe clients.
     Service,
 }
@@ -202,6 +207,7 @@ fn main() -> ExitCode {
             dims,
             particles,
             kappa,
+            cells,
             masses,
             spring,
             steps,
@@ -212,6 +218,7 @@ fn main() -> ExitCode {
         } => match method {
             BenchMethod::Service => cmd_bench_service(scene.as_deref(), clients, repeats, json),
             BenchMethod::Lumped => cmd_bench_lumped(masses, &spring, steps, seconds, json),
+            BenchMethod::Fdtd => cmd_bench_fdtd(dims, cells, steps, seconds, json),
             BenchMethod::Sph => {
                 let source = match &scene {
                     Some(path) => SphBenchSource::Scene(path),
@@ -663,6 +670,44 @@ fn cmd_bench_service(scene: Option<&Path>, clients: usize, repeats: usize, json:
         println!(
             "  ratio of medians (loaded / none): {:.3}; delivered {:?} samples, {:?} lagged notices",
             r.ratio, r.messages_delivered, r.lagged_notices
+        );
+    }
+    ExitCode::SUCCESS
+}
+
+fn cmd_bench_fdtd(dims: usize, cells: usize, steps: u64, seconds: f64, json: bool) -> ExitCode {
+    let machine = Machine::detect();
+    let r = match sphonic::bench::bench_fdtd(dims, cells, steps, seconds) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+    };
+    if json {
+        let v = serde_json::json!({ "method": "fdtd", "machine": machine, "results": [r] });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        print_machine(&machine);
+        println!(
+            "fdtd {}-D {} cells: {:.3e} cell-updates/s ({:.2} ns each), {} steps in {:.3} s, {} bytes/cell",
+            r.dims,
+            r.cells,
+            r.cell_updates_per_second,
+            r.ns_per_cell_update,
+            r.steps,
+            r.seconds,
+            r.bytes_per_cell
+        );
+        println!(
+            "  memory: {} B streamed per cell-update -> {:.2} GB/s effective; triad a = b + s c {:.2} GB/s: {:.0} % of it",
+            r.bytes_moved_per_cell_update,
+            r.effective_gb_per_second,
+            r.triad_gb_per_second,
+            100.0 * r.fraction_of_triad
         );
     }
     ExitCode::SUCCESS
