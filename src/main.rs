@@ -62,6 +62,10 @@ enum Command {
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
+        /// Also draw each probe's signal and spectrum and each line's pressure over
+        /// position into this folder (SVG and PNG).
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// Measure solver throughput.
     Bench {
@@ -108,10 +112,113 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run a scene many times and chart speed against accuracy (CSV, JSON, SVG and PNG).
+    Study {
+        #[command(subcommand)]
+        study: Study,
+    },
     /// Print the JSON Schema of the scene format (api/scene.schema.json).
     Schema,
     /// Run the HTTP service (API in api/openapi.yaml) until SIGTERM or Ctrl-C.
     Serve(ServeArgs),
+}
+
+#[derive(Subcommand)]
+enum Study {
+    /// Error against wall time and against spacing (with the fitted convergence order), and
+    /// cost per step against size, for each backend at each spacing.
+    WorkPrecision {
+        /// Scene file or bundled scene name (SPH or FDTD).
+        scene: PathBuf,
+        /// Spacings to run at, m, comma-separated (kappa, CFL and Courant numbers held).
+        #[arg(long, value_delimiter = ',', required = true)]
+        resolutions: Vec<f64>,
+        /// Backends, comma-separated; `fdtd` on an SPH scene runs its FDTD twin
+        /// [default: the scene's own method].
+        #[arg(long, value_enum, value_delimiter = ',')]
+        backend: Vec<Backend>,
+        /// `analytic` (a free-field pulse), `fdtd` (the scene's FDTD twin on a finer grid)
+        /// or a run file's path [default: analytic where the scene has one, else fdtd].
+        #[arg(long)]
+        reference: Option<String>,
+        /// Spacing of the FDTD reference, m [default: a quarter of the finest resolution,
+        /// coarser if that grid would exceed 5e7 cells].
+        #[arg(long)]
+        reference_spacing: Option<f64>,
+        /// Folder for work-precision.{csv,json} and the charts.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Error and wave speed against kappa = h / spacing (thesis Fig. 6.9/6.10), against the
+    /// scene's analytic free-field pulse.
+    Smoothing {
+        /// SPH scene file or bundled scene name with one pulse excitation.
+        scene: PathBuf,
+        /// Kappas: FROM:TO:STEP or a comma-separated list.
+        #[arg(long, default_value = "0.5:3:0.25")]
+        kappa: String,
+        /// sph-cpu or sph-gpu.
+        #[arg(long, value_enum, default_value = "sph-cpu")]
+        backend: Backend,
+        /// Folder for smoothing.csv and the charts.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// A grid of runs over one or two parameters, each classified stable, diverged (with
+    /// cause and time) or inaccurate (error above --threshold), drawn as a map.
+    Stability {
+        /// Scene file or bundled scene name.
+        scene: PathBuf,
+        /// PATH=v1,v2,... or PATH=FROM:TO:STEP, a field of the scene (sph.cfl, sph.dt,
+        /// sph.walls.default, fdtd.courant, excitation[0].amplitude, ...); once or twice.
+        #[arg(long, required = true)]
+        vary: Vec<String>,
+        /// f64 (CPU), f32 (sph-gpu) or f32-naive (sph-gpu without perturbation variables).
+        #[arg(long, value_enum, default_value = "f64")]
+        precision: sphonic::analysis::stability::Precision,
+        /// `analytic`, `fdtd` (each variant's FDTD twin at half its spacing), a run file,
+        /// or `none` [default: analytic where the scene has one, else fdtd for SPH, else none].
+        #[arg(long)]
+        reference: Option<String>,
+        /// Relative L2 error above which a run that ended is called inaccurate.
+        #[arg(long, default_value_t = 0.1)]
+        threshold: f64,
+        /// Folder for stability.{csv,json} and the map.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// `FROM:TO:STEP` (inclusive, to 1e-9 of a step) or `a,b,c`.
+fn parse_values(text: &str, what: &str) -> Result<Vec<f64>, String> {
+    let num = |s: &str| {
+        s.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{what}: {s:?} is not a number"))
+    };
+    let parts: Vec<&str> = text.split(':').collect();
+    match parts.as_slice() {
+        [from, to, step] => {
+            let (from, to, step) = (num(from)?, num(to)?, num(step)?);
+            if step <= 0.0 || to < from {
+                return Err(format!("{what}: FROM:TO:STEP needs FROM ≤ TO and STEP > 0"));
+            }
+            let n = ((to - from) / step + 1e-9).floor() as usize;
+            if n > 1000 {
+                return Err(format!(
+                    "{what}: {} values is too many (at most 1000)",
+                    n + 1
+                ));
+            }
+            Ok((0..=n).map(|i| from + i as f64 * step).collect())
+        }
+        [list] => list.split(',').map(num).collect(),
+        _ => Err(format!(
+            "{what}: give FROM:TO:STEP or a comma-separated list"
+        )),
+    }
 }
 
 #[derive(clap::Args)]
@@ -199,7 +306,7 @@ fn main() -> ExitCode {
             quiet,
         } => cmd_run(&scene, output, backend, quiet),
         Command::Check { scene, json } => cmd_check(&scene, json),
-        Command::Report { run, json } => cmd_report(&run, json),
+        Command::Report { run, json, plot } => cmd_report(&run, json, plot.as_deref()),
         Command::Bench {
             method,
             scene,
@@ -232,9 +339,213 @@ fn main() -> ExitCode {
             }
         },
         Command::Serve(args) => cmd_serve(args),
+        Command::Study { study } => cmd_study(study),
         Command::Schema => {
             print!("{}", sphonic::scene::json_schema());
             ExitCode::SUCCESS
+        }
+    }
+}
+
+fn cmd_study(study: Study) -> ExitCode {
+    use sphonic::analysis::study::{self, ReferenceSpec};
+    match study {
+        Study::WorkPrecision {
+            scene,
+            resolutions,
+            backend,
+            reference,
+            reference_spacing,
+            out,
+        } => {
+            let scene = match load_scene(&scene) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            if let Some(bad) = resolutions.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+                eprintln!(
+                    "error: --resolutions: every spacing must be a positive number of metres, got {bad}"
+                );
+                return ExitCode::from(EXIT_USAGE);
+            }
+            let backends = if backend.is_empty() {
+                vec![Backend::Auto]
+            } else {
+                backend
+            };
+            let reference = match reference.as_deref() {
+                Some("analytic") => ReferenceSpec::Analytic,
+                Some("fdtd") => ReferenceSpec::Fdtd(reference_spacing),
+                Some(path) => ReferenceSpec::File(PathBuf::from(path)),
+                None => match study::Reference::analytic(&scene) {
+                    Ok(_) => ReferenceSpec::Analytic,
+                    Err(_) => ReferenceSpec::Fdtd(reference_spacing),
+                },
+            };
+            let kappa = scene.file.sph.as_ref().map(|s| s.kappa);
+            eprintln!(
+                "work-precision of {}: {} backend(s) × {} spacing(s)",
+                scene.name,
+                backends.len(),
+                resolutions.len()
+            );
+            let result =
+                study::work_precision(&scene.file, &resolutions, &backends, &reference, |p| {
+                    eprintln!(
+                        "  {:<8} spacing {:<8} {:>10} {:<9} {:>6} steps {:>9.3} s  error {}",
+                        p.backend,
+                        p.spacing,
+                        p.elements,
+                        p.element_name,
+                        p.steps,
+                        p.wall_seconds,
+                        p.error
+                            .map_or_else(|| p.outcome.clone(), |e| format!("{e:.4e}"))
+                    );
+                });
+            let study = match result {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            for f in &study.fits {
+                println!(
+                    "{}: convergence order {}, cost per step ∝ N^{}",
+                    f.backend,
+                    f.order.map_or("n/a".into(), |o| format!("{o:.3}")),
+                    f.cost_exponent.map_or("n/a".into(), |x| format!("{x:.3}"))
+                );
+            }
+            write_outputs(study.write(&out, kappa))
+        }
+        Study::Smoothing {
+            scene,
+            kappa,
+            backend,
+            out,
+        } => {
+            let scene = match load_scene(&scene) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            let kappas = match parse_values(&kappa, "--kappa") {
+                Ok(k) => k,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            eprintln!(
+                "smoothing study of {}: {} kappas on {}",
+                scene.name,
+                kappas.len(),
+                backend.as_str()
+            );
+            let points = match study::smoothing(&scene.file, &kappas, backend, |p| {
+                eprintln!(
+                    "  kappa {:<5} {:>8.3} s  error {}  wave speed {}",
+                    p.kappa,
+                    p.wall_seconds,
+                    p.error
+                        .map_or_else(|| p.outcome.clone(), |e| format!("{e:.4e}")),
+                    p.wave_speed_error
+                        .map_or("n/a".into(), |e| format!("{:+.3} %", 100.0 * e))
+                );
+            }) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            write_outputs(study::write_smoothing(&out, &scene.name, &points))
+        }
+        Study::Stability {
+            scene,
+            vary,
+            precision,
+            reference,
+            threshold,
+            out,
+        } => {
+            use sphonic::analysis::stability::{Axis, stability};
+            let scene = match load_scene(&scene) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            let axes = match vary
+                .iter()
+                .map(|v| Axis::parse(v))
+                .collect::<Result<Vec<_>, _>>()
+            {
+                Ok(a) => a,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            if !(threshold.is_finite() && threshold > 0.0) {
+                eprintln!("error: --threshold must be a positive number, got {threshold}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            let reference = match reference.as_deref() {
+                Some("none") => None,
+                Some("analytic") => Some(ReferenceSpec::Analytic),
+                Some("fdtd") => Some(ReferenceSpec::Fdtd(None)),
+                Some(path) => Some(ReferenceSpec::File(PathBuf::from(path))),
+                None => {
+                    if study::Reference::analytic(&scene).is_ok() {
+                        Some(ReferenceSpec::Analytic)
+                    } else if scene.method() == sphonic::scene::Method::Sph {
+                        Some(ReferenceSpec::Fdtd(None))
+                    } else {
+                        None
+                    }
+                }
+            };
+            let total: usize = axes.iter().map(|a| a.values.len()).product();
+            eprintln!("stability study of {}: {total} runs", scene.name);
+            let result = stability(
+                &scene.file,
+                &axes,
+                precision,
+                reference.as_ref(),
+                threshold,
+                |c| {
+                    let vals: Vec<String> = c.values.iter().map(|v| v.to_string()).collect();
+                    eprintln!(
+                        "  [{}] {:<10} {}",
+                        vals.join(", "),
+                        c.class.name(),
+                        c.detail
+                    );
+                },
+            );
+            match result {
+                Ok(s) => write_outputs(s.write(&out)),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(EXIT_USAGE)
+                }
+            }
+        }
+    }
+}
+
+/// Lists the files a study wrote, or says why it could not write them.
+fn write_outputs(result: Result<Vec<PathBuf>, String>) -> ExitCode {
+    match result {
+        Ok(files) => {
+            for f in files {
+                println!("wrote {}", f.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
         }
     }
 }
@@ -486,7 +797,7 @@ fn human_bytes(b: u64) -> String {
     }
 }
 
-fn cmd_report(path: &Path, json: bool) -> ExitCode {
+fn cmd_report(path: &Path, json: bool, plot: Option<&Path>) -> ExitCode {
     let file = match RunFile::read(path) {
         Ok(f) => f,
         Err(e) => {
@@ -508,6 +819,15 @@ fn cmd_report(path: &Path, json: bool) -> ExitCode {
         );
     } else {
         print!("{}", render(&file, path));
+    }
+    if let Some(dir) = plot {
+        match sphonic::analysis::report::plot(&file, dir) {
+            Ok(files) => eprintln!("plotted {} files into {}", files.len(), dir.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        }
     }
     ExitCode::SUCCESS
 }

@@ -3,9 +3,11 @@
 //! Stage 5 of the data flow (after the sinks): everything here reads recorded signals, never
 //! a solver's state.
 
+pub mod chart;
 pub mod reference;
 pub mod report;
 pub mod spectrum;
+pub mod stability;
 pub mod study;
 
 /// Relative L2 error ‖a − b‖ / ‖b‖ of `a` against the reference `b`.

@@ -17,6 +17,17 @@ pub struct ProbeSeries {
     pub velocity: Vec<Vec<f64>>,
 }
 
+/// One recorded frame of a line.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LineSeries {
+    /// s.
+    pub t: f64,
+    /// m from the line's start.
+    pub distance: Vec<f64>,
+    /// p − p0, Pa.
+    pub pressure: Vec<f64>,
+}
+
 /// Everything read from a run file.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RunFile {
@@ -30,6 +41,9 @@ pub struct RunFile {
     pub probes: BTreeMap<String, ProbeSeries>,
     /// Last message of each `/lines/<name>` topic, as JSON.
     pub last_lines: BTreeMap<String, serde_json::Value>,
+    /// Every frame of each line: (t, distance along the line, pressure).
+    #[serde(skip)]
+    pub line_frames: BTreeMap<String, Vec<LineSeries>>,
     /// Whether the file lacked its end (a run cut short); what it held was still read.
     pub truncated: bool,
     /// Why reading stopped early, when it did.
@@ -117,6 +131,20 @@ impl RunFile {
             } else if let Some(name) = topic.strip_prefix("/lines/") {
                 let v: serde_json::Value = serde_json::from_slice(&message.data)
                     .map_err(|e| format!("{topic}: message is not JSON: {e}"))?;
+                let numbers = |key: &str| -> Vec<f64> {
+                    v[key]
+                        .as_array()
+                        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                        .unwrap_or_default()
+                };
+                out.line_frames
+                    .entry(name.to_string())
+                    .or_default()
+                    .push(LineSeries {
+                        t: v["t"].as_f64().unwrap_or(f64::NAN),
+                        distance: numbers("distance"),
+                        pressure: numbers("pressure"),
+                    });
                 out.last_lines.insert(name.to_string(), v);
             }
         }
@@ -239,4 +267,116 @@ pub fn render(file: &RunFile, path: &Path) -> String {
         }
     }
     s
+}
+
+/// Draws each probe's pressure over time and its amplitude spectrum, and each line's
+/// pressure over position (up to six frames spread over the run), into `dir` as SVG and PNG.
+pub fn plot(file: &RunFile, dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
+    use super::chart::{Chart, Series};
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let run = file.metadata.get("run");
+    let field = |k: &str| run.and_then(|r| r.get(k)).map_or("?", |s| s.as_str());
+    let scene = file
+        .metadata
+        .get("scene")
+        .and_then(|s| s.get("name"))
+        .map_or("run", |s| s.as_str());
+    let caption = format!(
+        "{scene}: {} on {} ({}), {}",
+        field("method"),
+        field("backend"),
+        field("adapter"),
+        field("outcome")
+    );
+    let safe = |name: &str| -> String {
+        name.chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect()
+    };
+    let mut written = Vec::new();
+    for (name, s) in &file.probes {
+        if s.t.len() < 2 {
+            continue;
+        }
+        let signal = Chart {
+            title: format!("Probe {name}: pressure over time"),
+            x_label: "time (ms)".into(),
+            y_label: "acoustic pressure p′ (Pa)".into(),
+            x_log: false,
+            y_log: false,
+            series: vec![Series::line(
+                name.clone(),
+                s.t.iter()
+                    .zip(&s.pressure)
+                    .map(|(t, p)| (t * 1e3, *p))
+                    .collect(),
+            )],
+            caption: caption.clone(),
+            legend_left: false,
+        };
+        written.extend(signal.write(dir, &format!("probe-{}", safe(name)))?);
+        let rate = sample_rate(&s.t);
+        let (bin, mags) = super::spectrum::amplitude_spectrum(&s.pressure, rate);
+        let floor = mags.iter().cloned().fold(0.0, f64::max) * 1e-6;
+        let pts: Vec<(f64, f64)> = mags
+            .iter()
+            .enumerate()
+            .skip(1)
+            .map(|(k, m)| (k as f64 * bin, m.max(floor)))
+            .collect();
+        if pts.iter().any(|p| p.1 > 0.0) {
+            let spectrum = Chart {
+                title: format!("Probe {name}: amplitude spectrum (Hann window)"),
+                x_label: "frequency (Hz)".into(),
+                y_label: "amplitude (Pa)".into(),
+                x_log: false,
+                y_log: true,
+                series: vec![Series::line(name.clone(), pts)],
+                caption: caption.clone(),
+                legend_left: false,
+            };
+            written.extend(spectrum.write(dir, &format!("spectrum-{}", safe(name)))?);
+        }
+    }
+    for (name, frames) in &file.line_frames {
+        if frames.is_empty() {
+            continue;
+        }
+        let picks = 6.min(frames.len());
+        let series = (0..picks)
+            .map(|i| {
+                let f = &frames[if picks == 1 {
+                    0
+                } else {
+                    i * (frames.len() - 1) / (picks - 1)
+                }];
+                Series::line(
+                    format!("t = {:.4} ms", f.t * 1e3),
+                    f.distance
+                        .iter()
+                        .zip(&f.pressure)
+                        .map(|(d, p)| (*d, *p))
+                        .collect(),
+                )
+            })
+            .collect();
+        let chart = Chart {
+            title: format!("Line {name}: pressure over position"),
+            x_label: "distance along the line (m)".into(),
+            y_label: "acoustic pressure p′ (Pa)".into(),
+            x_log: false,
+            y_log: false,
+            series,
+            caption: caption.clone(),
+            legend_left: false,
+        };
+        written.extend(chart.write(dir, &format!("line-{}", safe(name)))?);
+    }
+    Ok(written)
 }

@@ -22,6 +22,9 @@
 //! Pressure in the momentum equation is gauge (p − p0, Eq. 126) by default; the energy
 //! equation always uses absolute pressure, since de = (p/ρ²) dρ needs the whole p.
 
+/// Largest c0 Δt / h at which the SPH leapfrog is reliably stable (Monaghan's C ≈ 0.4).
+pub const STABLE_COURANT: f64 = 0.4;
+
 pub mod gpu;
 pub mod kernel;
 pub mod neighbors;
@@ -1113,11 +1116,24 @@ impl<const D: usize> SphSolver<D> {
     /// Stage `health`: the first particle whose state left what the method can hold.
     fn check(&self) -> Result<(), Divergence> {
         let support = self.kernel.support();
+        // c0 Δt / h of the run: past ~0.4 the leapfrog is outside its stable range (Eq. 88).
+        let courant = match self.fixed_dt {
+            Some(dt) => self.c0 * dt / self.kernel.smoothing_length,
+            None => self.cfl,
+        };
+        let hint = if courant > STABLE_COURANT {
+            format!(
+                " (the time step is c0 Δt / h = {courant:.3}, past the leapfrog's stable range \
+                 ≤ {STABLE_COURANT}: lower sph.cfl or sph.dt)"
+            )
+        } else {
+            String::new()
+        };
         let diverged = |a: usize, cause: String| Divergence {
             step: self.steps,
             time: self.time,
             location: format!("particle {a} at {:?}", self.pos[a].as_slice()),
-            cause,
+            cause: cause + &hint,
         };
         for a in 0..self.pos.len() {
             let (x, rho, e) = (self.pos[a], self.rho_now[a], self.e_now[a]);

@@ -1,0 +1,316 @@
+//! `sphonic study`: the commands write what they say (CSV, JSON, SVG and PNG charts), their
+//! measured figures are the physics' (FDTD's order, SPH's cost linear in N), and bad input
+//! is refused naming what is wrong.
+
+mod common;
+
+use common::sphonic;
+use serde_json::Value;
+
+fn png_size(path: &std::path::Path) -> (u32, u32) {
+    let png = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&png[1..4], b"PNG", "{}", path.display());
+    (
+        u32::from_be_bytes(png[16..20].try_into().unwrap()),
+        u32::from_be_bytes(png[20..24].try_into().unwrap()),
+    )
+}
+
+/// Reference: FDTD is second order (tests/fdtd.rs measures it on a smaller cube). Measure:
+/// the order the study fits to fdtd-pulse-3d at 2 and 1 cm against the analytic pulse.
+/// Tolerance: 1.6 ..= 2.2 (at 4 and 8 cells per pulse width the error is not yet in its
+/// asymptotic range; 1.83 measured here).
+#[test]
+fn work_precision_writes_its_table_json_and_charts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sphonic()
+        .args([
+            "study",
+            "work-precision",
+            "fdtd-pulse-3d",
+            "--resolutions",
+            "0.02,0.01",
+        ])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    println!("{stdout}\n{stderr}");
+    let csv = std::fs::read_to_string(dir.path().join("work-precision.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(csv.starts_with("method,backend,dims,spacing_m"));
+    let json: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("work-precision.json")).unwrap(),
+    )
+    .unwrap();
+    let order = json["fits"][0]["order"].as_f64().expect("an order");
+    println!("fitted order {order:.3}");
+    assert!((1.6..=2.2).contains(&order), "order {order}");
+    assert_eq!(json["reference"], "analytic free-field solution");
+    for stem in ["work-precision", "convergence", "cost-per-step"] {
+        assert_eq!(
+            png_size(&dir.path().join(format!("{stem}.png"))),
+            (1000, 700)
+        );
+        let svg = std::fs::read_to_string(dir.path().join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.contains("fdtd"), "{stem}.svg names its series");
+    }
+}
+
+/// Reference: the FDTD reference of an SPH scene is its FDTD twin on a finer grid. Measure:
+/// the SPH 2-D pulse at 4 and 2 cm on sph-cpu against a 5 mm FDTD twin; each run's error
+/// is finite and the finer one smaller.
+#[test]
+fn an_sph_scene_is_measured_against_its_fdtd_twin() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sphonic()
+        .args([
+            "study",
+            "work-precision",
+            "sph-pulse-2d",
+            "--resolutions",
+            "0.04,0.02",
+        ])
+        .args([
+            "--backend",
+            "sph-cpu",
+            "--reference",
+            "fdtd",
+            "--reference-spacing",
+            "0.005",
+        ])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let json: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("work-precision.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        json["reference"]
+            .as_str()
+            .unwrap()
+            .starts_with("FDTD twin at 0.005 m")
+    );
+    let errors: Vec<f64> = json["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["error"].as_f64().expect("an error"))
+        .collect();
+    println!("{stderr}\nerrors {errors:?}");
+    assert!(errors[1] < errors[0], "{errors:?}");
+}
+
+#[test]
+fn bad_study_input_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, fragment) in [
+        (
+            vec!["work-precision", "fdtd-pulse-3d", "--resolutions", "0.03"],
+            "fdtd.spacing",
+        ),
+        (
+            vec!["work-precision", "fdtd-pulse-3d", "--resolutions", "-1"],
+            "--resolutions",
+        ),
+        (
+            vec![
+                "work-precision",
+                "lumped-open-tube",
+                "--resolutions",
+                "0.01",
+            ],
+            "SPH and FDTD scenes",
+        ),
+        (
+            vec!["smoothing", "fdtd-pulse-3d", "--kappa", "1:2:0.5"],
+            "SPH scene",
+        ),
+        (
+            vec!["smoothing", "sph-pulse-2d", "--kappa", "2:1:0.5"],
+            "--kappa",
+        ),
+    ] {
+        let out = sphonic()
+            .arg("study")
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(fragment), "{args:?}: {stderr}");
+    }
+}
+
+fn stability(args: &[&str]) -> (Value, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sphonic()
+        .args(["study", "stability"])
+        .args(args)
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(out.status.success(), "{args:?}: {stderr}");
+    println!("{stderr}");
+    assert_eq!(png_size(&dir.path().join("stability.png")), (1000, 700));
+    let csv = std::fs::read_to_string(dir.path().join("stability.csv")).unwrap();
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("stability.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        csv.lines().count(),
+        json["cells"].as_array().unwrap().len() + 1
+    );
+    (json, stderr)
+}
+
+fn classes(json: &Value) -> Vec<(String, String)> {
+    json["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            (
+                c["class"].as_str().unwrap().to_string(),
+                c["detail"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+/// The thesis' failures, each where the map must show it. Reference: the FDTD twin of each
+/// variant (SPH) or none (lumped). Threshold: relative L2 0.1.
+/// - a CFL number too large (sph-piston-1d at C = 1): diverged, the cause naming the step;
+/// - repulsive-force (Lennard-Jones) walls: inaccurate, while dynamic, mirror and Adami walls
+///   stay below the threshold;
+/// - masses crossing in the nonlinear lumped model at high amplitude: diverged, "masses
+///   crossed", while the thesis' 20 m/s runs to the end.
+#[test]
+fn the_stability_map_reproduces_the_thesis_failures() {
+    let (json, _) = stability(&["sph-piston-1d", "--vary", "sph.cfl=0.3,1.0"]);
+    let c = classes(&json);
+    assert_eq!(c[0].0, "stable", "{c:?}");
+    assert_eq!(c[1].0, "diverged", "{c:?}");
+    assert!(c[1].1.contains("c0 Δt / h = 1.000"), "{}", c[1].1);
+
+    let (json, _) = stability(&[
+        "sph-piston-1d",
+        "--vary",
+        "sph.walls.default=dynamic,mirror,lennard-jones,adami",
+    ]);
+    let c = classes(&json);
+    let got: Vec<&str> = c.iter().map(|x| x.0.as_str()).collect();
+    assert_eq!(got, ["stable", "stable", "inaccurate", "stable"], "{c:?}");
+
+    let (json, _) = stability(&[
+        "lumped-sine-nonlinear",
+        "--vary",
+        "tube.right.motion.amplitude=20,160",
+    ]);
+    let c = classes(&json);
+    assert_eq!(c[0].0, "stable", "{c:?}");
+    assert_eq!(c[1].0, "diverged", "{c:?}");
+    assert!(c[1].1.contains("masses crossed"), "{}", c[1].1);
+    assert_eq!(json["reference"], "none (cells are stable or diverged)");
+}
+
+/// Plain mirror walls lose pressure at the duct's edges and corners (thesis Fig. 6.16);
+/// mirror-corner images restore it. Reference: the FDTD twin at half the spacing.
+/// Measure: relative L2 of both probes. Expected: mirror inaccurate (0.67 measured),
+/// mirror-corner stable (0.021).
+#[test]
+fn plain_mirror_walls_are_inaccurate_in_a_duct_and_corner_images_fix_them() {
+    let (json, _) = stability(&[
+        "sph-tube-3d-mirror",
+        "--vary",
+        "sph.walls.default=mirror,mirror-corner",
+    ]);
+    let c = classes(&json);
+    assert_eq!(c[0].0, "inaccurate", "{c:?}");
+    assert_eq!(c[1].0, "stable", "{c:?}");
+}
+
+/// The naive float32 gas (absolute positions, density and pressure) fails at 1 Pa, where the
+/// perturbation form holds. Needs a GPU adapter (lavapipe in CI).
+#[test]
+fn naive_float32_is_inaccurate_where_perturbation_variables_hold() {
+    if let Err(e) = sphonic::sim::sph::gpu::device::acquire(true) {
+        if std::env::var_os("SPHONIC_REQUIRE_GPU").is_some() {
+            panic!("SPHONIC_REQUIRE_GPU is set but there is no GPU adapter: {e}");
+        }
+        eprintln!("skipped: no GPU adapter ({e})");
+        return;
+    }
+    let vary = ["--vary", "sph.piston.motion.velocity=0.0024"];
+    let (naive, _) = stability(&[
+        "sph-piston-1d",
+        vary[0],
+        vary[1],
+        "--precision",
+        "f32-naive",
+    ]);
+    let (good, _) = stability(&["sph-piston-1d", vary[0], vary[1], "--precision", "f32"]);
+    assert_eq!(classes(&naive)[0].0, "inaccurate", "{naive}");
+    assert_eq!(classes(&good)[0].0, "stable", "{good}");
+}
+
+#[test]
+fn bad_stability_input_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, fragment) in [
+        (vec!["sph-piston-1d", "--vary", "sph.cfl"], "PATH=v1,v2"),
+        (
+            vec!["sph-piston-1d", "--vary", "fdtd.courant=0.5"],
+            "no \"fdtd\"",
+        ),
+        (
+            vec![
+                "sph-piston-1d",
+                "--vary",
+                "a=1",
+                "--vary",
+                "b=2",
+                "--vary",
+                "c=3",
+            ],
+            "one or two",
+        ),
+        (
+            vec![
+                "lumped-open-tube",
+                "--vary",
+                "lumped.courant=0.5",
+                "--precision",
+                "f32",
+            ],
+            "f64",
+        ),
+        (
+            vec!["sph-piston-1d", "--vary", "sph.cfl=0.3", "--threshold", "0"],
+            "--threshold",
+        ),
+    ] {
+        let out = sphonic()
+            .args(["study", "stability"])
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        // An invalid variant is a failed cell, not a refusal; these are refusals.
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(fragment), "{args:?}: {stderr}");
+    }
+}
