@@ -55,6 +55,13 @@ enum Command {
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
+        /// Relative error to meet (overrides the scene's `accuracy.relative_error`): runs the
+        /// candidate methods and dimensions at two spacings and picks the cheapest that meets it.
+        #[arg(long)]
+        target_error: Option<f64>,
+        /// With a target: write the chosen scene (method, dimension, spacing) here as TOML.
+        #[arg(long)]
+        write_scene: Option<PathBuf>,
     },
     /// Say what a run file holds and what it measured.
     Report {
@@ -305,7 +312,12 @@ fn main() -> ExitCode {
             backend,
             quiet,
         } => cmd_run(&scene, output, backend, quiet),
-        Command::Check { scene, json } => cmd_check(&scene, json),
+        Command::Check {
+            scene,
+            json,
+            target_error,
+            write_scene,
+        } => cmd_check(&scene, json, target_error, write_scene.as_deref()),
         Command::Report { run, json, plot } => cmd_report(&run, json, plot.as_deref()),
         Command::Bench {
             method,
@@ -730,18 +742,94 @@ fn print_summary(scene: &Scene, s: &RunSummary, out: &Path) {
     );
 }
 
-fn cmd_check(path: &Path, json: bool) -> ExitCode {
+fn cmd_check(
+    path: &Path,
+    json: bool,
+    target_error: Option<f64>,
+    write_scene: Option<&Path>,
+) -> ExitCode {
     let scene = match load_scene(path) {
         Ok(s) => s,
         Err(code) => return code,
     };
     let est = sim::estimate(&scene);
+    let target = target_error.or(scene.file.accuracy.as_ref().map(|a| a.relative_error));
+    let choice = match target {
+        None => None,
+        Some(t) if !(t.is_finite() && t > 0.0 && t < 1.0) => {
+            eprintln!("error: --target-error must lie in (0, 1), got {t}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+        Some(t) => {
+            eprintln!("choosing a model for relative error ≤ {t} (trial runs):");
+            match sphonic::analysis::choose::choose(&scene.file, t, |line| eprintln!("{line}")) {
+                Ok(c) => Some(c),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            }
+        }
+    };
+    if let (Some(c), Some(out)) = (&choice, write_scene) {
+        let Some(chosen) = &c.scene else {
+            eprintln!("error: no model met the target, so no scene was written");
+            return ExitCode::from(EXIT_FAILED);
+        };
+        let text = match toml::to_string_pretty(chosen) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("error: the chosen scene does not serialise as TOML: {e}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        };
+        let header = format!(
+            "# Chosen by `sphonic check` for relative error ≤ {}:\n{}\n",
+            c.target,
+            c.reasons
+                .iter()
+                .map(|r| format!("# - {r}"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+        if let Err(e) = std::fs::write(out, header + &text) {
+            eprintln!("error: {}: {e}", out.display());
+            return ExitCode::from(EXIT_FAILED);
+        }
+        eprintln!("wrote the chosen scene to {}", out.display());
+    }
+    if let Some(c) = &choice
+        && !json
+    {
+        println!(
+            "accuracy target: relative error ≤ {} (reference: {})",
+            c.target, c.reference
+        );
+        for cand in &c.candidates {
+            println!(
+                "  {} {}-D ({}): order {}, spacing {}, predicted error {}, ~{} s",
+                cand.method,
+                cand.dims,
+                cand.note,
+                cand.order.map_or("n/a".into(), |o| format!("{o:.2}")),
+                cand.spacing.map_or("n/a".into(), |h| format!("{h:.4e} m")),
+                cand.predicted_error
+                    .map_or("n/a".into(), |e| format!("{e:.2e}")),
+                cand.predicted_seconds
+                    .map_or("n/a".into(), |t| format!("{t:.2e}"))
+            );
+        }
+        for r in &c.reasons {
+            println!("  {r}");
+        }
+    }
     if json {
         let v = serde_json::json!({
             "valid": true,
             "name": scene.name,
             "warnings": scene.warnings,
             "estimate": est,
+            "choice": choice,
         });
         println!(
             "{}",

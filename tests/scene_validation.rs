@@ -113,6 +113,8 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
         ("sph tait lumped", format!("{GOOD}\n[medium]\nkind = \"tait\"\ndensity = 1000\nsound_speed = 30\n"), "medium.kind"),
         ("sph obstacle model", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\nobstacles = [{ min = [0.1, 0.0], max = [0.12, 0.02], model = \"mirror\" }]"), "sph.obstacles[0].model"),
         ("fdtd dims", fdtd("dims = 2", "dims = 0"), "fdtd.dims"),
+        ("accuracy out of range", format!("{GOOD_FDTD}\n[accuracy]\nrelative_error = 1.5\n"), "accuracy.relative_error: must lie in (0, 1)"),
+        ("accuracy in a lumped scene", format!("{GOOD}\n[accuracy]\nrelative_error = 0.1\n"), "accuracy: an accuracy target chooses"),
         ("fdtd spacing", fdtd("spacing = 0.01", "spacing = 0.03"), "fdtd.spacing: axis 0"),
         ("fdtd courant", fdtd("spacing = 0.01", "spacing = 0.01\ncourant = -1"), "fdtd.courant"),
         ("fdtd domain", fdtd("max = [0.2, 0.1]", "max = [0.2, -0.1]"), "fdtd.domain.max: must exceed fdtd.domain.min"),

@@ -314,3 +314,83 @@ fn bad_stability_input_is_refused_naming_it() {
         assert!(stderr.contains(fragment), "{args:?}: {stderr}");
     }
 }
+
+/// Reference: the analytic 3-D pulse. Measure: `choose` on a 0.64 m FDTD cube for a 2 %
+/// target predicts a spacing from runs at 2 and 1 cm; the chosen scene, run, meets it.
+#[test]
+fn an_accuracy_target_picks_a_spacing_that_meets_it() {
+    use sphonic::analysis::choose::choose;
+    use sphonic::analysis::study::{Reference, probe_error, run_in_memory, validate_variant};
+    let text = std::fs::read_to_string(common::repo("scenes/fdtd-pulse-3d.toml")).unwrap();
+    let scene = common::parse(&text.replace("spacing = 0.01", "spacing = 0.02"));
+    let choice = choose(&scene.file, 0.02, |l| println!("{l}")).unwrap();
+    for r in &choice.reasons {
+        println!("{r}");
+    }
+    let chosen = validate_variant(choice.scene.as_ref().expect("a choice")).unwrap();
+    let spacing = chosen.fdtd.as_ref().unwrap().spacing;
+    let (sink, _) = run_in_memory(&chosen, sphonic::sim::Backend::Fdtd).unwrap();
+    let e = probe_error(
+        &chosen.file.probes,
+        &sink.frames,
+        &Reference::analytic(&chosen).unwrap(),
+    )
+    .unwrap();
+    println!(
+        "chosen spacing {spacing} m: measured error {:.3e}",
+        e.relative_l2
+    );
+    assert!(e.relative_l2 <= 0.02, "{:.3e}", e.relative_l2);
+    assert!(spacing > 0.005, "not finer than it needs: {spacing}");
+}
+
+/// A 2-D duct driven by a piston at 0.01 m/s with free-slip walls is linear and a plane
+/// wave: the cheapest model meeting 2 % is FDTD in 1-D, and `check` says so and why.
+#[test]
+fn a_linear_duct_is_modelled_in_1d_fdtd() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("duct.toml");
+    std::fs::write(
+        &scene,
+        r#"
+version = 1
+name = "duct-2d"
+method = "sph"
+duration = 0.0006
+[sph]
+dims = 2
+spacing = 0.005
+domain = { min = [0.0, 0.0], max = [0.3, 0.04] }
+walls = { default = "mirror-corner" }
+piston = { face = "x-min", motion = { kind = "constant", velocity = 0.01, ramp = 0.0002 } }
+[[probes]]
+name = "centre"
+at = [0.1, 0.02]
+[accuracy]
+relative_error = 0.02
+[output]
+sample_rate = 100000
+"#,
+    )
+    .unwrap();
+    let chosen = dir.path().join("chosen.toml");
+    let out = sphonic()
+        .arg("check")
+        .arg(&scene)
+        .arg("--write-scene")
+        .arg(&chosen)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    println!("{stdout}");
+    assert!(stdout.contains("chosen: fdtd (1-D"), "{stdout}");
+    assert!(stdout.contains("linear acoustics"), "{stdout}");
+    let written = sphonic::scene::Scene::load(&chosen).unwrap();
+    assert_eq!(written.method(), sphonic::scene::Method::Fdtd);
+    assert_eq!(written.fdtd.as_ref().unwrap().dims, 1);
+}

@@ -4,6 +4,7 @@
 //! a solver's state.
 
 pub mod chart;
+pub mod choose;
 pub mod reference;
 pub mod report;
 pub mod spectrum;

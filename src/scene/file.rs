@@ -55,6 +55,19 @@ pub struct SceneFile {
     /// Recording rates.
     #[serde(default)]
     pub output: OutputSpec,
+    /// The accuracy the user needs: `sphonic check` then finds the cheapest method,
+    /// dimension and coarsest spacing that meet it (the spacing written is where it starts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub accuracy: Option<AccuracySpec>,
+}
+
+/// An accuracy target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct AccuracySpec {
+    /// Relative L2 error of the probes' pressure against the reference (analytic, or the
+    /// FDTD twin on a fine grid), 0 < e < 1.
+    pub relative_error: f64,
 }
 
 /// Numerical method: `lumped`, the 1-D lumped mass model (PHYSICS.md §1); `sph`, smoothed

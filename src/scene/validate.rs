@@ -88,6 +88,20 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
         None => fallback_name.to_string(),
     };
     c.positive("duration", file.duration, "s");
+    if let Some(a) = &file.accuracy {
+        if !(a.relative_error.is_finite() && a.relative_error > 0.0 && a.relative_error < 1.0) {
+            c.err(
+                "accuracy.relative_error",
+                format!("must lie in (0, 1), got {}", a.relative_error),
+            );
+        }
+        if file.method == Method::Lumped {
+            c.err(
+                "accuracy",
+                "an accuracy target chooses an SPH or FDTD spacing; a lumped scene has none",
+            );
+        }
+    }
     let medium = check_medium(&mut c, &file.medium);
     check_output(&mut c, &file.output);
 
