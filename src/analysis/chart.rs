@@ -396,7 +396,7 @@ fn short(v: f64) -> String {
     let a = v.abs();
     if v == 0.0 {
         "0".into()
-    } else if (1e-2..1e4).contains(&a) {
+    } else if (1e-2..1e6).contains(&a) {
         let s = format!("{v:.3}");
         s.trim_end_matches('0').trim_end_matches('.').to_string()
     } else {
@@ -442,5 +442,6 @@ mod tests {
         assert_eq!(short(0.5), "0.5");
         assert_eq!(short(1e-5), "1.00e-5");
         assert_eq!(short(120.0), "120");
+        assert_eq!(short(25000.0), "25000");
     }
 }
