@@ -393,6 +393,18 @@ async fn one_gpu_worker_runs_sph_jobs_one_at_a_time_beside_cpu_jobs() {
     assert!(r2["started_at"].as_str() >= r1["finished_at"].as_str());
     let rl = server.wait_for(&l, Duration::from_secs(30), finished).await;
     assert_eq!(rl["state"], "succeeded");
+    // FDTD is a CPU method: it queues for the CPU workers and runs on the fdtd backend.
+    let fdtd = std::fs::read_to_string(common::repo("scenes/fdtd-pulse-2d.toml")).unwrap();
+    let f = server.submit(&fdtd).await;
+    assert_eq!(f["queue"], "cpu", "{f}");
+    let f = server
+        .wait_for(f["id"].as_str().unwrap(), Duration::from_secs(60), finished)
+        .await;
+    assert_eq!(
+        (f["state"].as_str(), f["backend_used"].as_str()),
+        (Some("succeeded"), Some("fdtd")),
+        "{f}"
+    );
     assert!(
         lumped_ran_beside_sph || rl["finished_at"].as_str() < r2["finished_at"].as_str(),
         "the lumped job waited for the SPH jobs: {rl}"
