@@ -196,6 +196,14 @@ enum Study {
     },
 }
 
+fn round12(v: f64) -> f64 {
+    if v == 0.0 {
+        return 0.0;
+    }
+    let scale = 10f64.powi(11 - v.abs().log10().floor() as i32);
+    (v * scale).round() / scale
+}
+
 /// `FROM:TO:STEP` (inclusive, to 1e-9 of a step) or `a,b,c`.
 fn parse_values(text: &str, what: &str) -> Result<Vec<f64>, String> {
     let num = |s: &str| {
@@ -219,7 +227,8 @@ fn parse_values(text: &str, what: &str) -> Result<Vec<f64>, String> {
                     n + 1
                 ));
             }
-            Ok((0..=n).map(|i| from + i as f64 * step).collect())
+            // Rounded to 12 significant digits: 0.8 + 4 × 0.1 is 1.2, not 1.2000000000000002.
+            Ok((0..=n).map(|i| round12(from + i as f64 * step)).collect())
         }
         [list] => list.split(',').map(num).collect(),
         _ => Err(format!(

@@ -394,3 +394,27 @@ sample_rate = 100000
     assert_eq!(written.method(), sphonic::scene::Method::Fdtd);
     assert_eq!(written.fdtd.as_ref().unwrap().dims, 1);
 }
+
+/// Reference: the thesis' Fig. 6.10 (1-D, cubic spline): the wave speed is most accurate at
+/// integer κ = h/s and least between. Measure: the wave speed error of sph-pulse-1d's far
+/// probe (delay against d'Alembert) at κ = 1, 1.3, 1.6, 2. Expected: |error| at 1 and 2
+/// below 0.2 %, at 1.3 and 1.6 above 1 % (measured −0.02, +2.2, −2.4, −0.10 %).
+#[test]
+fn the_wave_speed_is_best_at_integer_kappa() {
+    use sphonic::analysis::study::smoothing;
+    let scene = common::bundled("sph-pulse-1d.toml");
+    let points = smoothing(
+        &scene.file,
+        &[1.0, 1.3, 1.6, 2.0],
+        sphonic::sim::Backend::SphCpu,
+        |_| {},
+    )
+    .unwrap();
+    let e: Vec<f64> = points
+        .iter()
+        .map(|p| p.wave_speed_error.expect("measured"))
+        .collect();
+    println!("wave speed errors at kappa 1, 1.3, 1.6, 2: {e:?}");
+    assert!(e[0].abs() < 2e-3 && e[3].abs() < 2e-3, "{e:?}");
+    assert!(e[1].abs() > 1e-2 && e[2].abs() > 1e-2, "{e:?}");
+}

@@ -55,7 +55,12 @@ impl Axis {
                 ));
             }
             (0..=n)
-                .map(|i| Value::from(from + i as f64 * step))
+                .map(|i| {
+                    // 12 significant digits: 0.2 + 2 × 0.2 is 0.6, not 0.6000000000000001.
+                    let v = from + i as f64 * step;
+                    let scale = 10f64.powi(11 - v.abs().max(1e-300).log10().floor() as i32);
+                    Value::from((v * scale).round() / scale)
+                })
                 .collect()
         } else {
             values

@@ -16,6 +16,7 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "lumped-sine-nonlinear",
     "lumped-solitons",
     "sph-piston-1d",
+    "sph-pulse-1d",
     "sph-pulse-2d",
     "sph-sod-1d",
     "sph-tube-3d-dynamic",
