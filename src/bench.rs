@@ -37,6 +37,25 @@ impl Machine {
     }
 }
 
+/// Steps `sim` three times to warm up (page in the arrays, spin up the thread pool), then
+/// for at least `min_steps` and `min_seconds`: (timed steps, seconds).
+fn time_steps(
+    sim: &mut dyn Simulation,
+    min_steps: u64,
+    min_seconds: f64,
+) -> Result<(u64, f64), String> {
+    for _ in 0..3 {
+        sim.step().map_err(|e| e.to_string())?;
+    }
+    let start = Instant::now();
+    let mut steps = 0u64;
+    while steps < min_steps || start.elapsed().as_secs_f64() < min_seconds {
+        sim.step().map_err(|e| e.to_string())?;
+        steps += 1;
+    }
+    Ok((steps, start.elapsed().as_secs_f64()))
+}
+
 /// One benchmark figure set.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct LumpedBench {
@@ -85,17 +104,7 @@ pub fn bench_lumped(
 ) -> Result<LumpedBench, String> {
     let scene = lumped_scene(masses, spring)?;
     let mut model = LumpedModel::new(&scene);
-    // Warm-up: page in the arrays, spin up the thread pool.
-    for _ in 0..3 {
-        model.step().map_err(|e| e.to_string())?;
-    }
-    let start = Instant::now();
-    let mut steps = 0u64;
-    while steps < min_steps || start.elapsed().as_secs_f64() < min_seconds {
-        model.step().map_err(|e| e.to_string())?;
-        steps += 1;
-    }
-    let seconds = start.elapsed().as_secs_f64();
+    let (steps, seconds) = time_steps(&mut model, min_steps, min_seconds)?;
     let updates = steps as f64 * masses as f64;
     Ok(LumpedBench {
         spring: spring.to_string(),
@@ -363,16 +372,7 @@ pub fn bench_fdtd(
     let scene = fdtd_scene(dims, cells)?;
     let mut solver = crate::sim::fdtd::Fdtd::new(&scene);
     let cells = solver.info().elements;
-    for _ in 0..3 {
-        solver.step().map_err(|e| e.to_string())?;
-    }
-    let start = Instant::now();
-    let mut steps = 0u64;
-    while steps < min_steps || start.elapsed().as_secs_f64() < min_seconds {
-        solver.step().map_err(|e| e.to_string())?;
-        steps += 1;
-    }
-    let seconds = start.elapsed().as_secs_f64();
+    let (steps, seconds) = time_steps(&mut solver, min_steps, min_seconds)?;
     let updates = steps as f64 * cells as f64;
     let rate = updates / seconds;
     let moved = 8 * (2 + dims) + 24 * dims;

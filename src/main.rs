@@ -196,47 +196,6 @@ enum Study {
     },
 }
 
-fn round12(v: f64) -> f64 {
-    if v == 0.0 {
-        return 0.0;
-    }
-    let scale = 10f64.powi(11 - v.abs().log10().floor() as i32);
-    (v * scale).round() / scale
-}
-
-/// `FROM:TO:STEP` (inclusive, to 1e-9 of a step) or `a,b,c`.
-fn parse_values(text: &str, what: &str) -> Result<Vec<f64>, String> {
-    let num = |s: &str| {
-        s.trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("{what}: {s:?} is not a number"))
-    };
-    let parts: Vec<&str> = text.split(':').collect();
-    match parts.as_slice() {
-        [from, to, step] => {
-            let (from, to, step) = (num(from)?, num(to)?, num(step)?);
-            if step <= 0.0 || to < from {
-                return Err(format!("{what}: FROM:TO:STEP needs FROM ≤ TO and STEP > 0"));
-            }
-            let n = ((to - from) / step + 1e-9).floor() as usize;
-            if n > 1000 {
-                return Err(format!(
-                    "{what}: {} values is too many (at most 1000)",
-                    n + 1
-                ));
-            }
-            // Rounded to 12 significant digits: 0.8 + 4 × 0.1 is 1.2, not 1.2000000000000002.
-            Ok((0..=n).map(|i| round12(from + i as f64 * step)).collect())
-        }
-        [list] => list.split(',').map(num).collect(),
-        _ => Err(format!(
-            "{what}: give FROM:TO:STEP or a comma-separated list"
-        )),
-    }
-}
-
 #[derive(clap::Args)]
 struct ServeArgs {
     /// Address to listen on; loopback unless told otherwise. Port 0 picks a free port.
@@ -451,7 +410,7 @@ fn cmd_study(study: Study) -> ExitCode {
                 Ok(s) => s,
                 Err(code) => return code,
             };
-            let kappas = match parse_values(&kappa, "--kappa") {
+            let kappas = match study::parse_values(&kappa, "--kappa") {
                 Ok(k) => k,
                 Err(e) => {
                     eprintln!("error: {e}");

@@ -21,6 +21,32 @@ fn register_font() {
     });
 }
 
+/// A chart that draws itself on any plotters backend.
+trait Draw {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Draws `chart` into `dir/stem.svg` and `dir/stem.png`; returns their paths.
+fn write_svg_png(chart: &impl Draw, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, String> {
+    register_font();
+    let svg = dir.join(format!("{stem}.svg"));
+    let png = dir.join(format!("{stem}.png"));
+    let fail = |path: &Path, e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    {
+        let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
+        chart.draw(&root).map_err(|e| fail(&svg, &e))?;
+        root.present().map_err(|e| fail(&svg, &e))?;
+    }
+    {
+        let root = BitMapBackend::new(&png, SIZE).into_drawing_area();
+        chart.draw(&root).map_err(|e| fail(&png, &e))?;
+        root.present().map_err(|e| fail(&png, &e))?;
+    }
+    Ok(vec![svg, png])
+}
+
 /// One named set of points.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
@@ -82,24 +108,7 @@ const COLOURS: [RGBColor; 8] = [
 impl Chart {
     /// Writes `dir/stem.svg` and `dir/stem.png`; returns their paths.
     pub fn write(&self, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, String> {
-        register_font();
-        let svg = dir.join(format!("{stem}.svg"));
-        let png = dir.join(format!("{stem}.png"));
-        {
-            let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
-            self.draw(&root)
-                .map_err(|e| format!("{}: {e}", svg.display()))?;
-            root.present()
-                .map_err(|e| format!("{}: {e}", svg.display()))?;
-        }
-        {
-            let root = BitMapBackend::new(&png, SIZE).into_drawing_area();
-            self.draw(&root)
-                .map_err(|e| format!("{}: {e}", png.display()))?;
-            root.present()
-                .map_err(|e| format!("{}: {e}", png.display()))?;
-        }
-        Ok(vec![svg, png])
+        write_svg_png(self, dir, stem)
     }
 
     fn bounds(&self) -> Option<((f64, f64), (f64, f64))> {
@@ -134,7 +143,9 @@ impl Chart {
         };
         b.map(|(x, y)| (pad(x, self.x_log), pad(y, self.y_log)))
     }
+}
 
+impl Draw for Chart {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
     where
         DB::ErrorType: 'static,
@@ -150,7 +161,9 @@ impl Chart {
             (false, false) => self.draw_in(root, x0..x1, y0..y1),
         }
     }
+}
 
+impl Chart {
     fn draw_in<DB, X, Y>(&self, root: &DrawingArea<DB, Shift>, x: X, y: Y) -> Result<(), String>
     where
         DB: DrawingBackend,
@@ -263,28 +276,13 @@ const CLASS_COLOURS: [RGBColor; 4] = [
 ];
 
 impl MapChart {
-    /// Writes `dir/stem.svg` and `dir/stem.png`.
+    /// Writes `dir/stem.svg` and `dir/stem.png`; returns their paths.
     pub fn write(&self, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, String> {
-        register_font();
-        let svg = dir.join(format!("{stem}.svg"));
-        let png = dir.join(format!("{stem}.png"));
-        {
-            let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
-            self.draw(&root)
-                .map_err(|e| format!("{}: {e}", svg.display()))?;
-            root.present()
-                .map_err(|e| format!("{}: {e}", svg.display()))?;
-        }
-        {
-            let root = BitMapBackend::new(&png, SIZE).into_drawing_area();
-            self.draw(&root)
-                .map_err(|e| format!("{}: {e}", png.display()))?;
-            root.present()
-                .map_err(|e| format!("{}: {e}", png.display()))?;
-        }
-        Ok(vec![svg, png])
+        write_svg_png(self, dir, stem)
     }
+}
 
+impl Draw for MapChart {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
     where
         DB::ErrorType: 'static,

@@ -6,7 +6,10 @@
 //! `excitation[0].amplitude`, `tube.right.motion.amplitude`), so any field can be varied;
 //! the values are JSON (numbers, strings, booleans) or bare words taken as strings.
 
-use super::study::{ReferenceSpec, build_reference, probe_error, spacing_of, validate_variant};
+use super::study::{
+    ReferenceSpec, build_reference, csv_field, parse_values, probe_error, spacing_of,
+    validate_variant,
+};
 use crate::run::{Outcome, RunOptions};
 use crate::scene::{Method, SceneFile};
 use crate::sim::sph::gpu::{Formulation, GpuSph, device};
@@ -32,35 +35,10 @@ impl Axis {
         if path.is_empty() {
             return Err(format!("--vary {text:?}: the path is empty"));
         }
-        let parts: Vec<&str> = values.split(':').collect();
-        let values = if let [from, to, step] = parts.as_slice() {
-            let num = |s: &str| {
-                s.trim()
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .ok_or_else(|| format!("--vary {path}: {s:?} is not a number"))
-            };
-            let (from, to, step) = (num(from)?, num(to)?, num(step)?);
-            if step <= 0.0 || to < from {
-                return Err(format!(
-                    "--vary {path}: FROM:TO:STEP needs FROM ≤ TO and STEP > 0"
-                ));
-            }
-            let n = ((to - from) / step + 1e-9).floor() as usize;
-            if n >= 64 {
-                return Err(format!(
-                    "--vary {path}: {} values is too many (at most 64)",
-                    n + 1
-                ));
-            }
-            (0..=n)
-                .map(|i| {
-                    // 12 significant digits: 0.2 + 2 × 0.2 is 0.6, not 0.6000000000000001.
-                    let v = from + i as f64 * step;
-                    let scale = 10f64.powi(11 - v.abs().max(1e-300).log10().floor() as i32);
-                    Value::from((v * scale).round() / scale)
-                })
+        let values: Vec<Value> = if values.contains(':') {
+            parse_values(values, &format!("--vary {path}"))?
+                .into_iter()
+                .map(Value::from)
                 .collect()
         } else {
             values
@@ -69,7 +47,7 @@ impl Axis {
                     let v = v.trim();
                     serde_json::from_str(v).unwrap_or_else(|_| Value::String(v.to_string()))
                 })
-                .collect::<Vec<_>>()
+                .collect()
         };
         if values.is_empty() || values.len() > 64 {
             return Err(format!("--vary {path}: give 1 to 64 values"));
@@ -386,7 +364,7 @@ impl Stability {
             .join(",");
         csv.push_str(",class,relative_l2,diverged_at_s,wall_seconds,detail\n");
         for c in &self.cells {
-            let vals: Vec<String> = c.values.iter().map(|v| quote(&label(v))).collect();
+            let vals: Vec<String> = c.values.iter().map(|v| csv_field(&label(v))).collect();
             csv.push_str(&format!(
                 "{},{},{},{},{:.6},{}\n",
                 vals.join(","),
@@ -394,7 +372,7 @@ impl Stability {
                 c.error.map_or(String::new(), |e| format!("{e:.6e}")),
                 c.diverged_at.map_or(String::new(), |t| format!("{t:.6e}")),
                 c.wall_seconds,
-                quote(&c.detail)
+                csv_field(&c.detail)
             ));
         }
         let mut written = Vec::new();
@@ -455,14 +433,6 @@ impl Stability {
         };
         written.extend(map.write(dir, "stability")?);
         Ok(written)
-    }
-}
-
-fn quote(s: &str) -> String {
-    if s.contains(',') || s.contains('"') || s.contains('\n') {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
     }
 }
 

@@ -76,6 +76,48 @@ pub fn validate_variant(file: &SceneFile) -> Result<Scene, SceneError> {
     Scene::parse(&text, Format::Json)
 }
 
+fn round12(v: f64) -> f64 {
+    if v == 0.0 {
+        return 0.0;
+    }
+    let scale = 10f64.powi(11 - v.abs().log10().floor() as i32);
+    (v * scale).round() / scale
+}
+
+/// Values on the command line: `FROM:TO:STEP` (inclusive, to 1e-9 of a step, at most 1000)
+/// or `a,b,c`. `what` names the option in errors.
+pub fn parse_values(text: &str, what: &str) -> Result<Vec<f64>, String> {
+    let num = |s: &str| {
+        s.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{what}: {s:?} is not a number"))
+    };
+    let parts: Vec<&str> = text.split(':').collect();
+    match parts.as_slice() {
+        [from, to, step] => {
+            let (from, to, step) = (num(from)?, num(to)?, num(step)?);
+            if step <= 0.0 || to < from {
+                return Err(format!("{what}: FROM:TO:STEP needs FROM ≤ TO and STEP > 0"));
+            }
+            let n = ((to - from) / step + 1e-9).floor() as usize;
+            if n > 1000 {
+                return Err(format!(
+                    "{what}: {} values is too many (at most 1000)",
+                    n + 1
+                ));
+            }
+            // Rounded to 12 significant digits: 0.8 + 4 × 0.1 is 1.2, not 1.2000000000000002.
+            Ok((0..=n).map(|i| round12(from + i as f64 * step)).collect())
+        }
+        [list] => list.split(',').map(num).collect(),
+        _ => Err(format!(
+            "{what}: give FROM:TO:STEP or a comma-separated list"
+        )),
+    }
+}
+
 /// What a study measures a run against.
 #[derive(Debug, Clone)]
 pub enum Reference {
@@ -623,7 +665,7 @@ impl WorkPrecision {
 }
 
 /// A CSV field, quoted when it holds a comma or a quote.
-fn csv_field(s: &str) -> String {
+pub(crate) fn csv_field(s: &str) -> String {
     if s.contains(',') || s.contains('"') || s.contains('\n') {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {

@@ -760,6 +760,17 @@ fn check_pulse(
     }
 }
 
+/// A piston on a face the domain has, with a valid motion.
+fn check_piston(c: &mut Checker, table: &str, dims: usize, piston: &PistonSpec) {
+    if piston.face.axis() >= dims {
+        c.err(
+            format!("{table}.piston.face"),
+            format!("a {dims}-D domain has no {} face", piston.face.name()),
+        );
+    }
+    check_motion(c, &format!("{table}.piston.motion"), &piston.motion);
+}
+
 fn check_fdtd(
     c: &mut Checker,
     spec: &FdtdSpec,
@@ -783,13 +794,7 @@ fn check_fdtd(
     }
     let (min, max, cells) = check_domain(c, "fdtd", dims, spec.spacing, &spec.domain);
     if let Some(piston) = &spec.piston {
-        if piston.face.axis() >= dims {
-            c.err(
-                "fdtd.piston.face",
-                format!("a {dims}-D domain has no {} face", piston.face.name()),
-            );
-        }
-        check_motion(c, "fdtd.piston.motion", &piston.motion);
+        check_piston(c, "fdtd", dims, piston);
     }
     let region = Region {
         what: "the domain",
@@ -926,13 +931,7 @@ fn check_sph(
         }
     }
     if let Some(piston) = &spec.piston {
-        if piston.face.axis() >= dims {
-            c.err(
-                "sph.piston.face",
-                format!("a {dims}-D domain has no {} face", piston.face.name()),
-            );
-        }
-        check_motion(c, "sph.piston.motion", &piston.motion);
+        check_piston(c, "sph", dims, piston);
     }
     let region = Region {
         what: "the domain",
