@@ -22,8 +22,10 @@
 //! Pressure in the momentum equation is gauge (p − p0, Eq. 126) by default; the energy
 //! equation always uses absolute pressure, since de = (p/ρ²) dρ needs the whole p.
 
-/// Largest c0 Δt / h at which the SPH leapfrog is reliably stable (Monaghan's C ≈ 0.4).
-pub const STABLE_COURANT: f64 = 0.4;
+/// Largest c0 Δt / h at which the inviscid SPH leapfrog stays accurate: the stability map
+/// of sph-piston-1d (docs/studies.md) turns inaccurate from 0.35–0.4 at κ 1–1.3 and
+/// diverges from 0.6 (Monaghan quotes C ≈ 0.4 with viscosity).
+pub const STABLE_COURANT: f64 = 0.35;
 
 pub mod gpu;
 pub mod kernel;
