@@ -73,6 +73,13 @@ enum Command {
         /// position into this folder (SVG and PNG).
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Also write each probe as a WAV file (mono, 32-bit float, pressure in Pa at the
+        /// probe's sample rate) into this folder, to listen to a receiver.
+        #[arg(long)]
+        wav: Option<PathBuf>,
+        /// With --wav: scale each file to a peak of 0.99 (the scale is printed).
+        #[arg(long, requires = "wav")]
+        normalize: bool,
     },
     /// Measure solver throughput.
     Bench {
@@ -286,7 +293,13 @@ fn main() -> ExitCode {
             target_error,
             write_scene,
         } => cmd_check(&scene, json, target_error, write_scene.as_deref()),
-        Command::Report { run, json, plot } => cmd_report(&run, json, plot.as_deref()),
+        Command::Report {
+            run,
+            json,
+            plot,
+            wav,
+            normalize,
+        } => cmd_report(&run, json, plot.as_deref(), wav.as_deref(), normalize),
         Command::Bench {
             method,
             scene,
@@ -853,7 +866,13 @@ fn human_bytes(b: u64) -> String {
     }
 }
 
-fn cmd_report(path: &Path, json: bool, plot: Option<&Path>) -> ExitCode {
+fn cmd_report(
+    path: &Path,
+    json: bool,
+    plot: Option<&Path>,
+    wav: Option<&Path>,
+    normalize: bool,
+) -> ExitCode {
     let file = match RunFile::read(path) {
         Ok(f) => f,
         Err(e) => {
@@ -879,6 +898,25 @@ fn cmd_report(path: &Path, json: bool, plot: Option<&Path>) -> ExitCode {
     if let Some(dir) = plot {
         match sphonic::analysis::report::plot(&file, dir) {
             Ok(files) => eprintln!("plotted {} files into {}", files.len(), dir.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        }
+    }
+    if let Some(dir) = wav {
+        match sphonic::analysis::wav::write_probe_wavs(&file, dir, normalize) {
+            Ok(files) => {
+                for f in files {
+                    eprintln!(
+                        "wrote {} ({} samples at {} Hz, {} per Pa)",
+                        f.path.display(),
+                        f.samples,
+                        f.sample_rate,
+                        f.scale
+                    );
+                }
+            }
             Err(e) => {
                 eprintln!("error: {e}");
                 return ExitCode::from(EXIT_FAILED);

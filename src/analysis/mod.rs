@@ -10,6 +10,7 @@ pub mod report;
 pub mod spectrum;
 pub mod stability;
 pub mod study;
+pub mod wav;
 
 /// Relative L2 error ‖a − b‖ / ‖b‖ of `a` against the reference `b`.
 pub fn relative_l2(a: &[f64], b: &[f64]) -> f64 {
