@@ -110,3 +110,115 @@ fn a_rate_that_is_not_whole_hertz_is_refused() {
         "{stderr}"
     );
 }
+
+/// Reference: a piston's plane wave p′ = ρ0 c0 v(t − x/c0), v = gain × the WAV's samples.
+/// Measure: relative L2 at a cell-centre probe of an FDTD tube driven by a 16-bit 1 kHz sine
+/// WAV at 48 kHz (gain 1 mm/s), from half a period after the front. Tolerance: 1 % (the
+/// same as the analytic sine piston in tests/fdtd.rs; the WAV adds 16-bit quantisation,
+/// 3e-5, and linear interpolation between 48 kHz samples, 1e-3).
+#[test]
+fn a_wav_file_drives_a_piston() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = hound::WavSpec {
+        channels: 2,
+        sample_rate: 48_000,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(dir.path().join("cone.wav"), spec).unwrap();
+    for k in 0..240 {
+        let s = (2.0 * std::f64::consts::PI * 1000.0 * k as f64 / 48_000.0).sin();
+        w.write_sample(0i16).unwrap(); // channel 0: silence
+        w.write_sample((s * 32767.0).round() as i16).unwrap();
+    }
+    w.finalize().unwrap();
+    let scene_path = dir.path().join("speaker.toml");
+    std::fs::write(
+        &scene_path,
+        r#"
+version = 1
+method = "fdtd"
+duration = 0.0025
+[fdtd]
+dims = 1
+spacing = 0.01
+courant = 0.8
+domain = { min = [0.0], max = [2.0] }
+piston = { face = "x-min", motion = { kind = "wav", path = "cone.wav", gain = 0.001, channel = 1 } }
+[[probes]]
+name = "p"
+at = 0.305
+[output]
+sample_rate = 200000
+"#,
+    )
+    .unwrap();
+    let scene = sphonic::scene::Scene::load(&scene_path).unwrap();
+    let (sink, summary) =
+        sphonic::analysis::study::run_in_memory(&scene, sphonic::sim::Backend::Fdtd).unwrap();
+    assert_eq!(summary.outcome, sphonic::run::Outcome::Succeeded);
+    let (rho, c) = (scene.medium.density, scene.medium.sound_speed);
+    let (mut num, mut den) = (0.0, 0.0);
+    for f in &sink.frames {
+        let tau = f.time - 0.305 / c;
+        // The WAV holds 5 ms; the run sees its first 2.5 ms minus the travel time.
+        if tau < 0.0005 {
+            continue;
+        }
+        let want = rho * c * 0.001 * (2.0 * std::f64::consts::PI * 1000.0 * tau).sin();
+        num += (f.values[0].pressure - want).powi(2);
+        den += want * want;
+    }
+    let err = (num / den).sqrt();
+    println!("WAV-driven piston: relative L2 {err:.4e}");
+    assert!(err < 0.01, "{err:.4e}");
+    // The recorded scene holds the samples as a table (and no file path).
+    assert!(scene.to_json().contains("\"kind\": \"table\""));
+}
+
+/// A posted scene (text, no folder) cannot name a file: the error names the field and says
+/// what to send instead. A missing file and a wrong channel name the field and the problem.
+#[test]
+fn wav_motions_that_cannot_be_read_are_refused_naming_the_field() {
+    let text = r#"
+version = 1
+method = "fdtd"
+duration = 0.001
+[fdtd]
+dims = 1
+spacing = 0.01
+domain = { min = [0.0], max = [1.0] }
+piston = { face = "x-min", motion = { kind = "wav", path = "cone.wav", gain = 0.001 } }
+"#;
+    let err = sphonic::scene::Scene::parse(text, sphonic::scene::Format::Toml)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("fdtd.piston.motion.path") && err.contains("table"),
+        "{err}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.toml");
+    std::fs::write(&path, text).unwrap();
+    let err = sphonic::scene::Scene::load(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("fdtd.piston.motion.path") && err.contains("cannot read"),
+        "{err}"
+    );
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: 8000,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(dir.path().join("cone.wav"), spec).unwrap();
+    w.write_sample(0i16).unwrap();
+    w.finalize().unwrap();
+    std::fs::write(
+        &path,
+        text.replace("gain = 0.001", "gain = 0.001, channel = 3"),
+    )
+    .unwrap();
+    let err = sphonic::scene::Scene::load(&path).unwrap_err().to_string();
+    assert!(err.contains("channel 3 does not exist"), "{err}");
+}

@@ -99,6 +99,7 @@ fn peak_velocity(m: &MotionSpec) -> f64 {
     match m {
         MotionSpec::Constant { velocity, .. } => velocity.abs(),
         MotionSpec::Sine { amplitude, .. } => amplitude.abs(),
+        MotionSpec::Wav { gain, .. } => gain.abs(),
         MotionSpec::Table { velocity, .. } => velocity.iter().fold(0.0, |a, v| a.max(v.abs())),
     }
 }

@@ -215,6 +215,21 @@ pub enum MotionSpec {
         /// Velocities, m/s, one per time.
         velocity: Vec<f64>,
     },
+    /// A loudspeaker cone: v(t) = gain × the WAV file's samples (full scale ±1), from
+    /// `start`, at rest after the last sample. Only in scene files (the path is relative to
+    /// the scene file); a loaded scene records the samples as a `table`.
+    Wav {
+        /// The WAV file (PCM integer or float, any rate).
+        path: String,
+        /// Velocity at full scale, m/s.
+        gain: f64,
+        /// When the first sample plays, s.
+        #[serde(default)]
+        start: f64,
+        /// Channel to play (0 = the first).
+        #[serde(default)]
+        channel: usize,
+    },
 }
 
 /// Parameters of the lumped mass model (PHYSICS.md §1).

@@ -7,6 +7,7 @@ pub mod bundled;
 pub mod error;
 pub mod file;
 pub mod validate;
+pub mod wav;
 
 pub use error::{FieldError, SceneError};
 pub use file::*;
@@ -182,7 +183,8 @@ impl Scene {
             .and_then(|s| s.to_str())
             .unwrap_or("scene")
             .to_string();
-        Scene::parse_named(&text, format, stem, &file_name)
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Scene::parse_named(&text, format, stem, &file_name, Some(dir))
     }
 
     /// Loads a scene file, or, when `arg` names no file, the bundled scene of that name
@@ -191,7 +193,7 @@ impl Scene {
         if !arg.exists() {
             if let Some(text) = arg.to_str().and_then(bundled::find) {
                 let name = arg.to_str().unwrap_or("scene").trim_end_matches(".toml");
-                return Scene::parse_named(text, Format::Toml, name, &format!("{name}.toml"));
+                return Scene::parse_named(text, Format::Toml, name, &format!("{name}.toml"), None);
             }
             return Err(SceneError::Io {
                 path: arg.display().to_string(),
@@ -214,7 +216,7 @@ impl Scene {
         } else {
             "toml"
         };
-        Scene::parse_named(text, format, "scene", &format!("scene.{ext}"))
+        Scene::parse_named(text, format, "scene", &format!("scene.{ext}"), None)
     }
 
     fn parse_named(
@@ -222,8 +224,13 @@ impl Scene {
         format: Format,
         fallback_name: &str,
         file_name: &str,
+        dir: Option<&Path>,
     ) -> Result<Scene, SceneError> {
-        let (file, mut errors) = parse_file(text, format)?;
+        let (mut file, mut errors) = parse_file(text, format)?;
+        // A scene file may name WAV files beside it (a text has no "beside").
+        if let Some(dir) = dir {
+            errors.extend(wav::resolve(&mut file, dir));
+        }
         // Unknown keys and invalid values are reported together.
         let mut scene = match validate::validate(file, fallback_name) {
             Ok(scene) if errors.is_empty() => scene,

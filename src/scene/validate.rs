@@ -322,6 +322,15 @@ fn check_motion(c: &mut Checker, path: &str, m: &MotionSpec) -> bool {
         MotionSpec::Table { time, velocity } => {
             check_table(c, path, "time", time, "velocity", velocity, 0.0)
         }
+        // Scene::load reads the file into a table; one left here came as text.
+        MotionSpec::Wav { .. } => {
+            c.err(
+                format!("{path}.path"),
+                "a wav motion reads a file beside a scene file; this scene came as text (a \
+                 request body), so give the samples as a `table` motion",
+            );
+            false
+        }
     }
 }
 

@@ -45,6 +45,9 @@ impl Motion {
                 omega: 2.0 * PI * frequency,
                 phase: *phase,
             },
+            MotionSpec::Wav { .. } => unreachable!(
+                "scene loading turns a wav motion into a table, and validation refuses one left"
+            ),
             MotionSpec::Table { time, velocity } => {
                 // Displacement at each sample: trapezoids of the piecewise-linear velocity.
                 let mut displacement = Vec::with_capacity(time.len());
