@@ -108,18 +108,7 @@ sample_rate = 200000
     );
     let (sink, summary) = run_in_memory(&scene);
     assert_eq!(summary.outcome, Outcome::Succeeded);
-    let (rho, c) = (scene.medium.density, scene.medium.sound_speed);
-    let (mut num, mut den) = (0.0, 0.0);
-    for f in sink.frames.iter() {
-        let tau = f.time - 0.305 / c;
-        if tau < 0.0005 {
-            continue;
-        }
-        let want = rho * c * 0.001 * (2.0 * std::f64::consts::PI * 1000.0 * tau).sin();
-        num += (f.values[0].pressure - want).powi(2);
-        den += want * want;
-    }
-    let err = (num / den).sqrt();
+    let err = common::sine_piston_error(&scene, &sink, 0.305, 0.001, 1000.0, 0.0005);
     println!("piston plane wave: relative L2 {err:.4e}");
     assert!(err < 0.01, "{err:.4e}");
 }

@@ -157,19 +157,8 @@ sample_rate = 200000
     let (sink, summary) =
         sphonic::analysis::study::run_in_memory(&scene, sphonic::sim::Backend::Fdtd).unwrap();
     assert_eq!(summary.outcome, sphonic::run::Outcome::Succeeded);
-    let (rho, c) = (scene.medium.density, scene.medium.sound_speed);
-    let (mut num, mut den) = (0.0, 0.0);
-    for f in &sink.frames {
-        let tau = f.time - 0.305 / c;
-        // The WAV holds 5 ms; the run sees its first 2.5 ms minus the travel time.
-        if tau < 0.0005 {
-            continue;
-        }
-        let want = rho * c * 0.001 * (2.0 * std::f64::consts::PI * 1000.0 * tau).sin();
-        num += (f.values[0].pressure - want).powi(2);
-        den += want * want;
-    }
-    let err = (num / den).sqrt();
+    // The WAV holds 5 ms; the run sees its first 2.5 ms minus the travel time.
+    let err = common::sine_piston_error(&scene, &sink, 0.305, 0.001, 1000.0, 0.0005);
     println!("WAV-driven piston: relative L2 {err:.4e}");
     assert!(err < 0.01, "{err:.4e}");
     // The recorded scene holds the samples as a table (and no file path).

@@ -111,17 +111,17 @@ impl Chart {
         write_svg_png(self, dir, stem)
     }
 
+    /// Finite, and positive on a log axis.
+    fn plottable(&self, &(x, y): &(f64, f64)) -> bool {
+        x.is_finite() && y.is_finite() && (!self.x_log || x > 0.0) && (!self.y_log || y > 0.0)
+    }
+
     fn bounds(&self) -> Option<((f64, f64), (f64, f64))> {
         let pts = self
             .series
             .iter()
             .flat_map(|s| s.points.iter())
-            .filter(|(x, y)| {
-                x.is_finite()
-                    && y.is_finite()
-                    && (!self.x_log || *x > 0.0)
-                    && (!self.y_log || *y > 0.0)
-            });
+            .filter(|p| self.plottable(p));
         let mut b: Option<((f64, f64), (f64, f64))> = None;
         for &(x, y) in pts {
             b = Some(match b {
@@ -210,12 +210,7 @@ impl Chart {
                 .points
                 .iter()
                 .copied()
-                .filter(|(x, y)| {
-                    x.is_finite()
-                        && y.is_finite()
-                        && (!self.x_log || *x > 0.0)
-                        && (!self.y_log || *y > 0.0)
-                })
+                .filter(|p| self.plottable(p))
                 .collect();
             let style = ShapeStyle::from(&colour).stroke_width(2);
             let anno = if s.line {

@@ -12,6 +12,20 @@ pub mod stability;
 pub mod study;
 pub mod wav;
 
+/// `name` made safe as part of a file name: ASCII letters, digits, '-' and '_' kept, every
+/// other character '_'.
+pub fn file_name_part(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 /// Relative L2 error ‖a − b‖ / ‖b‖ of `a` against the reference `b`.
 pub fn relative_l2(a: &[f64], b: &[f64]) -> f64 {
     let (mut num, mut den) = (0.0, 0.0);

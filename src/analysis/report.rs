@@ -188,7 +188,7 @@ pub struct ProbeFigures {
     pub dominant: Vec<Peak>,
 }
 
-fn sample_rate(t: &[f64]) -> f64 {
+pub(crate) fn sample_rate(t: &[f64]) -> f64 {
     if t.len() < 2 {
         return 0.0;
     }
@@ -288,17 +288,6 @@ pub fn plot(file: &RunFile, dir: &Path) -> Result<Vec<std::path::PathBuf>, Strin
         field("adapter"),
         field("outcome")
     );
-    let safe = |name: &str| -> String {
-        name.chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect()
-    };
     let mut written = Vec::new();
     for (name, s) in &file.probes {
         if s.t.len() < 2 {
@@ -320,7 +309,7 @@ pub fn plot(file: &RunFile, dir: &Path) -> Result<Vec<std::path::PathBuf>, Strin
             caption: caption.clone(),
             legend_left: false,
         };
-        written.extend(signal.write(dir, &format!("probe-{}", safe(name)))?);
+        written.extend(signal.write(dir, &format!("probe-{}", super::file_name_part(name)))?);
         let rate = sample_rate(&s.t);
         let (bin, mags) = super::spectrum::amplitude_spectrum(&s.pressure, rate);
         let floor = mags.iter().cloned().fold(0.0, f64::max) * 1e-6;
@@ -341,7 +330,8 @@ pub fn plot(file: &RunFile, dir: &Path) -> Result<Vec<std::path::PathBuf>, Strin
                 caption: caption.clone(),
                 legend_left: false,
             };
-            written.extend(spectrum.write(dir, &format!("spectrum-{}", safe(name)))?);
+            written
+                .extend(spectrum.write(dir, &format!("spectrum-{}", super::file_name_part(name)))?);
         }
     }
     for (name, frames) in &file.line_frames {
@@ -376,7 +366,7 @@ pub fn plot(file: &RunFile, dir: &Path) -> Result<Vec<std::path::PathBuf>, Strin
             caption: caption.clone(),
             legend_left: false,
         };
-        written.extend(chart.write(dir, &format!("line-{}", safe(name)))?);
+        written.extend(chart.write(dir, &format!("line-{}", super::file_name_part(name)))?);
     }
     Ok(written)
 }

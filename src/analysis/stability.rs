@@ -315,13 +315,10 @@ fn run_cell(
         cell.detail = "ran to the end".into();
         return cell;
     };
-    // The reference of this variant (its own pulse, or its FDTD twin at half its spacing).
-    let finest = spacing_of(&file).map_or(1.0, |s| s * 2.0);
-    let spec = match spec {
-        ReferenceSpec::Fdtd(None) => ReferenceSpec::Fdtd(spacing_of(&file).map(|s| s / 2.0)),
-        other => other.clone(),
-    };
-    let measured = build_reference(&file, &spec, finest)
+    // The reference of this variant: its own pulse, or its FDTD twin at a quarter of twice
+    // its spacing (build_reference's default, capped in cells), i.e. at half its spacing.
+    let twice = spacing_of(&file).map_or(1.0, |s| 2.0 * s);
+    let measured = build_reference(&file, spec, twice)
         .and_then(|(r, _)| probe_error(&scene.file.probes, &sink.frames, &r));
     match measured {
         Ok(m) => {

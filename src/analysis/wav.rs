@@ -25,7 +25,7 @@ fn whole_rate(t: &[f64], probe: &str) -> Result<u32, String> {
             "probe {probe:?}: fewer than two samples, nothing to play"
         ));
     }
-    let rate = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
+    let rate = super::report::sample_rate(t);
     let whole = rate.round();
     if !(whole >= 1.0 && whole <= u32::MAX as f64) || (rate - whole).abs() > 1e-6 * rate {
         return Err(format!(
@@ -52,17 +52,7 @@ pub fn write_probe_wavs(
         } else {
             1.0
         };
-        let safe: String = name
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
-        let path = dir.join(format!("{safe}.wav"));
+        let path = dir.join(format!("{}.wav", super::file_name_part(name)));
         let spec = hound::WavSpec {
             channels: 1,
             sample_rate,

@@ -138,17 +138,7 @@ pub async fn result_mcap(
     );
     set(h, header::ACCEPT_RANGES, "bytes".into());
     set(h, header::ETAG, etag);
-    let name: String = row
-        .scene_name
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
+    let name = crate::analysis::file_name_part(&row.scene_name);
     set(
         h,
         header::CONTENT_DISPOSITION,

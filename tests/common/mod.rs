@@ -43,6 +43,31 @@ pub fn run_in_memory(scene: &Scene) -> (MemorySink, RunSummary) {
     (sink, summary)
 }
 
+/// Relative L2 of probe 0's pressure against a sine piston's plane wave of linear acoustics,
+/// p′ = ρ0 c0 A sin(2π f (t − x/c0)), at the probe's distance `x` from the piston, over the
+/// samples from `settle` seconds after the front (the sudden start rings briefly behind it).
+pub fn sine_piston_error(
+    scene: &Scene,
+    sink: &MemorySink,
+    x: f64,
+    amplitude: f64,
+    frequency: f64,
+    settle: f64,
+) -> f64 {
+    let (rho, c) = (scene.medium.density, scene.medium.sound_speed);
+    let (mut num, mut den) = (0.0, 0.0);
+    for f in &sink.frames {
+        let tau = f.time - x / c;
+        if tau < settle {
+            continue;
+        }
+        let want = rho * c * amplitude * (2.0 * std::f64::consts::PI * frequency * tau).sin();
+        num += (f.values[0].pressure - want).powi(2);
+        den += want * want;
+    }
+    (num / den).sqrt()
+}
+
 /// The sphonic binary built for these tests.
 pub fn sphonic() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_sphonic"))
