@@ -370,9 +370,9 @@ fn cmd_study(study: Study) -> ExitCode {
                 Some("analytic") => ReferenceSpec::Analytic,
                 Some("fdtd") => ReferenceSpec::Fdtd(reference_spacing),
                 Some(path) => ReferenceSpec::File(PathBuf::from(path)),
-                None => match study::Reference::analytic(&scene) {
-                    Ok(_) => ReferenceSpec::Analytic,
-                    Err(_) => ReferenceSpec::Fdtd(reference_spacing),
+                None => match ReferenceSpec::default_for(&scene) {
+                    Some(ReferenceSpec::Analytic) => ReferenceSpec::Analytic,
+                    _ => ReferenceSpec::Fdtd(reference_spacing),
                 },
             };
             let kappa = scene.file.sph.as_ref().map(|s| s.kappa);
@@ -488,15 +488,7 @@ fn cmd_study(study: Study) -> ExitCode {
                 Some("analytic") => Some(ReferenceSpec::Analytic),
                 Some("fdtd") => Some(ReferenceSpec::Fdtd(None)),
                 Some(path) => Some(ReferenceSpec::File(PathBuf::from(path))),
-                None => {
-                    if study::Reference::analytic(&scene).is_ok() {
-                        Some(ReferenceSpec::Analytic)
-                    } else if scene.method() == sphonic::scene::Method::Sph {
-                        Some(ReferenceSpec::Fdtd(None))
-                    } else {
-                        None
-                    }
-                }
+                None => ReferenceSpec::default_for(&scene),
             };
             let total: usize = axes.iter().map(|a| a.values.len()).product();
             eprintln!("stability study of {}: {total} runs", scene.name);

@@ -257,13 +257,10 @@ pub fn choose(
         }
     }
     // One reference for all candidates, on the full-dimensional scene's probes.
-    let reference_spec = match validate_variant(file)
+    let reference_spec = validate_variant(file)
         .ok()
-        .and_then(|s| super::study::Reference::analytic(&s).ok())
-    {
-        Some(_) => ReferenceSpec::Analytic,
-        None => ReferenceSpec::Fdtd(None),
-    };
+        .and_then(|s| ReferenceSpec::default_for(&s))
+        .unwrap_or(ReferenceSpec::Fdtd(None));
     let self_convergence = linear.is_some() && reference_spec != ReferenceSpec::Analytic;
     let mut candidates = Vec::new();
     let mut references = Vec::new();

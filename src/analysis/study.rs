@@ -402,6 +402,20 @@ pub enum ReferenceSpec {
     File(std::path::PathBuf),
 }
 
+impl ReferenceSpec {
+    /// What a scene is measured against when the user does not say: its analytic pulse
+    /// where it has one, else (SPH) its FDTD twin on a finer grid, else nothing.
+    pub fn default_for(scene: &Scene) -> Option<ReferenceSpec> {
+        if Reference::analytic(scene).is_ok() {
+            Some(ReferenceSpec::Analytic)
+        } else if scene.method() == Method::Sph {
+            Some(ReferenceSpec::Fdtd(None))
+        } else {
+            None
+        }
+    }
+}
+
 /// Most cells of a default FDTD reference grid (about 1.6 GB of state in 3-D).
 pub const MAX_REFERENCE_CELLS: f64 = 5e7;
 
