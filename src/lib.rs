@@ -16,6 +16,7 @@
 
 pub mod analysis;
 pub mod bench;
+pub mod geometry;
 pub mod math;
 pub mod run;
 pub mod scene;

@@ -70,7 +70,34 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
         );
         GOOD_FDTD.replacen(from, to, 1)
     };
+    let body = |extra: &str| {
+        format!(
+            "{GOOD_SPH}\n[[sph.bodies]]\nname = \"plate\"\n{}\n",
+            extra.replace(
+                "BOX",
+                "shape = { kind = \"box\", min = [0.05, 0.02], max = [0.08, 0.06] }"
+            )
+        )
+    };
     vec![
+        ("body outside", body("shape = { kind = \"box\", min = [0.05, 0.02], max = [0.3, 0.06] }\ndensity = 100"), "sph.bodies[0].shape.max: [0.3, 0.06] m lies outside the domain"),
+        ("body thinner than a spacing", body("shape = { kind = \"box\", min = [0.05, 0.02], max = [0.055, 0.06] }\ndensity = 100"), "sph.bodies[0].shape.max: the box spans"),
+        ("body sphere radius", body("shape = { kind = \"sphere\", center = [0.1, 0.05], radius = -1 }\ndensity = 100"), "sph.bodies[0].shape.radius"),
+        ("body without density", body("BOX"), "sph.bodies[0].density: a body that moves"),
+        ("body negative mass", body("BOX\nmass = -3"), "sph.bodies[0].mass"),
+        ("body mesh in 2-D", body("shape = { kind = \"triangles\", vertices = [[0, 0, 0]], triangles = [[0, 0, 0]] }\ndensity = 1"), "sph.bodies[0].shape: a triangle mesh is 3-D"),
+        ("body mirror model", body("BOX\ndensity = 100\nmodel = \"mirror\""), "sph.bodies[0].model"),
+        ("body velocity", body("BOX\ndensity = 100\nvelocity = [1.0]"), "sph.bodies[0].velocity: give 2"),
+        ("body inertia", body("BOX\ndensity = 100\ninertia = [1.0, 2.0]"), "sph.bodies[0].inertia: give 1 number"),
+        ("body inertia sign", body("BOX\ndensity = 100\ninertia = [-1.0]"), "sph.bodies[0].inertia: must be a symmetric positive-definite"),
+        ("body slider axis", body("BOX\ndensity = 100\nconstraint = { kind = \"slider\", axis = [0.0, 0.0] }"), "sph.bodies[0].constraint.axis"),
+        ("body pivot axis in 2-D", body("BOX\ndensity = 100\nconstraint = { kind = \"pivot\", pivot = [0.1, 0.09], axis = [0, 0, 1] }"), "sph.bodies[0].constraint.axis: a 2-D body turns about z"),
+        ("body spring", body("BOX\ndensity = 100\nconstraint = { kind = \"free\", spring = { stiffness = -5 } }"), "sph.bodies[0].constraint.spring.stiffness"),
+        ("body prescribed motion", body("BOX\nconstraint = { kind = \"prescribed\", axis = [1.0, 0.0], motion = { kind = \"sine\", amplitude = 1, frequency = 0 } }"), "sph.bodies[0].constraint.motion.frequency"),
+        ("body mesh missing", body("shape = { kind = \"mesh\", path = \"no-such-mesh.stl\" }\ndensity = 1"), "sph.bodies[0].shape.path: cannot read"),
+        ("body names", format!("{}\n[[sph.bodies]]\nname = \"plate\"\nshape = {{ kind = \"box\", min = [0.12, 0.02], max = [0.16, 0.06] }}\ndensity = 100\n", body("BOX\ndensity = 100")), "sph.bodies[1].name: \"plate\" is used twice"),
+        ("fill sphere radius", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\nfill_spheres = [{ center = [0.1, 0.05], radius = 0.001 }]"), "sph.fill_spheres[0].radius"),
+        ("body rate", format!("{GOOD}\n[output]\nbody_rate = 0\n"), "output.body_rate"),
         ("TOML syntax", with("[tube]", "[tube"), "line 5"),
         ("wrong type", with("duration = 0.001", "duration = \"long\""), "duration"),
         ("unknown top-level key", format!("{GOOD}\ncolour = 1\n"), "colour: unknown key"),

@@ -175,6 +175,8 @@ struct LoopState {
     diagnostics_clock: Clock,
     field_clock: Option<Clock>,
     field: FieldFrame,
+    body_clock: Option<Clock>,
+    bodies: Vec<crate::sim::BodyState>,
     prev: ProbeFrame,
     cur: ProbeFrame,
     out: ProbeFrame,
@@ -200,6 +202,13 @@ impl LoopState {
             diagnostics_clock: Clock::new(out.diagnostics_rate),
             field_clock: out.field_rate.map(Clock::new),
             field: FieldFrame::default(),
+            body_clock: scene
+                .file
+                .sph
+                .as_ref()
+                .is_some_and(|s| !s.bodies.is_empty())
+                .then(|| Clock::new(out.body_rate)),
+            bodies: Vec::new(),
             prev: ProbeFrame::with_probes(n),
             cur: ProbeFrame::with_probes(n),
             out: ProbeFrame::with_probes(n),
@@ -328,6 +337,17 @@ impl LoopState {
                     sink.field(&self.field).map_err(Stop::Sink)?;
                 }
                 self.field_frames += 1;
+            }
+        }
+        if let Some(clock) = self.body_clock.as_mut()
+            && clock.due(t)
+        {
+            clock.skip_past(t);
+            sim.bodies(&mut self.bodies);
+            if !self.bodies.is_empty() {
+                for sink in sinks.iter_mut() {
+                    sink.bodies(&self.bodies).map_err(Stop::Sink)?;
+                }
             }
         }
         if self.diagnostics_clock.due(t) {

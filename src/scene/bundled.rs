@@ -26,6 +26,10 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "sph-dam-break-2d",
     "sph-dam-break-3d",
     "sph-cube-pulse-3d",
+    "sph-plate-in-tube-3d",
+    "sph-trough-3d",
+    "sph-droplet-3d",
+    "sph-speaker-room-2d",
     "fdtd-pulse-2d",
     "fdtd-pulse-3d",
 ];

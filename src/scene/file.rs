@@ -403,6 +403,142 @@ pub struct SphSpec {
     /// Solid boxes inside the domain, filled with boundary particles of the given model.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub obstacles: Vec<ObstacleSpec>,
+    /// Spheres (discs in 2-D) the fluid fills as well as the `fill` boxes (a droplet).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fill_spheres: Vec<SphereSpec>,
+    /// Rigid bodies: boundary particles that move as one body under the fluid's forces,
+    /// gravity and their constraint (PHYSICS.md §2 "Fluid–structure interaction").
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bodies: Vec<BodySpec>,
+}
+
+/// A sphere (a disc in 2-D, a segment in 1-D).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct SphereSpec {
+    /// Centre, m.
+    pub center: Point,
+    /// Radius, m.
+    pub radius: f64,
+}
+
+/// A rigid body of boundary particles. Its mass and inertia come from its shape and
+/// `density` unless `mass` (and `inertia`) are given. The fluid's force on it is the sum of
+/// the reactions of its boundary particles (Newton's third law); it moves by Newton–Euler
+/// with a unit quaternion, kicked and drifted with the fluid's leapfrog. Bodies meet the
+/// domain's walls and each other only through the fluid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct BodySpec {
+    /// Unique name; MCAP topics `/bodies/<name>` and `/bodies/<name>/wrench`.
+    pub name: String,
+    pub shape: ShapeSpec,
+    /// Material density, kg/m³ (a 2-D body is a slab one metre deep, a 1-D body one square
+    /// metre in cross-section).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<f64>,
+    /// Mass, kg (per metre of depth in 2-D, per m² of cross-section in 1-D); overrides the
+    /// one `density` gives.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// Inertia tensor about the centre of mass, kg m², in the scene's axes: 3 numbers (the
+    /// diagonal) or 9 (row by row); 2-D takes 1 number (about z). From the shape when absent.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub inertia: Vec<f64>,
+    /// Initial velocity of the centre of mass, m/s, one component per dimension.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub velocity: Vec<f64>,
+    /// Initial angular velocity, rad/s: 3 components in 3-D, 1 (about z) in 2-D.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub angular_velocity: Vec<f64>,
+    /// How the body may move.
+    #[serde(default)]
+    pub constraint: ConstraintSpec,
+    /// Wall model of the body's particles: dynamic, adami or lennard-jones.
+    #[serde(default)]
+    pub model: WallModel,
+}
+
+/// A body's geometry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ShapeSpec {
+    /// An axis-aligned box.
+    Box { min: Point, max: Point },
+    /// A sphere (disc in 2-D, segment in 1-D).
+    Sphere { center: Point, radius: f64 },
+    /// A closed triangle mesh from an STL (binary or ASCII) or OBJ file, 3-D only; the path
+    /// is relative to the scene file (or names a bundled asset). Loading the scene reads it
+    /// into a `triangles` shape, so the recorded scene holds the geometry itself.
+    Mesh {
+        path: String,
+        /// Factor on the file's coordinates (0.001 for a file in millimetres).
+        #[serde(default = "default_scale")]
+        scale: f64,
+        /// Added to the scaled coordinates, m.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        offset: Vec<f64>,
+    },
+    /// A closed triangle mesh given inline, 3-D only: vertices in m, triangles as vertex
+    /// indices, counter-clockwise seen from outside (normals outward).
+    Triangles {
+        vertices: Vec<[f64; 3]>,
+        triangles: Vec<[usize; 3]>,
+    },
+}
+
+impl Default for ConstraintSpec {
+    fn default() -> Self {
+        ConstraintSpec::Free { spring: None }
+    }
+}
+
+fn default_scale() -> f64 {
+    1.0
+}
+
+/// A linear spring (and dashpot) to ground.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(deny_unknown_fields)]
+pub struct SpringSpec {
+    /// N/m (N m/rad on a pivot).
+    pub stiffness: f64,
+    /// N s/m (N m s/rad on a pivot).
+    #[serde(default)]
+    pub damping: f64,
+}
+
+/// How a body may move.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ConstraintSpec {
+    /// Translation and rotation (6 degrees of freedom in 3-D, 3 in 2-D, 1 in 1-D); a
+    /// spring pulls the centre of mass back to where it started.
+    Free {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        spring: Option<SpringSpec>,
+    },
+    /// Held in place (the force on it is still recorded).
+    Fixed,
+    /// Translation along `axis` only, with an optional spring to the start.
+    Slider {
+        /// Direction, one component per dimension (normalised).
+        axis: Vec<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        spring: Option<SpringSpec>,
+    },
+    /// Rotation about the line through `pivot` along `axis` (z in 2-D, where `axis` is
+    /// left out), with an optional torsional spring to the start angle.
+    Pivot {
+        pivot: Point,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        axis: Vec<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        spring: Option<SpringSpec>,
+    },
+    /// Translation along `axis` with the prescribed velocity `motion` (a loudspeaker cone,
+    /// a vibrating plate); the fluid does not push it back.
+    Prescribed { axis: Vec<f64>, motion: MotionSpec },
 }
 
 /// Linear acoustics by finite differences in time and space (Yee's staggered grid): pressure
@@ -734,6 +870,9 @@ pub struct OutputSpec {
     /// snapshots are large).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub field_rate: Option<f64>,
+    /// Rigid bodies' poses and wrenches on /bodies per second of simulated time, Hz.
+    #[serde(default = "default_body_rate")]
+    pub body_rate: f64,
 }
 
 fn default_sample_rate() -> f64 {
@@ -745,6 +884,9 @@ fn default_line_rate() -> f64 {
 fn default_diagnostics_rate() -> f64 {
     1_000.0
 }
+fn default_body_rate() -> f64 {
+    2_000.0
+}
 
 impl Default for OutputSpec {
     fn default() -> Self {
@@ -753,6 +895,7 @@ impl Default for OutputSpec {
             line_rate: default_line_rate(),
             diagnostics_rate: default_diagnostics_rate(),
             field_rate: None,
+            body_rate: default_body_rate(),
         }
     }
 }

@@ -3,9 +3,11 @@
 //! Stage 1 of the data flow: scene file (TOML/JSON) → `Scene`, validated, in SI units, every
 //! error naming its field.
 
+pub mod assets;
 pub mod bundled;
 pub mod error;
 pub mod file;
+pub mod mesh;
 pub mod validate;
 pub mod wav;
 
@@ -227,10 +229,10 @@ impl Scene {
         dir: Option<&Path>,
     ) -> Result<Scene, SceneError> {
         let (mut file, mut errors) = parse_file(text, format)?;
-        // A scene file may name WAV files beside it (a text has no "beside").
-        if let Some(dir) = dir {
-            errors.extend(wav::resolve(&mut file, dir));
-        }
+        // A scene file may name WAV and mesh files beside it; a text only bundled assets.
+        let files = dir.map_or(assets::Files::Bundled, assets::Files::Dir);
+        errors.extend(wav::resolve(&mut file, files));
+        errors.extend(mesh::resolve(&mut file, files));
         // Unknown keys and invalid values are reported together.
         let mut scene = match validate::validate(file, fallback_name) {
             Ok(scene) if errors.is_empty() => scene,

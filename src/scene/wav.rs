@@ -3,16 +3,16 @@
 //! file reads the WAV and puts its samples in the scene as a `table` motion, so everything
 //! after loading (validation, solvers, the recorded scene) sees an ordinary table.
 
+use super::assets::Files;
 use super::error::FieldError;
-use super::file::{EndSpec, MotionSpec, SceneFile};
-use std::path::Path;
+use super::file::{ConstraintSpec, EndSpec, MotionSpec, SceneFile};
 
 /// Most samples a WAV motion may have (about 3.5 min at 48 kHz).
 pub const MAX_SAMPLES: usize = 10_000_000;
 
-/// Replaces every `wav` motion of `file` by the table of its samples, reading paths
-/// relative to `dir`; each problem names the motion's field.
-pub fn resolve(file: &mut SceneFile, dir: &Path) -> Vec<FieldError> {
+/// Replaces every `wav` motion of `file` by the table of its samples, reading paths from
+/// `files`; each problem names the motion's field.
+pub fn resolve(file: &mut SceneFile, files: Files) -> Vec<FieldError> {
     let mut errors = Vec::new();
     let mut motions: Vec<(String, &mut MotionSpec)> = Vec::new();
     if let Some(t) = file.tube.as_mut() {
@@ -22,11 +22,18 @@ pub fn resolve(file: &mut SceneFile, dir: &Path) -> Vec<FieldError> {
             }
         }
     }
-    if let Some(p) = file.sph.as_mut().and_then(|s| s.piston.as_mut()) {
-        motions.push(("sph.piston.motion".into(), &mut p.motion));
-    }
     if let Some(p) = file.fdtd.as_mut().and_then(|s| s.piston.as_mut()) {
         motions.push(("fdtd.piston.motion".into(), &mut p.motion));
+    }
+    if let Some(s) = file.sph.as_mut() {
+        if let Some(p) = s.piston.as_mut() {
+            motions.push(("sph.piston.motion".into(), &mut p.motion));
+        }
+        for (i, b) in s.bodies.iter_mut().enumerate() {
+            if let ConstraintSpec::Prescribed { motion, .. } = &mut b.constraint {
+                motions.push((format!("sph.bodies[{i}].constraint.motion"), motion));
+            }
+        }
     }
     for (path, motion) in motions {
         let MotionSpec::Wav {
@@ -38,7 +45,8 @@ pub fn resolve(file: &mut SceneFile, dir: &Path) -> Vec<FieldError> {
         else {
             continue;
         };
-        match read(&dir.join(&*wav), *channel) {
+        let bytes = files.read(wav, "give the samples as a `table` motion");
+        match bytes.and_then(|b| read(&b, wav, *channel)) {
             Ok((rate, samples)) => {
                 if !gain.is_finite() {
                     errors.push(FieldError::new(format!("{path}.gain"), "must be finite"));
@@ -67,9 +75,9 @@ pub fn resolve(file: &mut SceneFile, dir: &Path) -> Vec<FieldError> {
 }
 
 /// A WAV file's channel as samples in ±1: (rate, samples).
-fn read(path: &Path, channel: usize) -> Result<(u32, Vec<f32>), String> {
-    let shown = path.display();
-    let mut r = hound::WavReader::open(path).map_err(|e| format!("cannot read {shown}: {e}"))?;
+fn read(bytes: &[u8], shown: &str, channel: usize) -> Result<(u32, Vec<f32>), String> {
+    let mut r = hound::WavReader::new(std::io::Cursor::new(bytes))
+        .map_err(|e| format!("{shown} is not a readable WAV file: {e}"))?;
     let spec = r.spec();
     let channels = spec.channels as usize;
     if channel >= channels {

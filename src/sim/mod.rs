@@ -10,7 +10,7 @@ pub mod motion;
 pub mod probe;
 pub mod sph;
 
-pub use probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
+pub use probe::{BodyState, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 
 use crate::scene::{Method, Scene};
 use std::fmt;
@@ -115,6 +115,10 @@ pub trait Simulation: Send {
     /// Fills a snapshot of the state at `time()`; false when the method has none to give.
     fn snapshot(&mut self, _frame: &mut FieldFrame) -> bool {
         false
+    }
+    /// The rigid bodies' states at `time()` (none by default).
+    fn bodies(&self, out: &mut Vec<BodyState>) {
+        out.clear();
     }
 }
 

@@ -176,3 +176,20 @@ pub fn to3(coords: &[f64]) -> [f64; 3] {
     }
     p
 }
+
+/// A body's state as recorded on `/bodies/<name>` (3 components whatever the dimension).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BodyState {
+    pub name: String,
+    pub time: f64,
+    /// Centre of mass, m.
+    pub position: [f64; 3],
+    /// Unit quaternion x, y, z, w.
+    pub orientation: [f64; 4],
+    pub velocity: [f64; 3],
+    pub angular_velocity: [f64; 3],
+    /// The fluid's force, N, and torque about the centre of mass, N m.
+    pub force: [f64; 3],
+    pub torque: [f64; 3],
+    pub mass: f64,
+}

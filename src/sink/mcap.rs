@@ -6,6 +6,10 @@
 //! - `/diagnostics`: step, dt, energies, mass and health figures.
 //! - `/field`: particle snapshots as foxglove.PointCloud (x, y, z, pressure, vx, vy, vz as
 //!   f32), at `output.field_rate` when the scene sets it.
+//! - `/bodies/<name>`: each rigid body's pose as foxglove.FrameTransform (parent frame
+//!   `sim`, child frame the body's name; translation = centre of mass), at
+//!   `output.body_rate`; `/bodies/<name>/wrench`: the fluid's force and torque on it, its
+//!   velocity and angular velocity (sphonic.BodyWrench).
 //! - Metadata `scene` (the validated scene as JSON) written first, `run` (version, method,
 //!   backend, adapter, outcome, wall time, steps) written last; the original scene file as
 //!   an attachment.
@@ -14,7 +18,7 @@
 
 use super::Sink;
 use crate::run::{Diagnostics, RunStart, RunSummary};
-use crate::sim::{FieldFrame, LineFrame, ProbeFrame, ProbeValue};
+use crate::sim::{BodyState, FieldFrame, LineFrame, ProbeFrame, ProbeValue};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use serde::Serialize;
@@ -67,6 +71,35 @@ const DIAGNOSTICS_SCHEMA: &str = r#"{
     "steps_per_second": {"type": "number"}
   },
   "required": ["t", "step", "dt"]
+}"#;
+
+/// foxglove.FrameTransform (JSON form), so Foxglove's 3-D panel moves a frame per body.
+const FRAME_TRANSFORM_SCHEMA: &str = r#"{
+  "title": "foxglove.FrameTransform",
+  "description": "A transform between two reference frames in 3D space",
+  "type": "object",
+  "properties": {
+    "timestamp": {"type": "object", "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}},
+    "parent_frame_id": {"type": "string"},
+    "child_frame_id": {"type": "string"},
+    "translation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}},
+    "rotation": {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}
+  }
+}"#;
+
+const WRENCH_SCHEMA: &str = r#"{
+  "title": "sphonic.BodyWrench",
+  "type": "object",
+  "properties": {
+    "t": {"type": "number", "description": "simulated time, s"},
+    "force": {"type": "array", "items": {"type": "number"}, "description": "the fluid's force on the body, N (per m of depth in 2-D, per m^2 in 1-D)"},
+    "torque": {"type": "array", "items": {"type": "number"}, "description": "the fluid's torque about the centre of mass, N m"},
+    "position": {"type": "array", "items": {"type": "number"}, "description": "centre of mass, m"},
+    "velocity": {"type": "array", "items": {"type": "number"}, "description": "m/s"},
+    "angular_velocity": {"type": "array", "items": {"type": "number"}, "description": "rad/s"},
+    "mass": {"type": "number", "description": "kg"}
+  },
+  "required": ["t", "force", "torque", "position", "velocity"]
 }"#;
 
 /// foxglove.PointCloud (JSON form: `data` is base64), so Foxglove's 3-D panel draws the
@@ -160,6 +193,8 @@ pub struct McapRecorder {
     lines: Vec<Channel>,
     diagnostics: Option<Channel>,
     field: Option<Channel>,
+    /// Pose and wrench channels of each body.
+    bodies: Vec<(Channel, Channel)>,
     dims: usize,
     last_flush: Instant,
     buf: Vec<u8>,
@@ -189,6 +224,7 @@ impl McapRecorder {
             lines: Vec::new(),
             diagnostics: None,
             field: None,
+            bodies: Vec::new(),
             dims: 1,
             last_flush: Instant::now(),
             buf: Vec::with_capacity(256),
@@ -227,6 +263,8 @@ impl McapRecorder {
             Which::Probe(i) => &mut self.probes[i],
             Which::Line(i) => &mut self.lines[i],
             Which::Diagnostics => self.diagnostics.as_mut().expect("begin() added it"),
+            Which::BodyPose(i) => &mut self.bodies[i].0,
+            Which::BodyWrench(i) => &mut self.bodies[i].1,
             Which::Field => self
                 .field
                 .as_mut()
@@ -251,6 +289,8 @@ enum Which {
     Line(usize),
     Diagnostics,
     Field,
+    BodyPose(usize),
+    BodyWrench(usize),
 }
 
 impl Sink for McapRecorder {
@@ -301,6 +341,51 @@ impl Sink for McapRecorder {
         }
         self.diagnostics =
             Some(self.add_channel("sphonic.Diagnostics", DIAGNOSTICS_SCHEMA, "/diagnostics")?);
+        for b in scene.file.sph.iter().flat_map(|s| &s.bodies) {
+            let pose = self.add_channel(
+                "foxglove.FrameTransform",
+                FRAME_TRANSFORM_SCHEMA,
+                &format!("/bodies/{}", b.name),
+            )?;
+            let wrench = self.add_channel(
+                "sphonic.BodyWrench",
+                WRENCH_SCHEMA,
+                &format!("/bodies/{}/wrench", b.name),
+            )?;
+            self.bodies.push((pose, wrench));
+        }
+        Ok(())
+    }
+
+    fn bodies(&mut self, bodies: &[BodyState]) -> Result<(), String> {
+        let d = self.dims;
+        for (i, b) in bodies.iter().enumerate().take(self.bodies.len()) {
+            let ns = crate::math::seconds_to_ns(b.time);
+            let [x, y, z] = b.position;
+            let [qx, qy, qz, qw] = b.orientation;
+            let pose = serde_json::json!({
+                "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
+                "parent_frame_id": "sim",
+                "child_frame_id": b.name,
+                "translation": {"x": x, "y": y, "z": z},
+                "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
+            });
+            self.buf.clear();
+            serde_json::to_writer(&mut self.buf, &pose).map_err(|e| mcap_err("encode", e))?;
+            self.write(Which::BodyPose(i), b.time)?;
+            let wrench = serde_json::json!({
+                "t": b.time,
+                "force": &b.force[..d],
+                "torque": &b.torque,
+                "position": &b.position[..d],
+                "velocity": &b.velocity[..d],
+                "angular_velocity": &b.angular_velocity,
+                "mass": b.mass,
+            });
+            self.buf.clear();
+            serde_json::to_writer(&mut self.buf, &wrench).map_err(|e| mcap_err("encode", e))?;
+            self.write(Which::BodyWrench(i), b.time)?;
+        }
         Ok(())
     }
 

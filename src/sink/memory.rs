@@ -2,7 +2,7 @@
 
 use super::Sink;
 use crate::run::{Diagnostics, RunSummary};
-use crate::sim::{LineFrame, ProbeFrame};
+use crate::sim::{BodyState, LineFrame, ProbeFrame};
 
 /// Everything a run produced.
 #[derive(Debug, Default, Clone)]
@@ -10,6 +10,8 @@ pub struct MemorySink {
     pub frames: Vec<ProbeFrame>,
     pub lines: Vec<Vec<LineFrame>>,
     pub diagnostics: Vec<Diagnostics>,
+    /// The bodies' states at each /bodies record.
+    pub bodies: Vec<Vec<BodyState>>,
     pub summary: Option<RunSummary>,
 }
 
@@ -44,6 +46,10 @@ impl Sink for MemorySink {
     }
     fn diagnostics(&mut self, d: &Diagnostics) -> Result<(), String> {
         self.diagnostics.push(d.clone());
+        Ok(())
+    }
+    fn bodies(&mut self, bodies: &[BodyState]) -> Result<(), String> {
+        self.bodies.push(bodies.to_vec());
         Ok(())
     }
     fn finish(&mut self, summary: &RunSummary) -> Result<(), String> {

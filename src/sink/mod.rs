@@ -9,7 +9,7 @@ pub mod memory;
 pub mod progress;
 
 use crate::run::{Diagnostics, Progress, RunStart, RunSummary};
-use crate::sim::{FieldFrame, LineFrame, ProbeFrame};
+use crate::sim::{BodyState, FieldFrame, LineFrame, ProbeFrame};
 
 /// Receives a run's output, in time order.
 pub trait Sink {
@@ -26,6 +26,9 @@ pub trait Sink {
         Ok(())
     }
     fn field(&mut self, _frame: &FieldFrame) -> Result<(), String> {
+        Ok(())
+    }
+    fn bodies(&mut self, _bodies: &[BodyState]) -> Result<(), String> {
         Ok(())
     }
     fn progress(&mut self, _p: &Progress) {}

@@ -33,8 +33,20 @@ def check(path):
                 points = len(base64.b64decode(body["data"])) // body["point_stride"]
                 names = [f["name"] for f in body["fields"]]
                 assert points > 0 and names[:4] == ["x", "y", "z", "pressure"], (points, names)
+            elif channel.topic.startswith("/bodies/") and not channel.topic.endswith("/wrench"):
+                assert schema.name == "foxglove.FrameTransform", schema.name
+                stamp = body["timestamp"]["sec"] * 1_000_000_000 + body["timestamp"]["nsec"]
+                assert message.log_time == stamp, (channel.topic, message.log_time, stamp)
+                assert body["parent_frame_id"] == "sim", body["parent_frame_id"]
+                assert channel.topic == "/bodies/" + body["child_frame_id"], body["child_frame_id"]
+                q = body["rotation"]
+                norm = sum(q[k] ** 2 for k in "xyzw")
+                assert abs(norm - 1.0) < 1e-9, ("rotation is not a unit quaternion", q)
             else:
                 assert message.log_time == round(body["t"] * 1e9), (channel.topic, message.log_time, body["t"])
+            if channel.topic.endswith("/wrench"):
+                assert schema.name == "sphonic.BodyWrench", schema.name
+                assert all(k in body for k in ("force", "torque", "position", "velocity")), body
             if channel.topic.startswith("/probes/"):
                 probe_fields_ok &= all(k in body for k in ("t", "pressure", "velocity"))
                 assert isinstance(body["velocity"], list), "velocity must be an array"
@@ -50,6 +62,10 @@ def check(path):
     for key in ("sphonic_version", "method", "backend", "adapter", "outcome", "wall_time_s", "steps"):
         assert key in run, f"run metadata lacks {key}"
     assert attachments, "the scene file is not attached"
+    scene = json.loads(metadata["scene"]["json"])
+    for b in (scene.get("sph") or {}).get("bodies", []):
+        for topic in ("/bodies/" + b["name"], "/bodies/" + b["name"] + "/wrench"):
+            assert topics.get(topic, 0) > 0, f"body {b['name']!r} has no {topic} messages"
     counts = ", ".join(f"{t}: {n}" for t, n in sorted(topics.items()))
     print(f"{path}: ok (outcome {run['outcome']}; {counts}; attachments {attachments})")
 

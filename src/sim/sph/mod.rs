@@ -27,12 +27,13 @@
 /// diverges from 0.6 (Monaghan quotes C ≈ 0.4 with viscosity).
 pub const STABLE_COURANT: f64 = 0.35;
 
+pub(crate) mod body;
 pub mod gpu;
 pub mod kernel;
 pub mod neighbors;
 
 use super::motion::Motion;
-use super::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
+use super::probe::{BodyState, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use crate::scene::{
     DensityMode, EosKind, ExcitationSpec, Face, Medium, PressureMode, Scene, WallModel,
@@ -197,7 +198,23 @@ pub struct SphSolver<const D: usize> {
     repulsive: Vec<Face>,
     /// Whether the interaction set's values match the current state (see `refresh_values`).
     values_fresh: bool,
+    /// Rigid bodies; `body_of[a]` is particle a's body (`NO_BODY` for none).
+    bodies: Vec<body::Body>,
+    body_of: Vec<u32>,
+    /// World positions of the Lennard-Jones bodies' surface samples, (body, sample) of each,
+    /// and their cell grid.
+    lj_points: Vec<Vector<D>>,
+    lj_src: Vec<(u32, u32)>,
+    lj_grid: CellGrid<D>,
+    /// Impulse the fluid gave the domain's boundary particles (walls, piston), N s: with
+    /// the fluid's and the bodies' momenta it sums to the start's (no gravity).
+    wall_impulse: [f64; 3],
+    /// The fluid's force on them at the last evaluation, N.
+    wall_force: [f64; 3],
 }
+
+/// `body_of` of a particle that belongs to no body.
+const NO_BODY: u32 = u32::MAX;
 
 /// A solver's initial state and parameters, in three components, for the GPU solver to
 /// upload: both solvers start from the same particles.
@@ -235,6 +252,8 @@ pub(crate) struct Setup {
     pub lennard_jones: bool,
     /// Mirror images the initial state has.
     pub images: usize,
+    /// Rigid bodies (not ported to the GPU solver).
+    pub bodies: usize,
 }
 
 fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
@@ -243,6 +262,12 @@ fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
 
 fn vector<const D: usize>(coords: &[f64]) -> Vector<D> {
     Vector::<D>::from_fn(|i, _| coords.get(i).copied().unwrap_or(0.0))
+}
+
+type V3 = crate::geometry::V3;
+
+fn v3_of<const D: usize>(v: &Vector<D>) -> V3 {
+    V3::from_fn(|i, _| if i < D { v[i] } else { 0.0 })
 }
 
 impl<const D: usize> SphSolver<D> {
@@ -308,6 +333,27 @@ impl<const D: usize> SphSolver<D> {
             })
             .collect();
 
+        // Bodies: their shapes and bounding boxes (grown by a spacing).
+        let shapes: Vec<crate::geometry::Shape> = spec
+            .bodies
+            .iter()
+            .map(|b| crate::geometry::Shape::from_spec(&b.shape).expect("a validated shape"))
+            .collect();
+        let boxes: Vec<(V3, V3)> = shapes
+            .iter()
+            .map(|sh| {
+                let (lo, hi) = sh.bounds(D);
+                (lo - V3::repeat(s), hi + V3::repeat(s))
+            })
+            .collect();
+        let mut body_parts: Vec<Vec<(Vector<D>, V3)>> = vec![Vec::new(); shapes.len()];
+        let spheres: Vec<(Vector<D>, f64)> = spec
+            .fill_spheres
+            .iter()
+            .map(|sp| (vector::<D>(&sp.center.coords()), sp.radius))
+            .collect();
+        let fill_everywhere = spec.fill.is_empty() && spheres.is_empty();
+
         // Lattice: fluid at lo + (i + ½) s, boundary shell continuing it outwards.
         let layers = params.boundary_layers as i64;
         let cells: [i64; D] = std::array::from_fn(|d| params.cells[d] as i64);
@@ -346,7 +392,31 @@ impl<const D: usize> SphSolver<D> {
                             adami,
                         },
                     ));
-                } else if spec.fill.is_empty() || spec.fill.iter().any(inside) {
+                } else if let Some((k, sd, n)) = (0..shapes.len()).find_map(|k| {
+                    let x3 = v3_of(&x);
+                    let (lo, hi) = boxes[k];
+                    if (0..D).any(|d| x3[d] < lo[d] || x3[d] > hi[d]) {
+                        return None;
+                    }
+                    let (sd, n) = shapes[k].signed_distance(&x3, D);
+                    // A Lennard-Jones body keeps the fluid half a spacing off its surface
+                    // (where its repulsion vanishes, less round-off); the others take the
+                    // lattice inside.
+                    let keep_off = if spec.bodies[k].model == WallModel::LennardJones {
+                        (0.5 - 1e-6) * s
+                    } else {
+                        0.0
+                    };
+                    (sd < keep_off).then_some((k, sd, n))
+                }) {
+                    if spec.bodies[k].model != WallModel::LennardJones && sd >= -(layers as f64) * s
+                    {
+                        body_parts[k].push((x, n));
+                    }
+                } else if fill_everywhere
+                    || spec.fill.iter().any(inside)
+                    || spheres.iter().any(|(c, r)| (x - c).norm() <= *r)
+                {
                     fluid.push(x);
                 }
             } else {
@@ -386,6 +456,31 @@ impl<const D: usize> SphSolver<D> {
         roles.extend(boundary.iter().map(|&(_, role)| role));
         let mut pos = fluid;
         pos.extend(boundary.iter().map(|(x, _)| *x));
+        // Each body's particles follow the domain's boundary particles, body by body.
+        let mut bodies = Vec::with_capacity(shapes.len());
+        let mut body_of = vec![NO_BODY; pos.len()];
+        for (k, (b, shape)) in spec.bodies.iter().zip(&shapes).enumerate() {
+            let mut body = body::Body::new(b, shape, D);
+            body.first = pos.len();
+            for (x, normal) in &body_parts[k] {
+                pos.push(*x);
+                roles.push(Role::Boundary {
+                    adami: b.model == WallModel::Adami,
+                    piston: false,
+                });
+                body_of.push(k as u32);
+                body.offsets.push(v3_of(x) - body.x0);
+                body.normals.push(*normal);
+            }
+            if b.model == WallModel::LennardJones {
+                body.surface = shape
+                    .surface_samples(D, s)
+                    .into_iter()
+                    .map(|(x, normal)| (x - body.x0, normal))
+                    .collect();
+            }
+            bodies.push(body);
+        }
         let n = pos.len();
 
         // Mass: ρ0 s^D, or for summation density the mass whose lattice sum gives ρ0.
@@ -483,6 +578,12 @@ impl<const D: usize> SphSolver<D> {
                 _ => {}
             }
         }
+        // Body particles move with their body.
+        for body in &bodies {
+            for (j, offset) in body.offsets.iter().enumerate() {
+                v[body.first + j] = vector::<D>(body.point(offset).1.as_slice());
+            }
+        }
         // Each particle holds its lattice cell's volume at its own density.
         let mass: Vec<f64> = rho.iter().map(|r| unit_mass * r / m.density).collect();
         let margin = (params.boundary_layers as f64 + 2.0) * s;
@@ -556,6 +657,13 @@ impl<const D: usize> SphSolver<D> {
                 .copied()
                 .filter(|f| f.axis() < D && spec.walls.model(*f) == WallModel::LennardJones)
                 .collect(),
+            bodies,
+            body_of,
+            lj_points: Vec::new(),
+            lj_src: Vec::new(),
+            lj_grid: CellGrid::default(),
+            wall_impulse: [0.0; 3],
+            wall_force: [0.0; 3],
         };
         solver.has_adami = solver
             .roles
@@ -612,6 +720,7 @@ impl<const D: usize> SphSolver<D> {
             pressure_mode: self.pressure_mode,
             lennard_jones: !self.repulsive.is_empty(),
             images: self.ghost_src.len(),
+            bodies: self.bodies.len(),
         }
     }
 
@@ -658,6 +767,7 @@ impl<const D: usize> SphSolver<D> {
             self.reorder_fluid_by_cell();
         }
         self.build_images_and_grid();
+        self.place_lennard_jones_points();
     }
 
     /// Permutes every per-particle array of the fluid so that particles follow the grid's
@@ -701,7 +811,13 @@ impl<const D: usize> SphSolver<D> {
             .iter()
             .map(|m| self.face_position(m.face, self.time))
             .collect();
-        for a in 0..self.n_fluid {
+        // Fluid and body particles have images (a body's, so that the fluid near a mirror
+        // wall meets the body's image where the body's particle meets the fluid's).
+        let body_particles = self
+            .bodies
+            .iter()
+            .flat_map(|b| b.first..b.first + b.offsets.len());
+        for a in (0..self.n_fluid).chain(body_particles) {
             let x = self.pos[a];
             let mut near: u8 = 0;
             for (k, m) in self.mirrors.iter().enumerate() {
@@ -821,6 +937,7 @@ impl<const D: usize> SphSolver<D> {
         );
         let gravity = self.gravity;
         let vel = &self.all_vel;
+        let (body_of, bodies, ghost_src) = (&self.body_of, &self.bodies, &self.ghost_src);
         // Face planes and velocities now, per axis: (min, max) positions and velocities.
         let faces: Vec<((f64, f64), (f64, f64))> = (0..D)
             .map(|d| {
@@ -847,12 +964,19 @@ impl<const D: usize> SphSolver<D> {
                 else {
                     return None;
                 };
-                let a_w = if piston { accel } else { Vector::<D>::zeros() };
+                let owner = (body_of[w] != NO_BODY).then(|| &bodies[body_of[w] as usize]);
+                let a_w = match owner {
+                    Some(b) => vector::<D>(b.accel.as_slice()),
+                    None if piston => accel,
+                    None => Vector::<D>::zeros(),
+                };
                 let body = gravity - a_w;
                 let (mut num, mut den, mut v) = (0.0, 0.0, Vector::<D>::zeros());
                 grid.for_each_neighbor(&pos[w], pos, support, |f, r_wf, dist| {
                     // Fluid particles and their mirror images, not other walls.
-                    if f < n_fluid || f >= roles.len() {
+                    if f < n_fluid
+                        || (f >= roles.len() && (ghost_src[f - roles.len()] as usize) < n_fluid)
+                    {
                         let wgt = kernel.value(dist);
                         num += (p[f] + rho[f] * body.dot(&r_wf)) * wgt;
                         v += vel[f] * wgt;
@@ -865,6 +989,13 @@ impl<const D: usize> SphSolver<D> {
                 // Free slip: the fluid's tangential velocity, the normal one mirrored about
                 // the wall's own (so the wall adds no spurious divergence to continuity).
                 let mut v = v / den;
+                if let Some(b) = owner {
+                    // Mirrored about the body's surface, moving with the body there.
+                    let j = w - b.first;
+                    let n = vector::<D>((b.q * b.normals[j]).as_slice());
+                    let v_b = vector::<D>(b.point(&b.offsets[j]).1.as_slice());
+                    return Some((w, num / den, v + n * (2.0 * n.dot(&(v_b - v)))));
+                }
                 for (d, &((lo, hi), (v_lo, v_hi))) in faces.iter().enumerate() {
                     if pos[w][d] < lo {
                         v[d] = 2.0 * v_lo - v[d];
@@ -963,6 +1094,8 @@ impl<const D: usize> SphSolver<D> {
             &self.all_c,
         );
         let roles = &self.roles;
+        let body_of = &self.body_of;
+        let ghost_src = &self.ghost_src;
         let n_real = roles.len();
         // Lennard-Jones faces now: (axis, plane position, +1 for a min face, −1 for a max).
         let repulsive: Vec<(usize, f64, f64)> = self
@@ -979,8 +1112,9 @@ impl<const D: usize> SphSolver<D> {
         let (lj_r0, lj_d) = (0.5 * self.spacing, self.c0 * self.c0);
         self.rates.par_iter_mut().enumerate().for_each(|(a, out)| {
             let mut r = Rates::<D>::default();
-            // Adami wall particles take their state from the fluid each step: no rates.
-            if matches!(roles[a], Role::Boundary { adami: true, .. }) {
+            // Adami wall particles take their state from the fluid each step: no rates (a
+            // body's still sum the fluid's force on them).
+            if matches!(roles[a], Role::Boundary { adami: true, .. }) && body_of[a] == NO_BODY {
                 *out = r;
                 return;
             }
@@ -994,8 +1128,12 @@ impl<const D: usize> SphSolver<D> {
             }
             grid.for_each_neighbor(&xa, pos, support, |b, rab, dist| {
                 // A wall particle feels only the fluid (and its images): wall–wall pairs are
-                // at rest relative to each other, or slide along a piston, which is no flow.
-                if boundary && b >= n_fluid && b < n_real {
+                // at rest relative to each other, or slide along a piston, which is no flow;
+                // a body's particle and a body's image are a wall pair too.
+                if boundary
+                    && b >= n_fluid
+                    && (b < n_real || ghost_src[b - n_real] as usize >= n_fluid)
+                {
                     return;
                 }
                 r.neighbours += 1;
@@ -1033,9 +1171,9 @@ impl<const D: usize> SphSolver<D> {
                     }
                 }
             } else {
-                // Boundary particles move as prescribed and keep their energy at rest only
-                // through the energy equation, like the fluid.
-                r.acc = Vector::<D>::zeros();
+                // Boundary particles move as prescribed (or with their body); `acc` keeps the
+                // fluid's pair sum on them, the reaction of its force on the fluid, for the
+                // bodies' forces and the walls' impulse.
                 r.xsph = Vector::<D>::zeros();
                 debug_assert!(matches!(roles[a], Role::Boundary { .. }));
             }
@@ -1109,10 +1247,170 @@ impl<const D: usize> SphSolver<D> {
                 }
             }
         }
+        // Bodies, then their particles; the domain's walls take the fluid's impulse.
+        let g = v3_of(&self.gravity);
+        for body in &mut self.bodies {
+            body.advance(g, dt, kick, first, t_mid, t_next);
+            for (j, offset) in body.offsets.iter().enumerate() {
+                let a = body.first + j;
+                let (x, v) = body.point(offset);
+                self.pos[a] = vector::<D>(x.as_slice());
+                self.v_now[a] = vector::<D>(v.as_slice());
+                self.v_half[a] = vector::<D>(body.point_half(offset).as_slice());
+            }
+        }
+        for d in 0..3 {
+            self.wall_impulse[d] += self.wall_force[d] * kick;
+        }
         self.dt_prev = Some(dt);
         self.steps += 1;
         self.time = t_next;
         self.values_fresh = false;
+    }
+
+    /// The fluid's force and torque on each body (its particles' reactions), and on the
+    /// domain's boundary particles.
+    fn body_forces(&mut self) {
+        let (pos, rates, mass) = (&self.pos, &self.rates, &self.mass);
+        for body in &mut self.bodies {
+            // Lennard-Jones reactions were summed by `lennard_jones_bodies`.
+            if body.model != WallModel::LennardJones {
+                body.force = V3::zeros();
+                body.torque = V3::zeros();
+            }
+            for j in 0..body.offsets.len() {
+                let a = body.first + j;
+                let f = v3_of(&rates[a].acc) * mass[a];
+                body.force += f;
+                body.torque += (v3_of(&pos[a]) - body.x).cross(&f);
+            }
+        }
+        let mut wall = V3::zeros();
+        for a in self.n_fluid..self.pos.len() {
+            if self.body_of[a] == NO_BODY {
+                wall += v3_of(&rates[a].acc) * mass[a];
+            }
+        }
+        self.wall_force = [wall.x, wall.y, wall.z];
+    }
+
+    /// Lennard-Jones bodies (thesis 4.7.2 with Eq. 113): a fluid particle nearer than r0 =
+    /// s/2 to the surface, measured along the normal of its nearest surface sample, is
+    /// pushed out by a = D [(r0/d)^12 − (r0/d)^4] / d (D = c0², as the faces); the body
+    /// takes −m a at the force point r − d n.
+    fn lennard_jones_bodies(&mut self) {
+        for body in &mut self.bodies {
+            if body.model == WallModel::LennardJones {
+                body.force = V3::zeros();
+                body.torque = V3::zeros();
+            }
+        }
+        if self.lj_points.is_empty() {
+            return;
+        }
+        let (r0, strength) = (0.5 * self.spacing, self.c0 * self.c0);
+        let reach = 1.5 * self.spacing;
+        let (grid, points, src, bodies) =
+            (&self.lj_grid, &self.lj_points, &self.lj_src, &self.bodies);
+        let (pos, mass) = (&self.pos, &self.mass);
+        let n_fluid = self.n_fluid;
+        let reactions: Vec<(usize, V3, V3)> = self.rates[..n_fluid]
+            .par_iter_mut()
+            .enumerate()
+            .filter_map(|(a, r)| {
+                let mut nearest: Option<(f64, usize)> = None;
+                grid.for_each_neighbor(&pos[a], points, reach, |k, _, dist| {
+                    if nearest.is_none_or(|(d, _)| dist < d) {
+                        nearest = Some((dist, k));
+                    }
+                });
+                let (_, k) = nearest?;
+                let (b, j) = src[k];
+                let body = &bodies[b as usize];
+                let normal = body.q * body.surface[j as usize].1;
+                let x = v3_of(&pos[a]);
+                let d = normal.dot(&(x - v3_of(&points[k])));
+                if d >= r0 {
+                    return None;
+                }
+                let dd = d.max(1e-3 * r0);
+                let q = r0 / dd;
+                let acc = normal * (strength * (q.powi(12) - q.powi(4)) / dd);
+                r.acc += vector::<D>(acc.as_slice());
+                Some((b as usize, -acc * mass[a], x - normal * d))
+            })
+            .collect();
+        for (b, f, at) in reactions {
+            let body = &mut self.bodies[b];
+            body.force += f;
+            body.torque += (at - body.x).cross(&f);
+        }
+    }
+
+    /// World positions of the Lennard-Jones bodies' surface samples and their grid.
+    fn place_lennard_jones_points(&mut self) {
+        self.lj_points.clear();
+        self.lj_src.clear();
+        for (b, body) in self.bodies.iter().enumerate() {
+            for (j, (offset, _)) in body.surface.iter().enumerate() {
+                self.lj_points
+                    .push(vector::<D>(body.point(offset).0.as_slice()));
+                self.lj_src.push((b as u32, j as u32));
+            }
+        }
+        if !self.lj_points.is_empty() {
+            let cell = self.kernel.support() / neighbors::CELLS_PER_RADIUS as f64;
+            self.lj_grid
+                .build(&self.lj_points, cell, self.grid_lo, self.grid_hi);
+        }
+    }
+
+    /// Momentum of the fluid and of the bodies at the last half step, and the impulse the
+    /// domain's boundary particles took, N s (3 components). Without gravity, Lennard-Jones
+    /// faces or mirror walls the three sum to the start's momentum.
+    pub fn momentum_budget(&self) -> ([f64; 3], [f64; 3], [f64; 3]) {
+        let mut fluid = V3::zeros();
+        for a in 0..self.n_fluid {
+            fluid += v3_of(&self.v_half[a]) * self.mass[a];
+        }
+        let bodies: V3 = self.bodies.iter().map(|b| b.momentum_half()).sum();
+        (
+            [fluid.x, fluid.y, fluid.z],
+            [bodies.x, bodies.y, bodies.z],
+            self.wall_impulse,
+        )
+    }
+
+    /// Volume the fluid fills, Σ m/ρ over the fluid particles, m^D.
+    pub fn fluid_volume(&self) -> f64 {
+        (0..self.n_fluid)
+            .map(|a| self.mass[a] / self.rho_now[a])
+            .sum()
+    }
+
+    /// The bodies' states now.
+    pub fn body_states(&self) -> Vec<BodyState> {
+        let mut out = Vec::new();
+        self.bodies_into(&mut out);
+        out
+    }
+
+    fn bodies_into(&self, out: &mut Vec<BodyState>) {
+        out.clear();
+        for b in &self.bodies {
+            let q = b.q.coords;
+            out.push(BodyState {
+                name: b.name.clone(),
+                time: self.time,
+                position: [b.x.x, b.x.y, b.x.z],
+                orientation: [q.x, q.y, q.z, q.w],
+                velocity: [b.v_now.x, b.v_now.y, b.v_now.z],
+                angular_velocity: [b.w_now.x, b.w_now.y, b.w_now.z],
+                force: [b.force.x, b.force.y, b.force.z],
+                torque: [b.torque.x, b.torque.y, b.torque.z],
+                mass: b.mass,
+            });
+        }
     }
 
     /// Stage `health`: the first particle whose state left what the method can hold.
@@ -1137,6 +1435,29 @@ impl<const D: usize> SphSolver<D> {
             location: format!("particle {a} at {:?}", self.pos[a].as_slice()),
             cause: cause + &hint,
         };
+        for b in &self.bodies {
+            let x = b.x;
+            let finite = x
+                .iter()
+                .chain(b.v_now.iter())
+                .chain(b.w_now.iter())
+                .all(|v| v.is_finite());
+            let outside = (0..D).any(|d| x[d] < self.grid_lo[d] || x[d] > self.grid_hi[d]);
+            if !finite || outside {
+                return Err(Divergence {
+                    step: self.steps,
+                    time: self.time,
+                    location: format!("body {:?} at {:?}", b.name, x.as_slice()),
+                    cause: if finite {
+                        "the body's centre of mass left the domain (bodies meet the walls only \
+                         through the fluid)"
+                            .into()
+                    } else {
+                        "the body's position or velocity is not finite".into()
+                    },
+                });
+            }
+        }
         for a in 0..self.pos.len() {
             let (x, rho, e) = (self.pos[a], self.rho_now[a], self.e_now[a]);
             if !(x.iter().all(|v| v.is_finite())
@@ -1207,8 +1528,13 @@ impl<const D: usize> SphSolver<D> {
         let mut wsum = 0.0;
         let (mut p, mut rho, mut v) = (0.0, 0.0, Vector::<D>::zeros());
         let mut visit = |b: usize, r: f64| {
-            if b >= self.n_fluid && b < n {
-                return; // dynamic boundary particles carry no probe values
+            let source = if b >= n {
+                self.ghost_src[b - n] as usize
+            } else {
+                b
+            };
+            if source >= self.n_fluid {
+                return; // boundary particles (and their images) carry no probe values
             }
             let w = self.all_mass[b] / self.all_rho[b] * kernel.value(r);
             wsum += w;
@@ -1356,6 +1682,8 @@ impl<const D: usize> Simulation for SphSolver<D> {
             lap(&mut self.stage_times.density);
         }
         self.interactions();
+        self.lennard_jones_bodies();
+        self.body_forces();
         lap(&mut self.stage_times.interactions);
         let dt = self.time_step();
         lap(&mut self.stage_times.time_step);
@@ -1423,6 +1751,10 @@ impl<const D: usize> Simulation for SphSolver<D> {
         true
     }
 
+    fn bodies(&self, out: &mut Vec<BodyState>) {
+        self.bodies_into(out);
+    }
+
     fn health(&self) -> Health {
         let (mut kinetic, mut stored, mut max_p) = (0.0, 0.0, 0.0f64);
         for a in 0..self.n_fluid {
@@ -1444,6 +1776,10 @@ impl<const D: usize> Simulation for SphSolver<D> {
                 ("max_speed_over_c0", max_v / self.c0),
                 ("images", self.ghost_src.len() as f64),
                 ("boundary_particles", (self.pos.len() - self.n_fluid) as f64),
+                (
+                    "bodies_kinetic_energy",
+                    self.bodies.iter().map(|b| b.kinetic_energy()).sum(),
+                ),
             ],
         }
     }

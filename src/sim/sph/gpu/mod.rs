@@ -85,6 +85,9 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
     if setup.lennard_jones {
         return Some("Lennard-Jones walls are not ported to sph-gpu yet; use sph-cpu".into());
     }
+    if setup.bodies > 0 {
+        return Some("rigid bodies are not ported to sph-gpu yet; use sph-cpu".into());
+    }
     if setup.density_mode == DensityMode::Summation {
         return Some("summation density is not ported to sph-gpu yet; use sph-cpu".into());
     }
