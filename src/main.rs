@@ -832,8 +832,42 @@ fn cmd_check(
             est.assumed_rate,
             singular(est.element_name)
         );
+        for b in scene.file.sph.iter().flat_map(|s| &s.bodies) {
+            println!("  {}", body_line(&scene, b));
+        }
     }
     ExitCode::SUCCESS
+}
+
+/// A body's mass, volume and constraint as `check` prints them.
+fn body_line(scene: &sphonic::scene::Scene, b: &sphonic::scene::BodySpec) -> String {
+    let dims = scene.sph.as_ref().map_or(3, |p| p.dims);
+    let constraint = match &b.constraint {
+        sphonic::scene::ConstraintSpec::Free { .. } => "free",
+        sphonic::scene::ConstraintSpec::Fixed => "fixed",
+        sphonic::scene::ConstraintSpec::Slider { .. } => "slider",
+        sphonic::scene::ConstraintSpec::Pivot { .. } => "pivot",
+        sphonic::scene::ConstraintSpec::Prescribed { .. } => "prescribed",
+    };
+    match sphonic::geometry::Shape::from_spec(&b.shape) {
+        Ok(shape) => {
+            let mp = shape.mass_properties(dims);
+            let mass = b.mass.or(b.density.map(|d| d * mp.volume));
+            format!(
+                "body {}: volume {:.4e} m³, mass {}, centre {:?} m, {constraint}, {} particles",
+                b.name,
+                mp.volume,
+                mass.map_or("n/a (moves as prescribed)".into(), |m| format!(
+                    "{m:.4e} kg"
+                )),
+                &mp.center.as_slice()[..dims],
+                serde_json::to_string(&b.model)
+                    .unwrap_or_default()
+                    .trim_matches('"')
+            )
+        }
+        Err(e) => format!("body {}: {e}", b.name),
+    }
 }
 
 /// "masses" → "mass", "particles" → "particle".

@@ -279,3 +279,108 @@ fn sph_runs_record_point_cloud_snapshots() {
     }
     assert_eq!(frames, 5, "field_rate 5000 Hz over 0.9 ms");
 }
+
+/// A scene with a rigid body records `/bodies/<name>` as foxglove.FrameTransform (parent
+/// `sim`, child the body's name, unit quaternion) and `/bodies/<name>/wrench`
+/// (sphonic.BodyWrench) at `output.body_rate`, and `sphonic report` summarises the body.
+#[test]
+fn bodies_are_recorded_as_frame_transforms_and_wrenches() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("plate.toml");
+    std::fs::write(
+        &scene,
+        r#"
+version = 1
+method = "sph"
+duration = 0.0016
+[sph]
+dims = 1
+spacing = 0.0025
+kappa = 1.0
+viscosity = { alpha = 0.0, beta = 0.0 }
+domain = { min = [0.0], max = [0.5] }
+walls = { default = "mirror" }
+piston = { face = "x-min", motion = { kind = "constant", velocity = 0.01, ramp = 0.0001 } }
+[[sph.bodies]]
+name = "plate"
+shape = { kind = "box", min = [0.2], max = [0.22] }
+density = 5000
+[[probes]]
+name = "p"
+at = 0.1
+[output]
+body_rate = 10000
+"#,
+    )
+    .unwrap();
+    let path = dir.path().join("plate.mcap");
+    let out = sphonic()
+        .arg("run")
+        .arg(&scene)
+        .arg("-o")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let buf = std::fs::read(&path).unwrap();
+    let mut poses = 0;
+    let mut wrenches = 0;
+    for m in MessageStream::new_with_options(&buf, Options::ValidateChunkCrcs.into()).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let schema = m.channel.schema.as_ref().unwrap().name.clone();
+        match m.channel.topic.as_str() {
+            "/bodies/plate" => {
+                assert_eq!(schema, "foxglove.FrameTransform");
+                assert_eq!(v["parent_frame_id"], "sim");
+                assert_eq!(v["child_frame_id"], "plate");
+                let q = &v["rotation"];
+                let norm: f64 = ["x", "y", "z", "w"]
+                    .iter()
+                    .map(|k| q[k].as_f64().unwrap().powi(2))
+                    .sum();
+                assert!((norm - 1.0).abs() < 1e-12, "{q}");
+                let ns = v["timestamp"]["sec"].as_u64().unwrap() * 1_000_000_000
+                    + v["timestamp"]["nsec"].as_u64().unwrap();
+                assert_eq!(ns, m.log_time);
+                poses += 1;
+            }
+            "/bodies/plate/wrench" => {
+                assert_eq!(schema, "sphonic.BodyWrench");
+                for key in [
+                    "force",
+                    "torque",
+                    "position",
+                    "velocity",
+                    "angular_velocity",
+                ] {
+                    assert!(v[key].is_array(), "{key}: {v}");
+                }
+                assert_eq!(v["force"].as_array().unwrap().len(), 1, "1-D force: {v}");
+                assert_eq!(m.log_time, (v["t"].as_f64().unwrap() * 1e9).round() as u64);
+                wrenches += 1;
+            }
+            _ => {}
+        }
+    }
+    // 10 kHz over 1.6 ms: one record per 0.1 ms from t = 0 (the step clock may skip one).
+    assert!((15..=17).contains(&poses), "{poses} poses");
+    assert_eq!(poses, wrenches);
+    let file = RunFile::read(&path).unwrap();
+    let (records, moved, speed, force) = file.bodies["plate"].figures();
+    assert_eq!(records, wrenches);
+    // The step reaches the plate at 0.58 ms and pushes it with 2 ρ0 c0 u0 ≈ 8.3 N/m².
+    assert!(
+        force > 7.0 && speed > 0.0 && moved > 0.0,
+        "{force} {speed} {moved}"
+    );
+    let report =
+        String::from_utf8_lossy(&sphonic().arg("report").arg(&path).output().unwrap().stdout)
+            .to_string();
+    assert!(report.contains("body plate:"), "{report}");
+}

@@ -17,6 +17,39 @@ pub struct ProbeSeries {
     pub velocity: Vec<Vec<f64>>,
 }
 
+/// The numbers of a JSON array (none for anything else).
+fn numbers_of(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+        .unwrap_or_default()
+}
+
+/// One rigid body's recorded `/bodies/<name>/wrench` series.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct BodySeries {
+    pub t: Vec<f64>,
+    pub position: Vec<Vec<f64>>,
+    pub velocity: Vec<Vec<f64>>,
+    pub force: Vec<Vec<f64>>,
+}
+
+impl BodySeries {
+    /// (records, largest distance from the first position (m), peak speed (m/s), peak |force| (N)).
+    pub fn figures(&self) -> (usize, f64, f64, f64) {
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let moved = match self.position.first() {
+            Some(p0) => self
+                .position
+                .iter()
+                .map(|p| norm(&p.iter().zip(p0).map(|(a, b)| a - b).collect::<Vec<_>>()))
+                .fold(0.0, f64::max),
+            None => 0.0,
+        };
+        let peak = |v: &[Vec<f64>]| v.iter().map(|x| norm(x)).fold(0.0, f64::max);
+        (self.t.len(), moved, peak(&self.velocity), peak(&self.force))
+    }
+}
+
 /// One recorded frame of a line.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LineSeries {
@@ -39,6 +72,8 @@ pub struct RunFile {
     pub topics: BTreeMap<String, u64>,
     /// Probe series by probe name.
     pub probes: BTreeMap<String, ProbeSeries>,
+    /// Rigid bodies' wrench series by body name.
+    pub bodies: BTreeMap<String, BodySeries>,
     /// Last message of each `/lines/<name>` topic, as JSON.
     pub last_lines: BTreeMap<String, serde_json::Value>,
     /// Every frame of each line: (t, distance along the line, pressure).
@@ -122,21 +157,23 @@ impl RunFile {
                 series
                     .pressure
                     .push(v["pressure"].as_f64().unwrap_or(f64::NAN));
-                series.velocity.push(
-                    v["velocity"]
-                        .as_array()
-                        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
-                        .unwrap_or_default(),
-                );
+                series.velocity.push(numbers_of(&v["velocity"]));
+            } else if let Some(name) = topic
+                .strip_prefix("/bodies/")
+                .and_then(|t| t.strip_suffix("/wrench"))
+            {
+                let v: serde_json::Value = serde_json::from_slice(&message.data)
+                    .map_err(|e| format!("{topic}: message is not JSON: {e}"))?;
+                let numbers = |key: &str| numbers_of(&v[key]);
+                let series = out.bodies.entry(name.to_string()).or_default();
+                series.t.push(v["t"].as_f64().unwrap_or(f64::NAN));
+                series.position.push(numbers("position"));
+                series.velocity.push(numbers("velocity"));
+                series.force.push(numbers("force"));
             } else if let Some(name) = topic.strip_prefix("/lines/") {
                 let v: serde_json::Value = serde_json::from_slice(&message.data)
                     .map_err(|e| format!("{topic}: message is not JSON: {e}"))?;
-                let numbers = |key: &str| -> Vec<f64> {
-                    v[key]
-                        .as_array()
-                        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
-                        .unwrap_or_default()
-                };
+                let numbers = |key: &str| numbers_of(&v[key]);
                 out.line_frames
                     .entry(name.to_string())
                     .or_default()
@@ -250,6 +287,14 @@ pub fn render(file: &RunFile, path: &Path) -> String {
     let _ = writeln!(s, "  topics:");
     for (topic, count) in &file.topics {
         let _ = writeln!(s, "    {topic:<32} {count} messages");
+    }
+    for (name, b) in &file.bodies {
+        let (records, moved, speed, force) = b.figures();
+        let _ = writeln!(
+            s,
+            "  body {name}: {records} records, moved up to {moved:.4e} m, peak speed {speed:.4e} \
+             m/s, peak |force| {force:.4e} N"
+        );
     }
     for p in file.probe_figures() {
         let _ = writeln!(
