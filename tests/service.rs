@@ -409,6 +409,42 @@ async fn one_gpu_worker_runs_sph_jobs_one_at_a_time_beside_cpu_jobs() {
         lumped_ran_beside_sph || rl["finished_at"].as_str() < r2["finished_at"].as_str(),
         "the lumped job waited for the SPH jobs: {rl}"
     );
+    // A posted scene may name a bundled asset: a cone playing assets/chirp.wav. Bodies run
+    // on sph-cpu (not ported to sph-gpu), and the run file records /bodies/cone.
+    let speaker = r#"
+version = 1
+method = "sph"
+duration = 0.0005
+[sph]
+dims = 1
+spacing = 0.005
+kappa = 1.0
+domain = { min = [0.0], max = [0.5] }
+walls = { default = "mirror" }
+[[sph.bodies]]
+name = "cone"
+shape = { kind = "box", min = [0.1], max = [0.12] }
+constraint = { kind = "prescribed", axis = [1.0], motion = { kind = "wav", path = "assets/chirp.wav", gain = 0.01 } }
+[[probes]]
+name = "ear"
+at = 0.2
+"#;
+    let b = server.submit(speaker).await;
+    let b = server
+        .wait_for(b["id"].as_str().unwrap(), Duration::from_secs(60), finished)
+        .await;
+    assert_eq!(
+        (b["state"].as_str(), b["backend_used"].as_str()),
+        (Some("succeeded"), Some("sph-cpu")),
+        "{b}"
+    );
+    let bytes = server.download(b["id"].as_str().unwrap()).await;
+    let options = mcap::read::Options::ValidateChunkCrcs.into();
+    let poses = mcap::read::MessageStream::new_with_options(&bytes, options)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/bodies/cone")
+        .count();
+    assert!(poses > 0, "no /bodies/cone messages");
     server.stop().await;
 }
 

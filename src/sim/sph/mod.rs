@@ -206,8 +206,8 @@ pub struct SphSolver<const D: usize> {
     lj_points: Vec<Vector<D>>,
     lj_src: Vec<(u32, u32)>,
     lj_grid: CellGrid<D>,
-    /// Impulse the fluid gave the domain's boundary particles (walls, piston), N s: with
-    /// the fluid's and the bodies' momenta it sums to the start's (no gravity).
+    /// Impulse the fluid gave the domain's dynamic boundary particles (walls, piston), N s:
+    /// with the fluid's and the bodies' momenta it sums to the start's (no gravity).
     wall_impulse: [f64; 3],
     /// The fluid's force on them at the last evaluation, N.
     wall_force: [f64; 3],
@@ -1366,8 +1366,9 @@ impl<const D: usize> SphSolver<D> {
     }
 
     /// Momentum of the fluid and of the bodies at the last half step, and the impulse the
-    /// domain's boundary particles took, N s (3 components). Without gravity, Lennard-Jones
-    /// faces or mirror walls the three sum to the start's momentum.
+    /// domain's boundary particles took, N s (3 components). Without gravity, and with only
+    /// dynamic walls (Lennard-Jones faces, mirror and Adami walls keep no account of their
+    /// impulse), the three sum to the start's momentum.
     pub fn momentum_budget(&self) -> ([f64; 3], [f64; 3], [f64; 3]) {
         let mut fluid = V3::zeros();
         for a in 0..self.n_fluid {
