@@ -635,4 +635,21 @@ density = 100
         err.contains("sph.bodies[0].shape.path") && err.contains("triangles"),
         "{err}"
     );
+    // A fine mesh on a fine lattice would take too long to turn into particles.
+    write_binary_stl(
+        &dir.path().join("fine.stl"),
+        &icosphere(V3::new(0.5, 0.5, 0.5), 0.1, 5),
+    );
+    std::fs::write(
+        &path,
+        text.replace("ball.stl", "fine.stl")
+            .replace("spacing = 0.02", "spacing = 0.002"),
+    )
+    .unwrap();
+    let err = Scene::load(&path).unwrap_err().to_string();
+    println!("fine.stl: {err}");
+    assert!(
+        err.contains("sph.bodies[0].shape") && err.contains("too long"),
+        "{err}"
+    );
 }

@@ -4,6 +4,7 @@
 use super::error::FieldError;
 use super::file::*;
 use super::{EosKind, FdtdParams, LumpedParams, Medium, Scene, SphParams};
+use crate::geometry::Shape;
 use crate::math::ideal_gas_sound_speed;
 
 /// Most particles an SPH scene may ask for (fluid and boundary together).
@@ -16,6 +17,9 @@ pub const MAX_WORK: f64 = 1e13;
 pub const MAX_CELLS: f64 = 1e9;
 /// Most probe samples one scene may record (samples × probes).
 pub const MAX_SAMPLES: f64 = 2e8;
+/// Most point–triangle tests turning one mesh into particles may take (lattice points in
+/// the mesh's box × triangles; some seconds at 1e9, on one core).
+pub const MAX_MESH_WORK: f64 = 1e9;
 /// Most points in one line.
 pub const MAX_LINE_POINTS: usize = 1_000_000;
 
@@ -639,7 +643,7 @@ fn check_body(
                 format!("a triangle mesh is 3-D; this scene is {dims}-D (use a box or sphere)"),
             );
         }
-        ShapeSpec::Triangles { .. } => match crate::geometry::Shape::from_spec(&b.shape) {
+        ShapeSpec::Triangles { .. } => match Shape::from_spec(&b.shape) {
             Ok(shape) => {
                 let (lo, hi) = shape.bounds(3);
                 let size = hi - lo;
@@ -653,6 +657,25 @@ fn check_body(
                             [lo.x, lo.y, lo.z],
                             [hi.x, hi.y, hi.z],
                             region.describe()
+                        ),
+                    );
+                } else if let Shape::Mesh(mesh) = &shape
+                    && mesh.triangles.len() as f64
+                        * (0..3)
+                            .map(|d| size[d] / spec.spacing + 2.0)
+                            .product::<f64>()
+                        > MAX_MESH_WORK
+                {
+                    c.err(
+                        &shape_path,
+                        format!(
+                            "{} triangles over the {:.3e} lattice points of the mesh's box would \
+                             take too long to turn into particles (limit {MAX_MESH_WORK:.0e} \
+                             point-triangle tests): use a coarser mesh or spacing",
+                            mesh.triangles.len(),
+                            (0..3)
+                                .map(|d| size[d] / spec.spacing + 2.0)
+                                .product::<f64>()
                         ),
                     );
                 } else if size.min() < spec.spacing {
