@@ -852,7 +852,7 @@ fn body_line(scene: &sphonic::scene::Scene, b: &sphonic::scene::BodySpec) -> Str
     match sphonic::geometry::Shape::from_spec(&b.shape) {
         Ok(shape) => {
             let mp = shape.mass_properties(dims);
-            let mass = b.mass.or(b.density.map(|d| d * mp.volume));
+            let mass = b.mass_for(mp.volume);
             format!(
                 "body {}: volume {:.4e} m³, mass {}, centre {:?} m, {constraint}, {} particles",
                 b.name,

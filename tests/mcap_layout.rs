@@ -10,6 +10,7 @@ use mcap::read::{MessageStream, Options, Summary};
 use sphonic::analysis::report::RunFile;
 use std::collections::BTreeMap;
 
+/// `sphonic run SCENE -o OUT`; SCENE relative to the repository (or absolute).
 fn run_cli(scene: &str, out: &std::path::Path) -> std::process::Output {
     sphonic()
         .arg("run")
@@ -314,13 +315,7 @@ body_rate = 10000
     )
     .unwrap();
     let path = dir.path().join("plate.mcap");
-    let out = sphonic()
-        .arg("run")
-        .arg(&scene)
-        .arg("-o")
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = run_cli(scene.to_str().unwrap(), &path);
     assert_eq!(
         out.status.code(),
         Some(0),

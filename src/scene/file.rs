@@ -487,6 +487,14 @@ pub enum ShapeSpec {
     },
 }
 
+impl BodySpec {
+    /// The body's mass for a shape of `volume` (m³): `mass` when given, else density ×
+    /// volume; none for a prescribed or fixed body given neither.
+    pub fn mass_for(&self, volume: f64) -> Option<f64> {
+        self.mass.or(self.density.map(|d| d * volume))
+    }
+}
+
 impl Default for ConstraintSpec {
     fn default() -> Self {
         ConstraintSpec::Free { spring: None }

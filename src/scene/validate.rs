@@ -660,22 +660,19 @@ fn check_body(
                         ),
                     );
                 } else if let Shape::Mesh(mesh) = &shape
-                    && mesh.triangles.len() as f64
+                    && let work = mesh.triangles.len() as f64
                         * (0..3)
                             .map(|d| size[d] / spec.spacing + 2.0)
                             .product::<f64>()
-                        > MAX_MESH_WORK
+                    && work > MAX_MESH_WORK
                 {
                     c.err(
                         &shape_path,
                         format!(
-                            "{} triangles over the {:.3e} lattice points of the mesh's box would \
-                             take too long to turn into particles (limit {MAX_MESH_WORK:.0e} \
-                             point-triangle tests): use a coarser mesh or spacing",
+                            "{} triangles over the lattice points of the mesh's box need \
+                             {work:.3e} point-triangle tests to turn into particles, too long \
+                             (limit {MAX_MESH_WORK:.0e}): use a coarser mesh or spacing",
                             mesh.triangles.len(),
-                            (0..3)
-                                .map(|d| size[d] / spec.spacing + 2.0)
-                                .product::<f64>()
                         ),
                     );
                 } else if size.min() < spec.spacing {

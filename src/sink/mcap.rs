@@ -122,6 +122,12 @@ const POINT_CLOUD_SCHEMA: &str = r#"{
   }
 }"#;
 
+/// A foxglove Time `{sec, nsec}` for simulated time t (the same ns as the log time).
+fn foxglove_time(t: f64) -> serde_json::Value {
+    let ns = crate::math::seconds_to_ns(t);
+    serde_json::json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
 /// Writes the JSON of one probe reading at time `t`, velocity cut to `dims` components.
 pub fn encode_probe(
     out: &mut Vec<u8>,
@@ -360,11 +366,10 @@ impl Sink for McapRecorder {
     fn bodies(&mut self, bodies: &[BodyState]) -> Result<(), String> {
         let d = self.dims;
         for (i, b) in bodies.iter().enumerate().take(self.bodies.len()) {
-            let ns = crate::math::seconds_to_ns(b.time);
             let [x, y, z] = b.position;
             let [qx, qy, qz, qw] = b.orientation;
             let pose = serde_json::json!({
-                "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
+                "timestamp": foxglove_time(b.time),
                 "parent_frame_id": "sim",
                 "child_frame_id": b.name,
                 "translation": {"x": x, "y": y, "z": z},
@@ -429,14 +434,13 @@ impl Sink for McapRecorder {
                 bytes.extend_from_slice(&value.to_le_bytes());
             }
         }
-        let ns = crate::math::seconds_to_ns(f.time);
         let fields: Vec<serde_json::Value> = POINT_FIELDS
             .iter()
             .enumerate()
             .map(|(i, name)| serde_json::json!({"name": name, "offset": 4 * i, "type": FLOAT32}))
             .collect();
         let message = serde_json::json!({
-            "timestamp": {"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000},
+            "timestamp": foxglove_time(f.time),
             "frame_id": "sim",
             "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
             "point_stride": stride,

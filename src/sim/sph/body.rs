@@ -95,9 +95,7 @@ impl Body {
     /// by the solver (`first`, `offsets`, `normals` or `surface`).
     pub fn new(spec: &BodySpec, shape: &Shape, dims: usize) -> Body {
         let mp = shape.mass_properties(dims);
-        let mass = spec
-            .mass
-            .unwrap_or_else(|| spec.density.unwrap_or(0.0) * mp.volume);
+        let mass = spec.mass_for(mp.volume).unwrap_or(0.0);
         let inertia = match spec.inertia.len() {
             1 => Matrix3::from_diagonal(&V3::new(
                 mp.inertia[(0, 0)].max(1e-30),
