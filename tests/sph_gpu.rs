@@ -115,9 +115,13 @@ fn compare(scene: &Scene, g: device::Gpu, naive_too: bool) -> (u64, f64, Option<
 
 /// The bundled 1-D piston scene with the piston speed for a 1 Pa (94 dB) step.
 fn piston_1pa() -> Scene {
+    parse(&piston_1pa_text())
+}
+
+fn piston_1pa_text() -> String {
     let text = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
     let u0 = 1.0 / (1.204 * 343.25);
-    parse(&text.replace("velocity = 0.01,", &format!("velocity = {u0},")))
+    text.replace("velocity = 0.01,", &format!("velocity = {u0},"))
 }
 
 /// Reference: sph-cpu (f64) on the same particles. Measure: relative L2 of every probe's
@@ -147,6 +151,10 @@ fn piston_1d_matches_the_cpu_at_1_pa_and_the_naive_form_does_not() {
 /// viscosity α = 0.1 (inviscid, these small 3-D boxes grow a mode after ~1000 steps on both
 /// solvers alike: |p'| reaches 40 Pa by step 2000).
 fn pulse_box(dims: usize, walls: &str) -> Scene {
+    parse(&pulse_box_text(dims, walls))
+}
+
+fn pulse_box_text(dims: usize, walls: &str) -> String {
     let (spacing, min, max, center, probes) = match dims {
         2 => (
             0.005,
@@ -196,7 +204,7 @@ diagnostics_rate = 5000
     for (k, p) in probes.iter().enumerate() {
         text.push_str(&format!("[[probes]]\nname = \"p{k}\"\nat = {p}\n"));
     }
-    parse(&text)
+    text
 }
 
 /// Reference: sph-cpu. Measure: worst relative L2 of the probes over 2000 steps of a 1 Pa
@@ -222,15 +230,58 @@ fn pulses_in_2d_and_3d_boxes_match_the_cpu_at_1_pa() {
     }
 }
 
-/// Reference: a closed box of gas at rest stays at rest (the CPU issue's resting-box test,
-/// with continuity density: summation density is not ported). Measure: max |v| / c0 over
-/// 2000 steps, 2-D and 3-D dynamic walls. Tolerance: 1e-4, as on the CPU.
+/// Reference: sph-cpu with summation density (Eq. 63). Measure: worst relative L2 of the
+/// probes at 1 Pa: the 1-D piston (mirror walls, 2060 steps) and 2000 steps of the 2-D
+/// (dynamic walls) and 3-D (corner mirror, Adami walls) pulse boxes. Tolerance: 1e-3. The
+/// GPU sums the change of each pair's kernel since t = 0 (density.wgsl); summing absolute
+/// densities in float32 (the naive form) must miss it on the piston.
+#[test]
+fn summation_density_matches_the_cpu_at_1_pa() {
+    let Some(g) = gpu() else { return };
+    let summation =
+        |text: String| parse(&text.replace("[sph]\n", "[sph]\ndensity = \"summation\"\n"));
+    let piston = summation(piston_1pa_text());
+    let (steps, l2, naive, peak) = compare(&piston, g, true);
+    let naive = naive.unwrap();
+    println!(
+        "1-D piston, summation, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e} (perturbation), {naive:.3e} (naive float32)"
+    );
+    assert!(steps >= 2000);
+    assert!(
+        l2 < 1e-3,
+        "summation, 1-D piston: relative L2 {l2:.3e} ≥ 1e-3"
+    );
+    assert!(
+        naive > 1e-3,
+        "the naive float32 summation matched the CPU ({naive:.3e}); the test no longer shows the failure"
+    );
+    for (dims, walls) in [(2, "dynamic"), (3, "mirror-corner"), (3, "adami")] {
+        let scene = summation(pulse_box_text(dims, walls));
+        let g = device::acquire(true).unwrap();
+        let (steps, l2, _, peak) = compare(&scene, g, false);
+        println!(
+            "{dims}-D {walls} pulse, summation, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+        );
+        assert!(steps >= 2000);
+        assert!(
+            l2 < 1e-3,
+            "summation, {dims}-D {walls}: relative L2 {l2:.3e} ≥ 1e-3"
+        );
+    }
+}
+
+/// Reference: a closed box of gas at rest stays at rest (the CPU issue's resting-box test).
+/// Measure: max |v| / c0 over 2000 steps, 2-D and 3-D dynamic walls, continuity and
+/// summation density (the density rebuilt from positions every step). Tolerance: 1e-4, as
+/// on the CPU.
 #[test]
 fn resting_box_stays_at_rest_on_the_gpu() {
     let Some(_) = gpu() else { return };
-    for (dims, min, max) in [
-        (2, "[0.0, 0.0]", "[0.1, 0.1]"),
-        (3, "[0.0, 0.0, 0.0]", "[0.02, 0.02, 0.02]"),
+    for (dims, min, max, density) in [
+        (2, "[0.0, 0.0]", "[0.1, 0.1]", "continuity"),
+        (3, "[0.0, 0.0, 0.0]", "[0.02, 0.02, 0.02]", "continuity"),
+        (2, "[0.0, 0.0]", "[0.1, 0.1]", "summation"),
+        (3, "[0.0, 0.0, 0.0]", "[0.02, 0.02, 0.02]", "summation"),
     ] {
         let dt = 0.3 * 1.3 * 0.0025 / 343.25;
         let scene = parse(&format!(
@@ -243,6 +294,7 @@ dims = {dims}
 spacing = 0.0025
 kappa = 1.3
 dt = {dt}
+density = "{density}"
 domain = {{ min = {min}, max = {max} }}
 walls = {{ default = "dynamic" }}
 [output]
@@ -259,11 +311,12 @@ diagnostics_rate = 20000
         let (bytes, per_particle) = solver.device_bytes();
         let (fluid, all) = solver.particle_counts();
         println!(
-            "{dims}-D box: {bytes} bytes of device memory, {per_particle:.1} per particle, {:.1} per fluid particle ({fluid} of {all})",
+            "{dims}-D box, {density} density: {bytes} bytes of device memory, {per_particle:.1} per particle, {:.1} per fluid particle ({fluid} of {all})",
             bytes as f64 / fluid as f64
         );
-        // Budget (issue 4): at most 128 bytes per particle in 3-D.
-        if dims == 3 {
+        // Budget (issue 4): at most 128 bytes per particle in 3-D with the default settings
+        // (continuity density; summation keeps 32 more per particle).
+        if dims == 3 && density == "continuity" {
             assert!(
                 per_particle <= 128.0,
                 "{per_particle:.1} bytes per particle"
@@ -276,12 +329,15 @@ diagnostics_rate = 20000
             .map(|d| d.figures["max_speed_over_c0"].as_f64().unwrap())
             .fold(0.0, f64::max);
         println!(
-            "{dims}-D resting box on the GPU: {} steps, max |v|/c0 = {max_v:.3e}",
+            "{dims}-D resting box on the GPU, {density} density: {} steps, max |v|/c0 = {max_v:.3e}",
             s.steps
         );
         assert_eq!(s.outcome, Outcome::Succeeded);
         assert!(s.steps >= 2000);
-        assert!(max_v < 1e-4, "{dims}-D: max |v|/c0 = {max_v:.3e} ≥ 1e-4");
+        assert!(
+            max_v < 1e-4,
+            "{dims}-D, {density}: max |v|/c0 = {max_v:.3e} ≥ 1e-4"
+        );
     }
 }
 
@@ -341,7 +397,6 @@ fn unported_features_are_refused_by_name() {
         "walls = { default = \"mirror\" }",
         "walls = { default = \"lennard-jones\" }",
     ));
-    let summation = parse(&text.replace("kappa = 1.0", "kappa = 1.0\ndensity = \"summation\""));
     let fp = parse(&text.replace(
         "walls = { default = \"mirror\" }",
         "walls = { default = \"first-principle-lattice\" }",
@@ -349,7 +404,6 @@ fn unported_features_are_refused_by_name() {
     for (scene, what) in [
         (lj, "lennard-jones"),
         (fp, "first-principle-lattice"),
-        (summation, "summation"),
         (bundled("sph-helium-1d.toml"), "several media"),
         (
             parse(&text.replace("kappa = 1.0", "kappa = 1.0\nvariable_h = true")),
@@ -361,4 +415,58 @@ fn unported_features_are_refused_by_name() {
             Ok(_) => panic!("sph-gpu accepted a scene with {what}"),
         }
     }
+}
+
+/// Reference: the exact Riemann solution of Sod's problem (PHYSICS.md §4), and sph-cpu on
+/// the same scene. Measure: L1 error of the density along /lines/tube at t = 0.2, relative
+/// to the exact profile's L1 norm, bundled sph-sod-1d (summation density, α = 1, β = 2):
+/// a flow, where particles leave their rest neighbours (density.wgsl's missing-pair
+/// correction) and float32's absolute errors matter less than at 1 Pa. Tolerance: 5 %, as
+/// on the CPU, and within 0.05 points of the CPU's error.
+#[test]
+fn sod_shock_tube_with_summation_density_on_the_gpu() {
+    let Some(g) = gpu() else { return };
+    use sphonic::analysis::reference::RiemannSolution;
+    let scene = bundled("sph-sod-1d.toml");
+    let exact = RiemannSolution::sod(scene.medium.gamma);
+    let l1 = |rec: &MemorySink| {
+        let line = &rec.lines.last().unwrap()[0];
+        assert!(
+            (line.time - 0.2).abs() < 1e-3,
+            "last line at t = {}",
+            line.time
+        );
+        let (mut err, mut norm) = (0.0, 0.0);
+        for (x, rho) in line.positions.iter().zip(&line.density) {
+            let want = exact.sample((x[0] - 0.5) / line.time).density;
+            err += (rho - want).abs();
+            norm += want.abs();
+        }
+        err / norm
+    };
+    let mut cpu = sim::build(&scene, Backend::SphCpu).unwrap();
+    let (c, cs) = run(&scene, cpu.as_mut());
+    assert_eq!(cs.outcome, Outcome::Succeeded);
+    let mut solver = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+    let (gp, gs) = run(&scene, &mut solver);
+    assert_eq!(gs.outcome, Outcome::Succeeded, "{:?}", gs.outcome);
+    let (l1_cpu, l1_gpu) = (l1(&c), l1(&gp));
+    println!(
+        "Sod density L1 at t = 0.2: sph-gpu {:.3} %, sph-cpu {:.3} % ({} and {} steps)",
+        100.0 * l1_gpu,
+        100.0 * l1_cpu,
+        gs.steps,
+        cs.steps
+    );
+    assert!(
+        l1_gpu < 0.05,
+        "sph-gpu: density L1 {:.3} % ≥ 5 %",
+        100.0 * l1_gpu
+    );
+    assert!(
+        (l1_gpu - l1_cpu).abs() < 5e-4,
+        "sph-gpu {:.3} % against sph-cpu {:.3} %",
+        100.0 * l1_gpu,
+        100.0 * l1_cpu
+    );
 }

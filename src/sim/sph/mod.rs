@@ -277,6 +277,9 @@ pub(crate) struct Setup {
     pub piston: Option<(Face, Motion)>,
     pub probes: Vec<[f64; 3]>,
     pub density_mode: DensityMode,
+    /// Summation density only: each fluid particle's summed density at t = 0 less ρ0, in
+    /// f64 (the GPU solver adds the change of its kernel sum since then).
+    pub rest_excess: Vec<f64>,
     pub pressure_mode: PressureMode,
     /// The first face-force wall (Lennard-Jones, Monaghan, first-principle), if any.
     pub face_wall: Option<WallModel>,
@@ -809,6 +812,16 @@ impl<const D: usize> SphSolver<D> {
             piston: self.piston.clone(),
             probes: self.probes.iter().map(to3).collect(),
             density_mode: self.density_mode,
+            rest_excess: match self.density_mode {
+                DensityMode::Continuity => Vec::new(),
+                DensityMode::Summation => {
+                    let faces = self.face_walls_now();
+                    (0..self.n_fluid)
+                        .into_par_iter()
+                        .map(|a| self.summed_density(a, &faces) - self.rho0)
+                        .collect()
+                }
+            },
             pressure_mode: self.pressure_mode,
             face_wall: self.face_walls.first().map(|&(_, m)| m),
             images: self.ghost_src.len(),
@@ -1190,47 +1203,49 @@ impl<const D: usize> SphSolver<D> {
     /// Stage `density` (summation, Eq. 63) for fluid particles; images follow their sources.
     fn summation_density(&mut self) {
         let faces = self.face_walls_now();
-        let (integrals, lattice) = (&self.face_integrals, &self.lattice_integrals);
-        let kernel = self.kernel;
-        let support = kernel.support();
-        let (grid, mass, all_mass) = (&self.grid, &self.mass, &self.all_mass);
-        let all_pos = &self.all_pos;
-        let (variable_h, all_h, h_max) = (self.variable_h, &self.all_h, self.h_max);
-        self.rho_now[..self.n_fluid]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(a, rho)| {
-                let mut sum;
-                if variable_h {
-                    // Pairs at the mean h̄_ab (Eq. 92).
-                    let ha = all_h[a];
-                    sum = mass[a] * kernel.value_at(0.0, ha);
-                    let reach = kernel.support_at(0.5 * (ha + h_max));
-                    grid.for_each_neighbor(&all_pos[a], all_pos, reach, |b, _, r| {
-                        sum += all_mass[b] * kernel.value_at(r, 0.5 * (ha + all_h[b]))
-                    });
-                } else {
-                    sum = mass[a] * kernel.value(0.0);
-                    grid.for_each_neighbor(&all_pos[a], all_pos, support, |b, _, r| {
-                        sum += all_mass[b] * kernel.value(r)
-                    });
-                }
-                // Near a first-principle face the sum covers only the fluid's part γ of the
-                // kernel: divide it out (each face's missing part subtracted).
-                let mut gamma = 1.0;
-                for f in &faces {
-                    let dist = f.inward * (all_pos[a][f.axis] - f.plane);
-                    match f.model {
-                        WallModel::FirstPrinciple => gamma -= 1.0 - integrals.completeness(dist),
-                        WallModel::FirstPrincipleLattice => {
-                            gamma -= 1.0 - lattice.completeness(dist)
-                        }
-                        _ => {}
-                    }
-                }
-                *rho = sum / gamma.max(0.25);
-            });
+        let summed: Vec<f64> = (0..self.n_fluid)
+            .into_par_iter()
+            .map(|a| self.summed_density(a, &faces))
+            .collect();
+        self.rho_now[..self.n_fluid].copy_from_slice(&summed);
         self.values_fresh = false;
+    }
+
+    /// Fluid particle a's summation density (Eq. 63) over the current neighbours: itself,
+    /// fluid, boundary particles and images; near a first-principle face divided by the
+    /// fluid's part γ of the kernel.
+    fn summed_density(&self, a: usize, faces: &[FaceWall]) -> f64 {
+        let kernel = self.kernel;
+        let (grid, all_mass, all_pos) = (&self.grid, &self.all_mass, &self.all_pos);
+        let mut sum;
+        if self.variable_h {
+            // Pairs at the mean h̄_ab (Eq. 92).
+            let (all_h, ha) = (&self.all_h, self.all_h[a]);
+            sum = self.mass[a] * kernel.value_at(0.0, ha);
+            let reach = kernel.support_at(0.5 * (ha + self.h_max));
+            grid.for_each_neighbor(&all_pos[a], all_pos, reach, |b, _, r| {
+                sum += all_mass[b] * kernel.value_at(r, 0.5 * (ha + all_h[b]))
+            });
+        } else {
+            sum = self.mass[a] * kernel.value(0.0);
+            grid.for_each_neighbor(&all_pos[a], all_pos, kernel.support(), |b, _, r| {
+                sum += all_mass[b] * kernel.value(r)
+            });
+        }
+        // Near a first-principle face the sum covers only the fluid's part γ of the
+        // kernel: divide it out (each face's missing part subtracted).
+        let mut gamma = 1.0;
+        for f in faces {
+            let dist = f.inward * (all_pos[a][f.axis] - f.plane);
+            match f.model {
+                WallModel::FirstPrinciple => gamma -= 1.0 - self.face_integrals.completeness(dist),
+                WallModel::FirstPrincipleLattice => {
+                    gamma -= 1.0 - self.lattice_integrals.completeness(dist)
+                }
+                _ => {}
+            }
+        }
+        sum / gamma.max(0.25)
     }
 
     /// Stage `interactions`: rates of every real particle, gathered over its neighbours.

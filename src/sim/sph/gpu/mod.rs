@@ -1,17 +1,17 @@
 //! `sph-gpu`: the SPH solver on wgpu compute shaders, float32 with perturbation variables.
 //!
 //! The step is the CPU solver's list of stages, each a WGSL kernel (shaders/*.wgsl, one per
-//! kernel, all appended to common.wgsl): `interactions`, `time_step` (a reduction), then
-//! `leapfrog` (with the health check) and `neighbours` (mirror images, cell index and count,
-//! prefix sum, counting sort). Particle arrays never leave the device during a run; the
-//! host reads back the time step and health flags each step (a few bytes), probe samples,
-//! and, when asked, diagnostics and snapshots.
+//! kernel, all appended to common.wgsl): `density` (summation only), `walls` (Adami only),
+//! `interactions`, `time_step` (a reduction), then `leapfrog` (with the health check) and
+//! `neighbours` (mirror images, cell index and count, prefix sum, counting sort). Particle
+//! arrays never leave the device during a run; the host reads back the time step and health
+//! flags each step (a few bytes), probe samples, and, when asked, diagnostics and snapshots.
 //!
 //! Both solvers start from the same particles: `SphSolver::setup` builds them. What this
-//! backend runs: continuity density, artificial viscosity, energy, ideal gas (gauge) and
-//! Tait, XSPH, gravity, CFL or fixed dt, pistons, dynamic, mirror (free-slip, no-slip,
-//! corner) and Adami walls. Scenes that need Lennard-Jones walls or summation density are
-//! refused with a clear error (they run on `sph-cpu`).
+//! backend runs: continuity and summation density, artificial viscosity, energy, ideal gas
+//! (gauge) and Tait, XSPH, gravity, CFL or fixed dt, pistons, dynamic, mirror (free-slip,
+//! no-slip, corner) and Adami walls. Scenes that need the other wall models, several media,
+//! variable h or rigid bodies are refused with a clear error (they run on `sph-cpu`).
 
 pub mod device;
 pub mod params;
@@ -29,7 +29,7 @@ const WG: u32 = 256;
 const COMMON: &str = include_str!("shaders/common.wgsl");
 
 /// Every kernel: (file stem, entry point, source without the common header).
-pub const KERNELS: [(&str, &str, &str); 11] = [
+pub const KERNELS: [(&str, &str, &str); 12] = [
     (
         "images",
         "images_build",
@@ -61,15 +61,26 @@ pub const KERNELS: [(&str, &str, &str); 11] = [
         include_str!("shaders/sample.wgsl"),
     ),
     ("walls", "adami_walls", include_str!("shaders/walls.wgsl")),
+    ("density", "density", include_str!("shaders/density.wgsl")),
 ];
+
+/// Indices into `KERNELS` of the kernels a step dispatches by name.
+mod stage {
+    pub const INTERACTIONS: usize = 6;
+    pub const TIME_STEP: usize = 7;
+    pub const LEAPFROG: usize = 8;
+    pub const SAMPLE: usize = 9;
+    pub const WALLS: usize = 10;
+    pub const DENSITY: usize = 11;
+}
 
 /// The full WGSL text of a kernel file (the common header, then the kernel).
 pub fn shader_source(kernel: &str) -> String {
     format!("{COMMON}\n{kernel}")
 }
 
-/// Storage bindings 1..=16 of common.wgsl.
-const STORAGE_BINDINGS: u32 = 16;
+/// Storage bindings 1..=17 of common.wgsl.
+const STORAGE_BINDINGS: u32 = 17;
 
 /// How the float32 state is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -98,9 +109,6 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
     }
     if setup.bodies > 0 {
         return Some("rigid bodies are not ported to sph-gpu yet; use sph-cpu".into());
-    }
-    if setup.density_mode == DensityMode::Summation {
-        return Some("summation density is not ported to sph-gpu yet; use sph-cpu".into());
     }
     None
 }
@@ -263,6 +271,7 @@ impl GpuSph {
             n_points: 0,
             gravity: v4(s.gravity),
             check_tolerance: (0.5 * s.spacing) as f32,
+            summation: (s.density_mode == DensityMode::Summation) as u32,
             ..Params::default()
         };
         if s.mirrors.len() > 6 {
@@ -294,6 +303,22 @@ impl GpuSph {
                 [r, e, r, e]
             })
             .collect();
+        // Summation density (stage `density`): each fluid particle's f64 excess at t = 0,
+        // and every real particle's displacement at t = 0.
+        let mut rest: Vec<[f32; 4]> = Vec::new();
+        if s.density_mode == DensityMode::Summation {
+            rest = (0..n)
+                .flat_map(|a| {
+                    let r = s.rest_excess.get(a).copied().unwrap_or(0.0) as f32;
+                    [
+                        [r, 0.0, 0.0, 0.0],
+                        [disp[a][0], disp[a][1], disp[a][2], 0.0],
+                    ]
+                })
+                .collect();
+        } else {
+            rest.push([0.0; 4]);
+        }
         let n_points = s
             .probes
             .len()
@@ -354,6 +379,7 @@ impl GpuSph {
             zeroed("block_sums", 4 * blocks),
             zeroed("points", 16 * n_points as u64),
             zeroed("samples", 32 * n_points as u64),
+            init("rest", bytemuck::cast_slice(&rest)),
         ];
         let bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + params_buf.size();
         let mut entries = vec![wgpu::BindGroupLayoutEntry {
@@ -468,6 +494,9 @@ impl GpuSph {
         };
         solver.set_planes(0.0);
         solver.initial_neighbours()?;
+        if solver.p.summation == 1 {
+            solver.record_rest_sums();
+        }
         Ok(solver)
     }
 
@@ -687,8 +716,20 @@ impl GpuSph {
         self.dispatch(pass, 4, cells, true);
         self.dispatch(pass, 5, items, true);
         if !self.probes.is_empty() {
-            self.dispatch(pass, 9, self.probes.len() as u32, true);
+            self.dispatch(pass, stage::SAMPLE, self.probes.len() as u32, true);
         }
+    }
+
+    /// Records the rates of the state at t: summation density (when the scene asks for
+    /// it), Adami walls from the fluid (when it has any), then interactions.
+    fn record_rates(&self, pass: &mut wgpu::ComputePass) {
+        if self.p.summation == 1 {
+            self.dispatch(pass, stage::DENSITY, self.n_fluid as u32, false);
+        }
+        if self.adami {
+            self.dispatch(pass, stage::WALLS, self.n as u32, false);
+        }
+        self.dispatch(pass, stage::INTERACTIONS, self.n as u32, false);
     }
 
     /// What a step's readback holds: counters, then the probe samples.
@@ -732,6 +773,22 @@ impl GpuSph {
             &copies,
         );
         self.absorb(&data).map(|_| ())
+    }
+
+    /// Summation density: the kernel sums over each fluid particle's rest pairs, and their
+    /// count, at t = 0 (stage `density` in its setup mode).
+    fn record_rest_sums(&mut self) {
+        self.p.rest_setup = 1;
+        self.write_params_now();
+        let n_fluid = self.n_fluid as u32;
+        self.submit_and_read(
+            "rest sums",
+            false,
+            |pass| self.dispatch(pass, stage::DENSITY, n_fluid, false),
+            &[],
+        );
+        self.p.rest_setup = 0;
+        self.write_params_now();
     }
 
     /// Reads every fluid particle's (origin + displacement, velocity, stored thermo).
@@ -832,7 +889,7 @@ impl GpuSph {
         let np = points.len() as u32;
         let data = self.run_and_read(
             "sample",
-            |pass| self.dispatch(pass, 9, np, true),
+            |pass| self.dispatch(pass, stage::SAMPLE, np, true),
             &self.buf.samples,
             32 * points.len() as u64,
         );
@@ -915,18 +972,14 @@ impl Simulation for GpuSph {
             (counter::FIRST_BAD, u32::MAX),
         ]);
         let (n, n_fluid) = (self.n as u32, self.n_fluid as u32);
-        let adami = self.adami;
         let dt = match self.fixed_dt {
             Some(dt) => dt,
             None => {
                 let c = Self::counters_of(&self.run_and_read(
                     "interactions",
                     |pass| {
-                        if adami {
-                            self.dispatch(pass, 10, n, false);
-                        }
-                        self.dispatch(pass, 6, n, false);
-                        self.dispatch(pass, 7, n_fluid, false);
+                        self.record_rates(pass);
+                        self.dispatch(pass, stage::TIME_STEP, n_fluid, false);
                     },
                     &self.buf.counters,
                     4 * counter::COUNT as u64,
@@ -971,12 +1024,9 @@ impl Simulation for GpuSph {
             true,
             |pass| {
                 if fixed {
-                    if adami {
-                        self.dispatch(pass, 10, n, false);
-                    }
-                    self.dispatch(pass, 6, n, false);
+                    self.record_rates(pass);
                 }
-                self.dispatch(pass, 8, n, true);
+                self.dispatch(pass, stage::LEAPFROG, n, true);
                 self.record_neighbours_and_probes(pass);
             },
             &copies,

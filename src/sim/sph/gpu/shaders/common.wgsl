@@ -43,6 +43,10 @@ struct Params {
     kick: f32,
     first: u32,
     check_tolerance: f32, // half a spacing: how far a fluid particle may pass a wall
+    summation: u32,       // 1: summation density (stage `density`)
+    rest_setup: u32,      // 1: stage `density` records the rest sums instead
+    pad0: u32,
+    pad1: u32,
     piston_v_mid: vec4<f32>,
     piston_v_next: vec4<f32>,
     piston_x_next: vec4<f32>,
@@ -84,6 +88,10 @@ struct Params {
 @group(0) @binding(14) var<storage, read_write> block_sums: array<u32>;
 @group(0) @binding(15) var<storage, read_write> points: array<vec4<f32>>;
 @group(0) @binding(16) var<storage, read_write> samples: array<vec4<f32>>;
+// Summation density, two rows per real particle: (summed density at t = 0 less rho0 from
+// the f64 setup, kernel sum over its rest pairs found at t = 0, their count, 0) for fluid
+// particles, and (displacement at t = 0, 0).
+@group(0) @binding(17) var<storage, read_write> rest: array<vec4<f32>>;
 
 // A flat invocation index over a 2-D dispatch (past 65 535 workgroups in x).
 fn flat_index(wg: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {

@@ -42,6 +42,8 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         vel_half[a] = P.piston_v_mid;
         vel_now[a] = P.piston_v_next;
         x = P.piston_x_next.xyz;
+        // Summation density keeps the f64 positions' residuals (density.wgsl).
+        if (P.summation == 1u) { x = x + rest[2u * a + 1u].xyz; }
         disp[a] = vec4<f32>(x, disp[a].w);
     }
     // Health: finite values, density within 1e-3 .. 1e3 rho0, positive internal energy,
