@@ -470,3 +470,74 @@ fn sod_shock_tube_with_summation_density_on_the_gpu() {
         100.0 * l1_cpu
     );
 }
+
+/// A solver whose device fails after `after` steps (the fault a lost device or a failed
+/// readback records).
+struct FailingAfter {
+    inner: GpuSph,
+    after: u64,
+}
+
+impl Simulation for FailingAfter {
+    fn info(&self) -> sim::SimInfo {
+        self.inner.info()
+    }
+    fn time(&self) -> f64 {
+        self.inner.time()
+    }
+    fn steps(&self) -> u64 {
+        self.inner.steps()
+    }
+    fn step(&mut self) -> Result<sim::StepStats, sim::SimError> {
+        let stats = self.inner.step()?;
+        if self.inner.steps() == self.after {
+            self.inner
+                .device()
+                .report_fault("injected by the test".into());
+        }
+        Ok(stats)
+    }
+    fn sample(&mut self, frame: &mut sim::probe::ProbeFrame) {
+        self.inner.sample(frame)
+    }
+    fn sample_lines(&mut self, lines: &mut [sim::probe::LineFrame]) {
+        self.inner.sample_lines(lines)
+    }
+    fn health(&self) -> sim::probe::Health {
+        self.inner.health()
+    }
+    fn fault(&self) -> Option<String> {
+        self.inner.fault()
+    }
+}
+
+/// A device that fails mid-run (lost, out of memory, a readback that fails) ends the run as
+/// failed, naming the GPU and the fault, with what was recorded before it kept and nothing
+/// recorded after it; it does not panic and is not called a divergence.
+#[test]
+fn a_device_fault_ends_the_run_as_failed_keeping_what_it_recorded() {
+    let Some(g) = gpu() else { return };
+    let scene = piston_1pa();
+    let inner = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+    let mut solver = FailingAfter { inner, after: 500 };
+    let (rec, summary) = run(&scene, &mut solver);
+    let Outcome::Failed { error } = &summary.outcome else {
+        panic!("outcome {:?}", summary.outcome)
+    };
+    println!(
+        "{error}; {} probe samples kept, {} steps",
+        summary.probe_samples, summary.steps
+    );
+    assert!(
+        error.contains("the GPU failed") && error.contains("injected by the test"),
+        "{error}"
+    );
+    assert_eq!(summary.steps, 500);
+    let t_fail = solver.time();
+    assert!(summary.probe_samples > 0);
+    let last = rec.frames.last().unwrap().time;
+    assert!(
+        last < t_fail,
+        "a sample at {last} s, at or after the fault at {t_fail} s"
+    );
+}

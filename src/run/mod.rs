@@ -246,7 +246,7 @@ impl LoopState {
             Ok(()) => Outcome::Succeeded,
             Err(Stop::Cancelled) => Outcome::Cancelled,
             Err(Stop::Diverged(d)) => Outcome::Diverged(d),
-            Err(Stop::Sink(error)) => Outcome::Failed { error },
+            Err(Stop::Failed(error)) => Outcome::Failed { error },
         }
     }
 
@@ -266,6 +266,7 @@ impl LoopState {
             match sim.step() {
                 Ok(_) => {}
                 Err(SimError::Diverged(d)) => return Err(Stop::Diverged(d)),
+                Err(e @ SimError::Device(_)) => return Err(Stop::Failed(e.to_string())),
             }
             std::mem::swap(&mut self.prev, &mut self.cur);
             sim.sample(&mut self.cur);
@@ -286,6 +287,7 @@ impl LoopState {
         started: Instant,
     ) -> Result<(), Stop> {
         let t = self.cur.time;
+        trusted(sim)?;
         if let Some(i) = self.cur.first_non_finite() {
             return Err(Stop::Diverged(Divergence {
                 step: sim.steps(),
@@ -298,13 +300,14 @@ impl LoopState {
             let ts = self.samples.next_time();
             ProbeFrame::interpolate(&self.prev, &self.cur, ts, &mut self.out);
             for sink in sinks.iter_mut() {
-                sink.probes(&self.out).map_err(Stop::Sink)?;
+                sink.probes(&self.out).map_err(Stop::Failed)?;
             }
             self.probe_samples += 1;
             self.samples.advance();
         }
         if !self.lines.is_empty() && self.lines_clock.due(t) {
             sim.sample_lines(&mut self.lines);
+            trusted(sim)?;
             if let Some(i) = self.lines.iter().position(|l| !l.is_finite()) {
                 return Err(Stop::Diverged(Divergence {
                     step: sim.steps(),
@@ -314,7 +317,7 @@ impl LoopState {
                 }));
             }
             for sink in sinks.iter_mut() {
-                sink.lines(&self.lines).map_err(Stop::Sink)?;
+                sink.lines(&self.lines).map_err(Stop::Failed)?;
             }
             self.line_frames += 1;
             self.lines_clock.skip_past(t);
@@ -324,6 +327,7 @@ impl LoopState {
         {
             clock.skip_past(t);
             if sim.snapshot(&mut self.field) {
+                trusted(sim)?;
                 if let Some(i) = self.field.pressure.iter().position(|p| !p.is_finite()) {
                     return Err(Stop::Diverged(Divergence {
                         step: sim.steps(),
@@ -334,7 +338,7 @@ impl LoopState {
                     }));
                 }
                 for sink in sinks.iter_mut() {
-                    sink.field(&self.field).map_err(Stop::Sink)?;
+                    sink.field(&self.field).map_err(Stop::Failed)?;
                 }
                 self.field_frames += 1;
             }
@@ -346,12 +350,13 @@ impl LoopState {
             sim.bodies(&mut self.bodies);
             if !self.bodies.is_empty() {
                 for sink in sinks.iter_mut() {
-                    sink.bodies(&self.bodies).map_err(Stop::Sink)?;
+                    sink.bodies(&self.bodies).map_err(Stop::Failed)?;
                 }
             }
         }
         if self.diagnostics_clock.due(t) {
             let health = sim.health();
+            trusted(sim)?;
             if !health.total_energy().is_finite() {
                 return Err(Stop::Diverged(Divergence {
                     step: sim.steps(),
@@ -380,7 +385,7 @@ impl LoopState {
                     .collect(),
             };
             for sink in sinks.iter_mut() {
-                sink.diagnostics(&d).map_err(Stop::Sink)?;
+                sink.diagnostics(&d).map_err(Stop::Failed)?;
             }
             self.last_health = Some(health);
             self.diagnostics_clock.skip_past(t);
@@ -420,8 +425,17 @@ fn steps_per_second(steps: u64, seconds: f64) -> f64 {
     }
 }
 
+/// A failed device's values are not recorded: the run ends as failed.
+fn trusted(sim: &dyn Simulation) -> Result<(), Stop> {
+    match sim.fault() {
+        Some(f) => Err(Stop::Failed(SimError::Device(f).to_string())),
+        None => Ok(()),
+    }
+}
+
 enum Stop {
     Cancelled,
     Diverged(Divergence),
-    Sink(String),
+    /// Something outside the physics failed: a sink could not write, or the device.
+    Failed(String),
 }

@@ -648,7 +648,9 @@ mod tests {
         let mut s = Fdtd::new(&tube(100, 1.05));
         s.p[50] = 1.0;
         let err = (0..100_000).find_map(|_| s.step().err()).expect("diverges");
-        let SimError::Diverged(d) = err;
+        let SimError::Diverged(d) = err else {
+            panic!("{err}")
+        };
         println!("{d}");
         assert!(d.cause.contains("Courant"), "{}", d.cause);
     }

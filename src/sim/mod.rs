@@ -50,6 +50,10 @@ impl fmt::Display for Divergence {
 pub enum SimError {
     #[error("{0}")]
     Diverged(Divergence),
+    /// The device a solver runs on failed (lost, out of memory, an error it reported): the
+    /// run ends as failed, not diverged, keeping what it recorded.
+    #[error("the GPU failed: {0}")]
+    Device(String),
 }
 
 /// Which implementation runs a scene.
@@ -119,6 +123,11 @@ pub trait Simulation: Send {
     /// The rigid bodies' states at `time()` (none by default).
     fn bodies(&self, out: &mut Vec<BodyState>) {
         out.clear();
+    }
+    /// Why what `sample`, `sample_lines`, `health` or `snapshot` gave cannot be trusted (the
+    /// device failed), if it cannot; the run then ends as failed before recording it.
+    fn fault(&self) -> Option<String> {
+        None
     }
 }
 

@@ -4,15 +4,32 @@
 //! adapter wins (discrete, integrated, virtual); a software adapter (Mesa's lavapipe) is
 //! taken only when asked for by backend name (`sph-gpu`), never by `auto`.
 
+use std::sync::{Arc, Mutex};
+
 /// A device to run kernels on.
 pub struct Gpu {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
+    /// The first error the device reported outside an error scope (a validation error, out
+    /// of memory, the device lost): from then on nothing it computes can be trusted.
+    fault: Arc<Mutex<Option<String>>>,
 }
 
 impl Gpu {
+    /// The device's first fault, if it had one.
+    pub fn fault(&self) -> Option<String> {
+        self.fault
+            .lock()
+            .map_or_else(|e| e.into_inner().clone(), |f| f.clone())
+    }
+
+    /// Records a fault found outside the device's callbacks (a readback that failed).
+    pub fn report_fault(&self, what: String) {
+        record_fault(&self.fault, what);
+    }
+
     /// "NAME (Vulkan, driver DRIVER INFO)", for the run record.
     pub fn describe(&self) -> String {
         describe(&self.info)
@@ -105,12 +122,29 @@ pub fn acquire(allow_software: bool) -> Result<Gpu, GpuError> {
         ..Default::default()
     }))
     .map_err(|e| GpuError::Device(e.to_string()))?;
+    // wgpu's default handler panics; a run instead ends as failed, keeping what it recorded.
+    let fault: Arc<Mutex<Option<String>>> = Arc::default();
+    let f = fault.clone();
+    device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+        record_fault(&f, e.to_string())
+    }));
+    let f = fault.clone();
+    device.set_device_lost_callback(move |reason, message| {
+        record_fault(&f, format!("the device was lost ({reason:?}): {message}"))
+    });
     Ok(Gpu {
         device,
         queue,
         info: adapter.get_info(),
         limits,
+        fault,
     })
+}
+
+/// Keeps the first fault.
+fn record_fault(fault: &Mutex<Option<String>>, what: String) {
+    let mut f = fault.lock().unwrap_or_else(|e| e.into_inner());
+    f.get_or_insert(what);
 }
 
 /// Whether a hardware (not software) adapter is present, for `--backend auto`.

@@ -497,7 +497,10 @@ impl GpuSph {
         if solver.p.summation == 1 {
             solver.record_rest_sums();
         }
-        Ok(solver)
+        match solver.gpu.fault() {
+            Some(f) => Err(format!("{}: {f}", solver.gpu.describe())),
+            None => Ok(solver),
+        }
     }
 
     pub fn formulation(&self) -> Formulation {
@@ -517,6 +520,11 @@ impl GpuSph {
     /// (fluid, all) particles.
     pub fn particle_counts(&self) -> (usize, usize) {
         (self.n_fluid, self.n)
+    }
+
+    /// The device the solver runs on.
+    pub fn device(&self) -> &Gpu {
+        &self.gpu
     }
 
     pub fn adapter(&self) -> String {
@@ -622,6 +630,8 @@ impl GpuSph {
 
     /// Submits `record`'s passes (after `clear_cells` clears the cell counts, when set), then
     /// copies each `(buffer, bytes)` into one staging buffer, waits and returns the bytes.
+    /// A readback that fails records the device's fault (`Gpu::fault`, which the step and
+    /// the run check) and returns zeros.
     fn submit_and_read(
         &self,
         label: &str,
@@ -655,8 +665,16 @@ impl GpuSph {
             offset += bytes;
         }
         self.gpu.queue.submit(Some(enc.finish()));
+        let zeros = || copies.iter().map(|c| vec![0u8; c.1 as usize]).collect();
+        let fail = |what: String| {
+            self.gpu
+                .report_fault(format!("sph-gpu: reading back {label}: {what}"));
+            zeros()
+        };
         if total == 0 {
-            let _ = dev.poll(wgpu::PollType::wait_indefinitely());
+            if let Err(e) = dev.poll(wgpu::PollType::wait_indefinitely()) {
+                return fail(e.to_string());
+            }
             return Vec::new();
         }
         let slice = staging.slice(..total);
@@ -664,17 +682,18 @@ impl GpuSph {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        let _ = dev.poll(wgpu::PollType::wait_indefinitely());
-        // A failed map means the device is lost: nothing of the run can continue.
+        if let Err(e) = dev.poll(wgpu::PollType::wait_indefinitely()) {
+            return fail(e.to_string());
+        }
         match rx.recv() {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => panic!("sph-gpu: reading back {label} failed: {e}"),
-            Err(_) => panic!("sph-gpu: reading back {label} never completed"),
+            Ok(Err(e)) => return fail(e.to_string()),
+            Err(_) => return fail("the map never completed".into()),
         }
-        let data = slice
-            .get_mapped_range()
-            .unwrap_or_else(|e| panic!("sph-gpu: mapping {label}: {e}"))
-            .to_vec();
+        let data = match slice.get_mapped_range() {
+            Ok(view) => view.to_vec(),
+            Err(e) => return fail(e.to_string()),
+        };
         staging.unmap();
         let mut out = Vec::new();
         let mut offset = 0usize;
@@ -897,6 +916,14 @@ impl GpuSph {
         self.decode_samples(&data, points.len())
     }
 
+    /// The device's fault, as the step's error.
+    fn check_device(&self) -> Result<(), SimError> {
+        match self.gpu.fault() {
+            Some(f) => Err(SimError::Device(format!("{}: {f}", self.gpu.describe()))),
+            None => Ok(()),
+        }
+    }
+
     fn diverged(&self, flags: u32, first: u32) -> Divergence {
         let cause = if flags & flag::NOT_FINITE != 0 {
             "a position, velocity, density or energy is not finite".to_string()
@@ -964,6 +991,7 @@ impl Simulation for GpuSph {
     /// needs before the leapfrog): interactions and time step on the state at t, leapfrog
     /// with the health check, neighbours and probe samples of the state at t + dt.
     fn step(&mut self) -> Result<StepStats, SimError> {
+        self.check_device()?;
         self.write_params_now();
         self.write_counters(&[
             (counter::DT_BITS, f32::MAX.to_bits()),
@@ -984,6 +1012,7 @@ impl Simulation for GpuSph {
                     &self.buf.counters,
                     4 * counter::COUNT as u64,
                 ));
+                self.check_device()?;
                 let raw = f32::from_bits(c[counter::DT_BITS]);
                 if raw == f32::MAX {
                     self.nominal_dt
@@ -1031,6 +1060,7 @@ impl Simulation for GpuSph {
             },
             &copies,
         );
+        self.check_device()?;
         self.dt_prev = Some(dt);
         self.steps += 1;
         self.time = t_next;
@@ -1087,6 +1117,12 @@ impl Simulation for GpuSph {
             .map(|t| self.gauge(t[2], t[3]) as f32)
             .collect();
         true
+    }
+
+    fn fault(&self) -> Option<String> {
+        self.gpu
+            .fault()
+            .map(|f| format!("{}: {f}", self.gpu.describe()))
     }
 
     fn health(&self) -> Health {
