@@ -541,3 +541,36 @@ fn a_device_fault_ends_the_run_as_failed_keeping_what_it_recorded() {
         "a sample at {last} s, at or after the fault at {t_fail} s"
     );
 }
+
+/// Reference: sph-cpu. Measure: the 2-D mirror-walled pulse box at 1 Pa over 2000 steps
+/// on a solver whose image buffer starts at 64 images, fewer than the walls need: it grows
+/// (to twice the images needed) and the run goes on; worst relative L2 of the probes.
+/// Tolerance: 1e-3, as for every GPU/CPU comparison.
+#[test]
+fn the_image_buffer_grows_when_the_walls_need_more() {
+    let Some(g) = gpu() else { return };
+    let scene = pulse_box(2, "mirror");
+    let mut cpu = sim::build(&scene, Backend::SphCpu).unwrap();
+    let (c, _) = run(&scene, cpu.as_mut());
+    let solver = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+    let health = solver.health();
+    let images = health.figures.iter().find(|f| f.0 == "images").unwrap().1;
+    let mut solver = solver.with_image_capacity(64).unwrap();
+    let grown = solver.image_capacity();
+    let (gp, gs) = run(&scene, &mut solver);
+    assert_eq!(gs.outcome, Outcome::Succeeded, "{:?}", gs.outcome);
+    let l2 = worst_l2(&c, &gp, scene.file.probes.len());
+    println!(
+        "2-D mirror box: {images} images, buffer of 64 grown to {grown}; {} steps, GPU/CPU relative L2 {l2:.3e}",
+        gs.steps
+    );
+    assert!(
+        images > 64.0,
+        "only {images} images: the test does not overflow 64"
+    );
+    assert!(
+        grown as f64 >= images,
+        "grown to {grown} for {images} images"
+    );
+    assert!(l2 < 1e-3, "relative L2 {l2:.3e} ≥ 1e-3");
+}

@@ -149,6 +149,7 @@ pub struct GpuSph {
     pipelines: Vec<wgpu::ComputePipeline>,
     /// Bind groups with the parameters of the state before (0) and after (1) the leapfrog.
     bind: [wgpu::BindGroup; 2],
+    layout: wgpu::BindGroupLayout,
     /// Probe samples read back with step `.0`.
     cached: Option<(u64, Vec<ProbeValue>)>,
     buf: Buffers,
@@ -464,6 +465,7 @@ impl GpuSph {
             gpu,
             pipelines,
             bind,
+            layout,
             cached: None,
             buf,
             p,
@@ -520,6 +522,22 @@ impl GpuSph {
     /// (fluid, all) particles.
     pub fn particle_counts(&self) -> (usize, usize) {
         (self.n_fluid, self.n)
+    }
+
+    /// Replaces the mirror-image buffers with ones for `capacity` images and rebuilds the
+    /// neighbour lists; they grow again (to twice the images needed) whenever the scene
+    /// needs more, at the start or in any step.
+    pub fn with_image_capacity(mut self, capacity: u32) -> Result<GpuSph, String> {
+        self.grow_images(capacity)?;
+        let data = self.neighbours_again();
+        let data = self.grown_if_needed(data)?;
+        self.absorb(&data)?;
+        Ok(self)
+    }
+
+    /// How many mirror images the image buffer holds now.
+    pub fn image_capacity(&self) -> u32 {
+        self.p.image_capacity
     }
 
     /// The device the solver runs on.
@@ -781,17 +799,77 @@ impl GpuSph {
 
     /// The initial stage `neighbours` (and probes) of the state at t = 0.
     fn initial_neighbours(&mut self) -> Result<(), String> {
-        self.write_params();
         self.write_params_now();
+        let data = self.neighbours_again();
+        let data = self.grown_if_needed(data)?;
+        self.absorb(&data).map(|_| ())
+    }
+
+    /// Stage `neighbours` (and probes) of the current state again, alone: the initial one,
+    /// or after the image buffers grew.
+    fn neighbours_again(&mut self) -> Vec<Vec<u8>> {
+        self.write_params();
         self.write_counters(&[(counter::IMAGES, 0), (counter::OVERFLOW, 0)]);
         let copies = self.step_copies();
-        let data = self.submit_and_read(
+        self.submit_and_read(
             "neighbours",
             true,
             |pass| self.record_neighbours_and_probes(pass),
             &copies,
-        );
-        self.absorb(&data).map(|_| ())
+        )
+    }
+
+    /// When the image buffer overflowed in `data`'s neighbours stage, grows it (twice the
+    /// images needed) and runs the stage again; returns the readback that holds.
+    fn grown_if_needed(&mut self, data: Vec<Vec<u8>>) -> Result<Vec<Vec<u8>>, String> {
+        let c = Self::counters_of(&data[0]);
+        if c[counter::OVERFLOW] == 0 {
+            return Ok(data);
+        }
+        self.grow_images(c[counter::IMAGES].saturating_mul(2).max(1024))?;
+        Ok(self.neighbours_again())
+    }
+
+    /// Replaces the buffers sized by the image capacity (images, cell_of, sorted) with
+    /// ones for `capacity` images, and the bind groups that name them. The particles'
+    /// state is untouched.
+    fn grow_images(&mut self, capacity: u32) -> Result<(), String> {
+        let capacity = capacity.max(1);
+        let items = (self.n as u64 + capacity as u64) * 4;
+        let images = 8 * capacity as u64;
+        let max = self.gpu.limits.max_storage_buffer_binding_size;
+        if images.max(items) > max {
+            return Err(format!(
+                "{capacity} mirror images need a {}-byte buffer; {} binds at most {max} bytes \
+                 per buffer: use a coarser spacing or sph-cpu",
+                images.max(items),
+                self.gpu.describe()
+            ));
+        }
+        let dev = &self.gpu.device;
+        let make = |label: &str, size: u64| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_DST
+                    | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let all = &mut self.buf._all;
+        let old: u64 = [7, 9, 12].iter().map(|&i| all[i].size()).sum();
+        all[7] = make("images", images);
+        all[9] = make("cell_of", items);
+        all[12] = make("sorted", items);
+        self.buf.bytes = self.buf.bytes - old + images + 2 * items;
+        self.bind = [
+            bind_group(dev, &self.layout, &self.buf.params_now, all),
+            bind_group(dev, &self.layout, &self.buf.params, all),
+        ];
+        self.p.image_capacity = capacity;
+        tracing::info!(capacity, "sph-gpu: mirror image buffers grown");
+        Ok(())
     }
 
     /// Summation density: the kernel sums over each fluid particle's rest pairs, and their
@@ -1064,17 +1142,21 @@ impl Simulation for GpuSph {
         self.dt_prev = Some(dt);
         self.steps += 1;
         self.time = t_next;
-        let c = match self.absorb(&data) {
-            Ok(c) => c,
-            Err(e) => {
-                return Err(SimError::Diverged(Divergence {
-                    step: self.steps,
-                    time: self.time,
-                    location: "mirror walls".into(),
-                    cause: format!("sph-gpu ran out of image buffer: {e}"),
-                }));
-            }
-        };
+        // Pairs and health come from the step; images and probes from the neighbours stage
+        // that held (run again when the image buffer had to grow).
+        let c = Self::counters_of(&data[0]);
+        let absorbed = self
+            .grown_if_needed(data)
+            .and_then(|data| self.absorb(&data));
+        self.check_device()?;
+        if let Err(e) = absorbed {
+            return Err(SimError::Diverged(Divergence {
+                step: self.steps,
+                time: self.time,
+                location: "mirror walls".into(),
+                cause: format!("sph-gpu ran out of image buffer: {e}"),
+            }));
+        }
         self.pairs += c[counter::PAIRS] as u64;
         if c[counter::FLAGS] != 0 {
             return Err(SimError::Diverged(
