@@ -140,7 +140,8 @@ pub struct SphBench {
     /// Solver state per particle (sph-cpu), or device memory per particle (sph-gpu: every
     /// buffer of the run, grid and image buffers included, over all particles).
     pub bytes_per_particle: usize,
-    /// Milliseconds per step in each stage (sph-cpu; sph-gpu has no timestamp queries yet).
+    /// Milliseconds per step in each stage: wall clock on sph-cpu, timestamp queries on
+    /// sph-gpu (empty where the adapter has none inside compute passes).
     pub stage_ms_per_step: std::collections::BTreeMap<&'static str, f64>,
 }
 
@@ -275,6 +276,15 @@ pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<
     }
     let seconds = start.elapsed().as_secs_f64();
     let interactions = (solver.pairs() - pairs_before) as f64;
+    // Then the stage breakdown from timestamp queries, in steps of their own (each waits
+    // for its timestamps), where the adapter has them.
+    let mut stage_ms_per_step = std::collections::BTreeMap::new();
+    if solver.enable_stage_timing() {
+        for _ in 0..steps.clamp(1, 50) {
+            solver.step().map_err(|e| e.to_string())?;
+        }
+        stage_ms_per_step.extend(solver.stage_ms_per_step());
+    }
     let info = solver.info();
     let (fluid, particles) = solver.particle_counts();
     let (_, per_particle) = solver.device_bytes();
@@ -294,7 +304,7 @@ pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<
         giga_interactions_per_second: interactions / seconds / 1e9,
         neighbours_per_particle: interactions / (steps as f64 * particles as f64),
         bytes_per_particle: per_particle.round() as usize,
-        stage_ms_per_step: Default::default(),
+        stage_ms_per_step,
     })
 }
 

@@ -574,3 +574,35 @@ fn the_image_buffer_grows_when_the_walls_need_more() {
     );
     assert!(l2 < 1e-3, "relative L2 {l2:.3e} ≥ 1e-3");
 }
+
+/// `sphonic bench --backend sph-gpu` reports milliseconds per stage from timestamp queries
+/// where the adapter has them (lavapipe does): every stage the benchmark scene runs, each
+/// a positive, finite time.
+#[test]
+fn the_gpu_benchmark_times_each_stage_with_timestamps() {
+    let Some(g) = gpu() else { return };
+    let has = g.has_stage_timestamps();
+    drop(g);
+    let scene = sphonic::bench::sph_scene(2, 2000, 1.3).unwrap();
+    let r = sphonic::bench::bench_sph_gpu(&scene, 3, 0.0).unwrap();
+    println!(
+        "{} on {}: ms per step {:?}",
+        r.scene, r.adapter, r.stage_ms_per_step
+    );
+    if !has {
+        assert!(r.stage_ms_per_step.is_empty());
+        return;
+    }
+    for stage in ["interactions", "time_step", "leapfrog", "neighbours"] {
+        let ms = r.stage_ms_per_step.get(stage).copied();
+        assert!(
+            ms.is_some_and(|v| v.is_finite() && v > 0.0),
+            "{stage}: {ms:?} in {:?}",
+            r.stage_ms_per_step
+        );
+    }
+    assert!(
+        !r.stage_ms_per_step.contains_key("density"),
+        "density timed in a continuity scene"
+    );
+}

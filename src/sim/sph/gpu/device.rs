@@ -6,6 +6,10 @@
 
 use std::sync::{Arc, Mutex};
 
+/// What `sphonic bench` times stages with, requested where the adapter has it.
+const STAGE_TIMESTAMPS: wgpu::Features =
+    wgpu::Features::TIMESTAMP_QUERY.union(wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES);
+
 /// A device to run kernels on.
 pub struct Gpu {
     pub device: wgpu::Device,
@@ -23,6 +27,11 @@ impl Gpu {
         self.fault
             .lock()
             .map_or_else(|e| e.into_inner().clone(), |f| f.clone())
+    }
+
+    /// Whether kernels can be timed inside a compute pass (timestamp queries).
+    pub fn has_stage_timestamps(&self) -> bool {
+        self.device.features().contains(STAGE_TIMESTAMPS)
     }
 
     /// Records a fault found outside the device's callbacks (a readback that failed).
@@ -117,7 +126,7 @@ pub fn acquire(allow_software: bool) -> Result<Gpu, GpuError> {
     let limits = adapter.limits();
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("sphonic"),
-        required_features: wgpu::Features::empty(),
+        required_features: adapter.features() & STAGE_TIMESTAMPS,
         required_limits: limits.clone(),
         ..Default::default()
     }))

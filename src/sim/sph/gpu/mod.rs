@@ -79,6 +79,28 @@ pub fn shader_source(kernel: &str) -> String {
     format!("{COMMON}\n{kernel}")
 }
 
+/// The stages `sphonic bench` times with timestamp queries, in step order.
+pub const TIMED_STAGES: [&str; 7] = [
+    "density",
+    "walls",
+    "interactions",
+    "time_step",
+    "leapfrog",
+    "neighbours",
+    "probes",
+];
+
+/// Timestamp queries around each stage (two per stage), and what they summed to.
+struct Timing {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    /// Nanoseconds per timestamp tick.
+    period_ns: f64,
+    /// Nanoseconds in each of `TIMED_STAGES`, over `steps` steps.
+    ns: [f64; TIMED_STAGES.len()],
+    steps: u64,
+}
+
 /// Storage bindings 1..=17 of common.wgsl.
 const STORAGE_BINDINGS: u32 = 17;
 
@@ -150,6 +172,8 @@ pub struct GpuSph {
     /// Bind groups with the parameters of the state before (0) and after (1) the leapfrog.
     bind: [wgpu::BindGroup; 2],
     layout: wgpu::BindGroupLayout,
+    /// Stage timestamps, when `enable_stage_timing` turned them on.
+    timing: Option<Timing>,
     /// Probe samples read back with step `.0`.
     cached: Option<(u64, Vec<ProbeValue>)>,
     buf: Buffers,
@@ -466,6 +490,7 @@ impl GpuSph {
             pipelines,
             bind,
             layout,
+            timing: None,
             cached: None,
             buf,
             p,
@@ -657,16 +682,10 @@ impl GpuSph {
         record: impl FnOnce(&mut wgpu::ComputePass),
         copies: &[(&wgpu::Buffer, u64)],
     ) -> Vec<Vec<u8>> {
-        let dev = &self.gpu.device;
-        let total: u64 = copies.iter().map(|c| c.1).sum();
-        let staging = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: total.max(4),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut enc =
-            dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        let mut enc = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
         if clear_cells {
             enc.clear_buffer(&self.buf.cell_count, 0, None);
         }
@@ -677,6 +696,25 @@ impl GpuSph {
             });
             record(&mut pass);
         }
+        self.finish_and_read(label, enc, copies)
+    }
+
+    /// Copies each `(buffer, bytes)` into one staging buffer at the end of `enc`, submits,
+    /// waits and returns the bytes (zeros, with the fault recorded, when that fails).
+    fn finish_and_read(
+        &self,
+        label: &str,
+        mut enc: wgpu::CommandEncoder,
+        copies: &[(&wgpu::Buffer, u64)],
+    ) -> Vec<Vec<u8>> {
+        let dev = &self.gpu.device;
+        let total: u64 = copies.iter().map(|c| c.1).sum();
+        let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: total.max(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let mut offset = 0;
         for (src, bytes) in copies {
             enc.copy_buffer_to_buffer(src, 0, &staging, offset, *bytes);
@@ -744,16 +782,20 @@ impl GpuSph {
     fn record_neighbours_and_probes(&self, pass: &mut wgpu::ComputePass) {
         let items = (self.n + self.p.image_capacity as usize) as u32;
         let (n_fluid, cells) = (self.n_fluid as u32, self.cells);
-        self.dispatch(pass, 0, n_fluid, true);
-        self.dispatch(pass, 1, items, true);
-        self.dispatch(pass, 2, cells, true);
-        pass.set_pipeline(&self.pipelines[3]);
-        pass.set_bind_group(0, &self.bind[1], &[]);
-        pass.dispatch_workgroups(1, 1, 1);
-        self.dispatch(pass, 4, cells, true);
-        self.dispatch(pass, 5, items, true);
+        self.timed(pass, 5, |pass| {
+            self.dispatch(pass, 0, n_fluid, true);
+            self.dispatch(pass, 1, items, true);
+            self.dispatch(pass, 2, cells, true);
+            pass.set_pipeline(&self.pipelines[3]);
+            pass.set_bind_group(0, &self.bind[1], &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+            self.dispatch(pass, 4, cells, true);
+            self.dispatch(pass, 5, items, true);
+        });
         if !self.probes.is_empty() {
-            self.dispatch(pass, stage::SAMPLE, self.probes.len() as u32, true);
+            self.timed(pass, 6, |pass| {
+                self.dispatch(pass, stage::SAMPLE, self.probes.len() as u32, true)
+            });
         }
     }
 
@@ -761,12 +803,107 @@ impl GpuSph {
     /// it), Adami walls from the fluid (when it has any), then interactions.
     fn record_rates(&self, pass: &mut wgpu::ComputePass) {
         if self.p.summation == 1 {
-            self.dispatch(pass, stage::DENSITY, self.n_fluid as u32, false);
+            self.timed(pass, 0, |pass| {
+                self.dispatch(pass, stage::DENSITY, self.n_fluid as u32, false)
+            });
         }
         if self.adami {
-            self.dispatch(pass, stage::WALLS, self.n as u32, false);
+            self.timed(pass, 1, |pass| {
+                self.dispatch(pass, stage::WALLS, self.n as u32, false)
+            });
         }
-        self.dispatch(pass, stage::INTERACTIONS, self.n as u32, false);
+        self.timed(pass, 2, |pass| {
+            self.dispatch(pass, stage::INTERACTIONS, self.n as u32, false)
+        });
+    }
+
+    /// Records `f` between the timestamps of `TIMED_STAGES[k]` (when timing is on).
+    fn timed(&self, pass: &mut wgpu::ComputePass, k: u32, f: impl FnOnce(&mut wgpu::ComputePass)) {
+        if let Some(t) = &self.timing {
+            pass.write_timestamp(&t.set, 2 * k);
+        }
+        f(pass);
+        if let Some(t) = &self.timing {
+            pass.write_timestamp(&t.set, 2 * k + 1);
+        }
+    }
+
+    /// Turns on timestamp queries around each stage (for `sphonic bench`: each step then
+    /// waits for one more readback). False when the adapter has no timestamps inside
+    /// compute passes.
+    pub fn enable_stage_timing(&mut self) -> bool {
+        if !self.gpu.has_stage_timestamps() {
+            return false;
+        }
+        let count = 2 * TIMED_STAGES.len() as u32;
+        let dev = &self.gpu.device;
+        self.timing = Some(Timing {
+            set: dev.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("stages"),
+                ty: wgpu::QueryType::Timestamp,
+                count,
+            }),
+            resolve: dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("stage timestamps"),
+                size: 8 * count as u64,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            }),
+            period_ns: self.gpu.queue.get_timestamp_period() as f64,
+            ns: [0.0; TIMED_STAGES.len()],
+            steps: 0,
+        });
+        true
+    }
+
+    /// Milliseconds per step in each stage the steps since `enable_stage_timing` ran
+    /// (stages a scene never runs are left out); empty when timing is off.
+    pub fn stage_ms_per_step(&self) -> Vec<(&'static str, f64)> {
+        let Some(t) = &self.timing else {
+            return Vec::new();
+        };
+        let ran = self.stages_run();
+        (0..TIMED_STAGES.len())
+            .filter(|&k| ran[k] && t.steps > 0)
+            .map(|k| (TIMED_STAGES[k], t.ns[k] * 1e-6 / t.steps as f64))
+            .collect()
+    }
+
+    /// Which of `TIMED_STAGES` a step of this scene runs.
+    fn stages_run(&self) -> [bool; TIMED_STAGES.len()] {
+        [
+            self.p.summation == 1,
+            self.adami,
+            true,
+            self.fixed_dt.is_none(),
+            true,
+            true,
+            !self.probes.is_empty(),
+        ]
+    }
+
+    /// Adds the step's stage timestamps to the sums.
+    fn read_timestamps(&mut self) {
+        let Some(t) = &self.timing else { return };
+        let count = 2 * TIMED_STAGES.len() as u32;
+        let mut enc = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("timestamps"),
+            });
+        enc.resolve_query_set(&t.set, 0..count, &t.resolve, 0);
+        let data = self.finish_and_read("timestamps", enc, &[(&t.resolve, 8 * count as u64)]);
+        let ticks: &[u64] = bytemuck::cast_slice(&data[0]);
+        let ran = self.stages_run();
+        let Some(t) = &mut self.timing else { return };
+        for k in 0..TIMED_STAGES.len() {
+            if ran[k] {
+                let (a, b) = (ticks[2 * k], ticks[2 * k + 1]);
+                t.ns[k] += b.saturating_sub(a) as f64 * t.period_ns;
+            }
+        }
+        t.steps += 1;
     }
 
     /// What a step's readback holds: counters, then the probe samples.
@@ -1085,7 +1222,9 @@ impl Simulation for GpuSph {
                     "interactions",
                     |pass| {
                         self.record_rates(pass);
-                        self.dispatch(pass, stage::TIME_STEP, n_fluid, false);
+                        self.timed(pass, 3, |pass| {
+                            self.dispatch(pass, stage::TIME_STEP, n_fluid, false)
+                        });
                     },
                     &self.buf.counters,
                     4 * counter::COUNT as u64,
@@ -1133,11 +1272,14 @@ impl Simulation for GpuSph {
                 if fixed {
                     self.record_rates(pass);
                 }
-                self.dispatch(pass, stage::LEAPFROG, n, true);
+                self.timed(pass, 4, |pass| {
+                    self.dispatch(pass, stage::LEAPFROG, n, true)
+                });
                 self.record_neighbours_and_probes(pass);
             },
             &copies,
         );
+        self.read_timestamps();
         self.check_device()?;
         self.dt_prev = Some(dt);
         self.steps += 1;
