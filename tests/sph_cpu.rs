@@ -364,28 +364,13 @@ fn sod_shock_tube_with_variable_h_matches_the_riemann_solution() {
 /// Density L1 error of a Sod scene's /lines/tube at t = 0.2 against the exact solution,
 /// relative to the exact profile's L1 norm.
 fn sod_l1(scene: &sphonic::scene::Scene, what: &str) -> f64 {
-    use sphonic::analysis::reference::RiemannSolution;
     let (rec, summary) = run_in_memory(scene);
     assert_eq!(summary.outcome, Outcome::Succeeded);
-    let exact = RiemannSolution::sod(scene.medium.gamma);
-    let line = &rec.lines.last().unwrap()[0];
-    assert!(
-        (line.time - 0.2).abs() < 1e-3,
-        "last line at t = {}",
-        line.time
-    );
-    let (mut err, mut norm) = (0.0, 0.0);
-    for (x, rho) in line.positions.iter().zip(&line.density) {
-        let want = exact.sample((x[0] - 0.5) / line.time).density;
-        err += (rho - want).abs();
-        norm += want.abs();
-    }
-    let l1 = err / norm;
+    let l1 = common::sod_density_l1(scene, &rec);
     println!(
-        "Sod ({what}) at t = {:.4}: density L1 error {:.3} % (p* exact {:.5})",
-        line.time,
-        l1 * 100.0,
-        exact.p_star
+        "Sod ({what}) at t = {:.4}: density L1 error {:.3} %",
+        rec.lines.last().unwrap()[0].time,
+        l1 * 100.0
     );
     l1
 }

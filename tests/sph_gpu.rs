@@ -426,24 +426,8 @@ fn unported_features_are_refused_by_name() {
 #[test]
 fn sod_shock_tube_with_summation_density_on_the_gpu() {
     let Some(g) = gpu() else { return };
-    use sphonic::analysis::reference::RiemannSolution;
     let scene = bundled("sph-sod-1d.toml");
-    let exact = RiemannSolution::sod(scene.medium.gamma);
-    let l1 = |rec: &MemorySink| {
-        let line = &rec.lines.last().unwrap()[0];
-        assert!(
-            (line.time - 0.2).abs() < 1e-3,
-            "last line at t = {}",
-            line.time
-        );
-        let (mut err, mut norm) = (0.0, 0.0);
-        for (x, rho) in line.positions.iter().zip(&line.density) {
-            let want = exact.sample((x[0] - 0.5) / line.time).density;
-            err += (rho - want).abs();
-            norm += want.abs();
-        }
-        err / norm
-    };
+    let l1 = |rec: &MemorySink| common::sod_density_l1(&scene, rec);
     let mut cpu = sim::build(&scene, Backend::SphCpu).unwrap();
     let (c, cs) = run(&scene, cpu.as_mut());
     assert_eq!(cs.outcome, Outcome::Succeeded);

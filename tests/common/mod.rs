@@ -96,3 +96,23 @@ pub fn crossing(rec: &MemorySink, i: usize, level: f64) -> f64 {
     }
     panic!("probe {i} never reached {level}");
 }
+
+/// Density L1 error of a Sod run's /lines/tube at its last frame (t = 0.2) against the
+/// exact Riemann solution, relative to the exact profile's L1 norm.
+pub fn sod_density_l1(scene: &Scene, rec: &MemorySink) -> f64 {
+    use sphonic::analysis::reference::RiemannSolution;
+    let exact = RiemannSolution::sod(scene.medium.gamma);
+    let line = &rec.lines.last().unwrap()[0];
+    assert!(
+        (line.time - 0.2).abs() < 1e-3,
+        "last line at t = {}",
+        line.time
+    );
+    let (mut err, mut norm) = (0.0, 0.0);
+    for (x, rho) in line.positions.iter().zip(&line.density) {
+        let want = exact.sample((x[0] - 0.5) / line.time).density;
+        err += (rho - want).abs();
+        norm += want.abs();
+    }
+    err / norm
+}

@@ -248,3 +248,20 @@ fn cell_coords(x: vec3<f32>) -> vec3<i32> {
 fn cell_index(c: vec3<i32>) -> u32 {
     return (u32(c.z) * P.cells.y + u32(c.y)) * P.cells.x + u32(c.x);
 }
+
+// The 3^D cells around a position (clipped to the grid): every neighbour within the
+// support lies in them, the cells being a support wide.
+struct Block {
+    lo: vec3<i32>,
+    hi: vec3<i32>,
+};
+
+fn cell_block(x: vec3<f32>) -> Block {
+    let c = cell_coords(x);
+    var b = Block(vec3<i32>(0), vec3<i32>(0));
+    for (var d = 0u; d < P.dims; d++) {
+        b.lo[d] = max(c[d] - 1, 0);
+        b.hi[d] = min(c[d] + 1, i32(P.cells[d]) - 1);
+    }
+    return b;
+}

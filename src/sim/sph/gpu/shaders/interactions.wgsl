@@ -34,13 +34,9 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     var mu_max = 0.0;
     var visited = 0u;
     let xa = absolute(A.origin, A.disp);
-    let c = cell_coords(xa);
-    var lo = vec3<i32>(0);
-    var hi = vec3<i32>(0);
-    for (var d = 0u; d < P.dims; d++) {
-        lo[d] = max(c[d] - 1, 0);
-        hi[d] = min(c[d] + 1, i32(P.cells[d]) - 1);
-    }
+    let block = cell_block(xa);
+    let lo = block.lo;
+    let hi = block.hi;
     for (var z = lo.z; z <= hi.z; z++) {
     for (var y = lo.y; y <= hi.y; y++) {
     for (var x = lo.x; x <= hi.x; x++) {

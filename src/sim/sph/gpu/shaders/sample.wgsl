@@ -8,13 +8,9 @@ fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) 
     let k = flat_index(wg, nwg, lid);
     if (k >= P.n_points) { return; }
     let xp = points[k].xyz;
-    let c = cell_coords(xp);
-    var lo = vec3<i32>(0);
-    var hi = vec3<i32>(0);
-    for (var d = 0u; d < P.dims; d++) {
-        lo[d] = max(c[d] - 1, 0);
-        hi[d] = min(c[d] + 1, i32(P.cells[d]) - 1);
-    }
+    let block = cell_block(xp);
+    let lo = block.lo;
+    let hi = block.hi;
     var acc = vec4<f32>(0.0);
     var vsum = vec3<f32>(0.0);
     for (var z = lo.z; z <= hi.z; z++) {

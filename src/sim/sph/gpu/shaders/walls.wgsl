@@ -15,13 +15,9 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     if ((r & 2u) != 0u) { body = body - P.piston_accel.xyz; }
     let W = item(w);
     let xw = absolute(W.origin, W.disp);
-    let c = cell_coords(xw);
-    var lo = vec3<i32>(0);
-    var hi = vec3<i32>(0);
-    for (var d = 0u; d < P.dims; d++) {
-        lo[d] = max(c[d] - 1, 0);
-        hi[d] = min(c[d] + 1, i32(P.cells[d]) - 1);
-    }
+    let block = cell_block(xw);
+    let lo = block.lo;
+    let hi = block.hi;
     var num = 0.0;
     var den = 0.0;
     var v = vec3<f32>(0.0);
