@@ -101,6 +101,21 @@ struct Timing {
     steps: u64,
 }
 
+/// Index of each storage buffer in `Buffers::_all`: binding `slot + 1` of common.wgsl.
+mod slot {
+    pub const ORIGIN: usize = 0;
+    pub const DISP: usize = 1;
+    pub const VEL_NOW: usize = 3;
+    pub const THERMO: usize = 4;
+    pub const IMAGES: usize = 7;
+    pub const COUNTERS: usize = 8;
+    pub const CELL_OF: usize = 9;
+    pub const CELL_COUNT: usize = 10;
+    pub const SORTED: usize = 12;
+    pub const POINTS: usize = 14;
+    pub const SAMPLES: usize = 15;
+}
+
 /// Storage bindings 1..=17 of common.wgsl.
 const STORAGE_BINDINGS: u32 = 17;
 
@@ -466,14 +481,14 @@ impl GpuSph {
         ];
         let pick = |i: usize| buffers[i].clone();
         let buf = Buffers {
-            origin: pick(0),
-            disp: pick(1),
-            vel_now: pick(3),
-            thermo: pick(4),
-            counters: pick(8),
-            cell_count: pick(10),
-            points: pick(14),
-            samples: pick(15),
+            origin: pick(slot::ORIGIN),
+            disp: pick(slot::DISP),
+            vel_now: pick(slot::VEL_NOW),
+            thermo: pick(slot::THERMO),
+            counters: pick(slot::COUNTERS),
+            cell_count: pick(slot::CELL_COUNT),
+            points: pick(slot::POINTS),
+            samples: pick(slot::SAMPLES),
             params: params_buf,
             params_now,
             _all: buffers,
@@ -520,12 +535,12 @@ impl GpuSph {
             images: 0,
         };
         solver.set_planes(0.0);
-        solver.initial_neighbours()?;
+        solver.rebuild_neighbours()?;
         if solver.p.summation == 1 {
             solver.record_rest_sums();
         }
-        match solver.gpu.fault() {
-            Some(f) => Err(format!("{}: {f}", solver.gpu.describe())),
+        match solver.fault() {
+            Some(f) => Err(f),
             None => Ok(solver),
         }
     }
@@ -554,9 +569,7 @@ impl GpuSph {
     /// needs more, at the start or in any step.
     pub fn with_image_capacity(mut self, capacity: u32) -> Result<GpuSph, String> {
         self.grow_images(capacity)?;
-        let data = self.neighbours_again();
-        let data = self.grown_if_needed(data)?;
-        self.absorb(&data)?;
+        self.rebuild_neighbours()?;
         Ok(self)
     }
 
@@ -934,16 +947,16 @@ impl GpuSph {
         Ok(c)
     }
 
-    /// The initial stage `neighbours` (and probes) of the state at t = 0.
-    fn initial_neighbours(&mut self) -> Result<(), String> {
+    /// Stage `neighbours` (and probes) of the current state, alone, growing the image
+    /// buffer when it overflows: the initial one, or after the buffers were replaced.
+    fn rebuild_neighbours(&mut self) -> Result<(), String> {
         self.write_params_now();
         let data = self.neighbours_again();
         let data = self.grown_if_needed(data)?;
         self.absorb(&data).map(|_| ())
     }
 
-    /// Stage `neighbours` (and probes) of the current state again, alone: the initial one,
-    /// or after the image buffers grew.
+    /// Submits stage `neighbours` (and probes) of the current state and reads it back.
     fn neighbours_again(&mut self) -> Vec<Vec<u8>> {
         self.write_params();
         self.write_counters(&[(counter::IMAGES, 0), (counter::OVERFLOW, 0)]);
@@ -995,10 +1008,11 @@ impl GpuSph {
             })
         };
         let all = &mut self.buf._all;
-        let old: u64 = [7, 9, 12].iter().map(|&i| all[i].size()).sum();
-        all[7] = make("images", images);
-        all[9] = make("cell_of", items);
-        all[12] = make("sorted", items);
+        let sized = [slot::IMAGES, slot::CELL_OF, slot::SORTED];
+        let old: u64 = sized.iter().map(|&i| all[i].size()).sum();
+        all[slot::IMAGES] = make("images", images);
+        all[slot::CELL_OF] = make("cell_of", items);
+        all[slot::SORTED] = make("sorted", items);
         self.buf.bytes = self.buf.bytes - old + images + 2 * items;
         self.bind = [
             bind_group(dev, &self.layout, &self.buf.params_now, all),
@@ -1133,8 +1147,8 @@ impl GpuSph {
 
     /// The device's fault, as the step's error.
     fn check_device(&self) -> Result<(), SimError> {
-        match self.gpu.fault() {
-            Some(f) => Err(SimError::Device(format!("{}: {f}", self.gpu.describe()))),
+        match self.fault() {
+            Some(f) => Err(SimError::Device(f)),
             None => Ok(()),
         }
     }
