@@ -256,7 +256,7 @@ fn bench_sph_dims<const D: usize>(
 /// `min_steps` and `min_seconds`, after two warm-up steps.
 pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<SphBench, String> {
     use crate::sim::Simulation;
-    use crate::sim::sph::gpu::{Formulation, GpuSph, device};
+    use crate::sim::sph::gpu::{self, Formulation, GpuSph, device};
     let spec = scene
         .file
         .sph
@@ -270,9 +270,14 @@ pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<
     let pairs_before = solver.pairs();
     let start = Instant::now();
     let mut steps = 0u64;
+    // Steps in batches, as runs take them: one submission and one readback per batch.
+    let mut frames = Vec::with_capacity(gpu::BATCH);
     while steps < min_steps || start.elapsed().as_secs_f64() < min_seconds {
-        solver.step().map_err(|e| e.to_string())?;
-        steps += 1;
+        frames.clear();
+        solver
+            .advance(f64::INFINITY, gpu::BATCH, &mut frames)
+            .map_err(|e| e.to_string())?;
+        steps += frames.len() as u64;
     }
     let seconds = start.elapsed().as_secs_f64();
     let interactions = (solver.pairs() - pairs_before) as f64;

@@ -17,7 +17,8 @@ use sphonic::sink::Sink;
 use sphonic::sink::memory::MemorySink;
 
 /// Reference: naga's WGSL front end and validator. Every kernel file (with the common
-/// header) parses and validates, and the uniform `Params` has the size of the Rust struct.
+/// header) parses and validates, the uniform `Params` has the size of the Rust struct, and
+/// the control block's clock and records sit where `params` says.
 #[test]
 fn every_shader_validates_and_params_match_the_rust_struct() {
     for (stem, entry, src) in gpu::KERNELS {
@@ -47,6 +48,28 @@ fn every_shader_validates_and_params_match_the_rust_struct() {
             std::mem::size_of::<gpu::params::Params>(),
             "{stem}.wgsl: WGSL Params is {size} bytes, the Rust struct {}",
             std::mem::size_of::<gpu::params::Params>()
+        );
+        // The control block: the clock (`params::Clock`) after the counters, the records
+        // after the clock.
+        let (_, control) = module
+            .global_variables
+            .iter()
+            .find(|(_, g)| g.name.as_deref() == Some("C"))
+            .expect("C");
+        let naga::TypeInner::Struct { members, .. } = &module.types[control.ty].inner else {
+            panic!("{stem}.wgsl: C is not a struct")
+        };
+        let offset = |name: &str| {
+            members
+                .iter()
+                .find(|m| m.name.as_deref() == Some(name))
+                .map(|m| m.offset as u64)
+        };
+        assert_eq!(offset("dt"), Some(gpu::params::CLOCK_OFFSET), "{stem}.wgsl");
+        assert_eq!(
+            offset("history"),
+            Some(gpu::params::HISTORY_OFFSET),
+            "{stem}.wgsl"
         );
     }
 }
@@ -455,14 +478,15 @@ fn sod_shock_tube_with_summation_density_on_the_gpu() {
     );
 }
 
-/// A solver whose device fails after `after` steps (the fault a lost device or a failed
-/// readback records).
-struct FailingAfter {
+/// The GPU solver driven one step at a time (the trait's default `advance`: a submission
+/// and a readback per step), whose device fails after `fail_after` steps when set (the
+/// fault a lost device or a failed readback records).
+struct Stepwise {
     inner: GpuSph,
-    after: u64,
+    fail_after: Option<u64>,
 }
 
-impl Simulation for FailingAfter {
+impl Simulation for Stepwise {
     fn info(&self) -> sim::SimInfo {
         self.inner.info()
     }
@@ -474,7 +498,7 @@ impl Simulation for FailingAfter {
     }
     fn step(&mut self) -> Result<sim::StepStats, sim::SimError> {
         let stats = self.inner.step()?;
-        if self.inner.steps() == self.after {
+        if Some(self.inner.steps()) == self.fail_after {
             self.inner
                 .device()
                 .report_fault("injected by the test".into());
@@ -487,12 +511,186 @@ impl Simulation for FailingAfter {
     fn sample_lines(&mut self, lines: &mut [sim::probe::LineFrame]) {
         self.inner.sample_lines(lines)
     }
+    fn snapshot(&mut self, frame: &mut sim::probe::FieldFrame) -> bool {
+        self.inner.snapshot(frame)
+    }
     fn health(&self) -> sim::probe::Health {
         self.inner.health()
     }
     fn fault(&self) -> Option<String> {
         self.inner.fault()
     }
+}
+
+/// The 2-D dynamic-walled pulse box of `pulse_box` with a CFL time step (the device's
+/// reduction sets dt) and outputs that read the whole state: a line at 20 kHz, snapshots
+/// at 10 kHz, diagnostics at 5 kHz, over `steps` nominal steps.
+fn cfl_pulse_with_outputs(steps: f64) -> Scene {
+    let dt = 0.3 * 1.3 * 0.005 / 343.25;
+    let mut text: String = pulse_box_text(2, "dynamic")
+        .lines()
+        .filter(|l| !l.starts_with("dt = "))
+        .map(|l| {
+            if l.starts_with("duration = ") {
+                format!("duration = {}\n", steps * dt)
+            } else if l.starts_with("diagnostics_rate") {
+                format!("{l}\nline_rate = 20000\nfield_rate = 10000\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    text.push_str(
+        "[[lines]]\nname = \"across\"\nfrom = [0.0, 0.1]\nto = [0.2, 0.1]\npoints = 41\n",
+    );
+    parse(&text)
+}
+
+/// Reference: the same solver stepped one step per submission (`Stepwise`), and sph-cpu.
+/// Measure: with a CFL dt, batches of steps on the device (the clock and the stop at the
+/// next line, snapshot or diagnostics output run there) take the same steps, record every
+/// output at the same step and time, and give the same probe signal (relative L2, 1e-6:
+/// only the order of float32 sums may differ) in at most a quarter of the submissions;
+/// against sph-cpu the relative L2 stays within 1e-3. `advance` alone stops at the first
+/// step at or past its `until`.
+#[test]
+fn batched_steps_match_single_steps_and_stop_at_every_output() {
+    let Some(g) = gpu() else { return };
+    let scene = cfl_pulse_with_outputs(600.0);
+    assert!(scene.file.sph.as_ref().unwrap().dt.is_none(), "a CFL scene");
+    let n = scene.file.probes.len();
+    let mut batched = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+    let (b, bs) = run(&scene, &mut batched);
+    let mut single = Stepwise {
+        inner: GpuSph::new(
+            &scene,
+            device::acquire(true).unwrap(),
+            Formulation::Perturbation,
+        )
+        .unwrap(),
+        fail_after: None,
+    };
+    let (o, os) = run(&scene, &mut single);
+    let mut cpu = sim::build(&scene, Backend::SphCpu).unwrap();
+    let (c, _) = run(&scene, cpu.as_mut());
+    assert_eq!(bs.outcome, Outcome::Succeeded, "{:?}", bs.outcome);
+    assert_eq!(os.outcome, Outcome::Succeeded, "{:?}", os.outcome);
+    let same = worst_l2(&o, &b, n);
+    let l2 = worst_l2(&c, &b, n);
+    println!(
+        "2-D CFL pulse: {} steps in {} submissions batched, {} one at a time; {} lines, {} snapshots, {} diagnostics; batched/single relative L2 {same:.3e}, GPU/CPU {l2:.3e}",
+        bs.steps,
+        batched.submissions(),
+        single.inner.submissions(),
+        bs.line_frames,
+        bs.field_frames,
+        b.diagnostics.len()
+    );
+    assert_eq!(bs.steps, os.steps);
+    assert!(bs.steps >= 550, "{} steps", bs.steps);
+    assert_eq!(bs.probe_samples, os.probe_samples);
+    assert_eq!(
+        (bs.line_frames, bs.field_frames, b.diagnostics.len()),
+        (os.line_frames, os.field_frames, o.diagnostics.len())
+    );
+    assert!(bs.line_frames >= 60 && bs.field_frames >= 30);
+    let line_times = |m: &sphonic::sink::memory::MemorySink| -> Vec<f64> {
+        m.lines.iter().map(|l| l[0].time).collect()
+    };
+    for (tb, to) in line_times(&b).iter().zip(line_times(&o)) {
+        assert!(
+            (tb - to).abs() <= 1e-12 * to,
+            "line at {tb} s batched, {to} s single"
+        );
+    }
+    for (db, d1) in b.diagnostics.iter().zip(&o.diagnostics) {
+        assert_eq!(
+            db.step, d1.step,
+            "diagnostics at step {} vs {}",
+            db.step, d1.step
+        );
+    }
+    assert!(same <= 1e-6, "batched/single relative L2 {same:.3e} > 1e-6");
+    assert!(l2 < 1e-3, "GPU/CPU relative L2 {l2:.3e} ≥ 1e-3");
+    assert!(
+        4 * batched.submissions() <= bs.steps,
+        "{} submissions for {} steps",
+        batched.submissions(),
+        bs.steps
+    );
+    assert!(single.inner.submissions() >= os.steps);
+
+    // advance() alone, after one step: one batch up to a time between steps.
+    let mut solver = GpuSph::new(
+        &scene,
+        device::acquire(true).unwrap(),
+        Formulation::Perturbation,
+    )
+    .unwrap();
+    let dt = solver.step().unwrap().dt;
+    let until = solver.time() + 10.5 * dt;
+    let mut frames = Vec::new();
+    solver.advance(until, gpu::BATCH, &mut frames).unwrap();
+    let last_dt = frames[frames.len() - 1].time - frames[frames.len() - 2].time;
+    println!(
+        "advance to {until:.4e} s: {} steps to {:.4e} s in {} submission(s)",
+        frames.len(),
+        solver.time(),
+        solver.submissions()
+    );
+    assert_eq!(frames.len() as u64 + 1, solver.steps());
+    assert_eq!(solver.submissions(), 2);
+    assert!(solver.time() >= until && solver.time() - last_dt < until);
+}
+
+/// Reference: the same solver one step per submission (`Stepwise`). Measure: a 2-D pulse
+/// box with a fixed dt ten times its usual (three times the CFL limit) blows up; run in
+/// batches, it ends as diverged at the same step, time and particle with the same cause,
+/// keeping the same probe samples (the health check stops the batch on the device at the
+/// step it flags). Exact.
+#[test]
+fn a_run_that_blows_up_stops_at_the_same_step_in_batches() {
+    let Some(g) = gpu() else { return };
+    let dt = 0.3 * 1.3 * 0.005 / 343.25;
+    let text: String = pulse_box_text(2, "dynamic")
+        .lines()
+        .map(|l| {
+            if l.starts_with("dt = ") {
+                format!("dt = {}\n", 10.0 * dt)
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    let scene = parse(&text);
+    let mut batched = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+    let (b, bs) = run(&scene, &mut batched);
+    let mut single = Stepwise {
+        inner: GpuSph::new(
+            &scene,
+            device::acquire(true).unwrap(),
+            Formulation::Perturbation,
+        )
+        .unwrap(),
+        fail_after: None,
+    };
+    let (o, os) = run(&scene, &mut single);
+    println!(
+        "dt ×10: batched {:?} after {} samples in {} submissions; one at a time {:?} after {} samples",
+        bs.outcome,
+        b.frames.len(),
+        batched.submissions(),
+        os.outcome,
+        o.frames.len()
+    );
+    let (Outcome::Diverged(db), Outcome::Diverged(d1)) = (&bs.outcome, &os.outcome) else {
+        panic!("outcomes {:?} and {:?}", bs.outcome, os.outcome)
+    };
+    assert_eq!(db, d1);
+    assert!(db.step > 1, "diverged at step {}", db.step);
+    assert_eq!(bs.steps, os.steps);
+    assert_eq!(b.frames.len(), o.frames.len());
+    assert!(batched.submissions() < os.steps);
 }
 
 /// A device that fails mid-run (lost, out of memory, a readback that fails) ends the run as
@@ -503,7 +701,10 @@ fn a_device_fault_ends_the_run_as_failed_keeping_what_it_recorded() {
     let Some(g) = gpu() else { return };
     let scene = piston_1pa();
     let inner = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
-    let mut solver = FailingAfter { inner, after: 500 };
+    let mut solver = Stepwise {
+        inner,
+        fail_after: Some(500),
+    };
     let (rec, summary) = run(&scene, &mut solver);
     let Outcome::Failed { error } = &summary.outcome else {
         panic!("outcome {:?}", summary.outcome)

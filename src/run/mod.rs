@@ -19,6 +19,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+/// Most steps a solver may run ahead of the loop between two looks at cancellation and
+/// progress (sph-gpu runs them in one submission).
+const STEPS_AHEAD: usize = 64;
+
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 #[serde(tag = "state", rename_all = "kebab-case")]
@@ -240,7 +244,7 @@ impl LoopState {
         // The samples at t = 0 come from the initial state itself.
         self.cur.clone_from(&self.prev);
         let result = self
-            .record(sim, sinks, started)
+            .record(sim, sinks, started, 0)
             .and_then(|()| self.step_loop(sim, sinks, options, started));
         match result {
             Ok(()) => Outcome::Succeeded,
@@ -259,18 +263,26 @@ impl LoopState {
     ) -> Result<(), Stop> {
         // A step that lands within a billionth of a step of the end counts as the end.
         let end = self.duration - 1e-9 * sim.info().dt;
+        let mut batch = Vec::with_capacity(STEPS_AHEAD);
         while sim.time() < end {
             if options.cancel.load(Ordering::Relaxed) {
                 return Err(Stop::Cancelled);
             }
-            match sim.step() {
-                Ok(_) => {}
+            // Steps run ahead (in batches, where the method can) up to the next output that
+            // reads the whole state; the probe frames of every step come back with them.
+            batch.clear();
+            let result = sim.advance(self.next_state_output(end), STEPS_AHEAD, &mut batch);
+            let taken = batch.len();
+            for (k, frame) in batch.drain(..).enumerate() {
+                self.prev = std::mem::replace(&mut self.cur, frame);
+                let behind = (taken - 1 - k) as u64;
+                self.record(sim, sinks, started, behind)?;
+            }
+            match result {
+                Ok(()) => {}
                 Err(SimError::Diverged(d)) => return Err(Stop::Diverged(d)),
                 Err(e @ SimError::Device(_)) => return Err(Stop::Failed(e.to_string())),
             }
-            std::mem::swap(&mut self.prev, &mut self.cur);
-            sim.sample(&mut self.cur);
-            self.record(sim, sinks, started)?;
             if self.last_progress.elapsed() >= options.progress_interval {
                 self.report_progress(sim, sinks, started);
             }
@@ -279,18 +291,21 @@ impl LoopState {
         Ok(())
     }
 
-    /// Emits every probe sample due by the current step, and lines and diagnostics when due.
+    /// Emits every probe sample due by the frame `cur` (`behind` steps before the solver's
+    /// current state), and, from the current state only, lines, snapshots, bodies and
+    /// diagnostics when due.
     fn record(
         &mut self,
         sim: &mut dyn Simulation,
         sinks: &mut [&mut dyn Sink],
         started: Instant,
+        behind: u64,
     ) -> Result<(), Stop> {
         let t = self.cur.time;
         trusted(sim)?;
         if let Some(i) = self.cur.first_non_finite() {
             return Err(Stop::Diverged(Divergence {
-                step: sim.steps(),
+                step: sim.steps() - behind,
                 time: t,
                 location: format!("probe {:?}", self.probe_names[i]),
                 cause: "the probe reads a non-finite value (the state blew up)".into(),
@@ -304,6 +319,9 @@ impl LoopState {
             }
             self.probe_samples += 1;
             self.samples.advance();
+        }
+        if behind > 0 {
+            return Ok(());
         }
         if !self.lines.is_empty() && self.lines_clock.due(t) {
             sim.sample_lines(&mut self.lines);
@@ -391,6 +409,19 @@ impl LoopState {
             self.diagnostics_clock.skip_past(t);
         }
         Ok(())
+    }
+
+    /// When the next output that reads the whole state (lines, a snapshot, bodies,
+    /// diagnostics) falls due, or `end`: steps may run ahead to there.
+    fn next_state_output(&self, end: f64) -> f64 {
+        let mut at = end.min(self.diagnostics_clock.due_from());
+        if !self.lines.is_empty() {
+            at = at.min(self.lines_clock.due_from());
+        }
+        for clock in [&self.field_clock, &self.body_clock].into_iter().flatten() {
+            at = at.min(clock.due_from());
+        }
+        at
     }
 
     fn report_progress(

@@ -29,7 +29,12 @@ impl Clock {
     /// Whether the next tick lies at or before `t` (within a relative 1e-9 of a tick, so a
     /// tick that falls on a step boundary is not lost to rounding).
     pub fn due(&self, t: f64) -> bool {
-        self.next_time() <= t + 1e-9 / self.rate
+        t >= self.due_from()
+    }
+
+    /// The earliest time at which the next tick is due.
+    pub fn due_from(&self) -> f64 {
+        self.next_time() - 1e-9 / self.rate
     }
 
     /// Moves past every tick at or before `t`.

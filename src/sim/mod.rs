@@ -110,6 +110,23 @@ pub trait Simulation: Send {
     fn steps(&self) -> u64;
     /// Advances one solver step.
     fn step(&mut self) -> Result<StepStats, SimError>;
+    /// Advances one step, then more while `time() < until`, `max` at most, pushing the probe
+    /// frame of the state after each step (what `sample` would give there) into `frames`.
+    /// On an error, `frames` holds the steps before the failing one. Methods that run steps
+    /// in batches on a device (sph-gpu) take several; the default takes one.
+    fn advance(
+        &mut self,
+        until: f64,
+        max: usize,
+        frames: &mut Vec<ProbeFrame>,
+    ) -> Result<(), SimError> {
+        let _ = (until, max);
+        self.step()?;
+        let mut frame = ProbeFrame::default();
+        self.sample(&mut frame);
+        frames.push(frame);
+        Ok(())
+    }
     /// Fills `frame.values` (one per scene probe, in scene order) at `time()`.
     fn sample(&mut self, frame: &mut ProbeFrame);
     /// Fills each line (one per scene line, in scene order) at `time()`.

@@ -3,9 +3,12 @@
 //! The step is the CPU solver's list of stages, each a WGSL kernel (shaders/*.wgsl, one per
 //! kernel, all appended to common.wgsl): `density` (summation only), `walls` (Adami only),
 //! `interactions`, `time_step` (a reduction), then `leapfrog` (with the health check) and
-//! `neighbours` (mirror images, cell index and count, prefix sum, counting sort). Particle
-//! arrays never leave the device during a run; the host reads back the time step and health
-//! flags each step (a few bytes), probe samples, and, when asked, diagnostics and snapshots.
+//! `neighbours` (mirror images, cell index and count, prefix sum, counting sort), with stage
+//! `control` (shaders/control.wgsl) between and after them. Particle arrays never leave the
+//! device during a run: steps run in batches of up to `BATCH` per submission, the device
+//! choosing dt and stopping the batch itself (`GpuSph::advance`), and the host reads back
+//! each batch's records and probe samples at once (a few kB), diagnostics and snapshots
+//! only when asked.
 //!
 //! Both solvers start from the same particles: `SphSolver::setup` builds them. What this
 //! backend runs: continuity and summation density, artificial viscosity, energy, ideal gas
@@ -22,14 +25,17 @@ use crate::sim::motion::Motion;
 use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use crate::sim::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use device::Gpu;
-use params::{N_POINTS_OFFSET, Params, counter, flag};
+use params::{
+    CLOCK_OFFSET, Clock, HISTORY_OFFSET, N_POINTS_OFFSET, Params, RECORD_BYTES, counter, flag,
+    halt, split_time,
+};
 use wgpu::util::DeviceExt;
 
 const WG: u32 = 256;
 const COMMON: &str = include_str!("shaders/common.wgsl");
 
 /// Every kernel: (file stem, entry point, source without the common header).
-pub const KERNELS: [(&str, &str, &str); 12] = [
+pub const KERNELS: [(&str, &str, &str); 14] = [
     (
         "images",
         "images_build",
@@ -62,6 +68,8 @@ pub const KERNELS: [(&str, &str, &str); 12] = [
     ),
     ("walls", "adami_walls", include_str!("shaders/walls.wgsl")),
     ("density", "density", include_str!("shaders/density.wgsl")),
+    ("control", "clock", include_str!("shaders/control.wgsl")),
+    ("control", "record", include_str!("shaders/control.wgsl")),
 ];
 
 /// Indices into `KERNELS` of the kernels a step dispatches by name.
@@ -72,7 +80,25 @@ mod stage {
     pub const SAMPLE: usize = 9;
     pub const WALLS: usize = 10;
     pub const DENSITY: usize = 11;
+    pub const CLOCK: usize = 12;
+    pub const RECORD: usize = 13;
 }
+
+/// The indirect dispatch sizes in the `args` buffer (three workgroup counts each), which
+/// stage `control` zeroes when a batch stops.
+mod size {
+    pub const FLUID: usize = 0;
+    pub const ALL: usize = 1;
+    pub const ITEMS: usize = 2;
+    pub const CELLS: usize = 3;
+    pub const ONE_GROUP: usize = 4;
+    pub const PROBES: usize = 5;
+    pub const COUNT: usize = 6;
+}
+
+/// Most steps one submission runs: each keeps its record and probe samples on the device
+/// (a few kB), and the host reads them back once per batch.
+pub const BATCH: usize = 64;
 
 /// The full WGSL text of a kernel file (the common header, then the kernel).
 pub fn shader_source(kernel: &str) -> String {
@@ -174,6 +200,8 @@ struct Buffers {
     cell_count: wgpu::Buffer,
     points: wgpu::Buffer,
     samples: wgpu::Buffer,
+    /// The steps' indirect dispatch sizes (`size`), bound to stage `control` alone.
+    args: wgpu::Buffer,
     /// Every storage buffer, in binding order (the bind group refers to them).
     _all: Vec<wgpu::Buffer>,
     /// Bytes of device memory in all.
@@ -187,6 +215,8 @@ pub struct GpuSph {
     /// Bind groups with the parameters of the state before (0) and after (1) the leapfrog.
     bind: [wgpu::BindGroup; 2],
     layout: wgpu::BindGroupLayout,
+    /// Group 1 of stage `control`: the `args` buffer.
+    control_bind: wgpu::BindGroup,
     /// Stage timestamps, when `enable_stage_timing` turned them on.
     timing: Option<Timing>,
     /// Probe samples read back with step `.0`.
@@ -218,6 +248,8 @@ pub struct GpuSph {
     adami: bool,
     pairs: u64,
     images: u32,
+    /// Submissions that ran steps (one per batch; two per step with a moving wall and a CFL dt).
+    submissions: u64,
 }
 
 fn kernel_code(kind: crate::scene::KernelKind) -> u32 {
@@ -236,6 +268,15 @@ fn groups(items: u32) -> (u32, u32) {
     let g = items.div_ceil(WG).max(1);
     let x = g.min(65_535);
     (x, g.div_ceil(x))
+}
+
+/// The control buffer at the start: counters (dt bound and first bad particle at their
+/// reduction's start), the clock (the host writes it before each submission), the records.
+fn initial_control() -> Vec<u8> {
+    let mut words = vec![0u32; ((HISTORY_OFFSET + RECORD_BYTES * BATCH as u64) / 4) as usize];
+    words[counter::DT_BITS] = f32::MAX.to_bits();
+    words[counter::FIRST_BAD] = u32::MAX;
+    bytemuck::cast_slice(&words).to_vec()
 }
 
 /// Sizes a scene needs on the device, checked against the adapter before anything is made.
@@ -359,9 +400,8 @@ impl GpuSph {
         } else {
             rest.push([0.0; 4]);
         }
-        let n_points = s
-            .probes
-            .len()
+        // Points sampled at once: a line's, or every probe for each step of a batch.
+        let sample_slots = (BATCH * s.probes.len())
             .max(scene.file.lines.iter().map(|l| l.points).max().unwrap_or(0))
             .max(1);
         let items = n + image_capacity as usize;
@@ -411,14 +451,14 @@ impl GpuSph {
             zeroed("rates_a", vec_bytes),
             zeroed("rates_b", vec_bytes),
             zeroed("images", 8 * image_capacity as u64),
-            zeroed("counters", 4 * counter::COUNT as u64),
+            init("control", &initial_control()),
             zeroed("cell_of", 4 * items as u64),
             zeroed("cell_count", 4 * cells[3] as u64),
             zeroed("cell_start", 4 * (cells[3] as u64 + 1)),
             zeroed("sorted", 4 * items as u64),
             zeroed("block_sums", 4 * blocks),
-            zeroed("points", 16 * n_points as u64),
-            zeroed("samples", 32 * n_points as u64),
+            zeroed("points", 16 * sample_slots as u64),
+            zeroed("samples", 32 * sample_slots as u64),
             init("rest", bytemuck::cast_slice(&rest)),
         ];
         let bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + params_buf.size();
@@ -453,16 +493,56 @@ impl GpuSph {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
+        // Stage `control` also writes the indirect dispatch sizes, in a group of their own.
+        let args_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("sph-args"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: false },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let control_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("sph-control"),
+            bind_group_layouts: &[Some(&layout), Some(&args_layout)],
+            immediate_size: 0,
+        });
+        let args = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("args"),
+            size: 12 * size::COUNT as u64,
+            usage: wgpu::BufferUsages::INDIRECT
+                | wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let control_bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("sph-args"),
+            layout: &args_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: args.as_entire_binding(),
+            }],
+        });
         let pipelines = KERNELS
             .iter()
             .map(|(stem, entry, src)| {
+                let pipeline_layout = if *stem == "control" {
+                    &control_layout
+                } else {
+                    &pipeline_layout
+                };
                 let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some(stem),
                     source: wgpu::ShaderSource::Wgsl(shader_source(src).into()),
                 });
                 dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                     label: Some(entry),
-                    layout: Some(&pipeline_layout),
+                    layout: Some(pipeline_layout),
                     module: &module,
                     entry_point: Some(entry),
                     compilation_options: Default::default(),
@@ -491,6 +571,7 @@ impl GpuSph {
             samples: pick(slot::SAMPLES),
             params: params_buf,
             params_now,
+            args,
             _all: buffers,
             bytes,
         };
@@ -505,6 +586,7 @@ impl GpuSph {
             pipelines,
             bind,
             layout,
+            control_bind,
             timing: None,
             cached: None,
             buf,
@@ -533,6 +615,7 @@ impl GpuSph {
             adami: s.role.iter().any(|r| r & 4 != 0),
             pairs: 0,
             images: 0,
+            submissions: 0,
         };
         solver.set_planes(0.0);
         solver.rebuild_neighbours()?;
@@ -557,6 +640,11 @@ impl GpuSph {
     /// Neighbour pairs visited in `interactions` so far (each pair counted from both sides).
     pub fn pairs(&self) -> u64 {
         self.pairs
+    }
+
+    /// Submissions that ran steps so far: one per batch of steps.
+    pub fn submissions(&self) -> u64 {
+        self.submissions
     }
 
     /// (fluid, all) particles.
@@ -684,6 +772,42 @@ impl GpuSph {
         pass.dispatch_workgroups(x, y, 1);
     }
 
+    /// Records one kernel of a step, its workgroup counts read from the `args` buffer (zero
+    /// once a batch has stopped).
+    fn launch(&self, pass: &mut wgpu::ComputePass, kernel: usize, size: usize, next: bool) {
+        pass.set_pipeline(&self.pipelines[kernel]);
+        pass.set_bind_group(0, &self.bind[next as usize], &[]);
+        pass.dispatch_workgroups_indirect(&self.buf.args, 12 * size as u64);
+    }
+
+    /// Records stage `control`'s `kernel` (one invocation), the only one that writes `args`.
+    fn control(&self, pass: &mut wgpu::ComputePass, kernel: usize) {
+        pass.set_pipeline(&self.pipelines[kernel]);
+        pass.set_bind_group(0, &self.bind[1], &[]);
+        pass.set_bind_group(1, &self.control_bind, &[]);
+        pass.dispatch_workgroups(1, 1, 1);
+        pass.set_bind_group(1, None, &[]);
+    }
+
+    /// The workgroup counts of a running step, per `size`.
+    fn run_args(&self) -> [u32; 3 * size::COUNT] {
+        let items = (self.n + self.p.image_capacity as usize) as u32;
+        let counts = [
+            groups(self.n_fluid as u32),
+            groups(self.n as u32),
+            groups(items),
+            groups(self.cells),
+            (1, 1),
+            groups(self.probes.len() as u32),
+        ];
+        let mut args = [1u32; 3 * size::COUNT];
+        for (k, (x, y)) in counts.into_iter().enumerate() {
+            args[3 * k] = x;
+            args[3 * k + 1] = y;
+        }
+        args
+    }
+
     /// Submits `record`'s passes (after `clear_cells` clears the cell counts, when set), then
     /// copies each `(buffer, bytes)` into one staging buffer, waits and returns the bytes.
     /// A readback that fails records the device's fault (`Gpu::fault`, which the step and
@@ -793,21 +917,17 @@ impl GpuSph {
     /// Records stage `neighbours` (images, cells, prefix sum, counting sort) and the probe
     /// samples of the new state, all with the "next" parameters.
     fn record_neighbours_and_probes(&self, pass: &mut wgpu::ComputePass) {
-        let items = (self.n + self.p.image_capacity as usize) as u32;
-        let (n_fluid, cells) = (self.n_fluid as u32, self.cells);
         self.timed(pass, 5, |pass| {
-            self.dispatch(pass, 0, n_fluid, true);
-            self.dispatch(pass, 1, items, true);
-            self.dispatch(pass, 2, cells, true);
-            pass.set_pipeline(&self.pipelines[3]);
-            pass.set_bind_group(0, &self.bind[1], &[]);
-            pass.dispatch_workgroups(1, 1, 1);
-            self.dispatch(pass, 4, cells, true);
-            self.dispatch(pass, 5, items, true);
+            self.launch(pass, 0, size::FLUID, true);
+            self.launch(pass, 1, size::ITEMS, true);
+            self.launch(pass, 2, size::CELLS, true);
+            self.launch(pass, 3, size::ONE_GROUP, true);
+            self.launch(pass, 4, size::CELLS, true);
+            self.launch(pass, 5, size::ITEMS, true);
         });
         if !self.probes.is_empty() {
             self.timed(pass, 6, |pass| {
-                self.dispatch(pass, stage::SAMPLE, self.probes.len() as u32, true)
+                self.launch(pass, stage::SAMPLE, size::PROBES, true)
             });
         }
     }
@@ -817,16 +937,16 @@ impl GpuSph {
     fn record_rates(&self, pass: &mut wgpu::ComputePass) {
         if self.p.summation == 1 {
             self.timed(pass, 0, |pass| {
-                self.dispatch(pass, stage::DENSITY, self.n_fluid as u32, false)
+                self.launch(pass, stage::DENSITY, size::FLUID, false)
             });
         }
         if self.adami {
             self.timed(pass, 1, |pass| {
-                self.dispatch(pass, stage::WALLS, self.n as u32, false)
+                self.launch(pass, stage::WALLS, size::ALL, false)
             });
         }
         self.timed(pass, 2, |pass| {
-            self.dispatch(pass, stage::INTERACTIONS, self.n as u32, false)
+            self.launch(pass, stage::INTERACTIONS, size::ALL, false)
         });
     }
 
@@ -959,6 +1079,7 @@ impl GpuSph {
     /// Submits stage `neighbours` (and probes) of the current state and reads it back.
     fn neighbours_again(&mut self) -> Vec<Vec<u8>> {
         self.write_params();
+        self.resume();
         self.write_counters(&[(counter::IMAGES, 0), (counter::OVERFLOW, 0)]);
         let copies = self.step_copies();
         self.submit_and_read(
@@ -1028,6 +1149,7 @@ impl GpuSph {
     fn record_rest_sums(&mut self) {
         self.p.rest_setup = 1;
         self.write_params_now();
+        self.resume();
         let n_fluid = self.n_fluid as u32;
         self.submit_and_read(
             "rest sums",
@@ -1134,6 +1256,7 @@ impl GpuSph {
             );
         };
         set(points);
+        self.resume();
         let np = points.len() as u32;
         let data = self.run_and_read(
             "sample",
@@ -1143,6 +1266,199 @@ impl GpuSph {
         );
         set(&self.probes);
         self.decode_samples(&data, points.len())
+    }
+
+    /// Writes the clock the next submission starts from: the host's time, dt (`None`: the
+    /// device's CFL dt) and first-step state, running, at step 0 of a batch.
+    fn write_clock(&self, dt: Option<f64>, until: f64) {
+        let (t_hi, t_lo) = split_time(self.time);
+        let (until_hi, until_lo) = split_time(until);
+        let clock = Clock {
+            dt: dt.unwrap_or(0.0) as f32,
+            kick: 0.0,
+            first: self.dt_prev.is_none() as u32,
+            halt: halt::RUN,
+            t_hi,
+            t_lo,
+            until_hi,
+            until_lo,
+            dt_prev: self.dt_prev.unwrap_or(0.0) as f32,
+            step: 0,
+            device_dt: dt.is_none() as u32,
+            collapsed: 0.0,
+            cfl: self.cfl as f32,
+            nominal_dt: self.nominal_dt as f32,
+            min_dt: (1e-4 * self.nominal_dt) as f32,
+            pad: 0,
+        };
+        let q = &self.gpu.queue;
+        q.write_buffer(&self.buf.counters, CLOCK_OFFSET, bytemuck::bytes_of(&clock));
+        q.write_buffer(&self.buf.args, 0, bytemuck::cast_slice(&self.run_args()));
+    }
+
+    /// Lets kernels the host dispatches alone run (a stopped batch stops every kernel), their
+    /// samples in slot 0.
+    fn resume(&self) {
+        self.write_clock(self.fixed_dt, f64::INFINITY);
+    }
+
+    /// dt from the CFL reduction's bits, as stage `clock` computes it (float32).
+    fn cfl_dt(&self, bits: u32) -> f64 {
+        if bits == f32::MAX.to_bits() {
+            self.nominal_dt as f32 as f64
+        } else {
+            (self.cfl as f32 * f32::from_bits(bits)) as f64
+        }
+    }
+
+    fn collapsed(&self, dt: f64) -> SimError {
+        SimError::Diverged(Divergence {
+            step: self.steps + 1,
+            time: self.time,
+            location: "whole domain".into(),
+            cause: format!(
+                "the CFL time step collapsed to {dt:.3e} s (nominal {:.3e} s)",
+                self.nominal_dt
+            ),
+        })
+    }
+
+    /// One step of a scene with a moving wall: with a CFL dt, the rates and the time step
+    /// first (the host needs dt for the wall's planes at t + dt), then the rest of the step.
+    fn step_with_moving_wall(&mut self, frames: &mut Vec<ProbeFrame>) -> Result<(), SimError> {
+        self.write_params_now();
+        self.resume();
+        let (dt, rates_done) = match self.fixed_dt {
+            Some(dt) => (dt, false),
+            None => {
+                self.submissions += 1;
+                let c = Self::counters_of(&self.run_and_read(
+                    "interactions",
+                    |pass| {
+                        self.record_rates(pass);
+                        self.timed(pass, 3, |pass| {
+                            self.launch(pass, stage::TIME_STEP, size::FLUID, false)
+                        });
+                    },
+                    &self.buf.counters,
+                    4 * counter::COUNT as u64,
+                ));
+                self.check_device()?;
+                (self.cfl_dt(c[counter::DT_BITS]), true)
+            }
+        };
+        if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
+            return Err(self.collapsed(dt));
+        }
+        let (t_mid, t_next) = (self.time + 0.5 * dt, self.time + dt);
+        self.p.piston_v_mid = self.piston_vector(t_mid, |m, t| m.velocity(t));
+        self.p.piston_v_next = self.piston_vector(t_next, |m, t| m.velocity(t));
+        self.p.piston_x_next = self.piston_vector(t_next, |m, t| m.displacement(t));
+        self.set_planes(t_next);
+        self.write_params();
+        self.run_batch(1, Some(dt), f64::INFINITY, rates_done, frames)
+    }
+
+    /// Records `k` steps in one submission and takes in their records and probe samples (one
+    /// frame per step taken into `frames`). `dt`: the host's, else the device's CFL dt;
+    /// `until`: the device stops once its time reaches it; `rates_done`: the first step's
+    /// rates and time step ran already.
+    fn run_batch(
+        &mut self,
+        k: usize,
+        dt: Option<f64>,
+        until: f64,
+        rates_done: bool,
+        frames: &mut Vec<ProbeFrame>,
+    ) -> Result<(), SimError> {
+        self.write_clock(dt, until);
+        self.submissions += 1;
+        let mut enc = self
+            .gpu
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("steps"),
+            });
+        // The counting sort leaves every cell count at zero; cleared once in case.
+        enc.clear_buffer(&self.buf.cell_count, 0, None);
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("steps"),
+                timestamp_writes: None,
+            });
+            for j in 0..k {
+                if !(rates_done && j == 0) {
+                    self.record_rates(&mut pass);
+                    if dt.is_none() {
+                        self.timed(&mut pass, 3, |pass| {
+                            self.launch(pass, stage::TIME_STEP, size::FLUID, false)
+                        });
+                    }
+                }
+                self.control(&mut pass, stage::CLOCK);
+                self.timed(&mut pass, 4, |pass| {
+                    self.launch(pass, stage::LEAPFROG, size::ALL, true)
+                });
+                self.record_neighbours_and_probes(&mut pass);
+                self.control(&mut pass, stage::RECORD);
+            }
+        }
+        let probe_bytes = 32 * self.probes.len() as u64;
+        let mut copies = vec![(&self.buf.counters, HISTORY_OFFSET + RECORD_BYTES * k as u64)];
+        if probe_bytes > 0 {
+            copies.push((&self.buf.samples, probe_bytes * k as u64));
+        }
+        let data = self.finish_and_read("steps", enc, &copies);
+        self.read_timestamps();
+        self.check_device()?;
+        let control = &data[0];
+        let clock: Clock =
+            bytemuck::pod_read_unaligned(&control[CLOCK_OFFSET as usize..HISTORY_OFFSET as usize]);
+        let words: &[u32] = bytemuck::cast_slice(&control[HISTORY_OFFSET as usize..]);
+        let mut last = None;
+        for (j, rec) in words.chunks_exact(8).take(clock.step as usize).enumerate() {
+            let step_dt = dt.unwrap_or(f32::from_bits(rec[0]) as f64);
+            self.time += step_dt;
+            self.steps += 1;
+            self.dt_prev = Some(step_dt);
+            self.pairs += rec[1] as u64;
+            self.images = rec[4];
+            if rec[2] != 0 {
+                return Err(SimError::Diverged(self.diverged(rec[2], rec[3])));
+            }
+            if rec[5] != 0 {
+                // The image buffer overflowed in this step's neighbours stage (the batch
+                // stopped there): grow it and build the neighbours of this state again.
+                if let Err(e) = self.rebuild_neighbours() {
+                    self.check_device()?;
+                    return Err(SimError::Diverged(Divergence {
+                        step: self.steps,
+                        time: self.time,
+                        location: "mirror walls".into(),
+                        cause: format!("sph-gpu ran out of image buffer: {e}"),
+                    }));
+                }
+                self.check_device()?;
+                last = self.cached.take().map(|c| c.1);
+            } else if probe_bytes > 0 {
+                let at = (probe_bytes * j as u64) as usize;
+                let slot = &data[1][at..at + probe_bytes as usize];
+                last = Some(self.decode_samples(slot, self.probes.len()));
+            } else {
+                last = Some(Vec::new());
+            }
+            frames.push(ProbeFrame {
+                time: self.time,
+                values: last.clone().unwrap_or_default(),
+            });
+        }
+        if let Some(values) = last {
+            self.cached = Some((self.steps, values));
+        }
+        if clock.halt == halt::COLLAPSED {
+            return Err(self.collapsed(clock.collapsed as f64));
+        }
+        Ok(())
     }
 
     /// The device's fault, as the step's error.
@@ -1216,110 +1532,64 @@ impl Simulation for GpuSph {
         self.steps
     }
 
-    /// One step in one submission (two when dt comes from the CFL condition, which the host
-    /// needs before the leapfrog): interactions and time step on the state at t, leapfrog
-    /// with the health check, neighbours and probe samples of the state at t + dt.
+    /// One step: a batch of one (see `advance`).
     fn step(&mut self) -> Result<StepStats, SimError> {
+        let mut frames = Vec::with_capacity(1);
+        self.advance(f64::INFINITY, 1, &mut frames)?;
+        Ok(StepStats {
+            dt: self.dt_prev.unwrap_or(self.nominal_dt),
+        })
+    }
+
+    /// Up to `max` steps (`BATCH` at most) in one submission, stopping on the device once
+    /// the time reaches `until`: rates, time step, clock, leapfrog with the health check,
+    /// neighbours, probe samples and the step's record, per step, with one readback at the
+    /// end. Scenes with a moving wall take one step per submission (the wall's motion is
+    /// evaluated in f64 on the host, and with a CFL dt the host needs dt first), as do
+    /// stage-timed steps.
+    fn advance(
+        &mut self,
+        until: f64,
+        max: usize,
+        frames: &mut Vec<ProbeFrame>,
+    ) -> Result<(), SimError> {
         self.check_device()?;
-        self.write_params_now();
-        self.write_counters(&[
-            (counter::DT_BITS, f32::MAX.to_bits()),
-            (counter::PAIRS, 0),
-            (counter::FLAGS, 0),
-            (counter::FIRST_BAD, u32::MAX),
-        ]);
-        let (n, n_fluid) = (self.n as u32, self.n_fluid as u32);
-        let dt = match self.fixed_dt {
-            Some(dt) => dt,
+        if self.piston.is_some() {
+            return self.step_with_moving_wall(frames);
+        }
+        let max = if self.timing.is_some() {
+            1
+        } else {
+            max.clamp(1, BATCH)
+        };
+        let k = match self.fixed_dt {
+            Some(dt) => {
+                let (mut t, mut k) = (self.time + dt, 1);
+                while k < max && t < until {
+                    t += dt;
+                    k += 1;
+                }
+                k
+            }
+            // The device stops at `until`; the estimate only bounds the work recorded.
             None => {
-                let c = Self::counters_of(&self.run_and_read(
-                    "interactions",
-                    |pass| {
-                        self.record_rates(pass);
-                        self.timed(pass, 3, |pass| {
-                            self.dispatch(pass, stage::TIME_STEP, n_fluid, false)
-                        });
-                    },
-                    &self.buf.counters,
-                    4 * counter::COUNT as u64,
-                ));
-                self.check_device()?;
-                let raw = f32::from_bits(c[counter::DT_BITS]);
-                if raw == f32::MAX {
-                    self.nominal_dt
+                let dt = self.dt_prev.unwrap_or(self.nominal_dt);
+                let ahead = ((until - self.time) / dt).ceil();
+                if ahead.is_finite() {
+                    (ahead.max(0.0) as usize).saturating_add(1).min(max)
                 } else {
-                    self.cfl * raw as f64
+                    max
                 }
             }
         };
-        if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
-            return Err(SimError::Diverged(Divergence {
-                step: self.steps + 1,
-                time: self.time,
-                location: "whole domain".into(),
-                cause: format!(
-                    "the CFL time step collapsed to {dt:.3e} s (nominal {:.3e} s)",
-                    self.nominal_dt
-                ),
-            }));
-        }
-        let kick = match self.dt_prev {
-            None => 0.5 * dt,
-            Some(prev) => 0.5 * (prev + dt),
-        };
-        let (t_mid, t_next) = (self.time + 0.5 * dt, self.time + dt);
-        self.p.dt = dt as f32;
-        self.p.kick = kick as f32;
-        self.p.first = self.dt_prev.is_none() as u32;
-        self.p.piston_v_mid = self.piston_vector(t_mid, |m, t| m.velocity(t));
-        self.p.piston_v_next = self.piston_vector(t_next, |m, t| m.velocity(t));
-        self.p.piston_x_next = self.piston_vector(t_next, |m, t| m.displacement(t));
-        self.set_planes(t_next);
+        self.write_params_now();
         self.write_params();
-        self.write_counters(&[(counter::IMAGES, 0), (counter::OVERFLOW, 0)]);
-        let fixed = self.fixed_dt.is_some();
-        let copies = self.step_copies();
-        let data = self.submit_and_read(
-            "step",
-            true,
-            |pass| {
-                if fixed {
-                    self.record_rates(pass);
-                }
-                self.timed(pass, 4, |pass| {
-                    self.dispatch(pass, stage::LEAPFROG, n, true)
-                });
-                self.record_neighbours_and_probes(pass);
-            },
-            &copies,
-        );
-        self.read_timestamps();
-        self.check_device()?;
-        self.dt_prev = Some(dt);
-        self.steps += 1;
-        self.time = t_next;
-        // Pairs and health come from the step; images and probes from the neighbours stage
-        // that held (run again when the image buffer had to grow).
-        let c = Self::counters_of(&data[0]);
-        let absorbed = self
-            .grown_if_needed(data)
-            .and_then(|data| self.absorb(&data));
-        self.check_device()?;
-        if let Err(e) = absorbed {
-            return Err(SimError::Diverged(Divergence {
-                step: self.steps,
-                time: self.time,
-                location: "mirror walls".into(),
-                cause: format!("sph-gpu ran out of image buffer: {e}"),
-            }));
-        }
-        self.pairs += c[counter::PAIRS] as u64;
-        if c[counter::FLAGS] != 0 {
-            return Err(SimError::Diverged(
-                self.diverged(c[counter::FLAGS], c[counter::FIRST_BAD]),
-            ));
-        }
-        Ok(StepStats { dt })
+        let until = if self.fixed_dt.is_some() {
+            f64::INFINITY
+        } else {
+            until
+        };
+        self.run_batch(k, self.fixed_dt, until, false, frames)
     }
 
     fn sample(&mut self, frame: &mut ProbeFrame) {

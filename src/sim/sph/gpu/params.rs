@@ -35,14 +35,10 @@ pub struct Params {
     pub p_offset: f32,
     pub n_points: u32,
     pub gravity: [f32; 4],
-    pub dt: f32,
-    pub kick: f32,
-    pub first: u32,
     pub check_tolerance: f32,
     pub summation: u32,
     pub rest_setup: u32,
     pub pad0: u32,
-    pub pad1: u32,
     pub piston_v_mid: [f32; 4],
     pub piston_v_next: [f32; 4],
     pub piston_x_next: [f32; 4],
@@ -60,7 +56,51 @@ pub struct Params {
 /// Byte offset of `n_points` (written alone before each sampling dispatch).
 pub const N_POINTS_OFFSET: u64 = std::mem::offset_of!(Params, n_points) as u64;
 
-/// Indices into the `counters` buffer.
+/// The clock of `struct Control` in shaders/common.wgsl, after its eight counters: what the
+/// host writes before a batch of steps (and stage `clock` and `record` then keep).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, Pod, Zeroable)]
+pub struct Clock {
+    pub dt: f32,
+    pub kick: f32,
+    pub first: u32,
+    pub halt: u32,
+    pub t_hi: f32,
+    pub t_lo: f32,
+    pub until_hi: f32,
+    pub until_lo: f32,
+    pub dt_prev: f32,
+    pub step: u32,
+    pub device_dt: u32,
+    pub collapsed: f32,
+    pub cfl: f32,
+    pub nominal_dt: f32,
+    pub min_dt: f32,
+    pub pad: u32,
+}
+
+/// `halt` values.
+pub mod halt {
+    pub const RUN: u32 = 0;
+    pub const COLLAPSED: u32 = 2;
+}
+
+/// Byte offsets in the control buffer: counters, the clock, then two `vec4<u32>` per step.
+pub const CLOCK_OFFSET: u64 = 4 * counter::COUNT as u64;
+pub const HISTORY_OFFSET: u64 = CLOCK_OFFSET + std::mem::size_of::<Clock>() as u64;
+pub const RECORD_BYTES: u64 = 32;
+
+/// A time as two floats, hi + lo (the device's clock).
+pub fn split_time(t: f64) -> (f32, f32) {
+    let hi = t as f32;
+    if hi.is_finite() {
+        (hi, (t - hi as f64) as f32)
+    } else {
+        (hi, 0.0)
+    }
+}
+
+/// Indices into the control buffer's counters.
 pub mod counter {
     pub const IMAGES: usize = 0;
     pub const DT_BITS: usize = 1;

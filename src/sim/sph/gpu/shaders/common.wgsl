@@ -38,15 +38,10 @@ struct Params {
     p_offset: f32,       // added to p' in the momentum equation: 0 (gauge), p0 (absolute)
     n_points: u32,
     gravity: vec4<f32>,
-    // Step values, written before the leapfrog.
-    dt: f32,
-    kick: f32,
-    first: u32,
     check_tolerance: f32, // half a spacing: how far a fluid particle may pass a wall
     summation: u32,       // 1: summation density (stage `density`)
     rest_setup: u32,      // 1: stage `density` records the rest sums instead
     pad0: u32,
-    pad1: u32,
     piston_v_mid: vec4<f32>,
     piston_v_next: vec4<f32>,
     piston_x_next: vec4<f32>,
@@ -78,9 +73,33 @@ struct Params {
 @group(0) @binding(7) var<storage, read_write> rates_b: array<vec4<f32>>;
 // Mirror images: (source particle, bit set of mirror faces).
 @group(0) @binding(8) var<storage, read_write> images: array<vec2<u32>>;
-// 0 images, 1 dt bits (atomicMin), 2 health flags, 3 first bad particle, 4 pairs visited,
-// 5 image overflow.
-@group(0) @binding(9) var<storage, read_write> counters: array<atomic<u32>>;
+// The steps' control block (mirrored by `params::Clock` and `params::counter`): the
+// counters the kernels add to, the clock the `control` stage keeps, and one record per
+// step of a batch, so that many steps run in one submission and the host reads back once.
+struct Control {
+    // 0 images, 1 dt bits (atomicMin), 2 health flags, 3 first bad particle, 4 pairs
+    // visited, 5 image overflow.
+    counters: array<atomic<u32>, 8>,
+    dt: f32,          // this step's dt and kick (stage `clock`; the leapfrog reads them)
+    kick: f32,
+    first: u32,       // 1: the next step is the first (kick by dt/2 from the state at t)
+    halt: u32,        // 0 run, 1 stopped (until, health, overflow), 2 the CFL dt collapsed
+    t_hi: f32,        // time of the state, two floats (hi + lo)
+    t_lo: f32,
+    until_hi: f32,    // stop once the time reaches this (two floats)
+    until_lo: f32,
+    dt_prev: f32,
+    step: u32,        // steps taken in this batch: the record and probe slot of the next
+    device_dt: u32,   // 1: dt from the CFL reduction; 0: dt as the host wrote it
+    collapsed: f32,   // the dt that collapsed (halt = 2)
+    cfl: f32,
+    nominal_dt: f32,
+    min_dt: f32,      // a CFL dt at or below this has collapsed
+    pad: u32,
+    // Per step: (dt bits, pairs, health flags, first bad), (images, overflow, 1, 0).
+    history: array<vec4<u32>>,
+};
+@group(0) @binding(9) var<storage, read_write> C: Control;
 @group(0) @binding(10) var<storage, read_write> cell_of: array<u32>;
 @group(0) @binding(11) var<storage, read_write> cell_count: array<atomic<u32>>;
 @group(0) @binding(12) var<storage, read_write> cell_start: array<u32>;

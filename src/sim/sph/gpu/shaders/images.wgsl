@@ -40,11 +40,11 @@ fn images_build(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         if (subset == 0u) { break; }
         let single = countOneBits(subset) == 1u;
         if (single || (all_corner(subset) && distinct_axes(subset))) {
-            let slot = atomicAdd(&counters[0], 1u);
+            let slot = atomicAdd(&C.counters[0], 1u);
             if (slot < P.image_capacity) {
                 images[slot] = vec2<u32>(a, subset);
             } else {
-                atomicAdd(&counters[5], 1u);
+                atomicAdd(&C.counters[5], 1u);
             }
         }
         subset = (subset - 1u) & near;

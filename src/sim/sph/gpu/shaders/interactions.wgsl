@@ -94,5 +94,5 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     rates_a[a] = vec4<f32>(acc, drho);
     rates_b[a] = vec4<f32>(xs, de);
     vel_half[a].w = mu_max;
-    atomicAdd(&counters[4], visited);
+    atomicAdd(&C.counters[4], visited);
 }

@@ -1,10 +1,11 @@
-// Stage `leapfrog` (Eq. 85-87): kick to t + dt/2, drift to t + dt, predict at t + dt; then
-// the health check of the new state (flags in counters[2], first offender in counters[3]).
+// Stage `leapfrog` (Eq. 85-87), with the dt and kick stage `clock` set: kick to t + dt/2,
+// drift to t + dt, predict at t + dt; then the health check of the new state (flags in
+// C.counters[2], first offender in C.counters[3]).
 // Boundary particles keep their place, or move with the piston.
 
 fn flag(a: u32, bit: u32) {
-    atomicOr(&counters[2], bit);
-    atomicMin(&counters[3], a);
+    atomicOr(&C.counters[2], bit);
+    atomicMin(&C.counters[3], a);
 }
 
 @compute @workgroup_size(256)
@@ -14,10 +15,11 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     if (a >= P.n) { return; }
     let ra = rates_a[a];
     let rb = rates_b[a];
-    let dt = P.dt;
-    let kick = P.kick;
+    let dt = C.dt;
+    let kick = C.kick;
+    let first = C.first == 1u;
     var t = thermo[a];
-    if (P.first == 1u) {
+    if (first) {
         t.x = t.z;
         t.y = t.w;
     }
@@ -32,7 +34,7 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     var x = disp[a].xyz;
     if (r == 0u) {
         var vh = vel_half[a].xyz;
-        if (P.first == 1u) { vh = vel_now[a].xyz; }
+        if (first) { vh = vel_now[a].xyz; }
         vh = vh + ra.xyz * kick;
         vel_half[a] = vec4<f32>(vh, 0.0);
         x = x + (vh + rb.xyz) * dt;

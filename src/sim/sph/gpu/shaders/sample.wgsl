@@ -1,6 +1,7 @@
 // Probes and line points: Shepard interpolation (PHYSICS.md "Probes") of fluid particles
 // and their images around each point; dynamic boundary particles carry no probe values.
-// Writes per point (sum w, sum w p', sum w rho_s, 0) and (sum w v, 0).
+// Writes per point (sum w, sum w p', sum w rho_s, 0) and (sum w v, 0), in the slot of the
+// batch's step.
 
 @compute @workgroup_size(256)
 fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -31,6 +32,8 @@ fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) 
     }
     }
     }
-    samples[2u * k] = acc;
-    samples[2u * k + 1u] = vec4<f32>(vsum, 0.0);
+    // A batch's steps keep their samples side by side (slot C.step; 0 outside batches).
+    let at = 2u * (C.step * P.n_points + k);
+    samples[at] = acc;
+    samples[at + 1u] = vec4<f32>(vsum, 0.0);
 }

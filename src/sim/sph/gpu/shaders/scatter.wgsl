@@ -5,7 +5,7 @@
 fn scatter(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
            @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = flat_index(wg, nwg, lid);
-    let total = P.n + min(atomicLoad(&counters[0]), P.image_capacity);
+    let total = P.n + min(atomicLoad(&C.counters[0]), P.image_capacity);
     if (i >= total) { return; }
     let c = cell_of[i];
     let k = atomicSub(&cell_count[c], 1u) - 1u;

@@ -33,6 +33,6 @@ fn time_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
         workgroupBarrier();
     }
     if (lid.x == 0u) {
-        atomicMin(&counters[1], bitcast<u32>(smallest[0]));
+        atomicMin(&C.counters[1], bitcast<u32>(smallest[0]));
     }
 }
