@@ -522,6 +522,41 @@ impl Simulation for Stepwise {
     }
 }
 
+/// A scene run on sph-gpu in batches (`batched`: records `b`, summary `bs`) and one step
+/// per submission (`single`: `o`, `os`).
+struct BothWays {
+    batched: GpuSph,
+    b: MemorySink,
+    bs: RunSummary,
+    single: Stepwise,
+    o: MemorySink,
+    os: RunSummary,
+}
+
+fn both_ways(scene: &Scene, g: device::Gpu) -> BothWays {
+    let mut batched = GpuSph::new(scene, g, Formulation::Perturbation).unwrap();
+    let (b, bs) = run(scene, &mut batched);
+    let inner = GpuSph::new(
+        scene,
+        device::acquire(true).unwrap(),
+        Formulation::Perturbation,
+    )
+    .unwrap();
+    let mut single = Stepwise {
+        inner,
+        fail_after: None,
+    };
+    let (o, os) = run(scene, &mut single);
+    BothWays {
+        batched,
+        b,
+        bs,
+        single,
+        o,
+        os,
+    }
+}
+
 /// The 2-D dynamic-walled pulse box of `pulse_box` with a CFL time step (the device's
 /// reduction sets dt) and outputs that read the whole state: a line at 20 kHz, snapshots
 /// at 10 kHz, diagnostics at 5 kHz, over `steps` nominal steps.
@@ -559,18 +594,14 @@ fn batched_steps_match_single_steps_and_stop_at_every_output() {
     let scene = cfl_pulse_with_outputs(600.0);
     assert!(scene.file.sph.as_ref().unwrap().dt.is_none(), "a CFL scene");
     let n = scene.file.probes.len();
-    let mut batched = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
-    let (b, bs) = run(&scene, &mut batched);
-    let mut single = Stepwise {
-        inner: GpuSph::new(
-            &scene,
-            device::acquire(true).unwrap(),
-            Formulation::Perturbation,
-        )
-        .unwrap(),
-        fail_after: None,
-    };
-    let (o, os) = run(&scene, &mut single);
+    let BothWays {
+        batched,
+        b,
+        bs,
+        single,
+        o,
+        os,
+    } = both_ways(&scene, g);
     let mut cpu = sim::build(&scene, Backend::SphCpu).unwrap();
     let (c, _) = run(&scene, cpu.as_mut());
     assert_eq!(bs.outcome, Outcome::Succeeded, "{:?}", bs.outcome);
@@ -663,18 +694,14 @@ fn a_run_that_blows_up_stops_at_the_same_step_in_batches() {
         })
         .collect();
     let scene = parse(&text);
-    let mut batched = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
-    let (b, bs) = run(&scene, &mut batched);
-    let mut single = Stepwise {
-        inner: GpuSph::new(
-            &scene,
-            device::acquire(true).unwrap(),
-            Formulation::Perturbation,
-        )
-        .unwrap(),
-        fail_after: None,
-    };
-    let (o, os) = run(&scene, &mut single);
+    let BothWays {
+        batched,
+        b,
+        bs,
+        single: _,
+        o,
+        os,
+    } = both_ways(&scene, g);
     println!(
         "dt ×10: batched {:?} after {} samples in {} submissions; one at a time {:?} after {} samples",
         bs.outcome,

@@ -1837,6 +1837,16 @@ pub(crate) fn face_velocity(piston: Option<&(Face, Motion)>, face: Face, t: f64)
     }
 }
 
+/// The divergence of a CFL time step that collapsed to `dt` in step `step` (both solvers).
+pub(crate) fn collapsed_dt(step: u64, time: f64, dt: f64, nominal: f64) -> SimError {
+    SimError::Diverged(Divergence {
+        step,
+        time,
+        location: "whole domain".into(),
+        cause: format!("the CFL time step collapsed to {dt:.3e} s (nominal {nominal:.3e} s)"),
+    })
+}
+
 pub(crate) fn face_of(axis: usize, min: bool) -> Face {
     match (axis, min) {
         (0, true) => Face::XMin,
@@ -1935,15 +1945,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
         let dt = self.time_step();
         lap(&mut self.stage_times.time_step);
         if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
-            return Err(SimError::Diverged(Divergence {
-                step: self.steps + 1,
-                time: self.time,
-                location: "whole domain".into(),
-                cause: format!(
-                    "the CFL time step collapsed to {dt:.3e} s (nominal {:.3e} s)",
-                    self.nominal_dt
-                ),
-            }));
+            return Err(collapsed_dt(self.steps + 1, self.time, dt, self.nominal_dt));
         }
         self.leapfrog(dt);
         lap(&mut self.stage_times.leapfrog);

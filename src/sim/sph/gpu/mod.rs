@@ -472,18 +472,7 @@ impl GpuSph {
             },
             count: None,
         }];
-        for b in 1..=STORAGE_BINDINGS {
-            entries.push(wgpu::BindGroupLayoutEntry {
-                binding: b,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only: false },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            });
-        }
+        entries.extend((1..=STORAGE_BINDINGS).map(storage_entry));
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("sph"),
             entries: &entries,
@@ -496,16 +485,7 @@ impl GpuSph {
         // Stage `control` also writes the indirect dispatch sizes, in a group of their own.
         let args_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("sph-args"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only: false },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
+            entries: &[storage_entry(0)],
         });
         let control_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("sph-control"),
@@ -1312,15 +1292,7 @@ impl GpuSph {
     }
 
     fn collapsed(&self, dt: f64) -> SimError {
-        SimError::Diverged(Divergence {
-            step: self.steps + 1,
-            time: self.time,
-            location: "whole domain".into(),
-            cause: format!(
-                "the CFL time step collapsed to {dt:.3e} s (nominal {:.3e} s)",
-                self.nominal_dt
-            ),
-        })
+        super::collapsed_dt(self.steps + 1, self.time, dt, self.nominal_dt)
     }
 
     /// One step of a scene with a moving wall: with a CFL dt, the rates and the time step
@@ -1485,6 +1457,20 @@ impl GpuSph {
             location: format!("particle {first}"),
             cause,
         }
+    }
+}
+
+/// A read-write storage buffer at `binding`, for compute.
+fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: false },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
     }
 }
 
