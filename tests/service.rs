@@ -902,16 +902,23 @@ async fn bad_requests_get_the_right_problem() {
         paths.contains(&"lumped.colour") && paths.contains(&"lumped.masses"),
         "{p}"
     );
-    // Per-client queue limit: 3 queued, the 4th is refused with 429.
+    // Per-client queue limit: 3 queued, the 4th is refused with 429. The first run is
+    // waited for until the (only) worker has taken it, so that exactly 3 are queued
+    // whatever the scheduling.
     let long = lumped_scene(30.0, 2000);
     let mut ids = Vec::new();
-    for _ in 0..4 {
+    for k in 0..4 {
         ids.push(
             server.submit(&long).await["id"]
                 .as_str()
                 .unwrap()
                 .to_string(),
         );
+        if k == 0 {
+            server
+                .wait_for(&ids[0], Duration::from_secs(30), |r| r["state"] != "queued")
+                .await;
+        }
     }
     let r = server
         .req(M::POST, "/v1/runs")
