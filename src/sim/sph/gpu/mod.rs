@@ -1387,7 +1387,7 @@ impl GpuSph {
         let clock: Clock =
             bytemuck::pod_read_unaligned(&control[CLOCK_OFFSET as usize..HISTORY_OFFSET as usize]);
         let words: &[u32] = bytemuck::cast_slice(&control[HISTORY_OFFSET as usize..]);
-        let mut last = None;
+        let before = frames.len();
         for (j, rec) in words.chunks_exact(8).take(clock.step as usize).enumerate() {
             let step_dt = dt.unwrap_or(f32::from_bits(rec[0]) as f64);
             self.time += step_dt;
@@ -1398,7 +1398,7 @@ impl GpuSph {
             if rec[2] != 0 {
                 return Err(SimError::Diverged(self.diverged(rec[2], rec[3])));
             }
-            if rec[5] != 0 {
+            let values = if rec[5] != 0 {
                 // The image buffer overflowed in this step's neighbours stage (the batch
                 // stopped there): grow it and build the neighbours of this state again.
                 if let Err(e) = self.rebuild_neighbours() {
@@ -1411,20 +1411,21 @@ impl GpuSph {
                     }));
                 }
                 self.check_device()?;
-                last = self.cached.take().map(|c| c.1);
+                self.cached.take().map(|c| c.1).unwrap_or_default()
             } else if probe_bytes > 0 {
                 let at = (probe_bytes * j as u64) as usize;
                 let slot = &data[1][at..at + probe_bytes as usize];
-                last = Some(self.decode_samples(slot, self.probes.len()));
+                self.decode_samples(slot, self.probes.len())
             } else {
-                last = Some(Vec::new());
-            }
+                Vec::new()
+            };
             frames.push(ProbeFrame {
                 time: self.time,
-                values: last.clone().unwrap_or_default(),
+                values,
             });
         }
-        if let Some(values) = last {
+        if frames.len() > before {
+            let values = frames[frames.len() - 1].values.clone();
             self.cached = Some((self.steps, values));
         }
         if clock.halt == halt::COLLAPSED {
