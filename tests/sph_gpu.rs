@@ -293,6 +293,51 @@ fn summation_density_matches_the_cpu_at_1_pa() {
     }
 }
 
+/// Reference: sph-cpu. Measure: worst relative L2 of the probes, (a) the bundled
+/// sph-helium-1d (air then helium, a 4 Pa step from a piston, CFL dt from the device, mirror
+/// walls: the step crosses the interface at 0.5 m and reaches both helium probes), (b) 2000
+/// steps of the 2-D 1 Pa pulse box with helium in its right half (x ≥ 0.12 m, the pulse at
+/// 0.1 m straddling the interface) and Adami walls, whose particles hold the scene's air.
+/// Tolerance: 1e-3, as for one medium. Also: more media than the GPU holds are refused.
+#[test]
+fn several_media_match_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let scene = bundled("sph-helium-1d.toml");
+    let (steps, l2, _, peak) = compare(&scene, g, false);
+    println!("sph-helium-1d, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}");
+    assert!(steps >= 2000);
+    assert!(l2 < 1e-3, "sph-helium-1d: relative L2 {l2:.3e} ≥ 1e-3");
+
+    // Helium's c (1007 m/s) needs a third of air's dt.
+    let (dt_air, dt) = (0.3 * 1.3 * 0.005 / 343.25, 0.3 * 1.3 * 0.005 / 1007.0);
+    let helium = "[[sph.media]]\nmin = [0.12, 0.0]\nmax = [0.2, 0.2]\n\
+                  medium = { kind = \"ideal-gas\", gamma = 1.6666666666666667, density = 0.1664 }\n";
+    let text = pulse_box_text(2, "adami")
+        .replace(&format!("dt = {dt_air}\n"), &format!("dt = {dt}\n"))
+        .replace(
+            &format!("duration = {}\n", 2000.0 * dt_air),
+            &format!("duration = {}\n", 2000.0 * dt),
+        )
+        .replace("[[excitation]]", &format!("{helium}[[excitation]]"));
+    let scene = parse(&text);
+    assert_eq!(scene.sph.as_ref().unwrap().media.len(), 1, "{text}");
+    let g = device::acquire(true).unwrap();
+    let (steps, l2, _, peak) = compare(&scene, g, false);
+    println!(
+        "2-D pulse across an air-helium interface, Adami walls, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+    );
+    assert!(steps >= 2000);
+    assert!(l2 < 1e-3, "2-D air-helium: relative L2 {l2:.3e} ≥ 1e-3");
+
+    let many = std::fs::read_to_string(common::repo("scenes/sph-helium-1d.toml")).unwrap();
+    let block = &many[many.find("\n[[sph.media]]").unwrap()..many.find("\n[[probes]]").unwrap()];
+    let many = many.replace(block, &block.repeat(8));
+    match sim::build(&parse(&many), Backend::SphGpu) {
+        Err(e) => assert!(e.to_string().contains("at most 8 media"), "{e}"),
+        Ok(_) => panic!("sph-gpu accepted 9 media"),
+    }
+}
+
 /// Reference: a closed box of gas at rest stays at rest (the CPU issue's resting-box test).
 /// Measure: max |v| / c0 over 2000 steps, 2-D and 3-D dynamic walls, continuity and
 /// summation density (the density rebuilt from positions every step). Tolerance: 1e-4, as
@@ -416,28 +461,74 @@ diagnostics_rate = 20000
 fn unported_features_are_refused_by_name() {
     let Some(_) = gpu() else { return };
     let text = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
-    let lj = parse(&text.replace(
-        "walls = { default = \"mirror\" }",
-        "walls = { default = \"lennard-jones\" }",
-    ));
-    let fp = parse(&text.replace(
-        "walls = { default = \"mirror\" }",
-        "walls = { default = \"first-principle-lattice\" }",
-    ));
+    let fp_summation = parse(
+        &text
+            .replace(
+                "walls = { default = \"mirror\" }",
+                "walls = { default = \"first-principle-lattice\" }",
+            )
+            .replace("[sph]\n", "[sph]\ndensity = \"summation\"\n"),
+    );
     for (scene, what) in [
-        (lj, "lennard-jones"),
-        (fp, "first-principle-lattice"),
-        (bundled("sph-helium-1d.toml"), "several media"),
+        (
+            fp_summation,
+            "first-principle-lattice walls with summation density",
+        ),
         (
             parse(&text.replace("kappa = 1.0", "kappa = 1.0\nvariable_h = true")),
             "variable h",
         ),
+        (bundled("sph-plate-in-tube-3d.toml"), "rigid bodies"),
     ] {
         match sim::build(&scene, Backend::SphGpu) {
             Err(e) => assert!(e.to_string().contains(what), "{e}"),
             Ok(_) => panic!("sph-gpu accepted a scene with {what}"),
         }
     }
+}
+
+/// Reference: sph-cpu. Measure: worst relative L2 of the probes. (a) The 1-D piston at 1 Pa
+/// (2060 steps, CFL dt) with each face-force wall model on both faces, the piston's face
+/// moving: first-principle, first-principle-lattice, Monaghan, and Lennard-Jones with
+/// viscosity α = 1 (inviscid, the Lennard-Jones piston is chaotic: sph-cpu against itself
+/// with the piston speed changed by 1e-7 differs by L2 1.4). (b) 2000 steps of the 2-D 1 Pa
+/// pulse box with Adami walls but a first-principle y-min and a Monaghan y-max face.
+/// Tolerance: 1e-3, as for the particle walls.
+#[test]
+fn face_force_walls_match_the_cpu_at_1_pa() {
+    let Some(_) = gpu() else { return };
+    for model in [
+        "first-principle",
+        "first-principle-lattice",
+        "monaghan",
+        "lennard-jones",
+    ] {
+        let mut text = piston_1pa_text().replace(
+            "walls = { default = \"mirror\" }",
+            &format!("walls = {{ default = \"{model}\" }}"),
+        );
+        if model == "lennard-jones" {
+            text = text.replace("alpha = 0.0", "alpha = 1.0");
+        }
+        let g = device::acquire(true).unwrap();
+        let (steps, l2, _, peak) = compare(&parse(&text), g, false);
+        println!(
+            "1-D piston, {model} walls, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+        );
+        assert!(steps >= 2000);
+        assert!(
+            l2 < 1e-3,
+            "1-D piston, {model}: relative L2 {l2:.3e} ≥ 1e-3"
+        );
+    }
+    let walls = "adami\", y-min = \"first-principle\", y-max = \"monaghan";
+    let g = device::acquire(true).unwrap();
+    let (steps, l2, _, peak) = compare(&pulse_box(2, walls), g, false);
+    println!(
+        "2-D pulse, Adami walls, first-principle y-min, Monaghan y-max, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+    );
+    assert!(steps >= 2000);
+    assert!(l2 < 1e-3, "2-D mixed faces: relative L2 {l2:.3e} ≥ 1e-3");
 }
 
 /// Reference: the exact Riemann solution of Sod's problem (PHYSICS.md §4), and sph-cpu on

@@ -325,6 +325,12 @@ impl FaceIntegrals {
         table[i] * (1.0 - w) + table[i + 1] * w
     }
 
+    /// The tables' node values, |∇γ| then γ, at δ = i × support / `NODES` (for the GPU
+    /// solver, which interpolates them as `plane` and `completeness` do).
+    pub fn nodes(&self) -> (&[f64], &[f64]) {
+        (&self.plane, &self.completeness)
+    }
+
     /// |∇γ| = ∫_wall W dS at distance δ (0 beyond the support), 1/m.
     #[inline]
     pub fn plane(&self, delta: f64) -> f64 {

@@ -152,7 +152,6 @@ pub struct SphSolver<const D: usize> {
     gamma: f64,
     rho0: f64,
     p0: f64,
-    e0: f64,
     c0: f64,
     density_mode: DensityMode,
     pressure_mode: PressureMode,
@@ -260,7 +259,6 @@ pub(crate) struct Setup {
     pub kernel: Kernel,
     pub spacing: f64,
     pub medium: Medium,
-    pub e0: f64,
     pub alpha: f64,
     pub beta: f64,
     pub xsph: f64,
@@ -281,12 +279,19 @@ pub(crate) struct Setup {
     /// f64 (the GPU solver adds the change of its kernel sum since then).
     pub rest_excess: Vec<f64>,
     pub pressure_mode: PressureMode,
-    /// The first face-force wall (Lennard-Jones, Monaghan, first-principle), if any.
-    pub face_wall: Option<WallModel>,
+    /// The face-force walls (Lennard-Jones, Monaghan, first-principle), with the kernel's
+    /// flat-wall integrals over the continuum and over the rest lattice (first-principle
+    /// and first-principle-lattice faces; empty tables where no face uses them).
+    pub face_walls: Vec<(Face, WallModel)>,
+    pub face_integrals: FaceIntegrals,
+    pub lattice_integrals: FaceIntegrals,
     /// Mirror images the initial state has.
     pub images: usize,
-    /// Media beyond the scene's (not ported to the GPU solver).
-    pub media: usize,
+    /// Every medium: the scene's (`medium`) first, then those of `sph.media`, with
+    /// each one's specific internal energy at rest.
+    pub media: Vec<(Medium, f64)>,
+    /// Each real particle's medium, an index into `media`.
+    pub medium_of: Vec<u8>,
     /// Variable smoothing length (not ported to the GPU solver).
     pub variable_h: bool,
     /// Rigid bodies (not ported to the GPU solver).
@@ -349,7 +354,6 @@ impl<const D: usize> SphSolver<D> {
         let e0_of: Vec<f64> = (0..media.len())
             .map(|k| energy_of(k, media[k].pressure, media[k].density))
             .collect();
-        let e0 = e0_of[0];
         let piston = spec
             .piston
             .as_ref()
@@ -683,7 +687,6 @@ impl<const D: usize> SphSolver<D> {
             gamma: m.gamma,
             rho0: m.density,
             p0: m.pressure,
-            e0,
             c0: m.sound_speed,
             density_mode: spec.density,
             pressure_mode: spec.pressure,
@@ -790,9 +793,14 @@ impl<const D: usize> SphSolver<D> {
             kernel: self.kernel,
             spacing: self.spacing,
             medium: self.media[0],
-            media: self.media.len() - 1,
+            media: self
+                .media
+                .iter()
+                .copied()
+                .zip(self.e0_of.iter().copied())
+                .collect(),
+            medium_of: self.medium_of.clone(),
             variable_h: self.variable_h,
-            e0: self.e0,
             alpha: self.alpha,
             beta: self.beta,
             xsph: self.xsph,
@@ -823,7 +831,9 @@ impl<const D: usize> SphSolver<D> {
                 }
             },
             pressure_mode: self.pressure_mode,
-            face_wall: self.face_walls.first().map(|&(_, m)| m),
+            face_walls: self.face_walls.clone(),
+            face_integrals: self.face_integrals.clone(),
+            lattice_integrals: self.lattice_integrals.clone(),
             images: self.ghost_src.len(),
             bodies: self.bodies.len(),
         }

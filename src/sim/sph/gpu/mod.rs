@@ -13,21 +13,25 @@
 //! Both solvers start from the same particles: `SphSolver::setup` builds them. What this
 //! backend runs: continuity and summation density, artificial viscosity, energy, ideal gas
 //! (gauge) and Tait, XSPH, gravity, CFL or fixed dt, pistons, dynamic, mirror (free-slip,
-//! no-slip, corner) and Adami walls. Scenes that need the other wall models, several media,
-//! variable h or rigid bodies are refused with a clear error (they run on `sph-cpu`).
+//! no-slip, corner), Adami and the face-force walls (Lennard-Jones, Monaghan, first-principle
+//! and first-principle-lattice, the last two with continuity density), up to `MAX_MEDIA`
+//! media (each particle's medium in its role word, each medium's constants in
+//! `Params::media`). Scenes that need variable h or rigid bodies are refused with a clear
+//! error (they run on `sph-cpu`).
 
 pub mod device;
 pub mod params;
 
+use super::kernel::FaceIntegrals;
 use super::{Setup, SphSolver, face_of};
-use crate::scene::{DensityMode, EosKind, Face, PressureMode, Scene};
+use crate::scene::{DensityMode, EosKind, Face, Medium, PressureMode, Scene, WallModel};
 use crate::sim::motion::Motion;
 use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use crate::sim::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use device::Gpu;
 use params::{
-    CLOCK_OFFSET, Clock, HISTORY_OFFSET, N_POINTS_OFFSET, Params, RECORD_BYTES, counter, flag,
-    halt, split_time,
+    CLOCK_OFFSET, Clock, HISTORY_OFFSET, MAX_MEDIA, N_POINTS_OFFSET, Params, RECORD_BYTES, counter,
+    face_model, flag, halt, split_time,
 };
 use wgpu::util::DeviceExt;
 
@@ -142,8 +146,8 @@ mod slot {
     pub const SAMPLES: usize = 15;
 }
 
-/// Storage bindings 1..=17 of common.wgsl.
-const STORAGE_BINDINGS: u32 = 17;
+/// Storage bindings 1..=18 of common.wgsl.
+const STORAGE_BINDINGS: u32 = 18;
 
 /// How the float32 state is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -154,11 +158,21 @@ pub enum Formulation {
     Naive,
 }
 
+fn first_principle(model: WallModel) -> bool {
+    matches!(
+        model,
+        WallModel::FirstPrinciple | WallModel::FirstPrincipleLattice
+    )
+}
+
 /// Why a scene cannot run on this backend.
 pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
-    if let Some(model) = setup.face_wall {
+    if setup.density_mode == DensityMode::Summation
+        && let Some((_, model)) = setup.face_walls.iter().find(|(_, m)| first_principle(*m))
+    {
         return Some(format!(
-            "{} walls are not ported to sph-gpu yet; use sph-cpu",
+            "{} walls with summation density are not ported to sph-gpu (they want \
+             continuity density anyway: `sphonic check` says why); use sph-cpu",
             model.name()
         ));
     }
@@ -167,8 +181,13 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
             "variable h (sph.variable_h) is not ported to sph-gpu yet; use sph-cpu".into(),
         );
     }
-    if setup.media > 0 {
-        return Some("several media (sph.media) are not ported to sph-gpu yet; use sph-cpu".into());
+    if setup.media.len() > MAX_MEDIA {
+        return Some(format!(
+            "sph-gpu holds at most {MAX_MEDIA} media (the scene's and {} of sph.media); this \
+             scene has {}: use sph-cpu",
+            MAX_MEDIA - 1,
+            setup.media.len()
+        ));
     }
     if setup.bodies > 0 {
         return Some("rigid bodies are not ported to sph-gpu yet; use sph-cpu".into());
@@ -182,6 +201,70 @@ fn setup_of(scene: &Scene) -> Setup {
         1 => SphSolver::<1>::new(scene).setup(),
         2 => SphSolver::<2>::new(scene).setup(),
         _ => SphSolver::<3>::new(scene).setup(),
+    }
+}
+
+/// A medium's constants as the GPU solver stores them, in f64 on the host.
+#[derive(Debug, Clone, Copy)]
+struct Gas {
+    rho0: f64,
+    e0: f64,
+    gamma: f64,
+    tait_b: f64,
+    liquid: bool,
+    naive: bool,
+    /// Stored density and energy are deviations from these (ρ0 and e0; 0 when naive).
+    rho_ref: f64,
+    e_ref: f64,
+}
+
+impl Gas {
+    fn new(m: &Medium, e0: f64, naive: bool) -> Gas {
+        let liquid = m.eos == EosKind::Tait;
+        Gas {
+            rho0: m.density,
+            e0,
+            gamma: m.gamma,
+            tait_b: if liquid { m.tait_b() } else { 0.0 },
+            liquid,
+            naive,
+            rho_ref: if naive { 0.0 } else { m.density },
+            e_ref: if naive { 0.0 } else { e0 },
+        }
+    }
+
+    /// The two rows of `Params::media` (see shaders/common.wgsl `fn medium`).
+    fn rows(&self, scene: &Gas) -> [[f32; 4]; 2] {
+        [
+            [
+                self.rho0 as f32,
+                self.e0 as f32,
+                self.gamma as f32,
+                self.tait_b as f32,
+            ],
+            [
+                self.rho_ref as f32,
+                self.e_ref as f32,
+                self.liquid as u32 as f32,
+                (self.rho_ref - scene.rho_ref) as f32,
+            ],
+        ]
+    }
+
+    /// Gauge pressure p − p0 from stored density and energy (as `gauge_pressure` in
+    /// shaders/common.wgsl, in f64).
+    fn gauge(&self, p0: f64, rho_s: f32, e_s: f32) -> f64 {
+        let (rho_s, e_s) = (rho_s as f64, e_s as f64);
+        if self.liquid {
+            let rho = self.rho_ref + rho_s;
+            return self.tait_b * ((rho / self.rho0).powf(self.gamma) - 1.0);
+        }
+        if self.naive {
+            (self.gamma - 1.0) * rho_s * e_s - p0
+        } else {
+            // (γ − 1)(ρ e − ρ0 e0) without forming ρ e.
+            (self.gamma - 1.0) * (self.rho0 * e_s + rho_s * self.e0 + rho_s * e_s)
+        }
     }
 }
 
@@ -236,13 +319,17 @@ pub struct GpuSph {
     nominal_dt: f64,
     piston: Option<(Face, Motion)>,
     mirrors: Vec<(Face, bool, bool)>,
+    /// Face-force walls (Lennard-Jones, Monaghan, first-principle).
+    faces: Vec<(Face, WallModel)>,
     lo: [f64; 3],
     hi: [f64; 3],
     probes: Vec<[f64; 3]>,
     rho0: f64,
     p0: f64,
-    e0: f64,
     c0: f64,
+    /// Every medium (the scene's first) and each fluid particle's.
+    gases: Vec<Gas>,
+    medium_of: Vec<u8>,
     mass_host: Vec<f64>,
     /// Whether any boundary particle is an Adami wall particle (stage `walls` runs).
     adami: bool,
@@ -317,9 +404,23 @@ impl GpuSph {
             *c = ((s.grid_hi[d] - s.grid_lo[d]) / support).ceil().max(1.0) as u32;
         }
         cells[3] = cells[0] * cells[1] * cells[2];
-        let image_capacity = (2 * s.images + 1024).min(8 * n_fluid.max(1)) as u32;
-        let (rho_ref, e_ref) = if naive { (0.0, 0.0) } else { (m.density, s.e0) };
-        let liquid = m.eos == EosKind::Tait;
+        // Room for mirror images (grown when a step needs more); none without mirror faces.
+        let image_capacity = if s.mirrors.is_empty() {
+            0
+        } else {
+            (2 * s.images + 1024).min(8 * n_fluid.max(1)) as u32
+        };
+        let gases: Vec<Gas> = s
+            .media
+            .iter()
+            .map(|(m, e0)| Gas::new(m, *e0, naive))
+            .collect();
+        let mut media = [[0.0f32; 4]; 2 * MAX_MEDIA];
+        for (k, g) in gases.iter().enumerate() {
+            let [a, b] = g.rows(&gases[0]);
+            media[2 * k] = a;
+            media[2 * k + 1] = b;
+        }
         let mut p = Params {
             n: n as u32,
             n_fluid: n_fluid as u32,
@@ -329,7 +430,7 @@ impl GpuSph {
             grid_lo: v4(s.grid_lo),
             kernel: kernel_code(s.kernel.kind),
             naive: naive as u32,
-            liquid: liquid as u32,
+            n_media: gases.len() as u32,
             n_mirrors: s.mirrors.len() as u32,
             h: s.kernel.smoothing_length as f32,
             support: support as f32,
@@ -338,13 +439,8 @@ impl GpuSph {
             alpha: s.alpha as f32,
             beta: s.beta as f32,
             xsph: s.xsph as f32,
-            gamma: m.gamma as f32,
-            rho0: m.density as f32,
-            e0: s.e0 as f32,
+            interfaces: (gases.len() > 1) as u32,
             p0: m.pressure as f32,
-            tait_b: if liquid { m.tait_b() as f32 } else { 0.0 },
-            rho_ref: rho_ref as f32,
-            e_ref: e_ref as f32,
             p_offset: match (naive, s.pressure_mode) {
                 (false, PressureMode::Gauge) => 0.0,
                 _ => m.pressure as f32,
@@ -353,11 +449,27 @@ impl GpuSph {
             gravity: v4(s.gravity),
             check_tolerance: (0.5 * s.spacing) as f32,
             summation: (s.density_mode == DensityMode::Summation) as u32,
+            n_faces: s.face_walls.len() as u32,
+            lj_r0: (0.5 * s.spacing) as f32,
+            lj_d: (m.sound_speed * m.sound_speed) as f32,
+            mk_a: (0.01 * m.sound_speed * m.sound_speed / s.kernel.smoothing_length) as f32,
+            table_scale: (FaceIntegrals::NODES as f64 / support) as f32,
+            media,
             ..Params::default()
         };
-        if s.mirrors.len() > 6 {
-            return Err("more than 6 mirror faces".into());
+        if s.mirrors.len() > 6 || s.face_walls.len() > 6 {
+            return Err("more than 6 mirror or face-force walls".into());
         }
+        // The flat-wall integrals, only where a first-principle face reads them.
+        let face_table: Vec<[f32; 4]> = if s.face_walls.iter().any(|(_, m)| first_principle(*m)) {
+            let (fp, fp_gamma) = s.face_integrals.nodes();
+            let (lat, lat_gamma) = s.lattice_integrals.nodes();
+            (0..=FaceIntegrals::NODES)
+                .map(|i| [fp[i], lat[i], fp_gamma[i], lat_gamma[i]].map(|v| v as f32))
+                .collect()
+        } else {
+            vec![[0.0, 0.0, 1.0, 1.0]; 2]
+        };
         // Initial state in split form.
         let mut origin = Vec::with_capacity(n);
         let mut disp = Vec::with_capacity(n);
@@ -369,7 +481,7 @@ impl GpuSph {
                 if k < 3 {
                     (x[k] - o[k] as f64) as f32
                 } else {
-                    s.role[a] as f32
+                    (s.role[a] | (s.medium_of[a] as u32) << 3) as f32
                 }
             });
             o[3] = s.mass[a] as f32;
@@ -379,8 +491,9 @@ impl GpuSph {
         let vel: Vec<[f32; 4]> = s.vel.iter().map(|v| v4(*v)).collect();
         let thermo: Vec<[f32; 4]> = (0..n)
             .map(|a| {
-                let r = (s.rho[a] - rho_ref) as f32;
-                let e = (s.e[a] - e_ref) as f32;
+                let g = &gases[s.medium_of[a] as usize];
+                let r = (s.rho[a] - g.rho_ref) as f32;
+                let e = (s.e[a] - g.e_ref) as f32;
                 [r, e, r, e]
             })
             .collect();
@@ -400,10 +513,11 @@ impl GpuSph {
         } else {
             rest.push([0.0; 4]);
         }
-        // Points sampled at once: a line's, or every probe for each step of a batch.
-        let sample_slots = (BATCH * s.probes.len())
-            .max(scene.file.lines.iter().map(|l| l.points).max().unwrap_or(0))
-            .max(1);
+        // Points sampled at once: a line's, or the probes; their samples: a line's, or the
+        // probes' for each step of a batch.
+        let line_points = scene.file.lines.iter().map(|l| l.points).max().unwrap_or(0);
+        let point_slots = s.probes.len().max(line_points).max(1);
+        let sample_slots = (BATCH * s.probes.len()).max(line_points).max(1);
         let items = n + image_capacity as usize;
         let vec_bytes = 16 * n as u64;
         let blocks = (cells[3] as u64).div_ceil(WG as u64);
@@ -457,9 +571,10 @@ impl GpuSph {
             zeroed("cell_start", 4 * (cells[3] as u64 + 1)),
             zeroed("sorted", 4 * items as u64),
             zeroed("block_sums", 4 * blocks),
-            zeroed("points", 16 * sample_slots as u64),
+            zeroed("points", 16 * point_slots as u64),
             zeroed("samples", 32 * sample_slots as u64),
             init("rest", bytemuck::cast_slice(&rest)),
+            init("face_table", bytemuck::cast_slice(&face_table)),
         ];
         let bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + params_buf.size();
         let mut entries = vec![wgpu::BindGroupLayoutEntry {
@@ -584,13 +699,15 @@ impl GpuSph {
             nominal_dt: s.nominal_dt,
             piston: s.piston.clone(),
             mirrors: s.mirrors.clone(),
+            faces: s.face_walls.clone(),
             lo: s.lo,
             hi: s.hi,
             probes: s.probes.clone(),
             rho0: m.density,
             p0: m.pressure,
-            e0: s.e0,
             c0: m.sound_speed,
+            medium_of: s.medium_of[..n_fluid].to_vec(),
+            gases,
             mass_host: s.mass.clone(),
             adami: s.role.iter().any(|r| r & 4 != 0),
             pairs: 0,
@@ -683,23 +800,48 @@ impl GpuSph {
     }
 
     /// Mirror planes and wall planes at time t, into the parameters.
+    /// A face's plane at t as the kernels take it: (rest position, displacement), or (0,
+    /// position) in the naive formulation.
+    fn plane_at(&self, face: Face, t: f64, naive: bool) -> (f32, f32) {
+        let d = face.axis();
+        let rest = if face.is_min() {
+            self.lo[d]
+        } else {
+            self.hi[d]
+        };
+        let shift = self.face_shift(face, t);
+        if naive {
+            (0.0, (rest + shift) as f32)
+        } else {
+            (rest as f32, shift as f32)
+        }
+    }
+
     fn set_planes(&mut self, t: f64) {
         let naive = self.formulation == Formulation::Naive;
         for (k, &(face, no_slip, corner)) in self.mirrors.iter().enumerate() {
             let d = face.axis();
-            let rest = if face.is_min() {
-                self.lo[d]
-            } else {
-                self.hi[d]
-            };
-            let shift = self.face_shift(face, t);
-            let (r, s) = if naive {
-                (0.0, (rest + shift) as f32)
-            } else {
-                (rest as f32, shift as f32)
-            };
+            let (r, s) = self.plane_at(face, t, naive);
             self.p.mirror_a[k] = [d as f32, r, s, self.face_velocity(face, t) as f32];
             self.p.mirror_b[k] = [no_slip as u8 as f32, corner as u8 as f32, 0.0, 0.0];
+        }
+        for (k, &(face, model)) in self.faces.iter().enumerate() {
+            let d = face.axis();
+            let (r, s) = self.plane_at(face, t, naive);
+            let code = match model {
+                WallModel::LennardJones => face_model::LENNARD_JONES,
+                WallModel::Monaghan => face_model::MONAGHAN,
+                WallModel::FirstPrinciple => face_model::FIRST_PRINCIPLE,
+                _ => face_model::FIRST_PRINCIPLE_LATTICE,
+            };
+            let inward = if face.is_min() { 1.0 } else { -1.0 };
+            self.p.faces_a[k] = [
+                d as f32,
+                inward,
+                code as f32,
+                self.face_velocity(face, t) as f32,
+            ];
+            self.p.faces_b[k] = [r, s, 0.0, 0.0];
         }
         for d in 0..self.dims.min(3) {
             self.p.face_lo[d] = self.face_position(face_of(d, true), t) as f32;
@@ -1170,22 +1312,13 @@ impl GpuSph {
         (pos, arr(2), arr(3))
     }
 
-    fn gauge(&self, rho_s: f32, e_s: f32) -> f64 {
-        let p = &self.p;
-        let (rho_s, e_s) = (rho_s as f64, e_s as f64);
-        let gamma = p.gamma as f64;
-        if p.liquid == 1 {
-            let rho = p.rho_ref as f64 + rho_s;
-            return p.tait_b as f64 * ((rho / self.rho0).powf(gamma) - 1.0);
-        }
-        if p.naive == 1 {
-            (gamma - 1.0) * rho_s * e_s - self.p0
-        } else {
-            (gamma - 1.0) * (self.rho0 * e_s + rho_s * self.e0 + rho_s * e_s)
-        }
+    /// Fluid particle a's gauge pressure from its stored density and energy.
+    fn gauge(&self, a: usize, rho_s: f32, e_s: f32) -> f64 {
+        self.gases[self.medium_of[a] as usize].gauge(self.p0, rho_s, e_s)
     }
 
-    /// Per point (Σw, Σw p', Σw ρ_s, ·), (Σw v, ·) → probe values.
+    /// Per point (Σw, Σw p', Σw (ρ − the scene medium's ρ_ref), ·), (Σw v, ·) → probe
+    /// values.
     fn decode_samples(&self, data: &[u8], count: usize) -> Vec<ProbeValue> {
         let s: &[[f32; 4]] = bytemuck::cast_slice(data);
         (0..count)
@@ -1200,11 +1333,7 @@ impl GpuSph {
                     let stored = a[2] as f64 / w;
                     ProbeValue {
                         pressure: a[1] as f64 / w,
-                        density: if self.p.naive == 1 {
-                            stored
-                        } else {
-                            self.rho0 + stored
-                        },
+                        density: self.gases[0].rho_ref + stored,
                         velocity,
                         displacement: None,
                     }
@@ -1609,7 +1738,8 @@ impl Simulation for GpuSph {
         frame.velocity = vel.iter().map(|v| [v[0], v[1], v[2]]).collect();
         frame.pressure = thermo
             .iter()
-            .map(|t| self.gauge(t[2], t[3]) as f32)
+            .enumerate()
+            .map(|(a, t)| self.gauge(a, t[2], t[3]) as f32)
             .collect();
         true
     }
@@ -1627,14 +1757,12 @@ impl Simulation for GpuSph {
             let v = vel[a];
             let v2 = (0..3).map(|k| (v[k] as f64).powi(2)).sum::<f64>();
             kinetic += 0.5 * self.mass_host[a] * v2;
-            // Stored energy is e − e0 (f64 e0) in the perturbation form, e in the naive one.
-            let e_dev = if self.p.naive == 1 {
-                thermo[a][3] as f64 - self.e0
-            } else {
-                thermo[a][3] as f64
-            };
+            // Stored energy is e − e0 (f64 e0 of its medium) in the perturbation form, e in
+            // the naive one.
+            let g = &self.gases[self.medium_of[a] as usize];
+            let e_dev = thermo[a][3] as f64 + g.e_ref - g.e0;
             stored += self.mass_host[a] * e_dev;
-            max_p = max_p.max(self.gauge(thermo[a][2], thermo[a][3]).abs());
+            max_p = max_p.max(self.gauge(a, thermo[a][2], thermo[a][3]).abs());
             max_v = max_v.max(v2.sqrt());
         }
         Health {

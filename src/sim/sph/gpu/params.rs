@@ -16,7 +16,7 @@ pub struct Params {
     pub grid_lo: [f32; 4],
     pub kernel: u32,
     pub naive: u32,
-    pub liquid: u32,
+    pub n_media: u32,
     pub n_mirrors: u32,
     pub h: f32,
     pub support: f32,
@@ -25,20 +25,20 @@ pub struct Params {
     pub alpha: f32,
     pub beta: f32,
     pub xsph: f32,
-    pub gamma: f32,
-    pub rho0: f32,
-    pub e0: f32,
+    pub interfaces: u32,
     pub p0: f32,
-    pub tait_b: f32,
-    pub rho_ref: f32,
-    pub e_ref: f32,
     pub p_offset: f32,
     pub n_points: u32,
-    pub gravity: [f32; 4],
     pub check_tolerance: f32,
+    pub gravity: [f32; 4],
     pub summation: u32,
     pub rest_setup: u32,
+    pub n_faces: u32,
     pub pad0: u32,
+    pub lj_r0: f32,
+    pub lj_d: f32,
+    pub mk_a: f32,
+    pub table_scale: f32,
     pub piston_v_mid: [f32; 4],
     pub piston_v_next: [f32; 4],
     pub piston_x_next: [f32; 4],
@@ -51,6 +51,25 @@ pub struct Params {
     pub mirror_a: [[f32; 4]; 6],
     /// (no-slip, corner, 0, 0) per mirror face.
     pub mirror_b: [[f32; 4]; 6],
+    /// (axis, inward sign, model code, wall velocity along +axis) per face-force wall.
+    pub faces_a: [[f32; 4]; 6],
+    /// (plane rest position, plane displacement, 0, 0) per face-force wall.
+    pub faces_b: [[f32; 4]; 6],
+    /// Two rows per medium (the scene's first, then `sph.media`): (ρ0, e0, γ, Tait B) and
+    /// (ρ_ref, e_ref, liquid, ρ_ref less the scene medium's); stored density and energy are
+    /// deviations from ρ_ref and e_ref (ρ0 and e0, or 0 in the naive formulation).
+    pub media: [[f32; 4]; 2 * MAX_MEDIA],
+}
+
+/// Media a scene may hold on the GPU: the scene's and up to seven of `sph.media`.
+pub const MAX_MEDIA: usize = 8;
+
+/// `faces_a` model codes.
+pub mod face_model {
+    pub const LENNARD_JONES: u32 = 1;
+    pub const MONAGHAN: u32 = 2;
+    pub const FIRST_PRINCIPLE: u32 = 3;
+    pub const FIRST_PRINCIPLE_LATTICE: u32 = 4;
 }
 
 /// Byte offset of `n_points` (written alone before each sampling dispatch).

@@ -19,7 +19,7 @@ struct Params {
     grid_lo: vec4<f32>,  // lower corner of the cell grid
     kernel: u32,         // 0 cubic spline, 1 Gaussian, 2 Wendland C2
     naive: u32,
-    liquid: u32,         // 1: Tait liquid (e not evolved)
+    n_media: u32,        // media in `media` (the scene's first)
     n_mirrors: u32,
     h: f32,
     support: f32,
@@ -28,20 +28,20 @@ struct Params {
     alpha: f32,
     beta: f32,
     xsph: f32,
-    gamma: f32,
-    rho0: f32,
-    e0: f32,
-    p0: f32,
-    tait_b: f32,
-    rho_ref: f32,        // stored density = rho - rho_ref
-    e_ref: f32,          // stored energy = e - e_ref
+    interfaces: u32,     // 1: several media, the volume-weighted pair terms
+    p0: f32,             // ambient pressure, shared by every medium
     p_offset: f32,       // added to p' in the momentum equation: 0 (gauge), p0 (absolute)
     n_points: u32,
-    gravity: vec4<f32>,
     check_tolerance: f32, // half a spacing: how far a fluid particle may pass a wall
+    gravity: vec4<f32>,
     summation: u32,       // 1: summation density (stage `density`)
     rest_setup: u32,      // 1: stage `density` records the rest sums instead
+    n_faces: u32,         // face-force walls in faces_a/faces_b
     pad0: u32,
+    lj_r0: f32,           // Lennard-Jones range (half a spacing) and strength (c0^2)
+    lj_d: f32,
+    mk_a: f32,            // Monaghan's strength 0.01 c0^2 / h (range 2h)
+    table_scale: f32,     // face_table nodes per metre of wall distance
     piston_v_mid: vec4<f32>,
     piston_v_next: vec4<f32>,
     piston_x_next: vec4<f32>,
@@ -54,13 +54,21 @@ struct Params {
     // and (no-slip, corner, 0, 0).
     mirror_a: array<vec4<f32>, 6>,
     mirror_b: array<vec4<f32>, 6>,
+    // Face-force walls: (axis, inward sign, model: 1 Lennard-Jones, 2 Monaghan,
+    // 3 first-principle, 4 first-principle-lattice, wall velocity along +axis) and (plane
+    // rest position, plane displacement, 0, 0).
+    faces_a: array<vec4<f32>, 6>,
+    faces_b: array<vec4<f32>, 6>,
+    // Two rows per medium (see `fn medium`).
+    media: array<vec4<f32>, 16>,
 };
 
 @group(0) @binding(0) var<uniform> P: Params;
 // Lattice origin (xyz) and mass (w).
 @group(0) @binding(1) var<storage, read_write> origin: array<vec4<f32>>;
 // Displacement from the origin (xyz) and role (w: 0 fluid; boundary particles have bit 0,
-// bit 1 when they move with the piston, bit 2 when they are Adami wall particles).
+// bit 1 when they move with the piston, bit 2 when they are Adami wall particles; bits 3
+// and up hold the particle's medium).
 @group(0) @binding(2) var<storage, read_write> disp: array<vec4<f32>>;
 // Velocity at t - dt/2 (xyz); w carries the largest viscous mu from `interactions` to
 // `time_step`.
@@ -111,6 +119,9 @@ struct Control {
 // the f64 setup, kernel sum over its rest pairs found at t = 0, their count, 0) for fluid
 // particles, and (displacement at t = 0, 0).
 @group(0) @binding(17) var<storage, read_write> rest: array<vec4<f32>>;
+// The kernel's flat-wall integrals at wall distance i / table_scale: (|grad gamma| over the
+// continuum, over the rest lattice, gamma over the continuum, over the rest lattice).
+@group(0) @binding(18) var<storage, read_write> face_table: array<vec4<f32>>;
 
 // A flat invocation index over a 2-D dispatch (past 65 535 workgroups in x).
 fn flat_index(wg: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {
@@ -164,26 +175,54 @@ fn pow1p_m1(x: f32, g: f32) -> f32 {
     return pow(1.0 + x, g) - 1.0;
 }
 
-// Gauge pressure p - p0 from stored density and energy.
-fn gauge_pressure(rho_s: f32, e_s: f32) -> f32 {
-    if (P.naive == 1u) {
-        if (P.liquid == 1u) {
-            return P.tait_b * (pow(rho_s / P.rho0, P.gamma) - 1.0);
-        }
-        return (P.gamma - 1.0) * rho_s * e_s - P.p0;
-    }
-    if (P.liquid == 1u) {
-        return P.tait_b * pow1p_m1(rho_s / P.rho0, P.gamma);
-    }
-    // (gamma - 1)(rho e - rho0 e0) with rho = rho0 + rho', e = e0 + e'.
-    return (P.gamma - 1.0) * (P.rho0 * e_s + rho_s * P.e0 + rho_s * e_s);
+// A medium's constants: stored density and energy are deviations from rho_ref and e_ref
+// (rho0 and e0; 0 in the naive formulation). rho_shift = rho_ref less the scene medium's.
+struct Medium {
+    rho0: f32,
+    e0: f32,
+    gamma: f32,
+    tait_b: f32,
+    rho_ref: f32,
+    e_ref: f32,
+    liquid: bool,
+    rho_shift: f32,
+};
+
+fn medium(k: u32) -> Medium {
+    let a = P.media[2u * k];
+    let b = P.media[2u * k + 1u];
+    return Medium(a.x, a.y, a.z, a.w, b.x, b.y, b.z > 0.5, b.w);
 }
 
-fn sound_speed(rho: f32, p_abs: f32) -> f32 {
-    if (P.liquid == 1u) {
-        return sqrt(P.gamma * (p_abs - P.p0 + P.tait_b) / rho);
+fn role_of(i: u32) -> u32 {
+    return u32(disp[i].w) & 7u;
+}
+
+fn medium_of(i: u32) -> u32 {
+    return u32(disp[i].w) >> 3u;
+}
+
+// Gauge pressure p - p0 from stored density and energy. Every medium is at the ambient p0
+// at rest ((gamma - 1) rho0 e0 = p0 for a gas).
+fn gauge_pressure(m: Medium, rho_s: f32, e_s: f32) -> f32 {
+    if (P.naive == 1u) {
+        if (m.liquid) {
+            return m.tait_b * (pow(rho_s / m.rho0, m.gamma) - 1.0);
+        }
+        return (m.gamma - 1.0) * rho_s * e_s - P.p0;
     }
-    return sqrt(P.gamma * max(p_abs, 0.0) / rho);
+    if (m.liquid) {
+        return m.tait_b * pow1p_m1(rho_s / m.rho0, m.gamma);
+    }
+    // (gamma - 1)(rho e - rho0 e0) with rho = rho0 + rho', e = e0 + e'.
+    return (m.gamma - 1.0) * (m.rho0 * e_s + rho_s * m.e0 + rho_s * e_s);
+}
+
+fn sound_speed(m: Medium, rho: f32, p_abs: f32) -> f32 {
+    if (m.liquid) {
+        return sqrt(m.gamma * (p_abs - P.p0 + m.tait_b) / rho);
+    }
+    return sqrt(m.gamma * max(p_abs, 0.0) / rho);
 }
 
 // Mirror plane k's position now, as (rest, displacement).
@@ -195,6 +234,24 @@ fn axis_of(k: u32) -> u32 {
     return u32(P.mirror_a[k].x);
 }
 
+// Face-force wall k: (axis, inward sign, model, velocity along +axis), and the signed
+// distance of a particle (origin o, displacement d) from its plane, positive inside.
+fn face_distance(k: u32, o: vec3<f32>, d: vec3<f32>) -> f32 {
+    let f = P.faces_a[k];
+    let b = P.faces_b[k];
+    let axis = u32(f.x);
+    return f.y * ((o[axis] - b.x) + (d[axis] - b.y));
+}
+
+// Column c of face_table linearly interpolated at wall distance dist (clamped to [0, R]).
+fn face_lookup(dist: f32, c: u32) -> f32 {
+    let nodes = arrayLength(&face_table) - 1u;
+    let x = min(max(dist, 0.0) * P.table_scale, f32(nodes));
+    let i = min(u32(x), nodes - 1u);
+    let w = x - f32(i);
+    return face_table[i][c] * (1.0 - w) + face_table[i + 1u][c] * w;
+}
+
 // One item of the interaction set (a real particle or a mirror image), in split form.
 struct Item {
     origin: vec3<f32>,
@@ -203,6 +260,7 @@ struct Item {
     rho_s: f32,
     e_s: f32,
     mass: f32,
+    medium: u32,
     real: u32, // index of the real particle it is (or images)
     image: bool,
 };
@@ -217,6 +275,7 @@ fn item(i: u32) -> Item {
         it.rho_s = t.z;
         it.e_s = t.w;
         it.mass = origin[i].w;
+        it.medium = medium_of(i);
         it.real = i;
         it.image = false;
         return it;
@@ -245,6 +304,7 @@ fn item(i: u32) -> Item {
     it.rho_s = t.z;
     it.e_s = t.w;
     it.mass = origin[src].w;
+    it.medium = medium_of(src);
     it.real = src;
     it.image = true;
     return it;

@@ -96,7 +96,7 @@ fn density(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: v
         return;
     }
     if (P.naive == 1u) {
-        thermo[a].z = total - P.rho_ref;
+        thermo[a].z = total - medium(A.medium).rho_ref;
         return;
     }
     let r = rest[2u * a];

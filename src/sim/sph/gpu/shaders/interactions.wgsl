@@ -1,7 +1,8 @@
 // Stage `interactions`: the rates of every real particle, gathered over its neighbours in
 // the 3^D cells around it (no float atomics: each invocation writes only its own rates).
-// Continuity (Eq. 64), momentum with Monaghan viscosity (Eq. 70), energy, XSPH; the same
-// equations as SphSolver::interactions on the CPU.
+// Continuity (Eq. 64), momentum with Monaghan viscosity (Eq. 70), energy, XSPH; with
+// several media the volume-weighted form (Colagrossi & Landrini 2003). The same equations
+// as SphSolver::interactions on the CPU.
 
 @compute @workgroup_size(256)
 fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -9,7 +10,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     let a = flat_index(wg, nwg, lid);
     if (a >= P.n) { return; }
     // Adami wall particles take their state from the fluid each step (stage `walls`).
-    if ((u32(disp[a].w) & 4u) != 0u) {
+    if ((role_of(a) & 4u) != 0u) {
         rates_a[a] = vec4<f32>(0.0);
         rates_b[a] = vec4<f32>(0.0);
         vel_half[a].w = 0.0;
@@ -17,10 +18,11 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     }
     let A = item(a);
     let boundary = a >= P.n_fluid;
-    let rhoa = P.rho_ref + A.rho_s;
-    let pa_g = gauge_pressure(A.rho_s, A.e_s);
+    let ma = medium(A.medium);
+    let rhoa = ma.rho_ref + A.rho_s;
+    let pa_g = gauge_pressure(ma, A.rho_s, A.e_s);
     let pa = P.p0 + pa_g;
-    let ca = sound_speed(rhoa, pa);
+    let ca = sound_speed(ma, rhoa, pa);
     // Momentum uses the gauge pressure plus p_offset (0, or p0 for absolute pressure): never
     // p0 added and taken away again, which would round p' to float32's step at p0 (8 mPa).
     // Energy uses the absolute pressure.
@@ -59,8 +61,9 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             if (dist >= P.support || dist == 0.0) { continue; }
             visited += 1u;
             let vab = A.vel - B.vel;
-            let rhob = P.rho_ref + B.rho_s;
-            let pb_g = gauge_pressure(B.rho_s, B.e_s);
+            let mm = medium(B.medium);
+            let rhob = mm.rho_ref + B.rho_s;
+            let pb_g = gauge_pressure(mm, B.rho_s, B.e_s);
             let pb = P.p0 + pb_g;
             let grad = rab * (kernel_derivative(dist) / dist);
             let vdotr = dot(vab, rab);
@@ -68,16 +71,26 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             if (vdotr < 0.0 && (P.alpha > 0.0 || P.beta > 0.0)) {
                 let mu = P.h * vdotr / (dist * dist + eta2);
                 mu_max = max(mu_max, -mu);
-                let cbar = 0.5 * (ca + sound_speed(rhob, pb));
+                let cbar = 0.5 * (ca + sound_speed(mm, rhob, pb));
                 let rhobar = 0.5 * (rhoa + rhob);
                 pi = (-P.alpha * cbar * mu + P.beta * mu * mu) / rhobar;
             }
-            let inv_rhob2 = 1.0 / (rhob * rhob);
             let mb = B.mass;
-            acc -= grad * (mb * (pa_m + (pb_g + P.p_offset) * inv_rhob2 + pi));
             let vg = dot(vab, grad);
-            drho += mb * vg;
-            de += 0.5 * mb * (pa_e + pb * inv_rhob2 + pi) * vg;
+            if (P.interfaces == 1u) {
+                // The neighbour enters by its volume m_b / rho_b, so a heavy medium's
+                // particles do not set a light one's density rate across an interface.
+                let vb = mb / rhob;
+                let div = vb * vg;
+                acc -= grad * (vb / rhoa * (pa_g + pb_g + 2.0 * P.p_offset) + mb * pi);
+                drho += rhoa * div;
+                de += pa / rhoa * div + 0.5 * mb * pi * vg;
+            } else {
+                let inv_rhob2 = 1.0 / (rhob * rhob);
+                acc -= grad * (mb * (pa_m + (pb_g + P.p_offset) * inv_rhob2 + pi));
+                drho += mb * vg;
+                de += 0.5 * mb * (pa_e + pb * inv_rhob2 + pi) * vg;
+            }
             if (P.xsph > 0.0) {
                 xs -= vab * (P.xsph * mb / (0.5 * (rhoa + rhob)) * kernel_value(dist));
             }
@@ -90,6 +103,45 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         xs = vec3<f32>(0.0);
     } else {
         acc += P.gravity.xyz;
+        // Face-force walls, along each face's normal (as SphSolver::interactions).
+        for (var k = 0u; k < P.n_faces; k++) {
+            let f = P.faces_a[k];
+            let d = u32(f.x);
+            let inward = f.y;
+            let model = u32(f.z);
+            let dist = face_distance(k, A.origin, A.disp);
+            if (model == 1u && dist < P.lj_r0) {
+                // D (q^12 - q^4) / r, q = r0 / r. A fluid particle rests at q = 1, where the
+                // force is a difference of two equal terms and its slope 8 D / r0^2 is
+                // steep: from r0 - r formed without cancellation (the lattice site's offset
+                // first), q^12 - q^4 = q^4 ((1 + x)^8 - 1) with x = (r0 - r) / r, and
+                // (1 + x)^(2k) - 1 = y (2 + y) with y = (1 + x)^k - 1, three times.
+                let r = max(dist, 1e-3 * P.lj_r0);
+                let q = P.lj_r0 / r;
+                let q4 = q * q * q * q;
+                var bracket = q4 * q4 * q4 - q4;
+                if (dist > 0.5 * P.lj_r0) {
+                    let b = P.faces_b[k];
+                    let gap = (P.lj_r0 - inward * (A.origin[d] - b.x)) - inward * (A.disp[d] - b.y);
+                    let y = gap / dist;
+                    let y2 = y * (2.0 + y);
+                    let y4 = y2 * (2.0 + y2);
+                    bracket = q4 * (y4 * (2.0 + y4));
+                }
+                acc[d] += inward * P.lj_d * bracket / r;
+            } else if (model == 2u && dist < 2.0 * P.h) {
+                let q = max(dist / (2.0 * P.h), 1e-6);
+                acc[d] += inward * P.mk_a * (1.0 - q) / sqrt(q);
+            } else if (model >= 3u && dist < P.support) {
+                // grad gamma_a = |grad gamma| n, n into the fluid; the wall's pressure and
+                // density are the particle's own (thesis Eq. 98-100).
+                let g = face_lookup(dist, model - 3u) * inward;
+                let closing = f.w - A.vel[d];
+                acc[d] += 2.0 * (pa_g + P.p_offset) / rhoa * g;
+                drho += rhoa * closing * g;
+                de += pa / rhoa * closing * g;
+            }
+        }
     }
     rates_a[a] = vec4<f32>(acc, drho);
     rates_b[a] = vec4<f32>(xs, de);

@@ -23,14 +23,15 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         t.x = t.z;
         t.y = t.w;
     }
+    let m = medium(medium_of(a));
     var de = rb.w;
-    if (P.liquid == 1u) { de = 0.0; }
+    if (m.liquid) { de = 0.0; }
     t.x = t.x + kick * ra.w;
     t.y = t.y + kick * de;
     t.z = t.x + 0.5 * dt * ra.w;
     t.w = t.y + 0.5 * dt * de;
     thermo[a] = t;
-    let r = u32(disp[a].w);
+    let r = role_of(a);
     var x = disp[a].xyz;
     if (r == 0u) {
         var vh = vel_half[a].xyz;
@@ -48,17 +49,17 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         if (P.summation == 1u) { x = x + rest[2u * a + 1u].xyz; }
         disp[a] = vec4<f32>(x, disp[a].w);
     }
-    // Health: finite values, density within 1e-3 .. 1e3 rho0, positive internal energy,
+    // Health: finite values, density within 1e-3 .. 1e3 of its medium's rho0, positive internal energy,
     // fluid inside its walls.
-    let rho = P.rho_ref + t.z;
-    let e = P.e_ref + t.w;
+    let rho = m.rho_ref + t.z;
+    let e = m.e_ref + t.w;
     let v = vel_now[a].xyz;
     let finite = abs(rho) < 3.0e38 && abs(e) < 3.0e38 && all(abs(x) < vec3<f32>(3.0e38))
         && all(abs(v) < vec3<f32>(3.0e38)) && rho == rho && e == e;
     if (!finite) { flag(a, 1u); return; }
-    let ratio = rho / P.rho0;
+    let ratio = rho / m.rho0;
     if (ratio < 1e-3 || ratio > 1e3) { flag(a, 2u); }
-    if (P.liquid == 0u && e <= 0.0) { flag(a, 4u); }
+    if (!m.liquid && e <= 0.0) { flag(a, 4u); }
     if (r == 0u) {
         let xa = absolute(origin[a].xyz, x);
         for (var d = 0u; d < P.dims; d++) {

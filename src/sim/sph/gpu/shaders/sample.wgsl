@@ -1,6 +1,6 @@
 // Probes and line points: Shepard interpolation (PHYSICS.md "Probes") of fluid particles
 // and their images around each point; dynamic boundary particles carry no probe values.
-// Writes per point (sum w, sum w p', sum w rho_s, 0) and (sum w v, 0), in the slot of the
+// Writes per point (sum w, sum w p', sum w (rho - the scene medium's rho_ref), 0) and (sum w v, 0), in the slot of the
 // batch's step.
 
 @compute @workgroup_size(256)
@@ -25,8 +25,11 @@ fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) 
             // (x_probe - o_b) - d_b: the probe's offset from the lattice site first.
             let r = length((xp - B.origin) - B.disp);
             if (r >= P.support) { continue; }
-            let w = B.mass / (P.rho_ref + B.rho_s) * kernel_value(r);
-            acc += vec4<f32>(w, w * gauge_pressure(B.rho_s, B.e_s), w * B.rho_s, 0.0);
+            let m = medium(B.medium);
+            let w = B.mass / (m.rho_ref + B.rho_s) * kernel_value(r);
+            // Density as a deviation from the scene medium's rho_ref, whatever B's medium.
+            let rho_s = B.rho_s + m.rho_shift;
+            acc += vec4<f32>(w, w * gauge_pressure(m, B.rho_s, B.e_s), w * rho_s, 0.0);
             vsum += B.vel * w;
         }
     }

@@ -11,9 +11,10 @@ fn time_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
     var bound = 3.4e38;
     if (a < P.n_fluid) {
         let t = thermo[a];
-        let rho = P.rho_ref + t.z;
-        let p = P.p0 + gauge_pressure(t.z, t.w);
-        let c = sound_speed(rho, p);
+        let m = medium(medium_of(a));
+        let rho = m.rho_ref + t.z;
+        let p = P.p0 + gauge_pressure(m, t.z, t.w);
+        let c = sound_speed(m, rho, p);
         let mu = vel_half[a].w;
         bound = P.h / (c + 0.6 * (P.alpha * c + P.beta * mu));
         let f = length(rates_a[a].xyz);

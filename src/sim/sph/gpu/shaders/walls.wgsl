@@ -9,7 +9,7 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
                @builtin(local_invocation_id) lid: vec3<u32>) {
     let w = flat_index(wg, nwg, lid);
     if (w < P.n_fluid || w >= P.n) { return; }
-    let r = u32(disp[w].w);
+    let r = role_of(w);
     if ((r & 4u) == 0u) { return; }
     var body = P.gravity.xyz;
     if ((r & 2u) != 0u) { body = body - P.piston_accel.xyz; }
@@ -39,8 +39,9 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
             let dist = length(rwf);
             if (dist >= P.support) { continue; }
             let k = kernel_value(dist);
-            let rho_f = P.rho_ref + F.rho_s;
-            num += (gauge_pressure(F.rho_s, F.e_s) + rho_f * dot(body, rwf)) * k;
+            let mf = medium(F.medium);
+            let rho_f = mf.rho_ref + F.rho_s;
+            num += (gauge_pressure(mf, F.rho_s, F.e_s) + rho_f * dot(body, rwf)) * k;
             v += F.vel * k;
             den += k;
         }
@@ -59,23 +60,25 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
             v[d] = 2.0 * P.face_v_hi[d] - v[d];
         }
     }
-    // The adiabat through p0 + pw, as deviations: rho' and e'.
+    // The adiabat through p0 + pw of the wall's medium (the scene's), as deviations: rho'
+    // and e'.
+    let m = medium(0u);
     var rho_s: f32;
     var e_s: f32;
-    if (P.liquid == 1u) {
-        rho_s = P.rho0 * pow1p_m1(pw / P.tait_b, 1.0 / P.gamma);
+    if (m.liquid) {
+        rho_s = m.rho0 * pow1p_m1(pw / m.tait_b, 1.0 / m.gamma);
         e_s = 0.0;
     } else {
         // A gas keeps a positive pressure.
         pw = max(pw, 1e-6 * P.p0 - P.p0);
-        rho_s = P.rho0 * pow1p_m1(pw / P.p0, 1.0 / P.gamma);
-        let rho = P.rho0 + rho_s;
+        rho_s = m.rho0 * pow1p_m1(pw / P.p0, 1.0 / m.gamma);
+        let rho = m.rho0 + rho_s;
         // e - e0 = (p' rho0 - p0 rho') / ((gamma - 1) rho0 rho)
-        e_s = (pw * P.rho0 - P.p0 * rho_s) / ((P.gamma - 1.0) * P.rho0 * rho);
+        e_s = (pw * m.rho0 - P.p0 * rho_s) / ((m.gamma - 1.0) * m.rho0 * rho);
     }
     if (P.naive == 1u) {
-        rho_s = rho_s + P.rho0;
-        e_s = e_s + P.e0;
+        rho_s = rho_s + m.rho0;
+        e_s = e_s + m.e0;
     }
     var t = thermo[w];
     t.z = rho_s;
