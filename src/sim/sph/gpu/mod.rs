@@ -140,7 +140,6 @@ mod slot {
     pub const IMAGES: usize = 7;
     pub const COUNTERS: usize = 8;
     pub const CELL_OF: usize = 9;
-    pub const CELL_COUNT: usize = 10;
     pub const SORTED: usize = 12;
     pub const POINTS: usize = 14;
     pub const SAMPLES: usize = 15;
@@ -280,7 +279,6 @@ struct Buffers {
     vel_now: wgpu::Buffer,
     thermo: wgpu::Buffer,
     counters: wgpu::Buffer,
-    cell_count: wgpu::Buffer,
     points: wgpu::Buffer,
     samples: wgpu::Buffer,
     /// The steps' indirect dispatch sizes (`size`), bound to stage `control` alone.
@@ -567,6 +565,8 @@ impl GpuSph {
             zeroed("images", 8 * image_capacity as u64),
             init("control", &initial_control()),
             zeroed("cell_of", 4 * items as u64),
+            // Zero at creation; the counting sort leaves every count at zero again
+            // (scatter.wgsl counts each cell down as it fills it).
             zeroed("cell_count", 4 * cells[3] as u64),
             zeroed("cell_start", 4 * (cells[3] as u64 + 1)),
             zeroed("sorted", 4 * items as u64),
@@ -661,7 +661,6 @@ impl GpuSph {
             vel_now: pick(slot::VEL_NOW),
             thermo: pick(slot::THERMO),
             counters: pick(slot::COUNTERS),
-            cell_count: pick(slot::CELL_COUNT),
             points: pick(slot::POINTS),
             samples: pick(slot::SAMPLES),
             params: params_buf,
@@ -877,14 +876,6 @@ impl GpuSph {
             .write_buffer(&self.buf.params_now, 0, bytemuck::bytes_of(&self.p));
     }
 
-    fn write_counters(&self, values: &[(usize, u32)]) {
-        for &(i, v) in values {
-            self.gpu
-                .queue
-                .write_buffer(&self.buf.counters, 4 * i as u64, &v.to_le_bytes());
-        }
-    }
-
     /// Records one kernel over `items` invocations; `next` picks the parameters of the state
     /// after the leapfrog (else those of the state before it).
     fn dispatch(&self, pass: &mut wgpu::ComputePass, kernel: usize, items: u32, next: bool) {
@@ -930,14 +921,12 @@ impl GpuSph {
         args
     }
 
-    /// Submits `record`'s passes (after `clear_cells` clears the cell counts, when set), then
-    /// copies each `(buffer, bytes)` into one staging buffer, waits and returns the bytes.
+    /// Submits `record`'s passes, then copies each `(buffer, bytes)` into one staging buffer, waits and returns the bytes.
     /// A readback that fails records the device's fault (`Gpu::fault`, which the step and
     /// the run check) and returns zeros.
     fn submit_and_read(
         &self,
         label: &str,
-        clear_cells: bool,
         record: impl FnOnce(&mut wgpu::ComputePass),
         copies: &[(&wgpu::Buffer, u64)],
     ) -> Vec<Vec<u8>> {
@@ -945,9 +934,6 @@ impl GpuSph {
             .gpu
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
-        if clear_cells {
-            enc.clear_buffer(&self.buf.cell_count, 0, None);
-        }
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(label),
@@ -1026,7 +1012,7 @@ impl GpuSph {
         src: &wgpu::Buffer,
         bytes: u64,
     ) -> Vec<u8> {
-        self.submit_and_read(label, false, record, &[(src, bytes)])
+        self.submit_and_read(label, record, &[(src, bytes)])
             .pop()
             .unwrap_or_default()
     }
@@ -1202,11 +1188,15 @@ impl GpuSph {
     fn neighbours_again(&mut self) -> Vec<Vec<u8>> {
         self.write_params();
         self.resume();
-        self.write_counters(&[(counter::IMAGES, 0), (counter::OVERFLOW, 0)]);
+        for i in [counter::IMAGES, counter::OVERFLOW] {
+            let at = 4 * i as u64;
+            self.gpu
+                .queue
+                .write_buffer(&self.buf.counters, at, &0u32.to_le_bytes());
+        }
         let copies = self.step_copies();
         self.submit_and_read(
             "neighbours",
-            true,
             |pass| self.record_neighbours_and_probes(pass),
             &copies,
         )
@@ -1275,7 +1265,6 @@ impl GpuSph {
         let n_fluid = self.n_fluid as u32;
         self.submit_and_read(
             "rest sums",
-            false,
             |pass| self.dispatch(pass, stage::DENSITY, n_fluid, false),
             &[],
         );
@@ -1293,7 +1282,6 @@ impl GpuSph {
         let b = &self.buf;
         let data = self.submit_and_read(
             "readback",
-            false,
             |_| {},
             &[
                 (&b.origin, bytes),
@@ -1480,8 +1468,6 @@ impl GpuSph {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("steps"),
             });
-        // The counting sort leaves every cell count at zero; cleared once in case.
-        enc.clear_buffer(&self.buf.cell_count, 0, None);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("steps"),
