@@ -49,8 +49,8 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         if (P.summation == 1u) { x = x + rest[2u * a + 1u].xyz; }
         disp[a] = vec4<f32>(x, disp[a].w);
     }
-    // Health: finite values, density within 1e-3 .. 1e3 of its medium's rho0, positive internal energy,
-    // fluid inside its walls.
+    // Health: finite values, density within 1e-3 .. 1e3 of its medium's rho0, positive
+    // internal energy, fluid inside its walls.
     let rho = m.rho_ref + t.z;
     let e = m.e_ref + t.w;
     let v = vel_now[a].xyz;

@@ -1,7 +1,7 @@
 // Probes and line points: Shepard interpolation (PHYSICS.md "Probes") of fluid particles
 // and their images around each point; dynamic boundary particles carry no probe values.
-// Writes per point (sum w, sum w p', sum w (rho - the scene medium's rho_ref), 0) and (sum w v, 0), in the slot of the
-// batch's step.
+// Writes per point (sum w, sum w p', sum w (rho - the scene medium's rho_ref), 0) and
+// (sum w v, 0), in the slot of the batch's step.
 
 @compute @workgroup_size(256)
 fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
