@@ -322,7 +322,6 @@ pub struct GpuSph {
     lo: [f64; 3],
     hi: [f64; 3],
     probes: Vec<[f64; 3]>,
-    rho0: f64,
     p0: f64,
     c0: f64,
     /// Every medium (the scene's first) and each fluid particle's.
@@ -437,7 +436,6 @@ impl GpuSph {
             alpha: s.alpha as f32,
             beta: s.beta as f32,
             xsph: s.xsph as f32,
-            interfaces: (gases.len() > 1) as u32,
             p0: m.pressure as f32,
             p_offset: match (naive, s.pressure_mode) {
                 (false, PressureMode::Gauge) => 0.0,
@@ -702,7 +700,6 @@ impl GpuSph {
             lo: s.lo,
             hi: s.hi,
             probes: s.probes.clone(),
-            rho0: m.density,
             p0: m.pressure,
             c0: m.sound_speed,
             medium_of: s.medium_of[..n_fluid].to_vec(),
@@ -1328,7 +1325,7 @@ impl GpuSph {
                 } else {
                     ProbeValue {
                         pressure: 0.0,
-                        density: self.rho0,
+                        density: self.gases[0].rho0,
                         velocity,
                         displacement: None,
                     }

@@ -25,7 +25,7 @@ pub struct Params {
     pub alpha: f32,
     pub beta: f32,
     pub xsph: f32,
-    pub interfaces: u32,
+    pub pad1: u32,
     pub p0: f32,
     pub p_offset: f32,
     pub n_points: u32,

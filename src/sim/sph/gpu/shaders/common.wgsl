@@ -19,7 +19,8 @@ struct Params {
     grid_lo: vec4<f32>,  // lower corner of the cell grid
     kernel: u32,         // 0 cubic spline, 1 Gaussian, 2 Wendland C2
     naive: u32,
-    n_media: u32,        // media in `media` (the scene's first)
+    n_media: u32,        // media in `media` (the scene's first); more than one: the
+                         // volume-weighted pair terms
     n_mirrors: u32,
     h: f32,
     support: f32,
@@ -28,7 +29,7 @@ struct Params {
     alpha: f32,
     beta: f32,
     xsph: f32,
-    interfaces: u32,     // 1: several media, the volume-weighted pair terms
+    pad1: u32,
     p0: f32,             // ambient pressure, shared by every medium
     p_offset: f32,       // added to p' in the momentum equation: 0 (gauge), p0 (absolute)
     n_points: u32,
@@ -234,13 +235,15 @@ fn axis_of(k: u32) -> u32 {
     return u32(P.mirror_a[k].x);
 }
 
-// Face-force wall k: (axis, inward sign, model, velocity along +axis), and the signed
-// distance of a particle (origin o, displacement d) from its plane, positive inside.
-fn face_distance(k: u32, o: vec3<f32>, d: vec3<f32>) -> f32 {
+// Face-force wall k: (axis, inward sign, model, velocity along +axis). A particle's
+// (origin o, displacement d) signed distance from its plane, positive inside, in two
+// parts: the lattice site's (o - rest) and the motion's (d - shift); their sum is the
+// distance.
+fn face_offsets(k: u32, o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     let f = P.faces_a[k];
     let b = P.faces_b[k];
     let axis = u32(f.x);
-    return f.y * ((o[axis] - b.x) + (d[axis] - b.y));
+    return f.y * vec2<f32>(o[axis] - b.x, d[axis] - b.y);
 }
 
 // Column c of face_table linearly interpolated at wall distance dist (clamped to [0, R]).

@@ -77,7 +77,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             }
             let mb = B.mass;
             let vg = dot(vab, grad);
-            if (P.interfaces == 1u) {
+            if (P.n_media > 1u) {
                 // The neighbour enters by its volume m_b / rho_b, so a heavy medium's
                 // particles do not set a light one's density rate across an interface.
                 let vb = mb / rhob;
@@ -109,7 +109,8 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             let d = u32(f.x);
             let inward = f.y;
             let model = u32(f.z);
-            let dist = face_distance(k, A.origin, A.disp);
+            let parts = face_offsets(k, A.origin, A.disp);
+            let dist = parts.x + parts.y;
             if (model == 1u && dist < P.lj_r0) {
                 // D (q^12 - q^4) / r, q = r0 / r. A fluid particle rests at q = 1, where the
                 // force is a difference of two equal terms and its slope 8 D / r0^2 is
@@ -121,9 +122,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 let q4 = q * q * q * q;
                 var bracket = q4 * q4 * q4 - q4;
                 if (dist > 0.5 * P.lj_r0) {
-                    let b = P.faces_b[k];
-                    let gap = (P.lj_r0 - inward * (A.origin[d] - b.x)) - inward * (A.disp[d] - b.y);
-                    let y = gap / dist;
+                    let y = ((P.lj_r0 - parts.x) - parts.y) / dist;
                     let y2 = y * (2.0 + y);
                     let y4 = y2 * (2.0 + y2);
                     bracket = q4 * (y4 * (2.0 + y4));
