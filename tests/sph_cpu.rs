@@ -717,3 +717,49 @@ fn first_principle_piston_drives_the_plateau() {
         "the continuum integrals' plateau error vanished ({plateau:.4}): the finding no longer holds"
     );
 }
+
+/// Reference: mirror symmetry. The bundled 1-D piston driven from the x-max face instead of
+/// x-min, its probes mirrored (x → 1 − x), must record the same pressures: a max face's
+/// motion is along −x, and every wall model must take the face's velocity with that sign
+/// (the Adami walls' free-slip velocity once took it negated on a max face). Measure:
+/// worst relative L2 between mirrored probes, per wall model. Tolerance 1e-6 (the two runs
+/// differ only in the order of f64 sums).
+#[test]
+fn a_piston_on_the_max_face_mirrors_one_on_the_min_face() {
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
+    for walls in ["mirror", "dynamic", "adami", "first-principle-lattice"] {
+        let min = base.replace("default = \"mirror\"", &format!("default = \"{walls}\""));
+        let max = min
+            .replace("face = \"x-min\"", "face = \"x-max\"")
+            .replace("at = 0.25", "at = @1")
+            .replace("at = 0.75", "at = 0.25")
+            .replace("at = @1", "at = 0.75")
+            .replace("at = 0.98", "at = 0.02");
+        assert!(max.contains("x-max") && max.contains("at = 0.02"));
+        let (a, sa) = run_in_memory(&parse(&min));
+        let (b, sb) = run_in_memory(&parse(&max));
+        assert_eq!(sa.outcome, Outcome::Succeeded, "{walls}, x-min");
+        assert_eq!(sb.outcome, Outcome::Succeeded, "{walls}, x-max");
+        assert_eq!(sa.steps, sb.steps, "{walls}");
+        let (worst, peak) = (0..4)
+            .map(|i| {
+                let (pa, pb) = (a.pressure(i), b.pressure(i));
+                (
+                    sphonic::analysis::relative_l2(&pb, &pa),
+                    sphonic::analysis::peak(&pa),
+                )
+            })
+            .fold((0.0, 0.0), |(w, p), (l, q)| {
+                (f64::max(w, l), f64::max(p, q))
+            });
+        println!(
+            "piston on x-max against x-min, {walls} walls, {} steps, peak {peak:.3} Pa: mirrored probes' relative L2 {worst:.3e}",
+            sa.steps
+        );
+        assert!(peak > 1.0, "{walls}: peak {peak:.3} Pa");
+        assert!(
+            worst < 1e-6,
+            "{walls}: mirrored probes differ by relative L2 {worst:.3e}"
+        );
+    }
+}

@@ -531,6 +531,74 @@ fn face_force_walls_match_the_cpu_at_1_pa() {
     assert!(l2 < 1e-3, "2-D mixed faces: relative L2 {l2:.3e} ≥ 1e-3");
 }
 
+/// Reference: sph-cpu (f64) on the same particles. Measure: relative L2 of every probe's
+/// pressure over the 1-D piston scene at 1 Pa (≥ 2000 steps, CFL dt), with each kind of
+/// motion the device evaluates: the bundled constant velocity with its ramp (x-min,
+/// mirror walls), a 2 kHz sine on the x-max face (Adami walls, whose free-slip velocity
+/// takes the moving face's), and a velocity table (x-min, dynamic walls). Tolerance 1e-3;
+/// and the steps run in batches (the moving wall's motion is evaluated on the device):
+/// at most one submission per 16 steps, where each step took its own before.
+#[test]
+fn moving_walls_run_in_batches_and_match_the_cpu() {
+    let Some(_) = gpu() else { return };
+    let u0 = 1.0 / (1.204 * 343.25);
+    let base = piston_1pa_text();
+    let sine = base
+        .replace("walls = { default = \"mirror\" }", "walls = { default = \"adami\" }")
+        .replace(
+            &format!("face = \"x-min\", motion = {{ kind = \"constant\", velocity = {u0}, ramp = 0.0002 }}"),
+            &format!("face = \"x-max\", motion = {{ kind = \"sine\", amplitude = {u0}, frequency = 2000.0 }}"),
+        );
+    let table = base
+        .replace("walls = { default = \"mirror\" }", "walls = { default = \"dynamic\" }")
+        .replace(
+            &format!("kind = \"constant\", velocity = {u0}, ramp = 0.0002"),
+            &format!(
+                "kind = \"table\", time = [0.0, 0.0002, 0.0011, 0.0013, 0.003], velocity = [0.0, {u0}, {u0}, {}, 0.0]",
+                -0.5 * u0
+            ),
+        );
+    assert_ne!(sine, base);
+    assert_ne!(table, base);
+    for (what, text) in [
+        ("constant, x-min, mirror", base.clone()),
+        ("sine, x-max, adami", sine),
+        ("table, x-min, dynamic", table),
+    ] {
+        let scene = parse(&text);
+        let mut cpu = sim::build(&scene, Backend::SphCpu).unwrap();
+        let (c, cs) = run(&scene, cpu.as_mut());
+        assert_eq!(cs.outcome, Outcome::Succeeded, "{what}: {:?}", cs.outcome);
+        let n = scene.file.probes.len();
+        let peak = (0..n)
+            .map(|i| sphonic::analysis::peak(&c.pressure(i)))
+            .fold(0.0, f64::max);
+        let g = device::acquire(true).unwrap();
+        let mut solver = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+        let (gp, gs) = run(&scene, &mut solver);
+        assert_eq!(gs.outcome, Outcome::Succeeded, "{what}: {:?}", gs.outcome);
+        assert_eq!(gs.steps, cs.steps, "{what}: steps");
+        let l2 = worst_l2(&c, &gp, n);
+        println!(
+            "1-D piston, {what}: {} steps in {} submissions, peak {peak:.3} Pa, GPU/CPU relative L2 {l2:.3e}",
+            gs.steps,
+            solver.submissions()
+        );
+        assert!(cs.steps >= 2000, "{what}: {} steps", cs.steps);
+        assert!(
+            peak > 0.5,
+            "{what}: peak {peak:.3} Pa: the wall did not drive the gas"
+        );
+        assert!(l2 < 1e-3, "{what}: relative L2 {l2:.3e} ≥ 1e-3");
+        assert!(
+            16 * solver.submissions() <= gs.steps,
+            "{what}: {} submissions for {} steps",
+            solver.submissions(),
+            gs.steps
+        );
+    }
+}
+
 /// Reference: the exact Riemann solution of Sod's problem (PHYSICS.md §4), and sph-cpu on
 /// the same scene. Measure: L1 error of the density along /lines/tube at t = 0.2, relative
 /// to the exact profile's L1 norm, bundled sph-sod-1d (summation density, α = 1, β = 2):

@@ -1094,7 +1094,8 @@ impl<const D: usize> SphSolver<D> {
         let gravity = self.gravity;
         let vel = &self.all_vel;
         let (body_of, bodies, ghost_src) = (&self.body_of, &self.bodies, &self.ghost_src);
-        // Face planes and velocities now, per axis: (min, max) positions and velocities.
+        // Face planes and velocities now, per axis: (min, max) positions and velocities
+        // along +axis (a max face moving in has a negative one).
         let faces: Vec<((f64, f64), (f64, f64))> = (0..D)
             .map(|d| {
                 let (lo, hi) = (face_of(d, true), face_of(d, false));
@@ -1105,7 +1106,7 @@ impl<const D: usize> SphSolver<D> {
                     ),
                     (
                         self.face_velocity(lo, self.time),
-                        -self.face_velocity(hi, self.time),
+                        self.face_velocity(hi, self.time),
                     ),
                 )
             })

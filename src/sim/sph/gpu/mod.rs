@@ -31,7 +31,7 @@ use crate::sim::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use device::Gpu;
 use params::{
     CLOCK_OFFSET, Clock, HISTORY_OFFSET, MAX_MEDIA, N_POINTS_OFFSET, Params, RECORD_BYTES, counter,
-    face_model, flag, halt, split_time,
+    face_model, flag, halt, motion, split_time,
 };
 use wgpu::util::DeviceExt;
 
@@ -332,7 +332,7 @@ pub struct GpuSph {
     adami: bool,
     pairs: u64,
     images: u32,
-    /// Submissions that ran steps (one per batch; two per step with a moving wall and a CFL dt).
+    /// Submissions that ran steps (one per batch).
     submissions: u64,
 }
 
@@ -450,14 +450,25 @@ impl GpuSph {
             lj_d: (m.sound_speed * m.sound_speed) as f32,
             mk_a: (0.01 * m.sound_speed * m.sound_speed / s.kernel.smoothing_length) as f32,
             table_scale: (FaceIntegrals::NODES as f64 / support) as f32,
+            piston: match &s.piston {
+                Some((face, _)) => [
+                    face.axis() as f32,
+                    2.0 - face.is_min() as u8 as f32,
+                    0.0,
+                    0.0,
+                ],
+                None => [0.0; 4],
+            },
             media,
             ..Params::default()
         };
         if s.mirrors.len() > 6 || s.face_walls.len() > 6 {
             return Err("more than 6 mirror or face-force walls".into());
         }
-        // The flat-wall integrals, only where a first-principle face reads them.
-        let face_table: Vec<[f32; 4]> = if s.face_walls.iter().any(|(_, m)| first_principle(*m)) {
+        // The flat-wall integrals, only where a first-principle face reads them, then the
+        // moving wall's velocity table, if it follows one.
+        let mut face_table: Vec<[f32; 4]> = if s.face_walls.iter().any(|(_, m)| first_principle(*m))
+        {
             let (fp, fp_gamma) = s.face_integrals.nodes();
             let (lat, lat_gamma) = s.lattice_integrals.nodes();
             (0..=FaceIntegrals::NODES)
@@ -466,6 +477,21 @@ impl GpuSph {
         } else {
             vec![[0.0, 0.0, 1.0, 1.0]; 2]
         };
+        p.face_nodes = face_table.len() as u32;
+        if let Some((
+            _,
+            Motion::Table {
+                time,
+                velocity,
+                displacement,
+            },
+        )) = &s.piston
+        {
+            face_table.extend(
+                (0..time.len())
+                    .map(|i| [time[i], velocity[i], displacement[i], 0.0].map(|v| v as f32)),
+            );
+        }
         // Initial state in split form.
         let mut origin = Vec::with_capacity(n);
         let mut disp = Vec::with_capacity(n);
@@ -710,7 +736,7 @@ impl GpuSph {
             images: 0,
             submissions: 0,
         };
-        solver.set_planes(0.0);
+        solver.set_planes();
         solver.rebuild_neighbours()?;
         if solver.p.summation == 1 {
             solver.record_rest_sums();
@@ -768,62 +794,95 @@ impl GpuSph {
         self.gpu.describe()
     }
 
-    fn face_position(&self, face: Face, t: f64) -> f64 {
-        let d = face.axis();
-        let rest = if face.is_min() {
-            self.lo[d]
-        } else {
-            self.hi[d]
+    /// The moving wall's (displacement, velocity, acceleration along +axis, velocity) at t,
+    /// in f64 as sph-cpu takes them (the acceleration a central difference of the
+    /// velocity): the state the device's clock starts a batch from.
+    fn wall_at(&self, t: f64) -> [f32; 4] {
+        let Some((face, _)) = &self.piston else {
+            return [0.0; 4];
         };
-        rest + self.face_shift(face, t)
+        let v = |t: f64| super::face_velocity(self.piston.as_ref(), *face, t);
+        let h = 1e-3 * self.nominal_dt;
+        let (t0, t1) = ((t - h).max(0.0), t + h);
+        [
+            super::face_shift(self.piston.as_ref(), *face, t),
+            v(t),
+            (v(t1) - v(t0)) / (t1 - t0),
+            v(t),
+        ]
+        .map(|x| x as f32)
     }
 
-    fn face_shift(&self, face: Face, t: f64) -> f64 {
-        super::face_shift(self.piston.as_ref(), face, t)
-    }
-
-    fn face_velocity(&self, face: Face, t: f64) -> f64 {
-        super::face_velocity(self.piston.as_ref(), face, t)
-    }
-
-    fn piston_vector(&self, t: f64, what: impl Fn(&Motion, f64) -> f64) -> [f32; 4] {
-        let mut v = [0.0f32; 4];
-        if let Some((face, motion)) = &self.piston {
-            let sign = if face.is_min() { 1.0 } else { -1.0 };
-            v[face.axis()] = (sign * what(motion, t)) as f32;
-        }
-        v
-    }
-
-    /// Mirror planes and wall planes at time t, into the parameters.
-    /// A face's plane at t as the kernels take it: (rest position, displacement), or (0,
-    /// position) in the naive formulation.
-    fn plane_at(&self, face: Face, t: f64, naive: bool) -> (f32, f32) {
-        let d = face.axis();
-        let rest = if face.is_min() {
-            self.lo[d]
-        } else {
-            self.hi[d]
+    /// The moving wall's motion anchored at t0 (`Clock::motion_kind`, `motion`, `sign`).
+    fn motion_at(&self, t0: f64) -> (u32, [f32; 4], f32) {
+        let Some((face, m)) = &self.piston else {
+            return (motion::NONE, [0.0; 4], 0.0);
         };
-        let shift = self.face_shift(face, t);
-        if naive {
-            (0.0, (rest + shift) as f32)
-        } else {
-            (rest as f32, shift as f32)
-        }
+        let sign = if face.is_min() { 1.0 } else { -1.0 };
+        let (kind, c) = match m {
+            Motion::Constant {
+                velocity,
+                start,
+                ramp,
+            } => (
+                motion::CONSTANT,
+                [*velocity as f32, (t0 - start) as f32, *ramp as f32, 0.0],
+            ),
+            Motion::Sine {
+                amplitude,
+                omega,
+                phase,
+            } => (
+                motion::SINE,
+                [
+                    *amplitude as f32,
+                    *omega as f32,
+                    (omega * t0 + phase).rem_euclid(std::f64::consts::TAU) as f32,
+                    m.displacement(t0) as f32,
+                ],
+            ),
+            Motion::Table { time, .. } => (
+                motion::TABLE,
+                [
+                    f32::from_bits(self.p.face_nodes),
+                    f32::from_bits(time.len() as u32),
+                    0.0,
+                    0.0,
+                ],
+            ),
+        };
+        (kind, c, sign)
     }
 
-    fn set_planes(&mut self, t: f64) {
+    /// The faces' planes into the parameters: rest positions and zero velocities, the moving
+    /// wall's flagged (the device adds its motion: `Control::wall`).
+    fn set_planes(&mut self) {
         let naive = self.formulation == Formulation::Naive;
-        for (k, &(face, no_slip, corner)) in self.mirrors.iter().enumerate() {
+        let moving = |face: Face| matches!(&self.piston, Some((f, _)) if *f == face);
+        let rest_of = |face: Face| {
             let d = face.axis();
-            let (r, s) = self.plane_at(face, t, naive);
-            self.p.mirror_a[k] = [d as f32, r, s, self.face_velocity(face, t) as f32];
-            self.p.mirror_b[k] = [no_slip as u8 as f32, corner as u8 as f32, 0.0, 0.0];
+            if face.is_min() {
+                self.lo[d]
+            } else {
+                self.hi[d]
+            }
+        };
+        // (rest, displacement), or (0, position) in the naive formulation.
+        let plane = |face: Face| {
+            let rest = rest_of(face);
+            if naive {
+                (0.0, rest as f32)
+            } else {
+                (rest as f32, 0.0)
+            }
+        };
+        for (k, &(face, no_slip, corner)) in self.mirrors.iter().enumerate() {
+            let (r, s) = plane(face);
+            self.p.mirror_a[k] = [face.axis() as f32, r, s, 0.0];
+            self.p.mirror_b[k] = [no_slip, corner, moving(face), false].map(|b| b as u8 as f32);
         }
         for (k, &(face, model)) in self.faces.iter().enumerate() {
-            let d = face.axis();
-            let (r, s) = self.plane_at(face, t, naive);
+            let (r, s) = plane(face);
             let code = match model {
                 WallModel::LennardJones => face_model::LENNARD_JONES,
                 WallModel::Monaghan => face_model::MONAGHAN,
@@ -831,46 +890,31 @@ impl GpuSph {
                 _ => face_model::FIRST_PRINCIPLE_LATTICE,
             };
             let inward = if face.is_min() { 1.0 } else { -1.0 };
-            self.p.faces_a[k] = [
-                d as f32,
-                inward,
-                code as f32,
-                self.face_velocity(face, t) as f32,
-            ];
-            self.p.faces_b[k] = [r, s, 0.0, 0.0];
+            self.p.faces_a[k] = [face.axis() as f32, inward, code as f32, 0.0];
+            self.p.faces_b[k] = [r, s, moving(face) as u8 as f32, 0.0];
         }
         for d in 0..self.dims.min(3) {
-            self.p.face_lo[d] = self.face_position(face_of(d, true), t) as f32;
-            self.p.face_hi[d] = self.face_position(face_of(d, false), t) as f32;
-            // Velocities along +axis (a max face moving in has a negative one).
-            self.p.face_v_lo[d] = self.face_velocity(face_of(d, true), t) as f32;
-            self.p.face_v_hi[d] = -self.face_velocity(face_of(d, false), t) as f32;
-        }
-        // Piston acceleration (central difference of its velocity), for Adami walls on it.
-        let h = 1e-3 * self.nominal_dt;
-        let (t0, t1) = ((t - h).max(0.0), t + h);
-        let (v0, v1) = (
-            self.piston_vector(t0, |m, t| m.velocity(t)),
-            self.piston_vector(t1, |m, t| m.velocity(t)),
-        );
-        for d in 0..3 {
-            self.p.piston_accel[d] = ((v1[d] - v0[d]) as f64 / (t1 - t0)) as f32;
+            self.p.face_lo[d] = rest_of(face_of(d, true)) as f32;
+            self.p.face_hi[d] = rest_of(face_of(d, false)) as f32;
         }
     }
 
     /// Writes the parameters of the state the next kernels produce ("next"); `now` is the
-    /// state interactions read (planes at t), kept in its own uniform buffer so that one
-    /// submission can hold a whole step.
+    /// state interactions read, kept in its own uniform buffer so that one submission can
+    /// hold a whole step. The two differ in `state` only: which of `Control::wall` (the
+    /// moving wall at t, or at t + dt) the kernels read.
     fn write_params(&self) {
+        let p = Params { state: 1, ..self.p };
         self.gpu
             .queue
-            .write_buffer(&self.buf.params, 0, bytemuck::bytes_of(&self.p));
+            .write_buffer(&self.buf.params, 0, bytemuck::bytes_of(&p));
     }
 
     fn write_params_now(&self) {
+        let p = Params { state: 0, ..self.p };
         self.gpu
             .queue
-            .write_buffer(&self.buf.params_now, 0, bytemuck::bytes_of(&self.p));
+            .write_buffer(&self.buf.params_now, 0, bytemuck::bytes_of(&p));
     }
 
     /// Records one kernel over `items` invocations; `next` picks the parameters of the state
@@ -1367,6 +1411,8 @@ impl GpuSph {
     fn write_clock(&self, dt: Option<f64>, until: f64) {
         let (t_hi, t_lo) = split_time(self.time);
         let (until_hi, until_lo) = split_time(until);
+        let (motion_kind, motion, motion_sign) = self.motion_at(self.time);
+        let wall = self.wall_at(self.time);
         let clock = Clock {
             dt: dt.unwrap_or(0.0) as f32,
             kick: 0.0,
@@ -1383,7 +1429,13 @@ impl GpuSph {
             cfl: self.cfl as f32,
             nominal_dt: self.nominal_dt as f32,
             min_dt: (1e-4 * self.nominal_dt) as f32,
+            motion_kind,
+            motion,
+            t0_hi: t_hi,
+            t0_lo: t_lo,
+            motion_sign,
             pad: 0,
+            wall: [wall; 2],
         };
         let q = &self.gpu.queue;
         q.write_buffer(&self.buf.counters, CLOCK_OFFSET, bytemuck::bytes_of(&clock));
@@ -1396,65 +1448,18 @@ impl GpuSph {
         self.write_clock(self.fixed_dt, f64::INFINITY);
     }
 
-    /// dt from the CFL reduction's bits, as stage `clock` computes it (float32).
-    fn cfl_dt(&self, bits: u32) -> f64 {
-        if bits == f32::MAX.to_bits() {
-            self.nominal_dt as f32 as f64
-        } else {
-            (self.cfl as f32 * f32::from_bits(bits)) as f64
-        }
-    }
-
     fn collapsed(&self, dt: f64) -> SimError {
         super::collapsed_dt(self.steps + 1, self.time, dt, self.nominal_dt)
     }
 
-    /// One step of a scene with a moving wall: with a CFL dt, the rates and the time step
-    /// first (the host needs dt for the wall's planes at t + dt), then the rest of the step.
-    fn step_with_moving_wall(&mut self, frames: &mut Vec<ProbeFrame>) -> Result<(), SimError> {
-        self.write_params_now();
-        self.resume();
-        let (dt, rates_done) = match self.fixed_dt {
-            Some(dt) => (dt, false),
-            None => {
-                self.submissions += 1;
-                let c = Self::counters_of(&self.run_and_read(
-                    "interactions",
-                    |pass| {
-                        self.record_rates(pass);
-                        self.timed(pass, 3, |pass| {
-                            self.launch(pass, stage::TIME_STEP, size::FLUID, false)
-                        });
-                    },
-                    &self.buf.counters,
-                    4 * counter::COUNT as u64,
-                ));
-                self.check_device()?;
-                (self.cfl_dt(c[counter::DT_BITS]), true)
-            }
-        };
-        if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
-            return Err(self.collapsed(dt));
-        }
-        let (t_mid, t_next) = (self.time + 0.5 * dt, self.time + dt);
-        self.p.piston_v_mid = self.piston_vector(t_mid, |m, t| m.velocity(t));
-        self.p.piston_v_next = self.piston_vector(t_next, |m, t| m.velocity(t));
-        self.p.piston_x_next = self.piston_vector(t_next, |m, t| m.displacement(t));
-        self.set_planes(t_next);
-        self.write_params();
-        self.run_batch(1, Some(dt), f64::INFINITY, rates_done, frames)
-    }
-
     /// Records `k` steps in one submission and takes in their records and probe samples (one
     /// frame per step taken into `frames`). `dt`: the host's, else the device's CFL dt;
-    /// `until`: the device stops once its time reaches it; `rates_done`: the first step's
-    /// rates and time step ran already.
+    /// `until`: the device stops once its time reaches it.
     fn run_batch(
         &mut self,
         k: usize,
         dt: Option<f64>,
         until: f64,
-        rates_done: bool,
         frames: &mut Vec<ProbeFrame>,
     ) -> Result<(), SimError> {
         self.write_clock(dt, until);
@@ -1470,14 +1475,12 @@ impl GpuSph {
                 label: Some("steps"),
                 timestamp_writes: None,
             });
-            for j in 0..k {
-                if !(rates_done && j == 0) {
-                    self.record_rates(&mut pass);
-                    if dt.is_none() {
-                        self.timed(&mut pass, 3, |pass| {
-                            self.launch(pass, stage::TIME_STEP, size::FLUID, false)
-                        });
-                    }
+            for _ in 0..k {
+                self.record_rates(&mut pass);
+                if dt.is_none() {
+                    self.timed(&mut pass, 3, |pass| {
+                        self.launch(pass, stage::TIME_STEP, size::FLUID, false)
+                    });
                 }
                 self.control(&mut pass, stage::CLOCK);
                 self.timed(&mut pass, 4, |pass| {
@@ -1643,9 +1646,9 @@ impl Simulation for GpuSph {
     /// Up to `max` steps (`BATCH` at most) in one submission, stopping on the device once
     /// the time reaches `until`: rates, time step, clock, leapfrog with the health check,
     /// neighbours, probe samples and the step's record, per step, with one readback at the
-    /// end. Scenes with a moving wall take one step per submission (the wall's motion is
-    /// evaluated in f64 on the host, and with a CFL dt the host needs dt first), as do
-    /// stage-timed steps.
+    /// end; a moving wall's motion is evaluated on the device at each step's time (stage
+    /// `clock`, from the constants `write_clock` anchors at the batch's start). Stage-timed
+    /// steps take one step per submission.
     fn advance(
         &mut self,
         until: f64,
@@ -1653,9 +1656,6 @@ impl Simulation for GpuSph {
         frames: &mut Vec<ProbeFrame>,
     ) -> Result<(), SimError> {
         self.check_device()?;
-        if self.piston.is_some() {
-            return self.step_with_moving_wall(frames);
-        }
         let max = if self.timing.is_some() {
             1
         } else {
@@ -1688,7 +1688,7 @@ impl Simulation for GpuSph {
         } else {
             until
         };
-        self.run_batch(k, self.fixed_dt, until, false, frames)
+        self.run_batch(k, self.fixed_dt, until, frames)
     }
 
     fn sample(&mut self, frame: &mut ProbeFrame) {

@@ -25,7 +25,9 @@ pub struct Params {
     pub alpha: f32,
     pub beta: f32,
     pub xsph: f32,
-    pub pad1: u32,
+    /// 0 in the parameters of the state at t (`params_now`), 1 in those of the state the
+    /// leapfrog makes: which of `Control::wall` the kernels read.
+    pub state: u32,
     pub p0: f32,
     pub p_offset: f32,
     pub n_points: u32,
@@ -34,26 +36,31 @@ pub struct Params {
     pub summation: u32,
     pub rest_setup: u32,
     pub n_faces: u32,
-    pub pad0: u32,
+    /// Rows of the flat-wall integrals at the start of `face_table` (the moving wall's
+    /// table, if any, follows them).
+    pub face_nodes: u32,
     pub lj_r0: f32,
     pub lj_d: f32,
     pub mk_a: f32,
     pub table_scale: f32,
-    pub piston_v_mid: [f32; 4],
-    pub piston_v_next: [f32; 4],
-    pub piston_x_next: [f32; 4],
+    /// The moving wall (a piston): (axis, 1 for a min face, 2 for a max face, 0 for none,
+    /// 0). Its motion is evaluated on the device (`Clock::motion`, `Control::wall`).
+    pub piston: [f32; 4],
+    /// Rest planes of the faces per axis (the moving face's displacement is added on the
+    /// device) and their velocities along +axis (likewise).
     pub face_lo: [f32; 4],
     pub face_hi: [f32; 4],
     pub face_v_lo: [f32; 4],
     pub face_v_hi: [f32; 4],
-    pub piston_accel: [f32; 4],
-    /// (axis, plane rest position, plane displacement, wall velocity) per mirror face.
+    /// (axis, plane rest position, plane displacement, wall velocity) per mirror face, the
+    /// moving wall's displacement and velocity added on the device.
     pub mirror_a: [[f32; 4]; 6],
-    /// (no-slip, corner, 0, 0) per mirror face.
+    /// (no-slip, corner, 1 when it is the moving wall, 0) per mirror face.
     pub mirror_b: [[f32; 4]; 6],
     /// (axis, inward sign, model code, wall velocity along +axis) per face-force wall.
     pub faces_a: [[f32; 4]; 6],
-    /// (plane rest position, plane displacement, 0, 0) per face-force wall.
+    /// (plane rest position, plane displacement, 1 when it is the moving wall, 0) per
+    /// face-force wall.
     pub faces_b: [[f32; 4]; 6],
     /// Two rows per medium (the scene's first, then `sph.media`): (ρ0, e0, γ, Tait B) and
     /// (ρ_ref, e_ref, liquid, ρ_ref less the scene medium's); stored density and energy are
@@ -95,7 +102,30 @@ pub struct Clock {
     pub cfl: f32,
     pub nominal_dt: f32,
     pub min_dt: f32,
+    /// `motion` codes below.
+    pub motion_kind: u32,
+    /// The moving wall's motion, anchored at the time t0 the batch starts from (so that
+    /// float32 evaluates it at the small t - t0): constant (V, t0 - start, ramp, 0), sine
+    /// (A, omega, (omega t0 + phase) mod 2 pi, displacement at t0), table (first row in
+    /// `face_table`, rows, 0, 0, the two counts as u32 bits).
+    pub motion: [f32; 4],
+    pub t0_hi: f32,
+    pub t0_lo: f32,
+    /// +1 for a min face, -1 for a max face: the wall's motion along +axis.
+    pub motion_sign: f32,
     pub pad: u32,
+    /// The moving wall's (displacement, velocity, acceleration along +axis, velocity at the
+    /// mid-step) in the state at t (0) and in the state the leapfrog makes (1); stage
+    /// `clock` writes 1 at t + dt, `record` copies it to 0.
+    pub wall: [[f32; 4]; 2],
+}
+
+/// `Clock::motion_kind` values.
+pub mod motion {
+    pub const NONE: u32 = 0;
+    pub const CONSTANT: u32 = 1;
+    pub const SINE: u32 = 2;
+    pub const TABLE: u32 = 3;
 }
 
 /// `halt` values.

@@ -29,7 +29,8 @@ struct Params {
     alpha: f32,
     beta: f32,
     xsph: f32,
-    pad1: u32,
+    state: u32,          // 0: the state at t (rates); 1: the state the leapfrog makes
+                         // (which of C.wall the kernels read)
     p0: f32,             // ambient pressure, shared by every medium
     p_offset: f32,       // added to p' in the momentum equation: 0 (gauge), p0 (absolute)
     n_points: u32,
@@ -38,26 +39,23 @@ struct Params {
     summation: u32,       // 1: summation density (stage `density`)
     rest_setup: u32,      // 1: stage `density` records the rest sums instead
     n_faces: u32,         // face-force walls in faces_a/faces_b
-    pad0: u32,
+    face_nodes: u32,      // rows of the flat-wall integrals in face_table
     lj_r0: f32,           // Lennard-Jones range (half a spacing) and strength (c0^2)
     lj_d: f32,
     mk_a: f32,            // Monaghan's strength 0.01 c0^2 / h (range 2h)
     table_scale: f32,     // face_table nodes per metre of wall distance
-    piston_v_mid: vec4<f32>,
-    piston_v_next: vec4<f32>,
-    piston_x_next: vec4<f32>,
-    face_lo: vec4<f32>,  // walls' current planes, for the health check
+    piston: vec4<f32>,   // the moving wall: (axis, 1 min face / 2 max face / 0 none, 0, 0)
+    face_lo: vec4<f32>,  // faces' rest planes per axis (`face_plane` adds the motion)
     face_hi: vec4<f32>,
-    face_v_lo: vec4<f32>, // walls' velocities along +axis
+    face_v_lo: vec4<f32>, // faces' velocities along +axis, less the moving wall's
     face_v_hi: vec4<f32>,
-    piston_accel: vec4<f32>,
-    // Mirror faces: (axis, plane rest position, plane displacement, wall normal velocity)
-    // and (no-slip, corner, 0, 0).
+    // Mirror faces: (axis, plane rest position, plane displacement, wall normal velocity),
+    // less the moving wall's motion, and (no-slip, corner, 1 on the moving wall, 0).
     mirror_a: array<vec4<f32>, 6>,
     mirror_b: array<vec4<f32>, 6>,
     // Face-force walls: (axis, inward sign, model: 1 Lennard-Jones, 2 Monaghan,
     // 3 first-principle, 4 first-principle-lattice, wall velocity along +axis) and (plane
-    // rest position, plane displacement, 0, 0).
+    // rest position, plane displacement less the moving wall's, 1 on the moving wall, 0).
     faces_a: array<vec4<f32>, 6>,
     faces_b: array<vec4<f32>, 6>,
     // Two rows per medium (see `fn medium`).
@@ -104,7 +102,15 @@ struct Control {
     cfl: f32,
     nominal_dt: f32,
     min_dt: f32,      // a CFL dt at or below this has collapsed
+    motion_kind: u32, // the moving wall's motion: 0 none, 1 constant, 2 sine, 3 table
+    motion: vec4<f32>, // its constants, anchored at t0 (see `fn wall_at` in control.wgsl)
+    t0_hi: f32,       // the time the batch started from (two floats)
+    t0_lo: f32,
+    motion_sign: f32, // +1 on a min face, -1 on a max face (motion along +axis)
     pad: u32,
+    // The moving wall's (displacement, velocity, acceleration along +axis, velocity at the
+    // mid-step) in the state at t (0) and the state the leapfrog makes (1).
+    wall: array<vec4<f32>, 2>,
     // Per step: (dt bits, pairs, health flags, first bad), (images, overflow, 1, 0).
     history: array<vec4<u32>>,
 };
@@ -226,9 +232,44 @@ fn sound_speed(m: Medium, rho: f32, p_abs: f32) -> f32 {
     return sqrt(m.gamma * max(p_abs, 0.0) / rho);
 }
 
+// The moving wall in the state the kernel reads (`Control::wall`).
+fn wall() -> vec4<f32> {
+    return C.wall[P.state];
+}
+
+// Whether the face on `axis`, its min side (else its max), is the moving wall.
+fn moves(axis: u32, min_side: bool) -> bool {
+    let side = u32(P.piston.y);
+    return side != 0u && u32(P.piston.x) == axis && (side == 1u) == min_side;
+}
+
+// A vector along the moving wall's axis.
+fn along_piston(x: f32) -> vec3<f32> {
+    var v = vec3<f32>(0.0);
+    if (P.piston.y > 0.5) { v[u32(P.piston.x)] = x; }
+    return v;
+}
+
+// The plane of the face on `axis` (min side, else max) and its velocity along +axis.
+fn face_plane(axis: u32, min_side: bool) -> vec2<f32> {
+    var pv = vec2<f32>(P.face_hi[axis], P.face_v_hi[axis]);
+    if (min_side) { pv = vec2<f32>(P.face_lo[axis], P.face_v_lo[axis]); }
+    if (moves(axis, min_side)) { pv += wall().xy; }
+    return pv;
+}
+
 // Mirror plane k's position now, as (rest, displacement).
 fn plane(k: u32) -> vec2<f32> {
-    return P.mirror_a[k].yz;
+    var pl = P.mirror_a[k].yz;
+    if (P.mirror_b[k].z > 0.5) { pl.y += wall().x; }
+    return pl;
+}
+
+// Mirror plane k's velocity along its axis.
+fn plane_velocity(k: u32) -> f32 {
+    var v = P.mirror_a[k].w;
+    if (P.mirror_b[k].z > 0.5) { v += wall().y; }
+    return v;
 }
 
 fn axis_of(k: u32) -> u32 {
@@ -241,14 +282,22 @@ fn axis_of(k: u32) -> u32 {
 // distance.
 fn face_offsets(k: u32, o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     let f = P.faces_a[k];
-    let b = P.faces_b[k];
+    var b = P.faces_b[k];
+    if (b.z > 0.5) { b.y += wall().x; }
     let axis = u32(f.x);
     return f.y * vec2<f32>(o[axis] - b.x, d[axis] - b.y);
 }
 
+// Face-force wall k's velocity along +axis.
+fn face_velocity(k: u32) -> f32 {
+    var v = P.faces_a[k].w;
+    if (P.faces_b[k].z > 0.5) { v += wall().y; }
+    return v;
+}
+
 // Column c of face_table linearly interpolated at wall distance dist (clamped to [0, R]).
 fn face_lookup(dist: f32, c: u32) -> f32 {
-    let nodes = arrayLength(&face_table) - 1u;
+    let nodes = P.face_nodes - 1u;
     let x = min(max(dist, 0.0) * P.table_scale, f32(nodes));
     let i = min(u32(x), nodes - 1u);
     let w = x - f32(i);
@@ -294,7 +343,7 @@ fn item(i: u32) -> Item {
         let pl = plane(k);
         it.origin[d] = 2.0 * pl.x - it.origin[d];
         it.disp[d] = 2.0 * pl.y - it.disp[d];
-        let vw = P.mirror_a[k].w;
+        let vw = plane_velocity(k);
         if (P.mirror_b[k].x > 0.5) {
             var wall = vec3<f32>(0.0);
             wall[d] = vw;

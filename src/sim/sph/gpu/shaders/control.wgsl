@@ -50,6 +50,80 @@ fn clock() {
     atomicStore(&C.counters[1], NO_BOUND);
     atomicStore(&C.counters[0], 0u);
     atomicStore(&C.counters[5], 0u);
+    if (C.motion_kind != 0u) {
+        // The moving wall at t + dt, and its velocity at t + dt/2, from the time since the
+        // batch's start (small, so float32 holds it to its last bits).
+        let since = (C.t_hi - C.t0_hi) + (C.t_lo - C.t0_lo);
+        var next = wall_at(since + dt);
+        next.w = wall_at(since + 0.5 * dt).y;
+        C.wall[1] = next;
+    }
+}
+
+const PI: f32 = 3.14159265358979;
+
+// The moving wall at t0 + tau: (displacement, velocity, acceleration, 0) along +axis, as
+// `Motion::displacement` and `velocity` in motion.rs, from the constants the host anchored
+// at t0 (`Clock::motion`); the acceleration is the velocity's derivative.
+fn wall_at(tau: f32) -> vec4<f32> {
+    let m = C.motion;
+    var x = 0.0;
+    var v = 0.0;
+    var acc = 0.0;
+    switch C.motion_kind {
+        case 1u: {
+            // Constant velocity V after a raised-cosine ramp: (V, t0 - start, ramp, 0).
+            let s = m.y + tau;
+            if (s >= 0.0 && s < m.z) {
+                let w = PI * s / m.z;
+                let hs = sin(0.5 * w);
+                v = m.x * hs * hs;
+                x = 0.5 * m.x * (s - m.z / PI * sin(w));
+                acc = 0.5 * m.x * PI / m.z * sin(w);
+            } else if (s >= 0.0) {
+                v = m.x;
+                x = m.x * (s - 0.5 * m.z);
+            }
+        }
+        case 2u: {
+            // A sin(omega t + phase): (A, omega, omega t0 + phase mod 2 pi, x(t0)); the
+            // displacement's change is 2 A / omega sin(theta0 + omega tau / 2) sin(omega tau
+            // / 2), without the cancellation of a difference of cosines.
+            let th = m.z + m.y * tau;
+            v = m.x * sin(th);
+            acc = m.x * m.y * cos(th);
+            let hw = 0.5 * m.y * tau;
+            x = m.w + 2.0 * m.x / m.y * sin(m.z + hw) * sin(hw);
+        }
+        case 3u: {
+            // A piecewise-linear velocity table, rows (time, velocity, displacement, 0) in
+            // face_table from row `first`: (first, rows, 0, 0) as u32 bits.
+            let first = bitcast<u32>(m.x);
+            let rows = bitcast<u32>(m.y);
+            let t = C.t0_hi + (C.t0_lo + tau);
+            let head = face_table[first];
+            let tail = face_table[first + rows - 1u];
+            if (t >= tail.x) {
+                v = tail.y;
+                x = tail.z + tail.y * (t - tail.x);
+            } else if (t >= head.x) {
+                // rows lo and hi with time(lo) <= t < time(hi), hi = lo + 1.
+                var lo = 0u;
+                var hi = rows - 1u;
+                while (hi - lo > 1u) {
+                    let mid = (lo + hi) / 2u;
+                    if (face_table[first + mid].x <= t) { lo = mid; } else { hi = mid; }
+                }
+                let a = face_table[first + lo];
+                let b = face_table[first + hi];
+                if (b.x > a.x) { acc = (b.y - a.y) / (b.x - a.x); }
+                v = a.y + acc * (t - a.x);
+                x = a.z + 0.5 * (a.y + v) * (t - a.x);
+            }
+        }
+        default: {}
+    }
+    return C.motion_sign * vec4<f32>(x, v, acc, 0.0);
 }
 
 // t += dt in two floats (Knuth's two-sum, then renormalised): the time keeps ~1e-14 of
@@ -81,6 +155,7 @@ fn record() {
     atomicStore(&C.counters[2], 0u);
     atomicStore(&C.counters[3], 0xffffffffu);
     advance_time(C.dt);
+    C.wall[0] = C.wall[1];
     C.dt_prev = C.dt;
     C.first = 0u;
     C.step = s + 1u;

@@ -135,7 +135,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 // grad gamma_a = |grad gamma| n, n into the fluid; the wall's pressure and
                 // density are the particle's own (thesis Eq. 98-100).
                 let g = face_lookup(dist, model - 3u) * inward;
-                let closing = f.w - A.vel[d];
+                let closing = face_velocity(k) - A.vel[d];
                 acc[d] += 2.0 * (pa_g + P.p_offset) / rhoa * g;
                 drho += rhoa * closing * g;
                 de += pa / rhoa * closing * g;

@@ -42,9 +42,10 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         disp[a] = vec4<f32>(x, disp[a].w);
         vel_now[a] = vec4<f32>(vh + ra.xyz * (0.5 * dt), 0.0);
     } else if ((r & 2u) != 0u) {
-        vel_half[a] = P.piston_v_mid;
-        vel_now[a] = P.piston_v_next;
-        x = P.piston_x_next.xyz;
+        let w = wall();
+        vel_half[a] = vec4<f32>(along_piston(w.w), 0.0);
+        vel_now[a] = vec4<f32>(along_piston(w.y), 0.0);
+        x = along_piston(w.x);
         // Summation density keeps the f64 positions' residuals (density.wgsl).
         if (P.summation == 1u) { x = x + rest[2u * a + 1u].xyz; }
         disp[a] = vec4<f32>(x, disp[a].w);
@@ -63,7 +64,9 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     if (r == 0u) {
         let xa = absolute(origin[a].xyz, x);
         for (var d = 0u; d < P.dims; d++) {
-            if (xa[d] < P.face_lo[d] - P.check_tolerance || xa[d] > P.face_hi[d] + P.check_tolerance) {
+            let lo = face_plane(d, true).x;
+            let hi = face_plane(d, false).x;
+            if (xa[d] < lo - P.check_tolerance || xa[d] > hi + P.check_tolerance) {
                 flag(a, 8u);
             }
         }

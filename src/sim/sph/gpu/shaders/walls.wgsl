@@ -12,7 +12,7 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     let r = role_of(w);
     if ((r & 4u) == 0u) { return; }
     var body = P.gravity.xyz;
-    if ((r & 2u) != 0u) { body = body - P.piston_accel.xyz; }
+    if ((r & 2u) != 0u) { body = body - along_piston(wall().z); }
     let W = item(w);
     let xw = absolute(W.origin, W.disp);
     let block = cell_block(xw);
@@ -54,10 +54,12 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     var pw = num / den;
     v = v / den;
     for (var d = 0u; d < P.dims; d++) {
-        if (xw[d] < P.face_lo[d]) {
-            v[d] = 2.0 * P.face_v_lo[d] - v[d];
-        } else if (xw[d] > P.face_hi[d]) {
-            v[d] = 2.0 * P.face_v_hi[d] - v[d];
+        let lo = face_plane(d, true);
+        let hi = face_plane(d, false);
+        if (xw[d] < lo.x) {
+            v[d] = 2.0 * lo.y - v[d];
+        } else if (xw[d] > hi.x) {
+            v[d] = 2.0 * hi.y - v[d];
         }
     }
     // The adiabat through p0 + pw of the wall's medium (the scene's), as deviations: rho'
