@@ -394,6 +394,7 @@ fn tube_3d_cross_section_is_uniform_with_good_walls() {
         "mirror-corner",
         "adami",
         "first-principle-lattice",
+        "first-principle-lattice-mirrored",
     ] {
         let scene = if model.starts_with("first-principle") {
             // The bundled Adami tube with every face of the lattice first-principle wall.
@@ -626,11 +627,16 @@ fn repulsive_walls_make_the_piston_plateau_noisy() {
 /// steps. Measure: max |v| / c0. Tolerance: below 1e-4 with the integrals taken over the
 /// rest lattice (`first-principle-lattice`); the continuum integrals (`first-principle`,
 /// the thesis' tabulated ones) differ from the lattice's quadrature by enough to set the
-/// gas moving, above 1e-3 (pinned).
+/// gas moving, above 1e-3 (pinned); the mirrored lattice wall below 1e-3 (its continuity
+/// term, twice the thesis', answers the round-off's motion twice as hard: ~1e-4).
 #[test]
 fn first_principle_wall_balances_a_resting_gas_with_lattice_integrals() {
     let mut figures = Vec::new();
-    for walls in ["first-principle-lattice", "first-principle"] {
+    for walls in [
+        "first-principle-lattice",
+        "first-principle",
+        "first-principle-lattice-mirrored",
+    ] {
         let scene = box_scene(&BoxSetup {
             dims: 1,
             min: "[0.0]",
@@ -660,6 +666,11 @@ fn first_principle_wall_balances_a_resting_gas_with_lattice_integrals() {
         figures[1] > 1e-3,
         "continuum first-principle stayed at rest ({:.3e}): the finding no longer holds",
         figures[1]
+    );
+    assert!(
+        figures[2] < 1e-3,
+        "mirrored lattice first-principle: max |v|/c0 = {:.3e} ≥ 1e-3",
+        figures[2]
     );
 }
 
@@ -718,6 +729,36 @@ fn first_principle_piston_drives_the_plateau() {
     );
 }
 
+/// Reference: as `first_principle_piston_drives_the_plateau` (the piston step ρ0 c0 u0, its
+/// doubling at the closed end), every face of the mirrored first-principle walls, with the
+/// continuum and with the lattice integrals, kappa 1, 1.3 and 2. Tolerances: 0.5 % (plateau)
+/// and 1 % (reflection), tighter than for any other wall model: the wall's velocity terms
+/// with the factor 2 of its pressure term remove the continuum integrals' −5.7 % plateau
+/// error at kappa 1.3 that the thesis' form shows.
+#[test]
+fn mirrored_first_principle_piston_holds_the_plateau() {
+    for walls in [
+        "first-principle-mirrored",
+        "first-principle-lattice-mirrored",
+    ] {
+        for kappa in [1.0, 1.3, 2.0] {
+            let (_, _, plateau, reflected) = piston_figures_with(kappa, walls);
+            println!(
+                "{walls}, kappa {kappa}: plateau {plateau:.4} × ρ0c0u0, reflected \
+                 {reflected:.4} × 2ρ0c0u0"
+            );
+            assert!(
+                (plateau - 1.0).abs() < 0.005,
+                "{walls}, kappa {kappa}: plateau {plateau:.4}"
+            );
+            assert!(
+                (reflected - 1.0).abs() < 0.01,
+                "{walls}, kappa {kappa}: reflected {reflected:.4}"
+            );
+        }
+    }
+}
+
 /// Reference: mirror symmetry. The bundled 1-D piston driven from the x-max face instead of
 /// x-min, its probes mirrored (x → 1 − x), must record the same pressures: a max face's
 /// motion is along −x, and every wall model must take the face's velocity with that sign
@@ -727,7 +768,13 @@ fn first_principle_piston_drives_the_plateau() {
 #[test]
 fn a_piston_on_the_max_face_mirrors_one_on_the_min_face() {
     let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
-    for walls in ["mirror", "dynamic", "adami", "first-principle-lattice"] {
+    for walls in [
+        "mirror",
+        "dynamic",
+        "adami",
+        "first-principle-lattice",
+        "first-principle-mirrored",
+    ] {
         let min = base.replace("default = \"mirror\"", &format!("default = \"{walls}\""));
         let max = min
             .replace("face = \"x-min\"", "face = \"x-max\"")
@@ -761,5 +808,96 @@ fn a_piston_on_the_max_face_mirrors_one_on_the_min_face() {
             worst < 1e-6,
             "{walls}: mirrored probes differ by relative L2 {worst:.3e}"
         );
+    }
+}
+
+/// A closed 2-D box (20 cm square, 5 mm spacing, κ 1.3, α = 0.1, gauge pressure,
+/// continuity density), a 1 Pa Gaussian pulse in the middle, every face of `walls`, `steps`
+/// fixed steps of 0.3 h / c0. Returns the largest |p'| at the probes over the last quarter
+/// of the run, Pa, or the divergence's step when the run diverged.
+fn closed_pulse_box(walls: &str, steps: usize) -> Result<f64, u64> {
+    let spacing = 0.005;
+    let dt = 0.3 * 1.3 * spacing / 343.25;
+    let mut text = format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = 2
+spacing = {spacing}
+kappa = 1.3
+dt = {dt}
+viscosity = {{ alpha = 0.1, beta = 0.0 }}
+domain = {{ min = [0.0, 0.0], max = [0.2, 0.2] }}
+walls = {{ default = "{walls}" }}
+[[excitation]]
+kind = "pressure-pulse"
+center = [0.1, 0.1]
+amplitude = 1.0
+width = {width}
+[output]
+sample_rate = 50000
+"#,
+        duration = steps as f64 * dt,
+        width = 4.0 * spacing,
+    );
+    for (k, p) in ["[0.15, 0.1]", "[0.1, 0.18]", "[0.17, 0.17]", "[0.1, 0.005]"]
+        .iter()
+        .enumerate()
+    {
+        text.push_str(&format!("[[probes]]\nname = \"p{k}\"\nat = {p}\n"));
+    }
+    let (rec, s) = run_in_memory(&parse(&text));
+    match s.outcome {
+        Outcome::Succeeded => {}
+        Outcome::Diverged(_) => return Err(s.steps),
+        other => panic!("{walls}: {other:?}"),
+    }
+    assert!(s.steps as usize >= steps, "{walls}: {} steps", s.steps);
+    let late = 0.75 * steps as f64 * dt;
+    Ok(rec
+        .frames
+        .iter()
+        .filter(|f| f.time >= late)
+        .flat_map(|f| f.values.iter().map(|v| v.pressure.abs()))
+        .fold(0.0, f64::max))
+}
+
+/// Reference: a closed box is passive: a 1 Pa pulse's sound can only spread and, with
+/// viscosity, decay (mirror-corner walls: 0.14 Pa at the probes late in the run). Measure:
+/// the largest |p'| at the probes over the last quarter of 4000 steps in the 2-D box of
+/// `closed_pulse_box`, first-principle walls on every face. Tolerance: below the pulse's
+/// 1 Pa for the mirrored walls (the wall's normal velocity 2 v_wall − v_a, so its terms do
+/// no net work at rest); the thesis' form (factor 1) grows a mode past 10 Pa or diverges
+/// (pinned: the finding). Total energy is no measure here: in gauge form momentum leaves out p0, whose
+/// work p0 ΔV on the particles' volume a face-force wall does not cancel, so it swings by
+/// a first-order term (26 % of the pulse's energy, mirrored; dynamic walls 29 %).
+#[test]
+fn mirrored_first_principle_walls_keep_a_closed_2d_box_passive() {
+    for walls in [
+        "first-principle-mirrored",
+        "first-principle-lattice-mirrored",
+        "first-principle",
+        "first-principle-lattice",
+    ] {
+        let late = closed_pulse_box(walls, 4000);
+        let figure = match late {
+            Ok(p) => format!("last-quarter max |p'| {p:.3e} Pa"),
+            Err(step) => format!("diverged at step {step}"),
+        };
+        println!("2-D closed box, 1 Pa pulse, 4000 steps, {walls}: {figure}");
+        if walls.ends_with("mirrored") {
+            let late = late.unwrap_or_else(|step| panic!("{walls}: diverged at step {step}"));
+            assert!(
+                late < 1.0,
+                "{walls}: |p'| reached {late:.3e} Pa late in the run"
+            );
+        } else {
+            assert!(
+                late.is_err() || late.is_ok_and(|p| p > 10.0),
+                "{walls}: the thesis' form stayed bounded ({figure}): the finding no longer holds"
+            );
+        }
     }
 }

@@ -489,17 +489,21 @@ fn unported_features_are_refused_by_name() {
 
 /// Reference: sph-cpu. Measure: worst relative L2 of the probes. (a) The 1-D piston at 1 Pa
 /// (2060 steps, CFL dt) with each face-force wall model on both faces, the piston's face
-/// moving: first-principle, first-principle-lattice, Monaghan, and Lennard-Jones with
-/// viscosity α = 1 (inviscid, the Lennard-Jones piston is chaotic: sph-cpu against itself
-/// with the piston speed changed by 1e-7 differs by L2 1.4). (b) 2000 steps of the 2-D 1 Pa
-/// pulse box with Adami walls but a first-principle y-min and a Monaghan y-max face.
-/// Tolerance: 1e-3, as for the particle walls.
+/// moving: first-principle and first-principle-lattice (each also mirrored), Monaghan, and
+/// Lennard-Jones with viscosity α = 1 (inviscid, the Lennard-Jones piston is chaotic:
+/// sph-cpu against itself with the piston speed changed by 1e-7 differs by L2 1.4).
+/// (b) 2000 steps of the 2-D 1 Pa pulse box with Adami walls but a first-principle y-min
+/// and a Monaghan y-max face, and with mirrored lattice first-principle walls on every face
+/// (the thesis' form grows a mode in that closed box: `tests/sph_cpu.rs`). Tolerance: 1e-3,
+/// as for the particle walls.
 #[test]
 fn face_force_walls_match_the_cpu_at_1_pa() {
     let Some(_) = gpu() else { return };
     for model in [
         "first-principle",
         "first-principle-lattice",
+        "first-principle-mirrored",
+        "first-principle-lattice-mirrored",
         "monaghan",
         "lennard-jones",
     ] {
@@ -529,6 +533,17 @@ fn face_force_walls_match_the_cpu_at_1_pa() {
     );
     assert!(steps >= 2000);
     assert!(l2 < 1e-3, "2-D mixed faces: relative L2 {l2:.3e} ≥ 1e-3");
+    // Every face first-principle: only the mirrored form keeps this closed box passive.
+    let g = device::acquire(true).unwrap();
+    let (steps, l2, _, peak) = compare(&pulse_box(2, "first-principle-lattice-mirrored"), g, false);
+    println!(
+        "2-D pulse, first-principle-lattice-mirrored walls, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+    );
+    assert!(steps >= 2000);
+    assert!(
+        l2 < 1e-3,
+        "2-D mirrored first-principle: relative L2 {l2:.3e} ≥ 1e-3"
+    );
 }
 
 /// Reference: sph-cpu (f64) on the same particles. Measure: relative L2 of every probe's

@@ -733,6 +733,17 @@ pub enum WallModel {
     /// half-lattice and γ its Σ_b V_b W_ab, so a resting lattice feels no net wall force.
     /// Beyond the thesis.
     FirstPrincipleLattice,
+    /// The first-principle boundary with the wall's continuum the particle's mirror image
+    /// in velocity too, not only in pressure and density: its normal velocity is
+    /// 2 v_wall − v_a, so continuity gains 2 ρ_a (v_wall − v_a)·∇γ_a and energy
+    /// 2 (p_a/ρ_a)(v_wall − v_a)·∇γ_a, the same factor 2 as momentum. A resting wall then
+    /// does no net work on the fluid (in the thesis' form, with factor 1, it does: a closed
+    /// 2-D box grows a mode), and the continuum integrals' 1-D piston plateau error falls
+    /// from −5.7 % to −0.1 % at κ 1.3. Beyond the thesis.
+    FirstPrincipleMirrored,
+    /// The mirrored first-principle boundary with the rest lattice's integrals. Beyond the
+    /// thesis.
+    FirstPrincipleLatticeMirrored,
     /// The generalised wall of Adami, Hu & Adams (2012): layers of wall particles whose
     /// pressure is extrapolated from the fluid each step (with the wall's acceleration and
     /// gravity), density from the adiabat; beyond the thesis.
@@ -748,7 +759,22 @@ impl WallModel {
                 | WallModel::Monaghan
                 | WallModel::FirstPrinciple
                 | WallModel::FirstPrincipleLattice
+                | WallModel::FirstPrincipleMirrored
+                | WallModel::FirstPrincipleLatticeMirrored
         )
+    }
+
+    /// For the first-principle walls: which integrals they take and how the wall's
+    /// velocity enters.
+    pub fn first_principle(self) -> Option<FirstPrinciple> {
+        let (lattice, mirrored) = match self {
+            WallModel::FirstPrinciple => (false, false),
+            WallModel::FirstPrincipleLattice => (true, false),
+            WallModel::FirstPrincipleMirrored => (false, true),
+            WallModel::FirstPrincipleLatticeMirrored => (true, true),
+            _ => return None,
+        };
+        Some(FirstPrinciple { lattice, mirrored })
     }
 
     /// The model's name in a scene file.
@@ -762,8 +788,27 @@ impl WallModel {
             WallModel::Monaghan => "monaghan",
             WallModel::FirstPrinciple => "first-principle",
             WallModel::FirstPrincipleLattice => "first-principle-lattice",
+            WallModel::FirstPrincipleMirrored => "first-principle-mirrored",
+            WallModel::FirstPrincipleLatticeMirrored => "first-principle-lattice-mirrored",
             WallModel::Adami => "adami",
         }
+    }
+}
+
+/// The two choices a first-principle wall makes (`WallModel::first_principle`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FirstPrinciple {
+    /// Integrals over the rest lattice (else the continuum's).
+    pub lattice: bool,
+    /// The wall's normal velocity the particle's mirror image, 2 v_wall − v_a (else v_wall):
+    /// the velocity terms of continuity and energy take the factor 2 momentum takes.
+    pub mirrored: bool,
+}
+
+impl FirstPrinciple {
+    /// The factor of the wall's velocity terms in continuity and energy.
+    pub fn velocity_factor(self) -> f64 {
+        if self.mirrored { 2.0 } else { 1.0 }
     }
 }
 

@@ -1216,10 +1216,8 @@ fn check_sph(
     }
     if spec.variable_h {
         let face = Face::ALL.iter().filter(|f| f.axis() < dims).find(|&&f| {
-            matches!(
-                spec.walls.model(f),
-                WallModel::Adami | WallModel::FirstPrinciple | WallModel::FirstPrincipleLattice
-            )
+            matches!(spec.walls.model(f), WallModel::Adami)
+                || spec.walls.model(f).first_principle().is_some()
         });
         if let Some(&face) = face {
             c.err(
@@ -1244,12 +1242,10 @@ fn check_sph(
             );
         }
     }
-    let first_principle = Face::ALL.iter().filter(|f| f.axis() < dims).find(|&&f| {
-        matches!(
-            spec.walls.model(f),
-            WallModel::FirstPrinciple | WallModel::FirstPrincipleLattice
-        )
-    });
+    let first_principle = Face::ALL
+        .iter()
+        .filter(|f| f.axis() < dims)
+        .find(|&&f| spec.walls.model(f).first_principle().is_some());
     if let (Some(face), DensityMode::Summation) = (first_principle, spec.density) {
         c.warnings.push(format!(
             "sph.walls.{}: a first-principle wall with summation density has no restoring \

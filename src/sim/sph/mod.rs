@@ -367,7 +367,9 @@ impl<const D: usize> SphSolver<D> {
                 | WallModel::LennardJones
                 | WallModel::Monaghan
                 | WallModel::FirstPrinciple
-                | WallModel::FirstPrincipleLattice => None,
+                | WallModel::FirstPrincipleLattice
+                | WallModel::FirstPrincipleMirrored
+                | WallModel::FirstPrincipleLatticeMirrored => None,
                 WallModel::Mirror => Some(MirrorFace {
                     face,
                     no_slip: false,
@@ -669,10 +671,17 @@ impl<const D: usize> SphSolver<D> {
         } else {
             vector::<D>(&spec.gravity)
         };
-        let uses_wall = |model: WallModel| {
-            Face::ALL
-                .iter()
-                .any(|f| f.axis() < D && spec.walls.model(*f) == model)
+        // Whether a face is a first-principle wall taking the lattice's integrals (or the
+        // continuum's).
+        let uses_integrals = |lattice: bool| {
+            Face::ALL.iter().any(|f| {
+                f.axis() < D
+                    && spec
+                        .walls
+                        .model(*f)
+                        .first_principle()
+                        .is_some_and(|fp| fp.lattice == lattice)
+            })
         };
         let mut solver = SphSolver {
             kernel,
@@ -743,12 +752,12 @@ impl<const D: usize> SphSolver<D> {
                 .filter(|(_, m)| m.is_face_force())
                 .collect(),
             // The quadratures only where a face uses them.
-            face_integrals: if uses_wall(WallModel::FirstPrinciple) {
+            face_integrals: if uses_integrals(false) {
                 FaceIntegrals::new(&kernel)
             } else {
                 FaceIntegrals::none()
             },
-            lattice_integrals: if uses_wall(WallModel::FirstPrincipleLattice) {
+            lattice_integrals: if uses_integrals(true) {
                 FaceIntegrals::lattice(&kernel, s, unit_mass / m.density)
             } else {
                 FaceIntegrals::none()
@@ -1248,12 +1257,10 @@ impl<const D: usize> SphSolver<D> {
         let mut gamma = 1.0;
         for f in faces {
             let dist = f.inward * (all_pos[a][f.axis] - f.plane);
-            match f.model {
-                WallModel::FirstPrinciple => gamma -= 1.0 - self.face_integrals.completeness(dist),
-                WallModel::FirstPrincipleLattice => {
-                    gamma -= 1.0 - self.lattice_integrals.completeness(dist)
-                }
-                _ => {}
+            match f.model.first_principle() {
+                Some(fp) if fp.lattice => gamma -= 1.0 - self.lattice_integrals.completeness(dist),
+                Some(_) => gamma -= 1.0 - self.face_integrals.completeness(dist),
+                None => {}
             }
         }
         sum / gamma.max(0.25)
@@ -1388,6 +1395,20 @@ impl<const D: usize> SphSolver<D> {
                     let d = f.axis;
                     // Distance to the face, positive inside the domain.
                     let dist = f.inward * (xa[d] - f.plane);
+                    if let Some(fp) = f.model.first_principle() {
+                        if dist < support {
+                            // ∇γ_a = |∇γ| n, n into the fluid; the wall's pressure and
+                            // density are the particle's own (thesis Eq. 98–100), its
+                            // normal velocity the wall's or, mirrored, 2 v_wall − v_a.
+                            let table = if fp.lattice { lattice } else { integrals };
+                            let g = table.plane(dist) * f.inward;
+                            let closing = fp.velocity_factor() * (f.velocity - va[d]);
+                            r.acc[d] += 2.0 * (pa - p_ref) / rhoa * g;
+                            r.drho += rhoa * closing * g;
+                            r.de += pa / rhoa * closing * g;
+                        }
+                        continue;
+                    }
                     match f.model {
                         WallModel::LennardJones if dist < lj_r0 => {
                             let q = lj_r0 / dist.max(1e-3 * lj_r0);
@@ -1397,22 +1418,6 @@ impl<const D: usize> SphSolver<D> {
                         WallModel::Monaghan if dist < mk_range => {
                             let q = (dist / mk_range).max(1e-6);
                             r.acc[d] += f.inward * mk_a * (1.0 - q) / q.sqrt();
-                        }
-                        WallModel::FirstPrinciple | WallModel::FirstPrincipleLattice
-                            if dist < support =>
-                        {
-                            // ∇γ_a = |∇γ| n, n into the fluid; the wall's pressure and
-                            // density are the particle's own (thesis Eq. 98–100).
-                            let table = if f.model == WallModel::FirstPrinciple {
-                                integrals
-                            } else {
-                                lattice
-                            };
-                            let g = table.plane(dist) * f.inward;
-                            let closing = f.velocity - va[d];
-                            r.acc[d] += 2.0 * (pa - p_ref) / rhoa * g;
-                            r.drho += rhoa * closing * g;
-                            r.de += pa / rhoa * closing * g;
                         }
                         _ => {}
                     }

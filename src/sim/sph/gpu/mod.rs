@@ -14,7 +14,7 @@
 //! backend runs: continuity and summation density, artificial viscosity, energy, ideal gas
 //! (gauge) and Tait, XSPH, gravity, CFL or fixed dt, pistons, dynamic, mirror (free-slip,
 //! no-slip, corner), Adami and the face-force walls (Lennard-Jones, Monaghan, first-principle
-//! and first-principle-lattice, the last two with continuity density), up to `MAX_MEDIA`
+//! and first-principle-lattice, each also mirrored, with continuity density), up to `MAX_MEDIA`
 //! media (each particle's medium in its role word, each medium's constants in
 //! `Params::media`). Scenes that need variable h or rigid bodies are refused with a clear
 //! error (they run on `sph-cpu`).
@@ -157,17 +157,13 @@ pub enum Formulation {
     Naive,
 }
 
-fn first_principle(model: WallModel) -> bool {
-    matches!(
-        model,
-        WallModel::FirstPrinciple | WallModel::FirstPrincipleLattice
-    )
-}
-
 /// Why a scene cannot run on this backend.
 pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
     if setup.density_mode == DensityMode::Summation
-        && let Some((_, model)) = setup.face_walls.iter().find(|(_, m)| first_principle(*m))
+        && let Some((_, model)) = setup
+            .face_walls
+            .iter()
+            .find(|(_, m)| m.first_principle().is_some())
     {
         return Some(format!(
             "{} walls with summation density are not ported to sph-gpu (they want \
@@ -467,7 +463,10 @@ impl GpuSph {
         }
         // The flat-wall integrals, only where a first-principle face reads them, then the
         // moving wall's velocity table, if it follows one.
-        let mut face_table: Vec<[f32; 4]> = if s.face_walls.iter().any(|(_, m)| first_principle(*m))
+        let mut face_table: Vec<[f32; 4]> = if s
+            .face_walls
+            .iter()
+            .any(|(_, m)| m.first_principle().is_some())
         {
             let (fp, fp_gamma) = s.face_integrals.nodes();
             let (lat, lat_gamma) = s.lattice_integrals.nodes();
@@ -883,15 +882,18 @@ impl GpuSph {
         }
         for (k, &(face, model)) in self.faces.iter().enumerate() {
             let (r, s) = plane(face);
-            let code = match model {
-                WallModel::LennardJones => face_model::LENNARD_JONES,
-                WallModel::Monaghan => face_model::MONAGHAN,
-                WallModel::FirstPrinciple => face_model::FIRST_PRINCIPLE,
-                _ => face_model::FIRST_PRINCIPLE_LATTICE,
+            let (code, factor) = match (model, model.first_principle()) {
+                (WallModel::LennardJones, _) => (face_model::LENNARD_JONES, 1.0),
+                (WallModel::Monaghan, _) => (face_model::MONAGHAN, 1.0),
+                (_, Some(fp)) if fp.lattice => {
+                    (face_model::FIRST_PRINCIPLE_LATTICE, fp.velocity_factor())
+                }
+                (_, Some(fp)) => (face_model::FIRST_PRINCIPLE, fp.velocity_factor()),
+                _ => unreachable!("face-force walls are these models"),
             };
             let inward = if face.is_min() { 1.0 } else { -1.0 };
             self.p.faces_a[k] = [face.axis() as f32, inward, code as f32, 0.0];
-            self.p.faces_b[k] = [r, s, moving(face) as u8 as f32, 0.0];
+            self.p.faces_b[k] = [r, s, moving(face) as u8 as f32, factor as f32];
         }
         for d in 0..self.dims.min(3) {
             self.p.face_lo[d] = rest_of(face_of(d, true)) as f32;

@@ -59,8 +59,9 @@ pub struct Params {
     pub mirror_b: [[f32; 4]; 6],
     /// (axis, inward sign, model code, wall velocity along +axis) per face-force wall.
     pub faces_a: [[f32; 4]; 6],
-    /// (plane rest position, plane displacement, 1 when it is the moving wall, 0) per
-    /// face-force wall.
+    /// (plane rest position, plane displacement, 1 when it is the moving wall, the factor of
+    /// the wall velocity terms: 2 on a mirrored first-principle wall, else 1) per face-force
+    /// wall.
     pub faces_b: [[f32; 4]; 6],
     /// Two rows per medium (the scene's first, then `sph.media`): (ρ0, e0, γ, Tait B) and
     /// (ρ_ref, e_ref, liquid, ρ_ref less the scene medium's); stored density and energy are

@@ -55,7 +55,8 @@ struct Params {
     mirror_b: array<vec4<f32>, 6>,
     // Face-force walls: (axis, inward sign, model: 1 Lennard-Jones, 2 Monaghan,
     // 3 first-principle, 4 first-principle-lattice, wall velocity along +axis) and (plane
-    // rest position, plane displacement less the moving wall's, 1 on the moving wall, 0).
+    // rest position, plane displacement less the moving wall's, 1 on the moving wall, the
+    // first-principle wall's velocity factor: 2 mirrored, else 1).
     faces_a: array<vec4<f32>, 6>,
     faces_b: array<vec4<f32>, 6>,
     // Two rows per medium (see `fn medium`).

@@ -133,9 +133,10 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 acc[d] += inward * P.mk_a * (1.0 - q) / sqrt(q);
             } else if (model >= 3u && dist < P.support) {
                 // grad gamma_a = |grad gamma| n, n into the fluid; the wall's pressure and
-                // density are the particle's own (thesis Eq. 98-100).
+                // density are the particle's own (thesis Eq. 98-100), its normal velocity
+                // the wall's or, mirrored (factor 2), 2 v_wall - v_a.
                 let g = face_lookup(dist, model - 3u) * inward;
-                let closing = face_velocity(k) - A.vel[d];
+                let closing = P.faces_b[k].w * (face_velocity(k) - A.vel[d]);
                 acc[d] += 2.0 * (pa_g + P.p_offset) / rhoa * g;
                 drho += rhoa * closing * g;
                 de += pa / rhoa * closing * g;
