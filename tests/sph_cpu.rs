@@ -870,9 +870,10 @@ sample_rate = 50000
 /// `closed_pulse_box`, first-principle walls on every face. Tolerance: below the pulse's
 /// 1 Pa for the mirrored walls (the wall's normal velocity 2 v_wall − v_a, so its terms do
 /// no net work at rest); the thesis' form (factor 1) grows a mode past 10 Pa or diverges
-/// (pinned: the finding). Total energy is no measure here: in gauge form momentum leaves out p0, whose
-/// work p0 ΔV on the particles' volume a face-force wall does not cancel, so it swings by
-/// a first-order term (26 % of the pulse's energy, mirrored; dynamic walls 29 %).
+/// (pinned: the finding). Total energy is no measure here: in gauge form momentum leaves
+/// out p0, whose work p0 ΔV on the particles' volume a face-force wall does not cancel, so
+/// it swings by a first-order term (26 % of the pulse's energy, mirrored; dynamic walls
+/// 29 %).
 #[test]
 fn mirrored_first_principle_walls_keep_a_closed_2d_box_passive() {
     for walls in [
