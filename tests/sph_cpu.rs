@@ -811,51 +811,18 @@ fn a_piston_on_the_max_face_mirrors_one_on_the_min_face() {
     }
 }
 
-/// A closed 2-D box (20 cm square, 5 mm spacing, κ 1.3, α = 0.1, gauge pressure,
-/// continuity density), a 1 Pa Gaussian pulse in the middle, every face of `walls`, `steps`
-/// fixed steps of 0.3 h / c0. Returns the largest |p'| at the probes over the last quarter
-/// of the run, Pa, or the divergence's step when the run diverged.
+/// `common::pulse_box_text` in 2-D over `steps` steps, every face of `walls`: the largest
+/// |p'| at the probes over the last quarter of the run, Pa, or the divergence's step when
+/// the run diverged.
 fn closed_pulse_box(walls: &str, steps: usize) -> Result<f64, u64> {
-    let spacing = 0.005;
-    let dt = 0.3 * 1.3 * spacing / 343.25;
-    let mut text = format!(
-        r#"
-version = 1
-method = "sph"
-duration = {duration}
-[sph]
-dims = 2
-spacing = {spacing}
-kappa = 1.3
-dt = {dt}
-viscosity = {{ alpha = 0.1, beta = 0.0 }}
-domain = {{ min = [0.0, 0.0], max = [0.2, 0.2] }}
-walls = {{ default = "{walls}" }}
-[[excitation]]
-kind = "pressure-pulse"
-center = [0.1, 0.1]
-amplitude = 1.0
-width = {width}
-[output]
-sample_rate = 50000
-"#,
-        duration = steps as f64 * dt,
-        width = 4.0 * spacing,
-    );
-    for (k, p) in ["[0.15, 0.1]", "[0.1, 0.18]", "[0.17, 0.17]", "[0.1, 0.005]"]
-        .iter()
-        .enumerate()
-    {
-        text.push_str(&format!("[[probes]]\nname = \"p{k}\"\nat = {p}\n"));
-    }
-    let (rec, s) = run_in_memory(&parse(&text));
+    let (rec, s) = run_in_memory(&parse(&common::pulse_box_text(2, walls, steps)));
     match s.outcome {
         Outcome::Succeeded => {}
         Outcome::Diverged(_) => return Err(s.steps),
         other => panic!("{walls}: {other:?}"),
     }
     assert!(s.steps as usize >= steps, "{walls}: {} steps", s.steps);
-    let late = 0.75 * steps as f64 * dt;
+    let late = 0.75 * rec.frames.last().map_or(0.0, |f| f.time);
     Ok(rec
         .frames
         .iter()
@@ -867,7 +834,8 @@ sample_rate = 50000
 /// Reference: a closed box is passive: a 1 Pa pulse's sound can only spread and, with
 /// viscosity, decay (mirror-corner walls: 0.14 Pa at the probes late in the run). Measure:
 /// the largest |p'| at the probes over the last quarter of 4000 steps in the 2-D box of
-/// `closed_pulse_box`, first-principle walls on every face. Tolerance: below the pulse's
+/// `common::pulse_box_text` (20 cm, 5 mm, α = 0.1, a 1 Pa pulse), first-principle walls on
+/// every face. Tolerance: below the pulse's
 /// 1 Pa for the mirrored walls (the wall's normal velocity 2 v_wall − v_a, so its terms do
 /// no net work at rest); the thesis' form (factor 1) grows a mode past 10 Pa or diverges
 /// (pinned: the finding). Total energy is no measure here: in gauge form momentum leaves

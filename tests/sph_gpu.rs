@@ -168,66 +168,13 @@ fn piston_1d_matches_the_cpu_at_1_pa_and_the_naive_form_does_not() {
     );
 }
 
-/// A closed box, 2000 fixed steps of 0.3 h / c0 at 5 mm (2-D, 20 cm square) or 2.5 mm
-/// (3-D, 4 × 1.5 × 1.5 cm), a 1 Pa
-/// Gaussian pressure pulse in the middle, probes on the way to the walls, artificial
-/// viscosity α = 0.1 (inviscid, these small 3-D boxes grow a mode after ~1000 steps on both
-/// solvers alike: |p'| reaches 40 Pa by step 2000).
+/// `common::pulse_box_text` over 2000 steps.
 fn pulse_box(dims: usize, walls: &str) -> Scene {
     parse(&pulse_box_text(dims, walls))
 }
 
 fn pulse_box_text(dims: usize, walls: &str) -> String {
-    let (spacing, min, max, center, probes) = match dims {
-        2 => (
-            0.005,
-            "[0.0, 0.0]",
-            "[0.2, 0.2]",
-            "[0.1, 0.1]",
-            ["[0.15, 0.1]", "[0.1, 0.18]", "[0.17, 0.17]"],
-        ),
-        _ => (
-            0.0025,
-            "[0.0, 0.0, 0.0]",
-            "[0.04, 0.015, 0.015]",
-            "[0.02, 0.0075, 0.0075]",
-            [
-                "[0.027, 0.0075, 0.0075]",
-                "[0.036, 0.0075, 0.0075]",
-                "[0.032, 0.004, 0.011]",
-            ],
-        ),
-    };
-    let width = 4.0 * spacing;
-    let dt = 0.3 * 1.3 * spacing / 343.25;
-    let mut text = format!(
-        r#"
-version = 1
-method = "sph"
-duration = {duration}
-[sph]
-dims = {dims}
-spacing = {spacing}
-kappa = 1.3
-dt = {dt}
-viscosity = {{ alpha = 0.1, beta = 0.0 }}
-domain = {{ min = {min}, max = {max} }}
-walls = {{ default = "{walls}" }}
-[[excitation]]
-kind = "pressure-pulse"
-center = {center}
-amplitude = 1.0
-width = {width}
-[output]
-sample_rate = 50000
-diagnostics_rate = 5000
-"#,
-        duration = 2000.0 * dt,
-    );
-    for (k, p) in probes.iter().enumerate() {
-        text.push_str(&format!("[[probes]]\nname = \"p{k}\"\nat = {p}\n"));
-    }
-    text
+    common::pulse_box_text(dims, walls, 2000)
 }
 
 /// Reference: sph-cpu. Measure: worst relative L2 of the probes over 2000 steps of a 1 Pa
