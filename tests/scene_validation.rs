@@ -306,3 +306,33 @@ fn first_principle_walls_with_summation_density_warn() {
         "{w}"
     );
 }
+
+/// The thesis' first-principle walls in 2-D and 3-D are allowed (reproducing the thesis is
+/// legitimate) but warned about, naming the face and the mirrored model that stays passive;
+/// the mirrored walls, and the thesis' form in 1-D, are not.
+#[test]
+fn thesis_first_principle_walls_in_2d_warn() {
+    let text = std::fs::read_to_string(repo("scenes/sph-pulse-2d.toml")).unwrap();
+    for (walls, warned) in [
+        ("first-principle", true),
+        ("first-principle-lattice", true),
+        ("first-principle-mirrored", false),
+        ("first-principle-lattice-mirrored", false),
+    ] {
+        let scene = Scene::parse(
+            &text.replace("default = \"dynamic\"", &format!("default = \"{walls}\"")),
+            Format::Toml,
+        )
+        .unwrap();
+        if warned {
+            assert_eq!(scene.warnings.len(), 1, "{walls}: {:?}", scene.warnings);
+            let w = &scene.warnings[0];
+            assert!(
+                w.contains("sph.walls.x-min") && w.contains(&format!("{walls}-mirrored")),
+                "{w}"
+            );
+        } else {
+            assert!(scene.warnings.is_empty(), "{walls}: {:?}", scene.warnings);
+        }
+    }
+}

@@ -1255,6 +1255,24 @@ fn check_sph(
             face.name()
         ));
     }
+    // The thesis' first-principle form does net work at a resting wall; in 1-D that stays
+    // small, in 2-D and 3-D it feeds a growing mode (tests/sph_cpu.rs measures it).
+    let thesis_form = Face::ALL.iter().filter(|f| f.axis() < dims).find(|&&f| {
+        spec.walls
+            .model(f)
+            .first_principle()
+            .is_some_and(|fp| !fp.mirrored)
+    });
+    if let (Some(&face), true) = (thesis_form, dims >= 2) {
+        let model = spec.walls.model(face).name();
+        c.warnings.push(format!(
+            "sph.walls.{}: the thesis' {model} wall does net work on the fluid at rest (its \
+             velocity terms take factor 1, its pressure term 2): in {dims}-D that grows a \
+             mode (a closed 2-D box with a 1 Pa pulse diverges within 4000 steps); \
+             {model}-mirrored keeps it passive",
+            face.name()
+        ));
+    }
     let region = Region {
         what: "the domain",
         min: min.clone(),
