@@ -47,17 +47,15 @@ pub struct Params {
     /// 0). Its motion is evaluated on the device (`Clock::motion`, `Control::wall`).
     pub piston: [f32; 4],
     /// Rest planes of the faces per axis (the moving face's displacement is added on the
-    /// device) and their velocities along +axis (likewise).
+    /// device; only the moving face has a velocity).
     pub face_lo: [f32; 4],
     pub face_hi: [f32; 4],
-    pub face_v_lo: [f32; 4],
-    pub face_v_hi: [f32; 4],
-    /// (axis, plane rest position, plane displacement, wall velocity) per mirror face, the
-    /// moving wall's displacement and velocity added on the device.
+    /// (axis, plane rest position, plane displacement, 0) per mirror face, the moving
+    /// wall's displacement and velocity added on the device.
     pub mirror_a: [[f32; 4]; 6],
     /// (no-slip, corner, 1 when it is the moving wall, 0) per mirror face.
     pub mirror_b: [[f32; 4]; 6],
-    /// (axis, inward sign, model code, wall velocity along +axis) per face-force wall.
+    /// (axis, inward sign, model code, 0) per face-force wall.
     pub faces_a: [[f32; 4]; 6],
     /// (plane rest position, plane displacement, 1 when it is the moving wall, the factor of
     /// the wall velocity terms: 2 on a mirrored first-principle wall, else 1) per face-force

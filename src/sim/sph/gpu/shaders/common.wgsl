@@ -47,14 +47,13 @@ struct Params {
     piston: vec4<f32>,   // the moving wall: (axis, 1 min face / 2 max face / 0 none, 0, 0)
     face_lo: vec4<f32>,  // faces' rest planes per axis (`face_plane` adds the motion)
     face_hi: vec4<f32>,
-    face_v_lo: vec4<f32>, // faces' velocities along +axis, less the moving wall's
-    face_v_hi: vec4<f32>,
-    // Mirror faces: (axis, plane rest position, plane displacement, wall normal velocity),
-    // less the moving wall's motion, and (no-slip, corner, 1 on the moving wall, 0).
+    // Mirror faces: (axis, plane rest position, plane displacement less the moving wall's,
+    // 0) and (no-slip, corner, 1 on the moving wall, 0). Only the moving wall has a
+    // velocity (`wall()`).
     mirror_a: array<vec4<f32>, 6>,
     mirror_b: array<vec4<f32>, 6>,
     // Face-force walls: (axis, inward sign, model: 1 Lennard-Jones, 2 Monaghan,
-    // 3 first-principle, 4 first-principle-lattice, wall velocity along +axis) and (plane
+    // 3 first-principle, 4 first-principle-lattice, 0) and (plane
     // rest position, plane displacement less the moving wall's, 1 on the moving wall, the
     // first-principle wall's velocity factor: 2 mirrored, else 1).
     faces_a: array<vec4<f32>, 6>,
@@ -253,8 +252,8 @@ fn along_piston(x: f32) -> vec3<f32> {
 
 // The plane of the face on `axis` (min side, else max) and its velocity along +axis.
 fn face_plane(axis: u32, min_side: bool) -> vec2<f32> {
-    var pv = vec2<f32>(P.face_hi[axis], P.face_v_hi[axis]);
-    if (min_side) { pv = vec2<f32>(P.face_lo[axis], P.face_v_lo[axis]); }
+    var pv = vec2<f32>(P.face_hi[axis], 0.0);
+    if (min_side) { pv.x = P.face_lo[axis]; }
     if (moves(axis, min_side)) { pv += wall().xy; }
     return pv;
 }
@@ -268,9 +267,7 @@ fn plane(k: u32) -> vec2<f32> {
 
 // Mirror plane k's velocity along its axis.
 fn plane_velocity(k: u32) -> f32 {
-    var v = P.mirror_a[k].w;
-    if (P.mirror_b[k].z > 0.5) { v += wall().y; }
-    return v;
+    return select(0.0, wall().y, P.mirror_b[k].z > 0.5);
 }
 
 fn axis_of(k: u32) -> u32 {
@@ -291,9 +288,7 @@ fn face_offsets(k: u32, o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
 
 // Face-force wall k's velocity along +axis.
 fn face_velocity(k: u32) -> f32 {
-    var v = P.faces_a[k].w;
-    if (P.faces_b[k].z > 0.5) { v += wall().y; }
-    return v;
+    return select(0.0, wall().y, P.faces_b[k].z > 0.5);
 }
 
 // Column c of face_table linearly interpolated at wall distance dist (clamped to [0, R]).
