@@ -901,22 +901,17 @@ impl GpuSph {
         }
     }
 
-    /// Writes the parameters of the state the next kernels produce ("next"); `now` is the
-    /// state interactions read, kept in its own uniform buffer so that one submission can
-    /// hold a whole step. The two differ in `state` only: which of `Control::wall` (the
-    /// moving wall at t, or at t + dt) the kernels read.
+    /// Writes the parameters into both uniform buffers: `params` for the state the next
+    /// kernels produce ("next"), `params_now` for the state interactions read, so that one
+    /// submission can hold a whole step. The two differ in `state` only: which of
+    /// `Control::wall` (the moving wall at t, or at t + dt) the kernels read.
     fn write_params(&self) {
-        let p = Params { state: 1, ..self.p };
-        self.gpu
-            .queue
-            .write_buffer(&self.buf.params, 0, bytemuck::bytes_of(&p));
-    }
-
-    fn write_params_now(&self) {
-        let p = Params { state: 0, ..self.p };
-        self.gpu
-            .queue
-            .write_buffer(&self.buf.params_now, 0, bytemuck::bytes_of(&p));
+        for (buffer, state) in [(&self.buf.params_now, 0), (&self.buf.params, 1)] {
+            let p = Params { state, ..self.p };
+            self.gpu
+                .queue
+                .write_buffer(buffer, 0, bytemuck::bytes_of(&p));
+        }
     }
 
     /// Records one kernel over `items` invocations; `next` picks the parameters of the state
@@ -1221,7 +1216,6 @@ impl GpuSph {
     /// Stage `neighbours` (and probes) of the current state, alone, growing the image
     /// buffer when it overflows: the initial one, or after the buffers were replaced.
     fn rebuild_neighbours(&mut self) -> Result<(), String> {
-        self.write_params_now();
         let data = self.neighbours_again();
         let data = self.grown_if_needed(data)?;
         self.absorb(&data).map(|_| ())
@@ -1303,7 +1297,7 @@ impl GpuSph {
     /// count, at t = 0 (stage `density` in its setup mode).
     fn record_rest_sums(&mut self) {
         self.p.rest_setup = 1;
-        self.write_params_now();
+        self.write_params();
         self.resume();
         let n_fluid = self.n_fluid as u32;
         self.submit_and_read(
@@ -1312,7 +1306,7 @@ impl GpuSph {
             &[],
         );
         self.p.rest_setup = 0;
-        self.write_params_now();
+        self.write_params();
     }
 
     /// Reads every fluid particle's (origin + displacement, velocity, stored thermo).
@@ -1683,7 +1677,6 @@ impl Simulation for GpuSph {
                 }
             }
         };
-        self.write_params_now();
         self.write_params();
         let until = if self.fixed_dt.is_some() {
             f64::INFINITY

@@ -127,7 +127,9 @@ struct Control {
 // particles, and (displacement at t = 0, 0).
 @group(0) @binding(17) var<storage, read_write> rest: array<vec4<f32>>;
 // The kernel's flat-wall integrals at wall distance i / table_scale: (|grad gamma| over the
-// continuum, over the rest lattice, gamma over the continuum, over the rest lattice).
+// continuum, over the rest lattice, gamma over the continuum, over the rest lattice), in
+// rows 0 .. face_nodes; then a moving wall's velocity table, if it has one: (time,
+// velocity, displacement, 0) per row (control.wgsl `wall_at`).
 @group(0) @binding(18) var<storage, read_write> face_table: array<vec4<f32>>;
 
 // A flat invocation index over a 2-D dispatch (past 65 535 workgroups in x).
