@@ -780,7 +780,7 @@ fn cmd_check(
         );
         for cand in &c.candidates {
             println!(
-                "  {} {}-D ({}): order {}, spacing {}, predicted error {}, ~{} s",
+                "  {} {}-D ({}): order {}, spacing {}, predicted error {}, estimated ~{} s",
                 cand.method,
                 cand.dims,
                 cand.note,

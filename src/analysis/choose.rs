@@ -5,8 +5,12 @@
 //! (small amplitudes, fixed or linearised walls, no free surface, gravity or obstacles),
 //! and the 1-D reduction of each where the scene is a plane wave in a duct (a piston, no
 //! other excitation, free-slip side walls). Each candidate runs at the scene's spacing and
-//! half of it; the fit error = a·h^p gives the spacing that meets the target, and the cost
-//! measured at the finer run, scaled as h^−(d+1) (cells or particles × steps), its wall time.
+//! half of it; the fit error = a·h^p gives the spacing that meets the target. The cost that
+//! ranks the candidates is `sim::estimate` of the candidate at that spacing: its elements ×
+//! steps at the throughput `check` assumes for the method and dimension. It is not the
+//! trials' wall time scaled: those runs last milliseconds, where setup and a shared
+//! machine's scheduling swamp the work (a 1-D FDTD trial timed slower than its 2-D twin in
+//! one CI run and flipped the choice), and the choice must not change from run to run.
 //! The reference is the analytic pulse where there is one, else the scene's FDTD twin four
 //! times finer than the finest trial (linear scenes), else the scene's own finest trial
 //! (self-convergence, said as such).
@@ -30,6 +34,7 @@ pub struct Candidate {
     /// The coarsest spacing predicted to meet the target (a whole number of cells).
     pub spacing: Option<f64>,
     pub predicted_error: Option<f64>,
+    /// `sim::estimate`'s wall time at `spacing` (element-updates at the assumed throughput).
     pub predicted_seconds: Option<f64>,
     /// The chosen candidate's run at `spacing`: (measured error, wall seconds).
     pub verified: Option<(f64, f64)>,
@@ -216,6 +221,15 @@ fn fitting_spacing(file: &SceneFile, h: f64) -> Option<f64> {
     })
 }
 
+/// `sim::estimate`'s wall time of `file` at spacing `h`: deterministic (elements × steps at
+/// the assumed throughput of the method and dimension), so the ranking is the same on every
+/// run and machine.
+fn estimated_seconds(file: &SceneFile, h: f64) -> Result<f64, String> {
+    let variant = super::study::with_spacing(file, h);
+    let scene = validate_variant(&variant).map_err(|e| format!("spacing {h}: {e}"))?;
+    Ok(crate::sim::estimate(&scene).seconds)
+}
+
 fn backend_of(file: &SceneFile) -> Backend {
     match file.method {
         Method::Fdtd => Backend::Fdtd,
@@ -315,10 +329,9 @@ pub fn choose(
             cand.order = Some(order);
             let h_star = (target / a).powf(1.0 / order);
             if let Some(h) = fitting_spacing(m, h_star.min(4.0 * s0)) {
-                let (hf, _, tf, _) = *cand.trials.last().expect("two trials");
                 cand.spacing = Some(h);
                 cand.predicted_error = Some(a * h.powf(order));
-                cand.predicted_seconds = Some(tf * (hf / h).powi(dims as i32 + 1));
+                cand.predicted_seconds = Some(estimated_seconds(m, h)?);
             }
         } else {
             cand.note
@@ -373,7 +386,7 @@ pub fn choose(
         let (e, t) = c.verified.unwrap_or((f64::NAN, f64::NAN));
         reasons.push(format!(
             "chosen: {} ({}-D, {}) at spacing {:.4e} m, the cheapest of {} candidates by \
-             prediction; measured there: error {e:.2e} ({} the target {target}) in {t:.3} s",
+             estimated cost; measured there: error {e:.2e} ({} the target {target}) in {t:.3} s",
             c.method,
             c.dims,
             c.note,
