@@ -379,12 +379,14 @@ fn sod_l1(scene: &sphonic::scene::Scene, what: &str) -> f64 {
 /// cross-section (Eq. 116–124). Measure: RMS deviation from it, as a fraction of ρ0 c0 u0,
 /// of /lines/across and /lines/diagonal (the cross-section at x = 0.1 m) from 0.55 ms (the
 /// front and the piston's ramp have passed) to the end, for each bundled 3-D tube scene.
-/// Tolerance: below 5 % for corner-patched mirror and Adami walls. The thesis' own models
-/// are pinned as failing: dynamic particles at rest add no divergence next to the wall, so
-/// the narrow tube is too soft (slow, low plateau); plain mirrors lose the edges' support;
-/// the (lattice) first-principle wall sums each face's integral alone, which misses what
-/// two faces together cut off along the tube's edges, and the tangential gradients near a
-/// face are weighed by γ < 1 (the plateau comes out high).
+/// Tolerance: below 5 % for corner-patched mirror, Adami and lattice first-principle
+/// walls. The thesis' other models are pinned as failing: dynamic particles at rest add no
+/// divergence next to the wall, so the narrow tube is too soft (slow, low plateau); plain
+/// mirrors lose the edges' support; the continuum first-principle wall's integrals are not
+/// the lattice's sums it must complete (the lattice form exists for this). The lattice
+/// first-principle walls failed too while each face's integral was summed alone (31.7 %
+/// thesis form, 13.1 % mirrored): along the tube's edges both faces counted the quadrant
+/// beyond them; the edge tables (`EdgeIntegrals`) take it out (2.5 %, 1.4 %).
 #[test]
 fn tube_3d_cross_section_is_uniform_with_good_walls() {
     let mut figures = Vec::new();
@@ -393,6 +395,8 @@ fn tube_3d_cross_section_is_uniform_with_good_walls() {
         "mirror",
         "mirror-corner",
         "adami",
+        "first-principle",
+        "first-principle-mirrored",
         "first-principle-lattice",
         "first-principle-lattice-mirrored",
     ] {
@@ -429,14 +433,14 @@ fn tube_3d_cross_section_is_uniform_with_good_walls() {
     }
     for (model, rms) in &figures {
         match *model {
-            "mirror-corner" | "adami" => assert!(
-                *rms < 0.05,
-                "{model}: RMS deviation {:.2} % ≥ 5 %",
+            "dynamic" | "mirror" | "first-principle" | "first-principle-mirrored" => assert!(
+                *rms > 0.05,
+                "{model}: expected the known failure, RMS only {:.2} %",
                 rms * 100.0
             ),
             _ => assert!(
-                *rms > 0.05,
-                "{model}: expected the known failure, RMS only {:.2} %",
+                *rms < 0.05,
+                "{model}: RMS deviation {:.2} % ≥ 5 %",
                 rms * 100.0
             ),
         }

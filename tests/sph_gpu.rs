@@ -441,8 +441,8 @@ fn unported_features_are_refused_by_name() {
 /// sph-cpu against itself with the piston speed changed by 1e-7 differs by L2 1.4).
 /// (b) 2000 steps of the 2-D 1 Pa pulse box with Adami walls but a first-principle y-min
 /// and a Monaghan y-max face, and with mirrored lattice first-principle walls on every face
-/// (the thesis' form grows a mode in that closed box: `tests/sph_cpu.rs`). Tolerance: 1e-3,
-/// as for the particle walls.
+/// (the thesis' form grows a mode in that closed box: `tests/sph_cpu.rs`), and the same in
+/// the 3-D box (the edge and corner tables). Tolerance: 1e-3, as for the particle walls.
 #[test]
 fn face_force_walls_match_the_cpu_at_1_pa() {
     let Some(_) = gpu() else { return };
@@ -490,6 +490,18 @@ fn face_force_walls_match_the_cpu_at_1_pa() {
     assert!(
         l2 < 1e-3,
         "2-D mirrored first-principle: relative L2 {l2:.3e} ≥ 1e-3"
+    );
+    // And the 3-D box (6 × 6 particles across): every particle near an edge or a corner,
+    // where the faces' edge and corner tables act.
+    let g = device::acquire(true).unwrap();
+    let (steps, l2, _, peak) = compare(&pulse_box(3, "first-principle-lattice-mirrored"), g, false);
+    println!(
+        "3-D pulse, first-principle-lattice-mirrored walls, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+    );
+    assert!(steps >= 2000);
+    assert!(
+        l2 < 1e-3,
+        "3-D mirrored first-principle: relative L2 {l2:.3e} ≥ 1e-3"
     );
 }
 

@@ -726,7 +726,9 @@ pub enum WallModel {
     /// |∇γ| = ∫ W dS over the face (tabulated once), momentum gains 2 (p̃_a/ρ_a) ∇γ_a (the
     /// factor 2 matches the symmetric interior sum's truncation), continuity
     /// ρ_a (v_wall − v_a)·∇γ_a, energy (p_a/ρ_a)(v_wall − v_a)·∇γ_a; summation density divides
-    /// by γ_a. No particles beyond the face.
+    /// by γ_a. No particles beyond the face. Where first-principle faces meet (edges,
+    /// corners) γ and ∇γ are of the fluid's region, not of each face alone: the quadrant
+    /// (octant) beyond them is counted once (beyond the thesis).
     FirstPrinciple,
     /// The first-principle boundary with its integrals taken over the lattice at rest
     /// instead of the continuum: |∇γ| is the normal part of Σ_b V_b ∇W_ab over a

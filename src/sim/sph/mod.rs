@@ -39,7 +39,7 @@ use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use crate::scene::{
     DensityMode, EosKind, ExcitationSpec, Face, Medium, PressureMode, Scene, WallModel,
 };
-use kernel::{FaceIntegrals, Kernel};
+use kernel::{EdgeIntegrals, FaceIntegrals, Kernel};
 use nalgebra::SVector;
 use neighbors::CellGrid;
 use rayon::prelude::*;
@@ -212,6 +212,10 @@ pub struct SphSolver<const D: usize> {
     /// over the rest lattice (first-principle-lattice faces).
     face_integrals: FaceIntegrals,
     lattice_integrals: FaceIntegrals,
+    /// The same where two or three first-principle faces meet (edges and corners: each
+    /// face's half-space counts the region beyond both); empty without such a meeting.
+    edge_integrals: EdgeIntegrals,
+    lattice_edge_integrals: EdgeIntegrals,
     /// Whether the interaction set's values match the current state (see `refresh_values`).
     values_fresh: bool,
     /// Rigid bodies; `body_of[a]` is particle a's body (`NO_BODY` for none).
@@ -239,6 +243,92 @@ struct FaceWall {
     /// The face's velocity along `axis`, m/s.
     velocity: f64,
     model: WallModel,
+}
+
+/// The kernel's wall integrals a solver holds for its first-principle faces.
+#[derive(Clone, Copy)]
+struct WallTables<'a> {
+    face: &'a FaceIntegrals,
+    lattice: &'a FaceIntegrals,
+    edge: &'a EdgeIntegrals,
+    lattice_edge: &'a EdgeIntegrals,
+}
+
+/// The first-principle faces within one support of a point: up to six (index into the
+/// faces, distance, the normal component of ∇γ's magnitude), and the fluid's part γ of the
+/// kernel there. Where faces on two or three axes are in reach, each face's half-space
+/// counts the region beyond the others too: the edge and corner tables take it out
+/// (inclusion–exclusion, `EdgeIntegrals`); an edge of two lattice faces takes the lattice's.
+struct FirstPrincipleNear {
+    near: [(usize, f64, f64); 6],
+    count: usize,
+    gamma: f64,
+}
+
+impl FirstPrincipleNear {
+    fn at(x: &[f64], faces: &[FaceWall], support: f64, t: WallTables) -> FirstPrincipleNear {
+        let mut out = FirstPrincipleNear {
+            near: [(0, 0.0, 0.0); 6],
+            count: 0,
+            gamma: 1.0,
+        };
+        let mut lattice = [false; 6];
+        for (k, f) in faces.iter().enumerate() {
+            let Some(fp) = f.model.first_principle() else {
+                continue;
+            };
+            let dist = f.inward * (x[f.axis] - f.plane);
+            // Beyond one support the face takes nothing (the lattice's table, summed over
+            // layers off the particle's site, is not exactly 1 there).
+            let table = if fp.lattice { t.lattice } else { t.face };
+            if dist < support && out.count < 6 {
+                out.gamma -= 1.0 - table.completeness(dist);
+                out.near[out.count] = (k, dist, table.plane(dist));
+                lattice[out.count] = fp.lattice;
+                out.count += 1;
+            }
+        }
+        if out.count < 2 || t.edge.is_empty() {
+            return out;
+        }
+        let n = out.count;
+        let axis = |i: usize| faces[out.near[i].0].axis;
+        let dist: [f64; 6] = std::array::from_fn(|i| out.near[i].1);
+        let mut grad: [f64; 6] = std::array::from_fn(|i| out.near[i].2);
+        for i in 0..n {
+            for j in i + 1..n {
+                if axis(i) == axis(j) {
+                    continue;
+                }
+                let e = if lattice[i] && lattice[j] {
+                    t.lattice_edge
+                } else {
+                    t.edge
+                };
+                grad[i] -= e.edge(dist[i], dist[j]);
+                grad[j] -= e.edge(dist[j], dist[i]);
+                out.gamma += e.edge_completeness(dist[i], dist[j]);
+                for k in j + 1..n {
+                    if axis(k) == axis(i) || axis(k) == axis(j) {
+                        continue;
+                    }
+                    let e = if lattice[i] && lattice[j] && lattice[k] {
+                        t.lattice_edge
+                    } else {
+                        t.edge
+                    };
+                    grad[i] += e.corner(dist[i], dist[j], dist[k]);
+                    grad[j] += e.corner(dist[j], dist[i], dist[k]);
+                    grad[k] += e.corner(dist[k], dist[i], dist[j]);
+                    out.gamma -= e.corner_completeness(dist[i], dist[j], dist[k]);
+                }
+            }
+        }
+        for (i, g) in grad.iter().enumerate().take(n) {
+            out.near[i].2 = *g;
+        }
+        out
+    }
 }
 
 /// `body_of` of a particle that belongs to no body.
@@ -285,6 +375,10 @@ pub(crate) struct Setup {
     pub face_walls: Vec<(Face, WallModel)>,
     pub face_integrals: FaceIntegrals,
     pub lattice_integrals: FaceIntegrals,
+    /// Their edge and corner corrections (`EdgeIntegrals`; empty where no two
+    /// first-principle faces on different axes meet).
+    pub edge_integrals: EdgeIntegrals,
+    pub lattice_edge_integrals: EdgeIntegrals,
     /// Mirror images the initial state has.
     pub images: usize,
     /// Every medium: the scene's (`medium`) first, then those of `sph.media`, with
@@ -683,6 +777,21 @@ impl<const D: usize> SphSolver<D> {
                         .is_some_and(|fp| fp.lattice == lattice)
             })
         };
+        // Whether first-principle faces on two axes meet, both lattice (else the
+        // continuum's edge tables: a mixed edge takes those).
+        let fp_axes = |lattice_only: bool| {
+            (0..D)
+                .filter(|&d| {
+                    [true, false].iter().any(|&min| {
+                        spec.walls
+                            .model(face_of(d, min))
+                            .first_principle()
+                            .is_some_and(|fp| fp.lattice || !lattice_only)
+                    })
+                })
+                .count()
+        };
+        let edges = fp_axes(false) >= 2;
         let mut solver = SphSolver {
             kernel,
             variable_h: spec.variable_h,
@@ -761,6 +870,16 @@ impl<const D: usize> SphSolver<D> {
                 FaceIntegrals::lattice(&kernel, s, unit_mass / m.density)
             } else {
                 FaceIntegrals::none()
+            },
+            edge_integrals: if edges {
+                EdgeIntegrals::new(&kernel)
+            } else {
+                EdgeIntegrals::none()
+            },
+            lattice_edge_integrals: if edges && fp_axes(true) >= 2 {
+                EdgeIntegrals::lattice(&kernel, s, unit_mass / m.density)
+            } else {
+                EdgeIntegrals::none()
             },
             bodies,
             body_of,
@@ -843,6 +962,8 @@ impl<const D: usize> SphSolver<D> {
             face_walls: self.face_walls.clone(),
             face_integrals: self.face_integrals.clone(),
             lattice_integrals: self.lattice_integrals.clone(),
+            edge_integrals: self.edge_integrals.clone(),
+            lattice_edge_integrals: self.lattice_edge_integrals.clone(),
             images: self.ghost_src.len(),
             bodies: self.bodies.len(),
         }
@@ -858,6 +979,15 @@ impl<const D: usize> SphSolver<D> {
     }
 
     /// The face-force walls at the current time.
+    fn tables(&self) -> WallTables<'_> {
+        WallTables {
+            face: &self.face_integrals,
+            lattice: &self.lattice_integrals,
+            edge: &self.edge_integrals,
+            lattice_edge: &self.lattice_edge_integrals,
+        }
+    }
+
     fn face_walls_now(&self) -> Vec<FaceWall> {
         self.face_walls
             .iter()
@@ -1253,16 +1383,15 @@ impl<const D: usize> SphSolver<D> {
             });
         }
         // Near a first-principle face the sum covers only the fluid's part γ of the
-        // kernel: divide it out (each face's missing part subtracted).
-        let mut gamma = 1.0;
-        for f in faces {
-            let dist = f.inward * (all_pos[a][f.axis] - f.plane);
-            match f.model.first_principle() {
-                Some(fp) if fp.lattice => gamma -= 1.0 - self.lattice_integrals.completeness(dist),
-                Some(_) => gamma -= 1.0 - self.face_integrals.completeness(dist),
-                None => {}
-            }
-        }
+        // kernel: divide it out (each face's missing part subtracted, edges and corners
+        // added back).
+        let gamma = FirstPrincipleNear::at(
+            all_pos[a].as_slice(),
+            faces,
+            kernel.support(),
+            self.tables(),
+        )
+        .gamma;
         sum / gamma.max(0.25)
     }
 
@@ -1293,7 +1422,12 @@ impl<const D: usize> SphSolver<D> {
         let ghost_src = &self.ghost_src;
         let n_real = roles.len();
         let faces = self.face_walls_now();
-        let (integrals, lattice) = (&self.face_integrals, &self.lattice_integrals);
+        let tables = WallTables {
+            face: &self.face_integrals,
+            lattice: &self.lattice_integrals,
+            edge: &self.edge_integrals,
+            lattice_edge: &self.lattice_edge_integrals,
+        };
         let interface_form = self.media.len() > 1;
         let (variable_h, all_h, h_max) = (self.variable_h, &self.all_h, self.h_max);
         let (lj_r0, lj_d) = (0.5 * self.spacing, self.c0 * self.c0);
@@ -1391,24 +1525,26 @@ impl<const D: usize> SphSolver<D> {
             });
             if a < n_fluid {
                 r.acc += gravity;
+                // ∇γ_a = |∇γ| n per face, n into the fluid; the wall's pressure and density
+                // are the particle's own (thesis Eq. 98–100), its normal velocity the wall's
+                // or, mirrored, 2 v_wall − v_a.
+                let fp = FirstPrincipleNear::at(xa.as_slice(), &faces, support, tables);
+                for &(k, _, grad) in &fp.near[..fp.count] {
+                    let f = &faces[k];
+                    let (d, g) = (f.axis, grad * f.inward);
+                    let factor = f
+                        .model
+                        .first_principle()
+                        .map_or(1.0, |m| m.velocity_factor());
+                    let closing = factor * (f.velocity - va[d]);
+                    r.acc[d] += 2.0 * (pa - p_ref) / rhoa * g;
+                    r.drho += rhoa * closing * g;
+                    r.de += pa / rhoa * closing * g;
+                }
                 for f in &faces {
                     let d = f.axis;
                     // Distance to the face, positive inside the domain.
                     let dist = f.inward * (xa[d] - f.plane);
-                    if let Some(fp) = f.model.first_principle() {
-                        if dist < support {
-                            // ∇γ_a = |∇γ| n, n into the fluid; the wall's pressure and
-                            // density are the particle's own (thesis Eq. 98–100), its
-                            // normal velocity the wall's or, mirrored, 2 v_wall − v_a.
-                            let table = if fp.lattice { lattice } else { integrals };
-                            let g = table.plane(dist) * f.inward;
-                            let closing = fp.velocity_factor() * (f.velocity - va[d]);
-                            r.acc[d] += 2.0 * (pa - p_ref) / rhoa * g;
-                            r.drho += rhoa * closing * g;
-                            r.de += pa / rhoa * closing * g;
-                        }
-                        continue;
-                    }
                     match f.model {
                         WallModel::LennardJones if dist < lj_r0 => {
                             let q = lj_r0 / dist.max(1e-3 * lj_r0);

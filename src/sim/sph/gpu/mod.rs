@@ -22,7 +22,7 @@
 pub mod device;
 pub mod params;
 
-use super::kernel::FaceIntegrals;
+use super::kernel::{EdgeIntegrals, FaceIntegrals};
 use super::{Setup, SphSolver, face_of};
 use crate::scene::{DensityMode, EosKind, Face, Medium, PressureMode, Scene, WallModel};
 use crate::sim::motion::Motion;
@@ -462,7 +462,7 @@ impl GpuSph {
             return Err("more than 6 mirror or face-force walls".into());
         }
         // The flat-wall integrals, only where a first-principle face reads them, then the
-        // moving wall's velocity table, if it follows one.
+        // moving wall's velocity table, if it follows one, then the edge tables.
         let mut face_table: Vec<[f32; 4]> = if s
             .face_walls
             .iter()
@@ -490,6 +490,24 @@ impl GpuSph {
                 (0..time.len())
                     .map(|i| [time[i], velocity[i], displacement[i], 0.0].map(|v| v as f32)),
             );
+        }
+        // Where first-principle faces meet: the edge rows (E, Q continuum and lattice),
+        // then the corner rows (3-D).
+        if !s.edge_integrals.is_empty() {
+            let [e, q, f, o] = s.edge_integrals.nodes();
+            let [el, ql, fl, ol] = if s.lattice_edge_integrals.is_empty() {
+                [e, q, f, o]
+            } else {
+                s.lattice_edge_integrals.nodes()
+            };
+            p.tables = [
+                face_table.len() as u32,
+                (face_table.len() + e.len()) as u32,
+                EdgeIntegrals::EDGE_NODES as u32,
+                EdgeIntegrals::CORNER_NODES as u32,
+            ];
+            face_table.extend((0..e.len()).map(|i| [e[i], el[i], q[i], ql[i]].map(|v| v as f32)));
+            face_table.extend((0..f.len()).map(|i| [f[i], fl[i], o[i], ol[i]].map(|v| v as f32)));
         }
         // Initial state in split form.
         let mut origin = Vec::with_capacity(n);

@@ -46,6 +46,9 @@ pub struct Params {
     /// The moving wall (a piston): (axis, 1 for a min face, 2 for a max face, 0 for none,
     /// 0). Its motion is evaluated on the device (`Clock::motion`, `Control::wall`).
     pub piston: [f32; 4],
+    /// The edge and corner tables of first-principle faces in `face_table`: (first edge
+    /// row, first corner row, edge intervals, corner intervals); all 0 without edges.
+    pub tables: [u32; 4],
     /// Rest planes of the faces per axis (the moving face's displacement is added on the
     /// device; only the moving face has a velocity).
     pub face_lo: [f32; 4],

@@ -45,6 +45,8 @@ struct Params {
     mk_a: f32,            // Monaghan's strength 0.01 c0^2 / h (range 2h)
     table_scale: f32,     // face_table nodes per metre of wall distance
     piston: vec4<f32>,   // the moving wall: (axis, 1 min face / 2 max face / 0 none, 0, 0)
+    tables: vec4<u32>,   // first-principle edges in face_table: (first edge row, first
+                         // corner row, edge intervals, corner intervals); 0: none
     face_lo: vec4<f32>,  // faces' rest planes per axis (`face_plane` adds the motion)
     face_hi: vec4<f32>,
     // Mirror faces: (axis, plane rest position, plane displacement less the moving wall's,
@@ -129,7 +131,9 @@ struct Control {
 // The kernel's flat-wall integrals at wall distance i / table_scale: (|grad gamma| over the
 // continuum, over the rest lattice, gamma over the continuum, over the rest lattice), in
 // rows 0 .. face_nodes; then a moving wall's velocity table, if it has one: (time,
-// velocity, displacement, 0) per row (control.wgsl `wall_at`).
+// velocity, displacement, 0) per row (control.wgsl `wall_at`); then, where first-principle
+// faces meet, the edge rows from tables.x ((E, E lattice, Q, Q lattice) at (i, j)) and the
+// corner rows from tables.y ((F, F lattice, octant, octant lattice) at (i, j, k)).
 @group(0) @binding(18) var<storage, read_write> face_table: array<vec4<f32>>;
 
 // A flat invocation index over a 2-D dispatch (past 65 535 workgroups in x).
@@ -300,6 +304,46 @@ fn face_lookup(dist: f32, c: u32) -> f32 {
     let i = min(u32(x), nodes - 1u);
     let w = x - f32(i);
     return face_table[i][c] * (1.0 - w) + face_table[i + 1u][c] * w;
+}
+
+// Where first-principle faces meet (EdgeIntegrals): column c (0 continuum, 1 lattice) of the
+// edge table E(u, v), bilinear in the two face distances (clamped to [0, R]).
+fn edge_lookup(u: f32, v: f32, c: u32) -> f32 {
+    let n = P.tables.z;
+    let scale = f32(n) / P.support;
+    let x = clamp(u * scale, 0.0, f32(n));
+    let y = clamp(v * scale, 0.0, f32(n));
+    let i = min(u32(x), n - 1u);
+    let j = min(u32(y), n - 1u);
+    let a = x - f32(i);
+    let b = y - f32(j);
+    let row = P.tables.x + i * (n + 1u) + j;
+    let lo = face_table[row][c] * (1.0 - b) + face_table[row + 1u][c] * b;
+    let hi = face_table[row + n + 1u][c] * (1.0 - b) + face_table[row + n + 2u][c] * b;
+    return lo * (1.0 - a) + hi * a;
+}
+
+// The corner table F(u, v, w) (3-D), trilinear.
+fn corner_lookup(u: f32, v: f32, w: f32, c: u32) -> f32 {
+    let n = P.tables.w;
+    let m = n + 1u;
+    let scale = f32(n) / P.support;
+    let x = clamp(vec3<f32>(u, v, w) * scale, vec3<f32>(0.0), vec3<f32>(f32(n)));
+    let i = min(vec3<u32>(x), vec3<u32>(n - 1u));
+    let f = x - vec3<f32>(i);
+    var out = 0.0;
+    for (var di = 0u; di < 2u; di++) {
+        for (var dj = 0u; dj < 2u; dj++) {
+            for (var dk = 0u; dk < 2u; dk++) {
+                let row = P.tables.y + ((i.x + di) * m + i.y + dj) * m + i.z + dk;
+                let wx = select(1.0 - f.x, f.x, di == 1u);
+                let wy = select(1.0 - f.y, f.y, dj == 1u);
+                let wz = select(1.0 - f.z, f.z, dk == 1u);
+                out += face_table[row][c] * wx * wy * wz;
+            }
+        }
+    }
+    return out;
 }
 
 // One item of the interaction set (a real particle or a mirror image), in split form.

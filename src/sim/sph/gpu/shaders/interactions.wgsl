@@ -103,7 +103,11 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         xs = vec3<f32>(0.0);
     } else {
         acc += P.gravity.xyz;
-        // Face-force walls, along each face's normal (as SphSolver::interactions).
+        // Face-force walls, along each face's normal (as SphSolver::interactions). A
+        // first-principle face within reach keeps its distance and |grad gamma| for the
+        // edge and corner corrections, then acts.
+        var fp_dist = array<f32, 6>(-1.0, -1.0, -1.0, -1.0, -1.0, -1.0);
+        var fp_grad = array<f32, 6>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         for (var k = 0u; k < P.n_faces; k++) {
             let f = P.faces_a[k];
             let d = u32(f.x);
@@ -132,15 +136,46 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 let q = max(dist / (2.0 * P.h), 1e-6);
                 acc[d] += inward * P.mk_a * (1.0 - q) / sqrt(q);
             } else if (model >= 3u && dist < P.support) {
-                // grad gamma_a = |grad gamma| n, n into the fluid; the wall's pressure and
-                // density are the particle's own (thesis Eq. 98-100), its normal velocity
-                // the wall's or, mirrored (factor 2), 2 v_wall - v_a.
-                let g = face_lookup(dist, model - 3u) * inward;
-                let closing = P.faces_b[k].w * (face_velocity(k) - A.vel[d]);
-                acc[d] += 2.0 * (pa_g + P.p_offset) / rhoa * g;
-                drho += rhoa * closing * g;
-                de += pa / rhoa * closing * g;
+                fp_dist[k] = max(dist, 0.0);
+                fp_grad[k] = face_lookup(dist, model - 3u);
             }
+        }
+        // Where faces on two (three) axes are in reach, each face's half-space counts the
+        // region beyond the others: take out the edges, add back the corner (lattice
+        // tables where all the faces are lattice ones).
+        if (P.tables.x > 0u) {
+            for (var i = 0u; i < P.n_faces; i++) {
+                if (fp_dist[i] < 0.0) { continue; }
+                let ai = u32(P.faces_a[i].x);
+                for (var j = i + 1u; j < P.n_faces; j++) {
+                    let aj = u32(P.faces_a[j].x);
+                    if (fp_dist[j] < 0.0 || aj == ai) { continue; }
+                    let lat2 = P.faces_a[i].z > 3.5 && P.faces_a[j].z > 3.5;
+                    let c2 = select(0u, 1u, lat2);
+                    fp_grad[i] -= edge_lookup(fp_dist[i], fp_dist[j], c2);
+                    fp_grad[j] -= edge_lookup(fp_dist[j], fp_dist[i], c2);
+                    for (var l = j + 1u; l < P.n_faces; l++) {
+                        let al = u32(P.faces_a[l].x);
+                        if (fp_dist[l] < 0.0 || al == ai || al == aj) { continue; }
+                        let c3 = select(0u, 1u, lat2 && P.faces_a[l].z > 3.5);
+                        fp_grad[i] += corner_lookup(fp_dist[i], fp_dist[j], fp_dist[l], c3);
+                        fp_grad[j] += corner_lookup(fp_dist[j], fp_dist[i], fp_dist[l], c3);
+                        fp_grad[l] += corner_lookup(fp_dist[l], fp_dist[i], fp_dist[j], c3);
+                    }
+                }
+            }
+        }
+        for (var k = 0u; k < P.n_faces; k++) {
+            if (fp_dist[k] < 0.0) { continue; }
+            // grad gamma_a = |grad gamma| n, n into the fluid; the wall's pressure and
+            // density are the particle's own (thesis Eq. 98-100), its normal velocity the
+            // wall's or, mirrored (factor 2), 2 v_wall - v_a.
+            let d = u32(P.faces_a[k].x);
+            let g = fp_grad[k] * P.faces_a[k].y;
+            let closing = P.faces_b[k].w * (face_velocity(k) - A.vel[d]);
+            acc[d] += 2.0 * (pa_g + P.p_offset) / rhoa * g;
+            drho += rhoa * closing * g;
+            de += pa / rhoa * closing * g;
         }
     }
     rates_a[a] = vec4<f32>(acc, drho);
