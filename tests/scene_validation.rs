@@ -336,3 +336,35 @@ fn thesis_first_principle_walls_in_2d_warn() {
         }
     }
 }
+
+/// An inviscid SPH run long enough for the thesis' leapfrog to grow its grid-scale sound
+/// (about ×10 in energy by the measured fit) is warned about, naming sph.viscosity.alpha
+/// and what half the step gives; with α = 0.1, in 1-D, or at half the step, not.
+#[test]
+fn inviscid_runs_the_leapfrog_grows_warn() {
+    let text = std::fs::read_to_string(repo("scenes/sph-speaker-room-2d.toml")).unwrap();
+    let at = |cfl: &str, alpha: &str| {
+        Scene::parse(
+            &text
+                .replace("cfl = 0.15", &format!("cfl = {cfl}"))
+                .replace("alpha = 0.0", &format!("alpha = {alpha}")),
+            Format::Toml,
+        )
+        .unwrap()
+        .warnings
+    };
+    let warned = at("0.3", "0.0");
+    assert_eq!(warned.len(), 1, "{warned:?}");
+    assert!(
+        warned[0].starts_with("sph.viscosity.alpha = 0")
+            && warned[0].contains("1585 steps")
+            && warned[0].contains("half the step"),
+        "{}",
+        warned[0]
+    );
+    assert!(at("0.15", "0.0").is_empty(), "{:?}", at("0.15", "0.0"));
+    assert!(at("0.3", "0.1").is_empty(), "{:?}", at("0.3", "0.1"));
+    // 1-D: the bundled pulse runs 2861 inviscid steps at cfl 0.3 and stays level.
+    let one = Scene::load(&repo("scenes/sph-pulse-1d.toml")).unwrap();
+    assert!(one.warnings.is_empty(), "{:?}", one.warnings);
+}

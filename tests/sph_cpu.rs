@@ -874,3 +874,99 @@ fn mirrored_first_principle_walls_keep_a_closed_2d_box_passive() {
         }
     }
 }
+
+/// The `/diagnostics` figure `acoustic_energy` (Σ ½ m v² + V p'² / (2 ρ0 c0²)) of a
+/// recorded run, relative to its first record.
+fn acoustic_energy(rec: &MemorySink) -> Vec<f64> {
+    let d = &rec.diagnostics;
+    let e = |k: usize| d[k].figures["acoustic_energy"].as_f64().unwrap();
+    (0..d.len()).map(|k| e(k) / e(0)).collect()
+}
+
+/// Reference: a closed box with viscosity is passive: the energy of its sound can only fall.
+/// Measure: the largest acoustic energy (the `/diagnostics` figure) over 2000 steps of the
+/// 2-D 1 Pa pulse box of `common::pulse_box_text` (α = 0.1), relative to the start, for
+/// particle walls and the mirrored first-principle walls (the thesis' lattice form, which
+/// does net work at rest, pinned above it). Tolerance: 1 + 1e-3. Kinetic +
+/// internal energy above rest is no measure of this (a face-force wall does not cancel
+/// p0's first-order work p0 ΔV, so it swings by tens of % of the pulse's energy); the
+/// acoustic energy has no first-order term.
+#[test]
+fn walls_keep_the_acoustic_energy_of_a_closed_box_from_growing() {
+    for walls in [
+        "mirror-corner",
+        "adami",
+        "dynamic",
+        "first-principle-mirrored",
+        "first-principle-lattice-mirrored",
+        "first-principle-lattice",
+    ] {
+        let (rec, s) = run_in_memory(&parse(&common::pulse_box_text(2, walls, 2000)));
+        assert_eq!(s.outcome, Outcome::Succeeded, "{walls}");
+        let e = acoustic_energy(&rec);
+        let top = e.iter().copied().fold(0.0, f64::max);
+        println!(
+            "2-D closed box, α = 0.1, {walls}: acoustic energy at most {top:.6} of the start, \
+             {:.4} at the end ({} records)",
+            e[e.len() - 1],
+            e.len()
+        );
+        if walls == "first-principle-lattice" {
+            // The thesis' form does net work at rest (see the test above): pinned.
+            assert!(
+                top > 1.0 + 1e-3,
+                "{walls}: passive ({top:.6}): the finding no longer holds"
+            );
+        } else {
+            assert!(
+                top < 1.0 + 1e-3,
+                "{walls}: acoustic energy grew to {top:.6} of the start"
+            );
+        }
+    }
+}
+
+/// Reference: without viscosity the acoustic energy of a closed box is constant. Measure:
+/// its growth over the run, relative to the start: the 2-D pulse box (2000 steps at
+/// dt = 0.3 h/c0, α = 0) at 1 Pa and at 0.1 Pa, the same at half the step (4000 steps),
+/// and the bundled 1-D pulse (2861 steps, cfl 0.3). Pinned finding: the thesis' leapfrog
+/// (Eq. 85–87: rates at t from values predicted with the previous step's rates) is weakly
+/// unstable in 2-D and 3-D without viscosity: × > 10 at dt = 0.3 h/c0, the same at 0.1 Pa
+/// (a linear instability, not a nonlinear one), below × 1.2 at half the step (the growth
+/// per step falls as about dt^6.5); 1-D stays within 1e-3. `check` warns of it.
+#[test]
+fn the_thesis_leapfrog_grows_inviscid_sound_in_2d() {
+    let base =
+        common::pulse_box_text(2, "mirror-corner", 2000).replace("alpha = 0.1", "alpha = 0.0");
+    let dt_line = base
+        .lines()
+        .find(|l| l.starts_with("dt = "))
+        .unwrap()
+        .to_string();
+    let dt: f64 = dt_line[5..].trim().parse().unwrap();
+    let growth = |text: &str| {
+        let (rec, s) = run_in_memory(&parse(text));
+        assert_eq!(s.outcome, Outcome::Succeeded);
+        (*acoustic_energy(&rec).last().unwrap(), s.steps)
+    };
+    let (at_1pa, steps) = growth(&base);
+    let (at_01pa, _) = growth(&base.replace("amplitude = 1.0", "amplitude = 0.1"));
+    let (half, half_steps) = growth(&base.replace(&dt_line, &format!("dt = {}", dt / 2.0)));
+    let (one_d, one_steps) =
+        growth(&std::fs::read_to_string(common::repo("scenes/sph-pulse-1d.toml")).unwrap());
+    println!(
+        "inviscid acoustic energy, end over start: 2-D box 1 Pa × {at_1pa:.3} ({steps} steps), \
+         0.1 Pa × {at_01pa:.3}, half dt × {half:.4} ({half_steps} steps); 1-D pulse × {one_d:.5} \
+         ({one_steps} steps)"
+    );
+    assert!(
+        at_1pa > 10.0,
+        "2-D: × {at_1pa:.3}: the finding no longer holds"
+    );
+    assert!(
+        (at_01pa / at_1pa - 1.0).abs() < 0.01,
+        "the growth depends on the amplitude: × {at_01pa:.3} at 0.1 Pa, × {at_1pa:.3} at 1 Pa"
+    );
+    assert!(half < 1.2, "half dt: × {half:.4}");
+    assert!((one_d - 1.0).abs() < 1e-3, "1-D: × {one_d:.5}");
+}

@@ -951,3 +951,41 @@ fn the_gpu_benchmark_times_each_stage_with_timestamps() {
         "density timed in a continuity scene"
     );
 }
+
+/// Reference: sph-cpu's `/diagnostics`. Measure: the relative difference of the
+/// `acoustic_energy` figure (Σ ½ m v² + V p'² / (2 ρ0 c0²), the passivity measure of
+/// tests/sph_cpu.rs) in every record of 500 steps of the 2-D 1 Pa pulse box (mirror-corner
+/// walls), sph-gpu against sph-cpu. Tolerance: 1e-3 (it is quadratic in the fields, which
+/// agree to ~1e-5).
+#[test]
+fn the_acoustic_energy_figure_matches_the_cpu() {
+    let Some(_) = gpu() else { return };
+    let scene = parse(&common::pulse_box_text(2, "mirror-corner", 500));
+    let mut cpu = sim::build(&scene, Backend::SphCpu).unwrap();
+    let (c, _) = run(&scene, cpu.as_mut());
+    let mut solver = GpuSph::new(
+        &scene,
+        device::acquire(true).unwrap(),
+        Formulation::Perturbation,
+    )
+    .unwrap();
+    let (g, gs) = run(&scene, &mut solver);
+    assert_eq!(gs.outcome, Outcome::Succeeded);
+    assert_eq!(c.diagnostics.len(), g.diagnostics.len());
+    let figure = |d: &sphonic::run::Diagnostics| d.figures["acoustic_energy"].as_f64().unwrap();
+    let worst = c
+        .diagnostics
+        .iter()
+        .zip(&g.diagnostics)
+        .map(|(a, b)| (figure(b) - figure(a)).abs() / figure(a))
+        .fold(0.0, f64::max);
+    println!(
+        "2-D pulse box, 500 steps: acoustic energy {:.4e} J at the start, GPU/CPU worst relative difference {worst:.3e} over {} records",
+        figure(&c.diagnostics[0]),
+        c.diagnostics.len()
+    );
+    assert!(
+        worst < 1e-3,
+        "acoustic energy: GPU/CPU relative difference {worst:.3e} ≥ 1e-3"
+    );
+}

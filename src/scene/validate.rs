@@ -1143,6 +1143,21 @@ fn check_fdtd(
     })
 }
 
+/// The growth of the acoustic energy that the thesis' leapfrog (rates at t from values
+/// predicted with the previous step's rates) gives grid-scale sound without viscosity
+/// (α = 0), over `steps` steps at Courant number `courant` = c0 dt / h, in 2-D and 3-D (None:
+/// 1-D, where it stays level, or α > 0). A fit to measurements (tests/sph_cpu.rs
+/// `the_thesis_leapfrog_grows_inviscid_sound_in_2d`; cubic spline, κ 1.3, closed boxes):
+/// per step 1.73e-3 (2-D) and 4.1e-3 (3-D) at 0.3, falling as courant^6.5 (×1.08 over
+/// 4000 steps at 0.15; κ 1 and 2, at 0.39 and 0.195, within ×2 of the fit).
+pub fn inviscid_growth(dims: usize, alpha: f64, courant: f64, steps: f64) -> Option<f64> {
+    if alpha > 0.0 || dims < 2 {
+        return None;
+    }
+    let per_step = if dims == 2 { 1.73e-3 } else { 4.1e-3 };
+    Some((per_step * (courant / 0.3).powf(6.5) * steps).exp())
+}
+
 fn check_sph(
     c: &mut Checker,
     spec: &SphSpec,
@@ -1505,6 +1520,19 @@ fn check_sph(
         ));
     }
     let steps = (file.duration / dt).ceil();
+    if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)
+        && growth > 10.0
+    {
+        c.warnings.push(format!(
+            "sph.viscosity.alpha = 0: without viscosity the leapfrog (thesis Eq. 85-87) is \
+             weakly unstable in {dims}-D: at c0 dt / h = {:.3} over {steps:.0} steps the \
+             grid-scale sound grows by about x{growth:.0} in energy (measured: a closed 2-D box \
+             x32 in 2000 steps at 0.3, x1.08 at 0.15; 1-D stays level); half the step (sph.cfl \
+             or sph.dt) gives about x{:.2}, or set alpha = 0.1 (it then decays)",
+            c_max * dt / h,
+            inviscid_growth(dims, 0.0, 0.5 * c_max * dt / h, 2.0 * steps).unwrap_or(1.0)
+        ));
+    }
     if steps * particles > MAX_WORK {
         c.err(
             "sph.spacing",

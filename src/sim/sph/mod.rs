@@ -331,6 +331,14 @@ impl FirstPrincipleNear {
     }
 }
 
+/// A particle's acoustic potential energy V p'² / (2 ρ0 c0²), J: with the kinetic energy,
+/// the second-order energy of sound, which (unlike kinetic + internal energy above rest)
+/// has no first-order term p0 ΔV, so it stays level in a passive closed box whatever
+/// volume the walls let the gas take (`Health` figure `acoustic_energy`).
+pub(crate) fn acoustic_potential(m: &Medium, volume: f64, gauge: f64) -> f64 {
+    volume * gauge * gauge / (2.0 * m.density * m.sound_speed * m.sound_speed)
+}
+
 /// `body_of` of a particle that belongs to no body.
 const NO_BODY: u32 = u32::MAX;
 
@@ -777,8 +785,8 @@ impl<const D: usize> SphSolver<D> {
                         .is_some_and(|fp| fp.lattice == lattice)
             })
         };
-        // Whether first-principle faces on two axes meet, both lattice (else the
-        // continuum's edge tables: a mixed edge takes those).
+        // How many axes hold a first-principle face (a lattice one): edges need two (an
+        // edge of a lattice and a continuum face takes the continuum's tables).
         let fp_axes = |lattice_only: bool| {
             (0..D)
                 .filter(|&d| {
@@ -978,7 +986,6 @@ impl<const D: usize> SphSolver<D> {
         }
     }
 
-    /// The face-force walls at the current time.
     fn tables(&self) -> WallTables<'_> {
         WallTables {
             face: &self.face_integrals,
@@ -988,6 +995,7 @@ impl<const D: usize> SphSolver<D> {
         }
     }
 
+    /// The face-force walls at the current time.
     fn face_walls_now(&self) -> Vec<FaceWall> {
         self.face_walls
             .iter()
@@ -2158,13 +2166,15 @@ impl<const D: usize> Simulation for SphSolver<D> {
     }
 
     fn health(&self) -> Health {
-        let (mut kinetic, mut stored, mut max_p) = (0.0, 0.0, 0.0f64);
+        let (mut kinetic, mut stored, mut max_p, mut acoustic) = (0.0, 0.0, 0.0f64, 0.0);
         for a in 0..self.n_fluid {
             kinetic += 0.5 * self.mass[a] * self.v_now[a].norm_squared();
             let k = self.medium_of[a];
             stored += self.mass[a] * (self.e_now[a] - self.e0_of[k as usize]);
-            max_p =
-                max_p.max((self.eos_pressure(k, self.rho_now[a], self.e_now[a]) - self.p0).abs());
+            let p = self.eos_pressure(k, self.rho_now[a], self.e_now[a]) - self.p0;
+            max_p = max_p.max(p.abs());
+            acoustic +=
+                acoustic_potential(&self.media[k as usize], self.mass[a] / self.rho_now[a], p);
         }
         let max_v = self.v_now[..self.n_fluid]
             .iter()
@@ -2178,6 +2188,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
             figures: vec![
                 ("max_speed", max_v),
                 ("max_speed_over_c0", max_v / self.c0),
+                ("acoustic_energy", kinetic + acoustic),
                 ("images", self.ghost_src.len() as f64),
                 ("boundary_particles", (self.pos.len() - self.n_fluid) as f64),
                 (

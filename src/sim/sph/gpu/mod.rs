@@ -202,6 +202,7 @@ fn setup_of(scene: &Scene) -> Setup {
 /// A medium's constants as the GPU solver stores them, in f64 on the host.
 #[derive(Debug, Clone, Copy)]
 struct Gas {
+    medium: Medium,
     rho0: f64,
     e0: f64,
     gamma: f64,
@@ -217,6 +218,7 @@ impl Gas {
     fn new(m: &Medium, e0: f64, naive: bool) -> Gas {
         let liquid = m.eos == EosKind::Tait;
         Gas {
+            medium: *m,
             rho0: m.density,
             e0,
             gamma: m.gamma,
@@ -1749,6 +1751,7 @@ impl Simulation for GpuSph {
     fn health(&self) -> Health {
         let (_, vel, thermo) = self.read_particles();
         let (mut kinetic, mut stored, mut max_p, mut max_v) = (0.0, 0.0, 0.0f64, 0.0f64);
+        let mut acoustic = 0.0;
         for a in 0..self.n_fluid {
             let v = vel[a];
             let v2 = (0..3).map(|k| (v[k] as f64).powi(2)).sum::<f64>();
@@ -1758,8 +1761,11 @@ impl Simulation for GpuSph {
             let g = &self.gases[self.medium_of[a] as usize];
             let e_dev = thermo[a][3] as f64 + g.e_ref - g.e0;
             stored += self.mass_host[a] * e_dev;
-            max_p = max_p.max(self.gauge(a, thermo[a][2], thermo[a][3]).abs());
+            let p = self.gauge(a, thermo[a][2], thermo[a][3]);
+            max_p = max_p.max(p.abs());
             max_v = max_v.max(v2.sqrt());
+            let rho = thermo[a][2] as f64 + g.rho_ref;
+            acoustic += super::acoustic_potential(&g.medium, self.mass_host[a] / rho, p);
         }
         Health {
             kinetic_energy: kinetic,
@@ -1769,6 +1775,7 @@ impl Simulation for GpuSph {
             figures: vec![
                 ("max_speed", max_v),
                 ("max_speed_over_c0", max_v / self.c0),
+                ("acoustic_energy", kinetic + acoustic),
                 ("images", self.images as f64),
                 ("boundary_particles", (self.n - self.n_fluid) as f64),
             ],
