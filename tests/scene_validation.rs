@@ -339,7 +339,8 @@ fn thesis_first_principle_walls_in_2d_warn() {
 
 /// An inviscid SPH run long enough for the thesis' leapfrog to grow its grid-scale sound
 /// (about ×10 in energy by the measured fit) is warned about, naming sph.viscosity.alpha
-/// and what half the step gives; with α = 0.1, in 1-D, or at half the step, not.
+/// and what half the step gives; with α = 0.1, in 1-D, at half the step, or with the
+/// staggered integrator, not.
 #[test]
 fn inviscid_runs_the_leapfrog_grows_warn() {
     let text = std::fs::read_to_string(repo("scenes/sph-speaker-room-2d.toml")).unwrap();
@@ -364,6 +365,12 @@ fn inviscid_runs_the_leapfrog_grows_warn() {
     );
     assert!(at("0.15", "0.0").is_empty(), "{:?}", at("0.15", "0.0"));
     assert!(at("0.3", "0.1").is_empty(), "{:?}", at("0.3", "0.1"));
+    let staggered = Scene::parse(
+        &text.replace("cfl = 0.15", "cfl = 0.3\nintegrator = \"staggered\""),
+        Format::Toml,
+    )
+    .unwrap();
+    assert!(staggered.warnings.is_empty(), "{:?}", staggered.warnings);
     // 1-D: the bundled pulse runs 2861 inviscid steps at cfl 0.3 and stays level.
     let one = Scene::load(&repo("scenes/sph-pulse-1d.toml")).unwrap();
     assert!(one.warnings.is_empty(), "{:?}", one.warnings);

@@ -970,3 +970,55 @@ fn the_thesis_leapfrog_grows_inviscid_sound_in_2d() {
     assert!(half < 1.2, "half dt: × {half:.4}");
     assert!((one_d - 1.0).abs() < 1e-3, "1-D: × {one_d:.5}");
 }
+/// Reference: without viscosity the acoustic energy of a closed box is constant. Measure:
+/// the largest |E_ac(t)/E_ac(0) − 1| over 2000 steps at dt = 0.3 h/c0, α = 0, with the
+/// staggered integrator (ρ and e at whole steps, v at half steps): the 2-D 1 Pa pulse box
+/// with mirror-corner and mirrored lattice first-principle walls, and the 3-D box with
+/// mirror-corner walls. Tolerance: 2 % (the thesis' predictor: ×32 and ×3756, see above).
+/// Adami walls, whose wall particles take the fluid's state at the step's start, are held to
+/// 10 % (measured 6.2 %; the predictor ×33).
+#[test]
+fn the_staggered_integrator_keeps_inviscid_sound_level() {
+    for (dims, walls, tolerance) in [
+        (2, "mirror-corner", 0.02),
+        (2, "first-principle-lattice-mirrored", 0.02),
+        (3, "mirror-corner", 0.02),
+        (2, "adami", 0.10),
+    ] {
+        let text = common::pulse_box_text(dims, walls, 2000)
+            .replace("alpha = 0.1", "alpha = 0.0")
+            .replace("kappa = 1.3", "kappa = 1.3\nintegrator = \"staggered\"");
+        let (rec, s) = run_in_memory(&parse(&text));
+        assert_eq!(s.outcome, Outcome::Succeeded, "{dims}-D {walls}");
+        let e = acoustic_energy(&rec);
+        let worst = e.iter().map(|x| (x - 1.0).abs()).fold(0.0, f64::max);
+        println!(
+            "{dims}-D closed box, α = 0, staggered, {walls}: acoustic energy within {:.3} % \
+             over {} steps (end × {:.5})",
+            worst * 100.0,
+            s.steps,
+            e[e.len() - 1]
+        );
+        assert!(
+            worst < tolerance,
+            "{dims}-D {walls}: acoustic energy changed by {:.3} % (≥ {} %)",
+            worst * 100.0,
+            tolerance * 100.0
+        );
+    }
+}
+
+/// The free-field 2-D pulse reference, measure and tolerances of
+/// `pulse_2d_matches_the_analytic_solution_before_the_walls`, with the staggered integrator.
+#[test]
+fn pulse_2d_with_the_staggered_integrator_matches_the_analytic_solution() {
+    let text = std::fs::read_to_string(common::repo("scenes/sph-pulse-2d.toml"))
+        .unwrap()
+        .replacen("kappa = ", "integrator = \"staggered\"\nkappa = ", 1);
+    let scene = parse(&text);
+    assert_eq!(
+        scene.file.sph.as_ref().unwrap().integrator,
+        sphonic::scene::Integrator::Staggered
+    );
+    pulse_2d_figures(&scene, "staggered");
+}

@@ -426,6 +426,10 @@ fn unported_features_are_refused_by_name() {
             "variable h",
         ),
         (bundled("sph-plate-in-tube-3d.toml"), "rigid bodies"),
+        (
+            parse(&text.replace("kappa = 1.0", "kappa = 1.0\nintegrator = \"staggered\"")),
+            "the staggered integrator",
+        ),
     ] {
         match sim::build(&scene, Backend::SphGpu) {
             Err(e) => assert!(e.to_string().contains(what), "{e}"),

@@ -385,6 +385,9 @@ pub struct SphSpec {
     /// XSPH factor ε (Eq. 84), 0 ..= 1.
     #[serde(default)]
     pub xsph: f64,
+    /// Time integration: the thesis' predictor leapfrog or the staggered one.
+    #[serde(default)]
+    pub integrator: Integrator,
     /// Fixed time step, s. Without it, dt follows the CFL condition (Eq. 88–89).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dt: Option<f64>,
@@ -650,6 +653,25 @@ pub enum DensityMode {
     Continuity,
     /// Summation (Eq. 63).
     Summation,
+}
+
+/// How the SPH state advances in time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// The thesis' leapfrog (Eq. 85–87): velocity, density and energy at half steps, the
+    /// rates at t taking values predicted with the previous step's rates. One pass over the
+    /// neighbours per step; without viscosity weakly unstable in 2-D and 3-D (a closed 2-D
+    /// box's acoustic energy ×32 in 2000 steps at c0 dt/h = 0.3).
+    #[default]
+    Predictor,
+    /// Density and energy at whole steps with the positions, velocity at half steps (the
+    /// staggering of a Yee grid): the force at t from ρ(t), e(t), the velocity kicked to
+    /// t + dt/2, the positions drifted, then ρ and e advanced with the rates of that new
+    /// velocity at the new positions. Two passes over the neighbours per step (~1.6× the
+    /// cost); without viscosity the acoustic energy of the same box stays within 1 %.
+    /// sph-cpu only for now. Beyond the thesis.
+    Staggered,
 }
 
 /// Which pressure enters the momentum equation.

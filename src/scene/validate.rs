@@ -1522,13 +1522,15 @@ fn check_sph(
     let steps = (file.duration / dt).ceil();
     if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)
         && growth > 10.0
+        && spec.integrator == crate::scene::Integrator::Predictor
     {
         c.warnings.push(format!(
             "sph.viscosity.alpha = 0: without viscosity the leapfrog (thesis Eq. 85-87) is \
              weakly unstable in {dims}-D: at c0 dt / h = {:.3} over {steps:.0} steps the \
              grid-scale sound grows by about x{growth:.0} in energy (measured: a closed 2-D box \
              x32 in 2000 steps at 0.3, x1.08 at 0.15; 1-D stays level); half the step (sph.cfl \
-             or sph.dt) gives about x{:.2}, or set alpha = 0.1 (it then decays)",
+             or sph.dt) gives about x{:.2}; sph.integrator = \"staggered\" (sph-cpu) keeps it \
+             within 1 %, or set alpha = 0.1 (it then decays)",
             c_max * dt / h,
             inviscid_growth(dims, 0.0, 0.5 * c_max * dt / h, 2.0 * steps).unwrap_or(1.0)
         ));

@@ -216,6 +216,8 @@ pub struct SphSolver<const D: usize> {
     /// face's half-space counts the region beyond both); empty without such a meeting.
     edge_integrals: EdgeIntegrals,
     lattice_edge_integrals: EdgeIntegrals,
+    /// The staggered integrator (`Integrator::Staggered`) instead of the thesis' predictor.
+    staggered: bool,
     /// Whether the interaction set's values match the current state (see `refresh_values`).
     values_fresh: bool,
     /// Rigid bodies; `body_of[a]` is particle a's body (`NO_BODY` for none).
@@ -398,6 +400,8 @@ pub(crate) struct Setup {
     pub variable_h: bool,
     /// Rigid bodies (not ported to the GPU solver).
     pub bodies: usize,
+    /// The staggered integrator (not ported to the GPU solver).
+    pub staggered: bool,
 }
 
 fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
@@ -861,6 +865,7 @@ impl<const D: usize> SphSolver<D> {
                 .collect(),
             stage_times: StageTimes::default(),
             has_adami: false,
+            staggered: spec.integrator == crate::scene::Integrator::Staggered,
             values_fresh: false,
             face_walls: Face::ALL
                 .iter()
@@ -974,6 +979,7 @@ impl<const D: usize> SphSolver<D> {
             lattice_edge_integrals: self.lattice_edge_integrals.clone(),
             images: self.ghost_src.len(),
             bodies: self.bodies.len(),
+            staggered: self.staggered,
         }
     }
 
@@ -2093,6 +2099,13 @@ impl<const D: usize> Simulation for SphSolver<D> {
         };
         self.refresh_values();
         lap(&mut self.stage_times.walls);
+        // Staggered: ρ and e at t, kept to advance them after the drift.
+        let staggered = self.staggered;
+        let (rho_n, e_n) = if staggered {
+            (self.rho_now.clone(), self.e_now.clone())
+        } else {
+            (Vec::new(), Vec::new())
+        };
         if self.density_mode == DensityMode::Summation {
             self.summation_density();
             self.refresh_values();
@@ -2113,6 +2126,30 @@ impl<const D: usize> Simulation for SphSolver<D> {
         lap(&mut self.stage_times.health);
         self.neighbours();
         lap(&mut self.stage_times.neighbours);
+        if staggered {
+            // Stage `staggered density`: the leapfrog kicked v to t + dt/2 and drifted the
+            // positions; ρ and e go from t to t + dt with the rates of that velocity at the
+            // new positions (the force took ρ(t), e(t)), in place of the predictor's.
+            let v_pred = std::mem::replace(&mut self.v_now, self.v_half.clone());
+            self.rho_now = rho_n;
+            self.e_now = e_n;
+            self.values_fresh = false;
+            self.refresh_values();
+            self.interactions();
+            for a in 0..self.pos.len() {
+                let r = self.rates[a];
+                let liquid = self.media[self.medium_of[a] as usize].eos == EosKind::Tait;
+                self.rho_now[a] += dt * r.drho;
+                if !liquid {
+                    self.e_now[a] += dt * r.de;
+                }
+                self.rho_half[a] = self.rho_now[a];
+                self.e_half[a] = self.e_now[a];
+            }
+            self.v_now = v_pred;
+            self.values_fresh = false;
+            lap(&mut self.stage_times.interactions);
+        }
         self.stage_times.interactions_count +=
             self.rates.iter().map(|r| r.neighbours as u64).sum::<u64>();
         Ok(StepStats { dt })

@@ -187,6 +187,12 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
     if setup.bodies > 0 {
         return Some("rigid bodies are not ported to sph-gpu yet; use sph-cpu".into());
     }
+    if setup.staggered {
+        return Some(
+            "the staggered integrator (sph.integrator) is not ported to sph-gpu yet; use sph-cpu"
+                .into(),
+        );
+    }
     None
 }
 
