@@ -1022,3 +1022,24 @@ fn pulse_2d_with_the_staggered_integrator_matches_the_analytic_solution() {
     );
     pulse_2d_figures(&scene, "staggered");
 }
+
+/// The Sod reference, measure and tolerance of `sod_shock_tube_matches_the_riemann_solution`
+/// with the staggered integrator: a flow, so the particles move, the neighbour rebuild
+/// sorts them and ρ, e held at t must travel with them.
+#[test]
+fn sod_shock_tube_with_the_staggered_integrator_matches_the_riemann_solution() {
+    let text = std::fs::read_to_string(common::repo("scenes/sph-sod-1d.toml"))
+        .unwrap()
+        .replace("kappa = 2.0", "kappa = 2.0\nintegrator = \"staggered\"");
+    let scene = parse(&text);
+    assert_eq!(
+        scene.file.sph.as_ref().unwrap().integrator,
+        sphonic::scene::Integrator::Staggered
+    );
+    let l1 = sod_l1(&scene, "staggered");
+    assert!(
+        l1 < 0.05,
+        "staggered: density L1 error {:.3} % exceeds 5 %",
+        l1 * 100.0
+    );
+}

@@ -1630,13 +1630,16 @@ impl<const D: usize> SphSolver<D> {
                 self.rho_half[a]
             };
             let base_e = if first { self.e_now[a] } else { self.e_half[a] };
-            self.rho_half[a] = base_rho + kick * r.drho;
-            // A Tait liquid's pressure depends on density alone: its e is not evolved.
-            let liquid = self.media[self.medium_of[a] as usize].eos == EosKind::Tait;
-            let de = if liquid { 0.0 } else { r.de };
-            self.e_half[a] = base_e + kick * de;
-            self.rho_now[a] = self.rho_half[a] + 0.5 * dt * r.drho;
-            self.e_now[a] = self.e_half[a] + 0.5 * dt * de;
+            // The staggered integrator advances ρ and e after the drift (`step`).
+            if !self.staggered {
+                self.rho_half[a] = base_rho + kick * r.drho;
+                // A Tait liquid's pressure depends on density alone: its e is not evolved.
+                let liquid = self.media[self.medium_of[a] as usize].eos == EosKind::Tait;
+                let de = if liquid { 0.0 } else { r.de };
+                self.e_half[a] = base_e + kick * de;
+                self.rho_now[a] = self.rho_half[a] + 0.5 * dt * r.drho;
+                self.e_now[a] = self.e_half[a] + 0.5 * dt * de;
+            }
             match self.roles[a] {
                 Role::Fluid => {
                     let base_v = if first { self.v_now[a] } else { self.v_half[a] };
@@ -2099,13 +2102,6 @@ impl<const D: usize> Simulation for SphSolver<D> {
         };
         self.refresh_values();
         lap(&mut self.stage_times.walls);
-        // Staggered: ρ and e at t, kept to advance them after the drift.
-        let staggered = self.staggered;
-        let (rho_n, e_n) = if staggered {
-            (self.rho_now.clone(), self.e_now.clone())
-        } else {
-            (Vec::new(), Vec::new())
-        };
         if self.density_mode == DensityMode::Summation {
             self.summation_density();
             self.refresh_values();
@@ -2126,13 +2122,12 @@ impl<const D: usize> Simulation for SphSolver<D> {
         lap(&mut self.stage_times.health);
         self.neighbours();
         lap(&mut self.stage_times.neighbours);
-        if staggered {
+        if self.staggered {
             // Stage `staggered density`: the leapfrog kicked v to t + dt/2 and drifted the
-            // positions; ρ and e go from t to t + dt with the rates of that velocity at the
-            // new positions (the force took ρ(t), e(t)), in place of the predictor's.
+            // positions but left ρ and e at t (the force took them); they go to t + dt with
+            // the rates of that velocity at the new positions. (`rho_now`/`e_now` are
+            // permuted with the particles when the neighbour rebuild sorts them.)
             let v_pred = std::mem::replace(&mut self.v_now, self.v_half.clone());
-            self.rho_now = rho_n;
-            self.e_now = e_n;
             self.values_fresh = false;
             self.refresh_values();
             self.interactions();
