@@ -975,8 +975,9 @@ fn the_thesis_leapfrog_grows_inviscid_sound_in_2d() {
 /// staggered integrator (ρ and e at whole steps, v at half steps): the 2-D 1 Pa pulse box
 /// with mirror-corner and mirrored lattice first-principle walls, and the 3-D box with
 /// mirror-corner walls. Tolerance: 2 % (the thesis' predictor: ×32 and ×3756, see above).
-/// Adami walls (their wall particles' state extrapolated from the fluid in each pass) grow
-/// more, not yet understood: held to 10 % (measured 6.2 %; the predictor ×33).
+/// Adami walls gain more, held to 10 % (measured 6.2 %; the predictor ×33): the same at half
+/// the step (5.5 %) and at 0.1 Pa, so a small linear net work of the wall itself, not the
+/// integrator's (α = 0.02 damps it: ×0.71).
 #[test]
 fn the_staggered_integrator_keeps_inviscid_sound_level() {
     for (dims, walls, tolerance) in [
