@@ -1436,18 +1436,15 @@ impl<const D: usize> SphSolver<D> {
         let ghost_src = &self.ghost_src;
         let n_real = roles.len();
         let faces = self.face_walls_now();
-        let tables = WallTables {
-            face: &self.face_integrals,
-            lattice: &self.lattice_integrals,
-            edge: &self.edge_integrals,
-            lattice_edge: &self.lattice_edge_integrals,
-        };
+        // The rates are written while the tables and the state are read: out of `self`.
+        let mut rates = std::mem::take(&mut self.rates);
+        let tables = self.tables();
         let interface_form = self.media.len() > 1;
         let (variable_h, all_h, h_max) = (self.variable_h, &self.all_h, self.h_max);
         let (lj_r0, lj_d) = (0.5 * self.spacing, self.c0 * self.c0);
         // Monaghan's strength and range.
         let (mk_a, mk_range) = (0.01 * self.c0 * self.c0 / h, 2.0 * h);
-        self.rates.par_iter_mut().enumerate().for_each(|(a, out)| {
+        rates.par_iter_mut().enumerate().for_each(|(a, out)| {
             let mut r = Rates::<D>::default();
             // Adami wall particles take their state from the fluid each step: no rates (a
             // body's still sum the fluid's force on them).
@@ -1581,6 +1578,7 @@ impl<const D: usize> SphSolver<D> {
             }
             *out = r;
         });
+        self.rates = rates;
     }
 
     /// Stage `time step`: fixed, or Eq. 88–89 from the rates just found.
