@@ -201,6 +201,39 @@ enum Study {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Loss (dB per wavelength) and phase-speed error of a plane wave against particles per
+    /// wavelength, for each stabilisation: the chart to pick a resolution from.
+    Dispersion {
+        /// Dimensions, comma-separated: 1 (a tube), 2 (a channel with free-slip sides).
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        dims: Vec<usize>,
+        /// Particles per wavelength, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "5,10,20,40")]
+        ppw: Vec<f64>,
+        /// Settings to compare, comma-separated: none, staggered, absolute, viscosity,
+        /// delta-sph, delta-sph-antuono, riemann, riemann-limited, or several joined by +.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "none,staggered,delta-sph,delta-sph-antuono,riemann"
+        )]
+        variants: Vec<String>,
+        /// Drive frequency, Hz.
+        #[arg(long, default_value_t = 2000.0)]
+        frequency: f64,
+        /// Piston velocity amplitude, m/s (0.01: 4.1 Pa, linear).
+        #[arg(long, default_value_t = 0.01)]
+        amplitude: f64,
+        /// kappa = h / spacing.
+        #[arg(long, default_value_t = 1.0)]
+        kappa: f64,
+        /// sph-cpu or sph-gpu.
+        #[arg(long, value_enum, default_value = "sph-cpu")]
+        backend: Backend,
+        /// Folder for dispersion.{csv,json} and the charts.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -515,6 +548,70 @@ fn cmd_study(study: Study) -> ExitCode {
                     ExitCode::from(EXIT_USAGE)
                 }
             }
+        }
+        Study::Dispersion {
+            dims,
+            ppw,
+            variants,
+            frequency,
+            amplitude,
+            kappa,
+            backend,
+            out,
+        } => {
+            use sphonic::analysis::dispersion::{DispersionCase, run_case, variant_lines, write};
+            if let Some(e) = variants.iter().find_map(|v| variant_lines(v).err()) {
+                eprintln!("error: --variants: {e}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            if let Some(p) = ppw.iter().find(|p| !(p.is_finite() && **p >= 2.0)) {
+                eprintln!("error: --ppw must be at least 2 particles per wavelength, got {p}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            if !(frequency.is_finite() && frequency > 0.0) {
+                eprintln!("error: --frequency must be a positive number of Hz, got {frequency}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            let total = dims.len() * ppw.len() * variants.len();
+            eprintln!("dispersion study: {total} runs on {}", backend.as_str());
+            let mut points = Vec::new();
+            for &d in &dims {
+                for variant in &variants {
+                    for &p in &ppw {
+                        let case = DispersionCase {
+                            dims: d,
+                            particles_per_wavelength: p,
+                            frequency,
+                            kappa,
+                            amplitude,
+                            variant: variant.clone(),
+                        };
+                        match run_case(&case, backend) {
+                            Ok(point) => {
+                                eprintln!(
+                                    "  {d}-D {variant:<24} ppw {p:<5} {:>8.2} s  {}",
+                                    point.wall_seconds,
+                                    match (point.loss_db_per_wavelength, point.phase_speed_error) {
+                                        (Some(l), Some(c)) => format!(
+                                            "loss {l:+.4} dB/wavelength  phase speed {:+.3} %  \
+                                             grid noise {:.2e}",
+                                            100.0 * c,
+                                            point.grid_noise.unwrap_or(0.0)
+                                        ),
+                                        _ => point.outcome.clone(),
+                                    }
+                                );
+                                points.push(point);
+                            }
+                            Err(e) => {
+                                eprintln!("error: {e}");
+                                return ExitCode::from(EXIT_USAGE);
+                            }
+                        }
+                    }
+                }
+            }
+            write_outputs(write(&out, &points, frequency, kappa))
         }
     }
 }

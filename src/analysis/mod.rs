@@ -5,6 +5,7 @@
 
 pub mod chart;
 pub mod choose;
+pub mod dispersion;
 pub mod reference;
 pub mod report;
 pub mod spectrum;

@@ -385,6 +385,10 @@ pub struct SphSpec {
     /// XSPH factor ε (Eq. 84), 0 ..= 1.
     #[serde(default)]
     pub xsph: f64,
+    /// A stabilising term of the inviscid equations for long acoustic runs (PHYSICS.md §6):
+    /// density diffusion (δ-SPH) or a Riemann solver in the pair terms. Beyond the thesis.
+    #[serde(default, skip_serializing_if = "Stabilisation::is_none")]
+    pub stabilisation: Stabilisation,
     /// Time integration: the thesis' predictor leapfrog or the staggered one.
     #[serde(default)]
     pub integrator: Integrator,
@@ -672,6 +676,71 @@ pub enum Integrator {
     /// cost); without viscosity the acoustic energy of the same box stays within 1 %.
     /// sph-cpu only for now. Beyond the thesis.
     Staggered,
+}
+
+/// A stabilising term added to, or replacing, the pair terms of the inviscid SPH equations
+/// (PHYSICS.md §6). Each keeps the scheme conservative; none needs artificial viscosity.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Stabilisation {
+    /// The thesis' equations as they are.
+    #[default]
+    None,
+    /// δ-SPH density diffusion (Molteni & Colagrossi 2009): continuity gains
+    /// 2 δ h c0 Σ_b (ρ_a − ρ_b) (r_ab·∇_a W_ab)/(|r_ab|² + η²) V_b, a discrete Laplacian of ρ,
+    /// and the energy p_a/ρ_a² times it, so the diffusion is isentropic (it changes ρ and e
+    /// along the adiabat and makes no entropy). Its loss grows as k²: little on resolved
+    /// sound, much at the grid scale.
+    DeltaSph {
+        /// δ, dimensionless (0.1 in the papers; ≥ 0).
+        #[serde(default = "default_delta")]
+        delta: f64,
+        /// The density difference diffused: the plain one, or with the renormalised
+        /// gradients taken out (Antuono et al. 2010) so a linear density field is not
+        /// diffused.
+        #[serde(default)]
+        form: DeltaForm,
+    },
+    /// A linearised Riemann solver in each pair (Zhang, Hu & Adams 2017): momentum with
+    /// the pair's star pressure P* = (P_a + P_b)/2 + β ρ̄ c̄ (U_a − U_b)/2, continuity and
+    /// energy with the star velocity; β = min(η max(U_a − U_b, 0)/c̄, 1) limits the
+    /// pressure dissipation to compression. The star velocity's pressure jump
+    /// (P_a − P_b)/(2 ρ̄ c̄) diffuses the density, limited by the same β when
+    /// `limit_density` is set.
+    Riemann {
+        /// η of the limiter (3 in the paper; ≥ 0).
+        #[serde(default = "default_riemann_eta")]
+        eta: f64,
+        /// Limit the density diffusion too (beyond the paper).
+        #[serde(default)]
+        limit_density: bool,
+    },
+}
+
+impl Stabilisation {
+    pub fn is_none(&self) -> bool {
+        *self == Stabilisation::None
+    }
+}
+
+fn default_delta() -> f64 {
+    0.1
+}
+
+fn default_riemann_eta() -> f64 {
+    3.0
+}
+
+/// Which density difference δ-SPH diffuses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DeltaForm {
+    /// ρ_a − ρ_b (Molteni & Colagrossi 2009).
+    #[default]
+    Molteni,
+    /// ρ_a − ρ_b less ½(⟨∇ρ⟩_a + ⟨∇ρ⟩_b)·r_ab with renormalised gradients (Antuono et al.
+    /// 2010): no diffusion of a linear field, so none of a resolved wave's slope.
+    Antuono,
 }
 
 /// Which pressure enters the momentum equation.

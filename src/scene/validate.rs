@@ -1150,12 +1150,93 @@ fn check_fdtd(
 /// `the_thesis_leapfrog_grows_inviscid_sound_in_2d`; cubic spline, κ 1.3, closed boxes):
 /// per step 1.73e-3 (2-D) and 4.1e-3 (3-D) at 0.3, falling as courant^6.5 (×1.08 over
 /// 4000 steps at 0.15; κ 1 and 2, at 0.39 and 0.195, within ×2 of the fit).
+///
+/// In 1-D the growth waits: a closed 1-D tube (a 1 Pa pulse 4 spacings wide, κ 1, mirror
+/// or dynamic walls, 0.3) holds its energy within ×1.2 for 2000 steps, then grows at 4.3e-3
+/// per step from about step 3300 (×26 by step 4000, ×1e5 by 6000, diverged at 9202; κ 1.3
+/// at step 6251; the bundled sph-piston-1d run for 58 ms diverges at step 9482); at 0.15
+/// ×1.24 by step 40 000.
 pub fn inviscid_growth(dims: usize, alpha: f64, courant: f64, steps: f64) -> Option<f64> {
-    if alpha > 0.0 || dims < 2 {
+    if alpha > 0.0 {
         return None;
     }
-    let per_step = if dims == 2 { 1.73e-3 } else { 4.1e-3 };
-    Some((per_step * (courant / 0.3).powf(6.5) * steps).exp())
+    let scale = (courant / 0.3).powf(6.5);
+    let exponent = match dims {
+        1 => 4.3e-3 * scale * (steps - 3300.0).max(0.0),
+        2 => 1.73e-3 * scale * steps,
+        _ => 4.1e-3 * scale * steps,
+    };
+    Some(exponent.exp())
+}
+
+/// Warnings for settings the stability runs of issue 17 measured to fail within a scene's
+/// duration (docs/studies.md, "Stabilisation"): each names the measurement and the setting
+/// that fixes it. `stabilised`: a density-diffusing stabilisation is on.
+fn sph_stability_warnings(
+    c: &mut Checker,
+    spec: &SphSpec,
+    dims: usize,
+    steps: f64,
+    stabilised: bool,
+) {
+    use crate::scene::{Integrator, Stabilisation};
+    let inviscid = spec.viscosity.alpha == 0.0;
+    if inviscid
+        && dims >= 2
+        && spec.pressure == PressureMode::Absolute
+        && !stabilised
+        && steps > 500.0
+    {
+        c.warnings.push(format!(
+            "sph.pressure = \"absolute\" without viscosity in {dims}-D: measured to diverge (a \
+             closed box with a 1 Pa pulse, kappa 1.3: 2-D at step 660, 3-D at step 1432) where \
+             gauge pressure with sph.integrator = \"staggered\" stays within 1 %; this scene \
+             runs {steps:.0} steps"
+        ));
+    }
+    let adami = Face::ALL
+        .iter()
+        .filter(|f| f.axis() < dims)
+        .any(|&f| spec.walls.model(f) == WallModel::Adami);
+    if inviscid && dims >= 2 && adami && spec.integrator == Integrator::Staggered && steps > 6000.0
+    {
+        c.warnings.push(format!(
+            "adami walls under sph.integrator = \"staggered\" without viscosity: a closed 2-D \
+             box's acoustic energy grows x1.06 in 2000 steps and x8.3 in 20 000 (mirror walls: \
+             within 1 %); this scene runs {steps:.0} steps: use mirror or mirror-corner walls, \
+             or viscosity alpha = 0.1"
+        ));
+    }
+    match spec.stabilisation {
+        Stabilisation::Riemann {
+            limit_density: false,
+            ..
+        } => c.warnings.push(
+            "sph.stabilisation = \"riemann\": its density term is a diffusion of delta ~ 0.5; \
+             measured on a 2 kHz plane wave: a loss of 5 dB per wavelength at 20 particles per \
+             wavelength (delta-sph-antuono: 0.01); fine for shocks, not for sound"
+                .into(),
+        ),
+        Stabilisation::Riemann {
+            limit_density: true,
+            ..
+        } if inviscid && spec.integrator == Integrator::Predictor => c.warnings.push(
+            "sph.stabilisation = \"riemann\" with limit_density leaves linear sound \
+             unstabilised: under the predictor leapfrog a 1-D sine piston grew to 644 Pa (a \
+             4 Pa wave) in 25 ms; use sph.integrator = \"staggered\""
+                .into(),
+        ),
+        Stabilisation::DeltaSph {
+            delta,
+            form: crate::scene::DeltaForm::Molteni,
+        } if delta > 0.0 => c.warnings.push(format!(
+            "sph.stabilisation delta-sph (Molteni) diffuses resolved sound too: measured loss \
+             {:.2} dB per wavelength at 20 particles per wavelength (1-D plane wave, 2 kHz; \
+             linear in delta); form = \"antuono\" loses 0.01",
+            0.9 * delta / 0.1
+        )),
+        _ => {}
+    }
 }
 
 fn check_sph(
@@ -1184,6 +1265,21 @@ fn check_sph(
         if !v.is_finite() || v < 0.0 {
             c.err(path, format!("must be a finite number ≥ 0, got {v}"));
         }
+    }
+    match spec.stabilisation {
+        crate::scene::Stabilisation::DeltaSph { delta: v, .. } if !v.is_finite() || v < 0.0 => {
+            c.err(
+                "sph.stabilisation.delta",
+                format!("must be a finite number ≥ 0, got {v}"),
+            );
+        }
+        crate::scene::Stabilisation::Riemann { eta: v, .. } if !v.is_finite() || v < 0.0 => {
+            c.err(
+                "sph.stabilisation.eta",
+                format!("must be a finite number ≥ 0, got {v}"),
+            );
+        }
+        _ => {}
     }
     if !spec.xsph.is_finite() || !(0.0..=1.0).contains(&spec.xsph) {
         c.err(
@@ -1325,6 +1421,13 @@ fn check_sph(
              helium becomes a pressure step): scenes with sph.media need density = \"continuity\"",
         );
     }
+    if !spec.media.is_empty() && !spec.stabilisation.is_none() {
+        c.err(
+            "sph.stabilisation",
+            "density diffusion would smooth the density jump at a media interface (it is \
+             physical there): sph.stabilisation needs a scene of one medium (no sph.media)",
+        );
+    }
     if min.len() == dims && max.len() == dims {
         for (i, b) in spec.fill.iter().enumerate() {
             c.point_in(&format!("sph.fill[{i}].min"), &b.min, &region);
@@ -1370,6 +1473,26 @@ fn check_sph(
         for (i, b) in spec.bodies.iter().enumerate() {
             check_body(c, &format!("sph.bodies[{i}]"), b, spec, &region, &mut names);
         }
+    }
+    // Excitations superpose (pulses adiabatically on whatever background a temperature
+    // gradient set); two gradients would each define the whole temperature field.
+    let gradients: Vec<usize> = (0..file.excitation.len())
+        .filter(|&i| {
+            matches!(
+                file.excitation[i],
+                ExcitationSpec::TemperatureGradient { .. }
+            )
+        })
+        .collect();
+    if let [first, second, ..] = gradients[..] {
+        c.err(
+            format!("excitation[{second}]"),
+            format!(
+                "a second temperature gradient: excitation[{first}] and excitation[{second}] \
+                 would each set every particle's temperature, so they do not superpose; give \
+                 one gradient"
+            ),
+        );
     }
     for (i, e) in file.excitation.iter().enumerate() {
         let path = format!("excitation[{i}]");
@@ -1520,18 +1643,36 @@ fn check_sph(
         ));
     }
     let steps = (file.duration / dt).ceil();
+    let stabilised = matches!(
+        spec.stabilisation,
+        crate::scene::Stabilisation::DeltaSph { delta, .. } if delta > 0.0
+    ) || matches!(
+        spec.stabilisation,
+        crate::scene::Stabilisation::Riemann {
+            limit_density: false,
+            ..
+        }
+    );
+    sph_stability_warnings(c, spec, dims, steps, stabilised);
     if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)
         && growth > 10.0
         && spec.integrator == crate::scene::Integrator::Predictor
+        && !stabilised
     {
         c.warnings.push(format!(
             "sph.viscosity.alpha = 0: without viscosity the leapfrog (thesis Eq. 85-87) is \
              weakly unstable in {dims}-D: at c0 dt / h = {:.3} over {steps:.0} steps the \
-             grid-scale sound grows by about x{growth:.0} in energy (measured: a closed 2-D box \
-             x32 in 2000 steps at 0.3, x1.08 at 0.15; 1-D stays level); half the step (sph.cfl \
-             or sph.dt) gives about x{:.2}; sph.integrator = \"staggered\" (sph-cpu) keeps it \
-             within 1 %, or set alpha = 0.1 (it then decays)",
+             grid-scale sound {} (measured: a closed 2-D box \
+             x32 in 2000 steps at 0.3, x1.08 at 0.15; a closed 1-D tube level for 2000 steps, \
+             then x1e5 by step 6000 and diverged by 9200); half the step (sph.cfl or sph.dt) \
+             gives about x{:.2}; sph.integrator = \"staggered\" (sph-cpu) keeps it within 1 % \
+             over 20 000 steps, or set alpha = 0.1 (it then decays)",
             c_max * dt / h,
+            if growth > 1e6 {
+                "grows until the run diverges".to_string()
+            } else {
+                format!("grows by about x{growth:.0} in energy")
+            },
             inviscid_growth(dims, 0.0, 0.5 * c_max * dt / h, 2.0 * steps).unwrap_or(1.0)
         ));
     }

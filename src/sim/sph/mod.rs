@@ -37,7 +37,8 @@ use super::motion::Motion;
 use super::probe::{BodyState, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use crate::scene::{
-    DensityMode, EosKind, ExcitationSpec, Face, Medium, PressureMode, Scene, WallModel,
+    DeltaForm, DensityMode, EosKind, ExcitationSpec, Face, Medium, PressureMode, Scene,
+    Stabilisation, WallModel,
 };
 use kernel::{EdgeIntegrals, FaceIntegrals, Kernel};
 use nalgebra::SVector;
@@ -158,6 +159,11 @@ pub struct SphSolver<const D: usize> {
     alpha: f64,
     beta: f64,
     xsph: f64,
+    /// δ-SPH or the Riemann pair terms (PHYSICS.md §6), or neither.
+    stabilisation: Stabilisation,
+    /// Renormalised density gradients ⟨∇ρ⟩ of the interaction set (δ-SPH in Antuono's
+    /// form only), found at the start of each `interactions`.
+    all_grad_rho: Vec<Vector<D>>,
     fixed_dt: Option<f64>,
     cfl: f64,
     nominal_dt: f64,
@@ -402,6 +408,8 @@ pub(crate) struct Setup {
     pub bodies: usize,
     /// The staggered integrator (not ported to the GPU solver).
     pub staggered: bool,
+    /// δ-SPH or the Riemann pair terms.
+    pub stabilisation: Stabilisation,
 }
 
 fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
@@ -670,7 +678,22 @@ impl<const D: usize> SphSolver<D> {
             .collect();
         let mut e: Vec<f64> = medium_of.iter().map(|&k| e0_of[k as usize]).collect();
         let mut v = vec![Vector::<D>::zeros(); n];
-        for ex in &scene.file.excitation {
+        // Absolute pressure of a particle's state on its medium's equation of state.
+        let pressure_of = |k: usize, rho: f64, e: f64| {
+            let mk = &media[k];
+            match mk.eos {
+                EosKind::IdealGas => (mk.gamma - 1.0) * rho * e,
+                EosKind::Tait => {
+                    mk.pressure + mk.tait_b() * ((rho / mk.density).powf(mk.gamma) - 1.0)
+                }
+            }
+        };
+        // Excitations superpose: the temperature gradient (validation allows one) sets the
+        // background first, whatever the order in the file; pulses then add their pressure
+        // adiabatically to each particle's state, so a pulse rides on the gradient.
+        let mut excitations: Vec<&ExcitationSpec> = scene.file.excitation.iter().collect();
+        excitations.sort_by_key(|ex| !matches!(ex, ExcitationSpec::TemperatureGradient { .. }));
+        for ex in excitations {
             match ex {
                 ExcitationSpec::RadialPulse {
                     center,
@@ -693,10 +716,14 @@ impl<const D: usize> SphSolver<D> {
                     for a in 0..n_fluid {
                         let k = medium_of[a] as usize;
                         let r = pos[a] - c;
-                        let p =
-                            m.pressure + amplitude * (-r.norm_squared() / (width * width)).exp();
-                        // Adiabatic: ρ/ρ0 = (p/p0)^(1/γ), e = p / ((γ−1) ρ).
-                        rho[a] = media[k].density_at(p);
+                        let before = pressure_of(k, rho[a], e[a]);
+                        let p = before + amplitude * (-r.norm_squared() / (width * width)).exp();
+                        // Adiabatic from the particle's state: ρ ∝ p^(1/γ) at its own entropy,
+                        // e = p / ((γ−1) ρ); a liquid's density follows its pressure.
+                        rho[a] = match media[k].eos {
+                            EosKind::IdealGas => rho[a] * (p / before).powf(1.0 / media[k].gamma),
+                            EosKind::Tait => media[k].density_at(p),
+                        };
                         e[a] = energy_of(k, p, rho[a]);
                     }
                 }
@@ -713,8 +740,9 @@ impl<const D: usize> SphSolver<D> {
                         let k = medium_of[a] as usize;
                         let w = ((pos[a][*axis] - lo[*axis]) / extent).clamp(0.0, 1.0);
                         let ratio = (from + (to - from) * w) / reference;
-                        rho[a] = media[k].density / ratio;
-                        e[a] = energy_of(k, m.pressure, rho[a]);
+                        let p = pressure_of(k, rho[a], e[a]);
+                        rho[a] = media[k].density_at(p) / ratio;
+                        e[a] = energy_of(k, p, rho[a]);
                     }
                 }
                 ExcitationSpec::Region {
@@ -823,6 +851,8 @@ impl<const D: usize> SphSolver<D> {
             alpha: spec.viscosity.alpha,
             beta: spec.viscosity.beta,
             xsph: spec.xsph,
+            stabilisation: spec.stabilisation,
+            all_grad_rho: Vec::new(),
             fixed_dt: spec.dt,
             cfl: spec.cfl,
             nominal_dt: params.dt,
@@ -980,6 +1010,7 @@ impl<const D: usize> SphSolver<D> {
             images: self.ghost_src.len(),
             bodies: self.bodies.len(),
             staggered: self.staggered,
+            stabilisation: self.stabilisation,
         }
     }
 
@@ -1410,7 +1441,64 @@ impl<const D: usize> SphSolver<D> {
     }
 
     /// Stage `interactions`: rates of every real particle, gathered over its neighbours.
+    /// Stage `density gradients` (δ-SPH in Antuono's form): each fluid particle's
+    /// renormalised gradient ⟨∇ρ⟩_a = L_a Σ_b V_b (ρ_b − ρ_a) ∇_a W_ab with
+    /// L_a = (Σ_b V_b ∇_a W_ab ⊗ (r_b − r_a))⁻¹ (Antuono et al. 2010), over the fluid and
+    /// its images; an image takes its source's, mirrored; wall particles have none.
+    fn density_gradients(&mut self) {
+        let kernel = self.kernel;
+        let support = kernel.support();
+        let (n_fluid, n_real) = (self.n_fluid, self.pos.len());
+        let (grid, pos, rho, mass, ghost_src) = (
+            &self.grid,
+            &self.all_pos,
+            &self.all_rho,
+            &self.all_mass,
+            &self.ghost_src,
+        );
+        let fluid_like =
+            |b: usize| b < n_fluid || (b >= n_real && (ghost_src[b - n_real] as usize) < n_fluid);
+        let mut out: Vec<Vector<D>> = (0..n_fluid)
+            .into_par_iter()
+            .map(|a| {
+                let mut m = nalgebra::SMatrix::<f64, D, D>::zeros();
+                let mut s = Vector::<D>::zeros();
+                grid.for_each_neighbor(&pos[a], pos, support, |b, rab, dist| {
+                    if !fluid_like(b) {
+                        return;
+                    }
+                    let vb = mass[b] / rho[b];
+                    let grad = rab * (kernel.derivative(dist) / dist);
+                    m -= grad * rab.transpose() * vb;
+                    s += grad * ((rho[b] - rho[a]) * vb);
+                });
+                m.try_inverse().map_or(Vector::<D>::zeros(), |l| l * s)
+            })
+            .collect();
+        out.resize(n_real, Vector::<D>::zeros());
+        for g in 0..ghost_src.len() {
+            let mut v = out[ghost_src[g] as usize];
+            for (k, m) in self.mirrors.iter().enumerate() {
+                if self.ghost_faces[g] & (1 << k) != 0 {
+                    let d = m.face.axis();
+                    v[d] = -v[d];
+                }
+            }
+            out.push(v);
+        }
+        self.all_grad_rho = out;
+    }
+
     fn interactions(&mut self) {
+        if matches!(
+            self.stabilisation,
+            Stabilisation::DeltaSph {
+                form: DeltaForm::Antuono,
+                ..
+            }
+        ) {
+            self.density_gradients();
+        }
         let kernel = self.kernel;
         let support = kernel.support();
         let h = kernel.smoothing_length;
@@ -1444,6 +1532,21 @@ impl<const D: usize> SphSolver<D> {
         let (lj_r0, lj_d) = (0.5 * self.spacing, self.c0 * self.c0);
         // Monaghan's strength and range.
         let (mk_a, mk_range) = (0.01 * self.c0 * self.c0 / h, 2.0 * h);
+        // δ-SPH's 2 δ h c0 (PHYSICS.md §6), with Antuono's gradients or without.
+        let (delta_coef, antuono) = match self.stabilisation {
+            Stabilisation::DeltaSph { delta, form } => {
+                (2.0 * delta * h * self.c0, form == DeltaForm::Antuono)
+            }
+            _ => (0.0, false),
+        };
+        let riemann = match self.stabilisation {
+            Stabilisation::Riemann { eta, limit_density } => Some((eta, limit_density)),
+            _ => None,
+        };
+        let grad_rho = &self.all_grad_rho;
+        // The fluid and its images: what density diffusion couples (a wall has no flux).
+        let fluid_like =
+            |b: usize| b < n_fluid || (b >= n_real && (ghost_src[b - n_real] as usize) < n_fluid);
         rates.par_iter_mut().enumerate().for_each(|(a, out)| {
             let mut r = Rates::<D>::default();
             // Adami wall particles take their state from the fluid each step: no rates (a
@@ -1519,11 +1622,42 @@ impl<const D: usize> SphSolver<D> {
                     r.acc -= grad * (vb / rhoa * (pa - p_ref + p[b] - p_ref) + mb * pi);
                     r.drho += rhoa * div;
                     r.de += pa / rhoa * div + 0.5 * mb * pi * vab.dot(&grad);
+                } else if let Some((eta, limit_density)) = riemann {
+                    // Zhang, Hu & Adams 2017 along e_ab (a towards b): left state a, right b.
+                    let e = rab * (-1.0 / dist);
+                    let (ul, ur) = (va.dot(&e), vel[b].dot(&e));
+                    let (cbar, rhobar) = (0.5 * (ca + c[b]), 0.5 * (rhoa + rhob));
+                    let z = rhobar * cbar;
+                    let limiter = (eta * (ul - ur).max(0.0) / cbar).min(1.0);
+                    let p_diss = 0.5 * limiter * z * (ul - ur);
+                    let u_diss =
+                        (pa - p[b]) / (2.0 * z) * if limit_density { limiter } else { 1.0 };
+                    // v_a − v*_ab: v* = v̄ + (U* − Ū) e_ab.
+                    let rel_grad = (vab * 0.5 - e * u_diss).dot(&grad);
+                    let k = 2.0 * mb / (rhoa * rhob);
+                    let p_star_m = 0.5 * (pa + p[b]) - p_ref + p_diss;
+                    let p_star_e = 0.5 * (pa + p[b]) + p_diss;
+                    r.acc -= grad * (k * p_star_m + mb * pi);
+                    r.drho += 2.0 * rhoa * (mb / rhob) * rel_grad;
+                    // Energy with the same pair work as momentum: conservative.
+                    r.de += k * p_star_e * rel_grad + 0.5 * mb * pi * vab.dot(&grad);
                 } else {
                     let inv_rhob2 = 1.0 / (rhob * rhob);
                     r.acc -= grad * (mb * (pa_m + (p[b] - p_ref) * inv_rhob2 + pi));
                     r.drho += mb * vab.dot(&grad);
                     r.de += 0.5 * mb * (pa_e + p[b] * inv_rhob2 + pi) * vab.dot(&grad);
+                }
+                if delta_coef > 0.0 && !boundary && fluid_like(b) {
+                    // δ-SPH (Molteni & Colagrossi 2009; Antuono et al. 2010): a discrete
+                    // Laplacian of ρ, and e along the adiabat, de = (p/ρ²) dρ.
+                    let mut diff = rhoa - rhob;
+                    if antuono {
+                        diff -= 0.5 * (grad_rho[a] + grad_rho[b]).dot(&rab);
+                    }
+                    let dd =
+                        delta_coef * diff * rab.dot(&grad) / (dist * dist + eta2) * (mb / rhob);
+                    r.drho += dd;
+                    r.de += pa_e * dd;
                 }
                 if xsph > 0.0 {
                     let w = if variable_h {

@@ -24,7 +24,9 @@ pub mod params;
 
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
 use super::{Setup, SphSolver, face_of};
-use crate::scene::{DensityMode, EosKind, Face, Medium, PressureMode, Scene, WallModel};
+use crate::scene::{
+    DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
+};
 use crate::sim::motion::Motion;
 use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use crate::sim::{Divergence, SimError, SimInfo, Simulation, StepStats};
@@ -186,6 +188,15 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
     }
     if setup.bodies > 0 {
         return Some("rigid bodies are not ported to sph-gpu yet; use sph-cpu".into());
+    }
+    if let Some(name) = match setup.stabilisation {
+        Stabilisation::None => None,
+        Stabilisation::DeltaSph { .. } => Some("delta-sph"),
+        Stabilisation::Riemann { .. } => Some("riemann"),
+    } {
+        return Some(format!(
+            "sph.stabilisation = \"{name}\" is not ported to sph-gpu yet; use sph-cpu"
+        ));
     }
     if setup.staggered {
         return Some(

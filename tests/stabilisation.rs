@@ -1,0 +1,395 @@
+//! Stabilisation of inviscid SPH for long acoustic runs (issue 17, PHYSICS.md §6), on
+//! sph-cpu: δ-SPH density diffusion (Molteni & Colagrossi 2009, Antuono et al. 2010), the
+//! Riemann pair terms (Zhang, Hu & Adams 2017) and the staggered integrator, each against a
+//! reference: the diffusion rate of a plane wave, the exact staircase of a piston over 20
+//! tube transits, a closed tube's acoustic energy, the exact Sod solution. Also: the
+//! excitations of a scene superpose, and `check` warns of the measured divergences.
+//! Each test prints its measured figures.
+
+mod common;
+
+use common::{parse, run_in_memory};
+use sphonic::analysis::dispersion::{DispersionCase, run_case};
+use sphonic::run::Outcome;
+use sphonic::sim::Backend;
+use sphonic::sink::memory::MemorySink;
+
+fn plane_wave(variant: &str, ppw: f64) -> sphonic::analysis::dispersion::DispersionPoint {
+    let case = DispersionCase {
+        dims: 1,
+        particles_per_wavelength: ppw,
+        frequency: 2000.0,
+        kappa: 1.0,
+        amplitude: 0.01,
+        variant: variant.into(),
+    };
+    let point = run_case(&case, Backend::SphCpu).expect("dispersion case runs");
+    println!(
+        "{variant} at {ppw} particles per wavelength (1-D, 2 kHz): {}, loss {:?} dB per \
+         wavelength, phase speed error {:?}, grid noise {:?}",
+        point.outcome, point.loss_db_per_wavelength, point.phase_speed_error, point.grid_noise
+    );
+    point
+}
+
+/// Reference: dρ/dt = D ∇²ρ with D = δ h c0 (Molteni's term, PHYSICS.md §6) damps the
+/// density of a wave of wavenumber k at D k²; sound keeps half its energy in the density,
+/// so the amplitude falls at ½ D k², i.e. ½ δ h k² λ nepers per wavelength travelled.
+/// Measure: the loss of a 2 kHz plane wave between 2 and 12 wavelengths at 20 particles
+/// per wavelength, κ 1 (h = λ/20). Tolerance: 10 % of the reference (the discrete Laplacian
+/// at k h = 0.31 is a little weaker than the continuum's).
+#[test]
+fn delta_sph_damps_a_plane_wave_at_half_its_diffusion_rate() {
+    let point = plane_wave("delta-sph", 20.0);
+    let loss = point.loss_db_per_wavelength.expect("the run succeeded");
+    let (delta, h_over_lambda) = (0.1, 1.0 / 20.0);
+    let k_lambda = 2.0 * std::f64::consts::PI;
+    let want = 0.5 * delta * h_over_lambda * k_lambda * k_lambda * 20.0 / std::f64::consts::LN_10;
+    println!("delta-sph loss {loss:.4} dB per wavelength, diffusion theory {want:.4}");
+    assert!(
+        (loss - want).abs() < 0.1 * want,
+        "delta-sph loss {loss:.4} dB per wavelength, theory {want:.4} (tolerance 10 %)"
+    );
+}
+
+/// Reference: Antuono's correction takes the renormalised gradient out of the density
+/// difference, so it diffuses only what a linear field does not have: a resolved wave
+/// loses little. Measure: the same plane wave's loss at 20 particles per wavelength, with
+/// the predictor and with the staggered integrator. Tolerance: 0.05 dB per wavelength (the
+/// issue's 0.5 dB per 10 wavelengths; measured 0.011), a tenth of Molteni's at equal δ.
+#[test]
+fn antuono_delta_sph_leaves_resolved_sound_nearly_lossless() {
+    let molteni = plane_wave("delta-sph", 20.0)
+        .loss_db_per_wavelength
+        .unwrap();
+    for variant in ["delta-sph-antuono", "staggered+delta-sph-antuono"] {
+        let loss = plane_wave(variant, 20.0).loss_db_per_wavelength.unwrap();
+        assert!(
+            loss.abs() < 0.05,
+            "{variant}: loss {loss:.4} dB per wavelength exceeds 0.05"
+        );
+        assert!(
+            loss < 0.1 * molteni,
+            "{variant}: loss {loss:.4} not a tenth of Molteni's {molteni:.4}"
+        );
+    }
+}
+
+/// A closed 1-D tube, 20 cm at 1 mm (κ 1, mirror walls, no viscosity), a 1 Pa pulse four
+/// spacings wide, `steps` fixed steps at c0 dt / h = 0.3.
+fn closed_tube(steps: usize, extra: &str) -> String {
+    let dt = 0.3 * 0.001 / 343.25;
+    format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = 1
+spacing = 0.001
+kappa = 1.0
+dt = {dt}
+domain = {{ min = [0.0], max = [0.2] }}
+walls = {{ default = "mirror" }}
+{extra}
+[[excitation]]
+kind = "pressure-pulse"
+center = [0.1]
+amplitude = 1.0
+width = 0.004
+[[probes]]
+name = "middle"
+at = 0.1
+[output]
+sample_rate = 20000
+diagnostics_rate = {rate}
+"#,
+        duration = steps as f64 * dt,
+        rate = 40.0 / (steps as f64 * dt),
+    )
+}
+
+fn acoustic_energy(rec: &MemorySink) -> Vec<f64> {
+    let d = &rec.diagnostics;
+    let e = |k: usize| d[k].figures["acoustic_energy"].as_f64().unwrap();
+    (0..d.len()).map(|k| e(k) / e(0)).collect()
+}
+
+/// Reference: a closed tube without viscosity keeps its sound's energy. Measure: the
+/// acoustic energy relative to the start. The thesis' predictor leapfrog diverges within
+/// 12 000 steps (measured: ×26 by step 4000, diverged at step 9202; `check` warns, below);
+/// the staggered integrator holds it over 20 000 steps. Tolerance: within 1 %
+/// (measured: largest deviation 0.26 %).
+#[test]
+fn staggered_integrator_holds_a_closed_1d_tube_where_the_predictor_diverges() {
+    let (rec, summary) = run_in_memory(&parse(&closed_tube(12_000, "")));
+    println!(
+        "predictor: {} after {} steps",
+        summary.outcome.name(),
+        summary.steps
+    );
+    assert!(
+        matches!(summary.outcome, Outcome::Diverged(_)),
+        "the predictor leapfrog held 12 000 steps (energy {:?})",
+        acoustic_energy(&rec).last()
+    );
+    let (rec, summary) = run_in_memory(&parse(&closed_tube(20_000, "integrator = \"staggered\"")));
+    assert_eq!(summary.outcome, Outcome::Succeeded);
+    let e = acoustic_energy(&rec);
+    let worst = e.iter().map(|x| (x - 1.0).abs()).fold(0.0, f64::max);
+    println!(
+        "staggered: acoustic energy over 20 000 steps within {:.3} % (end {:.5})",
+        worst * 100.0,
+        e.last().unwrap()
+    );
+    assert!(
+        worst < 0.01,
+        "staggered: acoustic energy off by {:.3} % (tolerance 1 %)",
+        worst * 100.0
+    );
+}
+
+/// Reference: the exact linear staircase of the bundled piston (PHYSICS.md §4): after n
+/// passages of the front, the plateau is n ρ0 c0 u0. Measure: at three probes, the median
+/// of the samples within 0.3 ρ0 c0 u0 of each level n (the plateaus, whatever the arrival
+/// times), relative to n ρ0 c0 u0; and the largest |p'| against 20 ρ0 c0 u0, over 58 ms (20
+/// transits), on the staggered integrator, each particle wall model. Tolerance: plateaus
+/// within 1 %, the largest |p'| within 2 % (measured: 0.62 % and +1.27 % at worst).
+#[test]
+fn the_bundled_piston_holds_20_transits_on_the_staggered_integrator() {
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
+    for walls in [
+        "mirror",
+        "mirror-corner",
+        "adami",
+        "dynamic",
+        "first-principle-lattice-mirrored",
+    ] {
+        let text = base
+            .replace("duration = 0.0045", "duration = 0.058")
+            .replace("default = \"mirror\"", &format!("default = \"{walls}\""))
+            .replace("[sph]\n", "[sph]\nintegrator = \"staggered\"\n");
+        let scene = parse(&text);
+        let (rec, summary) = run_in_memory(&scene);
+        assert_eq!(summary.outcome, Outcome::Succeeded, "{walls}");
+        let step = scene.medium.density * scene.medium.sound_speed * 0.01;
+        let (mut worst, mut worst_at, mut largest) = (0.0f64, 0, 0.0f64);
+        for probe in 0..3 {
+            let p: Vec<f64> = rec
+                .frames
+                .iter()
+                .map(|f| f.values[probe].pressure)
+                .collect();
+            largest = p.iter().fold(largest, |m, x| m.max(x.abs()));
+            for n in 1..=20 {
+                let mut near: Vec<f64> = p
+                    .iter()
+                    .map(|x| x / step)
+                    .filter(|q| (q - n as f64).abs() < 0.3)
+                    .collect();
+                if near.len() < 20 {
+                    continue;
+                }
+                near.sort_by(f64::total_cmp);
+                let err = (near[near.len() / 2] / n as f64 - 1.0).abs();
+                if err > worst {
+                    (worst, worst_at) = (err, n);
+                }
+            }
+        }
+        let over = largest / (20.0 * step) - 1.0;
+        println!(
+            "{walls}: worst plateau {:.3} % (n = {worst_at}), largest |p'| {:+.3} % of 20 ρ0c0u0",
+            worst * 100.0,
+            over * 100.0
+        );
+        assert!(
+            worst < 0.01,
+            "{walls}: plateau {worst_at} off by {:.3} % (tolerance 1 %)",
+            worst * 100.0
+        );
+        assert!(
+            over.abs() < 0.02,
+            "{walls}: largest |p'| {:+.3} % of the staircase's 20 ρ0c0u0 (tolerance 2 %)",
+            over * 100.0
+        );
+    }
+}
+
+/// Reference: the exact Riemann solution of the Sod tube (PHYSICS.md §4). Measure: density
+/// L1 at t = 0.2 relative to the exact profile's, the bundled scene with the Riemann pair
+/// terms (η = 3) in place of its artificial viscosity. Tolerance: 5 %, as with viscosity.
+#[test]
+fn riemann_sph_holds_the_sod_shock_without_viscosity() {
+    let text = std::fs::read_to_string(common::repo("scenes/sph-sod-1d.toml"))
+        .unwrap()
+        .replace(
+            "viscosity = { alpha = 1.0, beta = 2.0 }",
+            "viscosity = { alpha = 0.0, beta = 0.0 }\nstabilisation = { kind = \"riemann\" }",
+        );
+    let scene = parse(&text);
+    assert!(!scene.file.sph.as_ref().unwrap().stabilisation.is_none());
+    let (rec, summary) = run_in_memory(&scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded);
+    let l1 = common::sod_density_l1(&scene, &rec);
+    println!(
+        "Sod with Riemann SPH, no viscosity: density L1 {:.3} %",
+        l1 * 100.0
+    );
+    assert!(l1 < 0.05, "density L1 {:.3} % exceeds 5 %", l1 * 100.0);
+}
+
+fn gradient_and_pulse(pulse_first: bool) -> String {
+    let pulse = "[[excitation]]\nkind = \"pressure-pulse\"\ncenter = [0.5, 0.05]\n\
+                 amplitude = 1.0\nwidth = 0.02\n";
+    let gradient = "[[excitation]]\nkind = \"temperature-gradient\"\naxis = 0\nfrom = 293.15\n\
+                    to = 393.15\nreference = 293.15\n";
+    let (first, second) = if pulse_first {
+        (pulse, gradient)
+    } else {
+        (gradient, pulse)
+    };
+    format!(
+        r#"
+version = 1
+method = "sph"
+duration = 1e-6
+[sph]
+dims = 2
+spacing = 0.005
+kappa = 1.3
+domain = {{ min = [0.0, 0.0], max = [1.0, 0.1] }}
+walls = {{ default = "mirror" }}
+{first}{second}
+[[probes]]
+name = "pulse"
+at = [0.5, 0.05]
+[[probes]]
+name = "hot-end"
+at = [0.95, 0.05]
+[output]
+sample_rate = 1e7
+"#
+    )
+}
+
+/// Reference: a pressure pulse superposed on a temperature gradient (at constant pressure)
+/// keeps the pulse's pressure, p' = 1 Pa at its centre (the pulse's own interpolated
+/// value without the gradient), and the gradient's sound speed, whatever the order the
+/// scene lists them in. Measure: the first probe samples of both orders and of the pulse
+/// alone. Tolerance: both orders alike to 1e-12 Pa; the pulse's p' within 1e-6 of the
+/// pulse alone (relative).
+#[test]
+fn a_pressure_pulse_rides_on_a_temperature_gradient_in_either_order() {
+    let run = |text: &str| {
+        let (rec, summary) = run_in_memory(&parse(text));
+        assert_eq!(summary.outcome, Outcome::Succeeded);
+        rec.frames[0]
+            .values
+            .iter()
+            .map(|v| v.pressure)
+            .collect::<Vec<f64>>()
+    };
+    let a = run(&gradient_and_pulse(true));
+    let b = run(&gradient_and_pulse(false));
+    let alone = run(&gradient_and_pulse(true).replace(
+        "[[excitation]]\nkind = \"temperature-gradient\"\naxis = 0\nfrom = 293.15\n\
+         to = 393.15\nreference = 293.15\n",
+        "",
+    ));
+    println!(
+        "p' at t = 0: pulse then gradient {a:?}, gradient then pulse {b:?}, pulse alone {alone:?}"
+    );
+    for k in 0..2 {
+        assert!(
+            (a[k] - b[k]).abs() < 1e-12,
+            "probe {k}: {} vs {}",
+            a[k],
+            b[k]
+        );
+    }
+    assert!(
+        (a[0] - alone[0]).abs() < 1e-6 * alone[0].abs(),
+        "pulse on the gradient {} Pa, alone {} Pa",
+        a[0],
+        alone[0]
+    );
+    assert!(alone[0] > 0.5, "the pulse's centre reads {} Pa", alone[0]);
+}
+
+#[test]
+fn two_temperature_gradients_are_refused_naming_both() {
+    let text = gradient_and_pulse(true).replace(
+        "kind = \"pressure-pulse\"\ncenter = [0.5, 0.05]\namplitude = 1.0\nwidth = 0.02",
+        "kind = \"temperature-gradient\"\naxis = 1\nfrom = 293.15\nto = 300.0\nreference = 293.15",
+    );
+    let err = sphonic::scene::Scene::parse(&text, sphonic::scene::Format::Toml)
+        .expect_err("two gradients refused")
+        .to_string();
+    println!("{err}");
+    assert!(
+        err.contains("excitation[0]") && err.contains("excitation[1]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn stabilisation_settings_are_checked_by_field() {
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
+    let bad = base.replace(
+        "[sph]\n",
+        "[sph]\nstabilisation = { kind = \"delta-sph\", delta = -0.1 }\n",
+    );
+    let err = sphonic::scene::Scene::parse(&bad, sphonic::scene::Format::Toml)
+        .expect_err("negative delta refused")
+        .to_string();
+    assert!(err.contains("sph.stabilisation.delta"), "{err}");
+    let helium = std::fs::read_to_string(common::repo("scenes/sph-helium-1d.toml"))
+        .unwrap()
+        .replace(
+            "[sph]\n",
+            "[sph]\nstabilisation = { kind = \"delta-sph\" }\n",
+        );
+    let err = sphonic::scene::Scene::parse(&helium, sphonic::scene::Format::Toml)
+        .expect_err("stabilisation with several media refused")
+        .to_string();
+    println!("{err}");
+    assert!(err.contains("sph.stabilisation"), "{err}");
+}
+
+/// `check` warns before a run that the stability runs measured to diverge: the bundled
+/// piston run for 58 ms on the thesis' leapfrog without viscosity (it diverges at step
+/// 9482, 20.5 ms), and names the setting that fixes it; with it set, no such warning.
+#[test]
+fn check_warns_of_a_long_inviscid_1d_run_on_the_thesis_leapfrog() {
+    let dir = tempfile_dir();
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace("duration = 0.0045", "duration = 0.058");
+    for (name, text, warns) in [
+        ("predictor", base.clone(), true),
+        (
+            "staggered",
+            base.replace("[sph]\n", "[sph]\nintegrator = \"staggered\"\n"),
+            false,
+        ),
+    ] {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = common::sphonic().arg("check").arg(&path).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        println!("{name}: {stderr}");
+        assert!(out.status.success());
+        assert_eq!(
+            stderr.contains("diverges") && stderr.contains("integrator = \"staggered\""),
+            warns,
+            "{name}: {stderr}"
+        );
+    }
+}
+
+fn tempfile_dir() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("sphonic-stabilisation-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
