@@ -403,6 +403,45 @@ diagnostics_rate = 20000
     assert!(drift < 1e-6, "energy drift {drift:.3e} ≥ 1e-6");
 }
 
+/// Reference: sph-cpu's staggered integrator (ρ and e advanced after the drift with the
+/// rates of the half-step velocity: a second neighbour pass). Measure: worst relative L2 of
+/// the probes, (a) the 1-D piston at 1 Pa over 2060 steps, mirror walls, CFL dt from the
+/// device; (b) 300 steps of the 2-D 1 Pa pulse box, inviscid, with Adami walls (the second
+/// pass extrapolates the walls from the half-step velocities) and with mirror-corner
+/// walls. Tolerance: 1e-3, as for the predictor (measured here: 1.4e-6, 6.4e-7, 4.6e-6).
+#[test]
+fn the_staggered_integrator_matches_the_cpu_at_1_pa() {
+    let Some(g) = gpu() else { return };
+    let scene =
+        parse(&piston_1pa_text().replace("kappa = 1.0", "kappa = 1.0\nintegrator = \"staggered\""));
+    let (steps, l2, _, peak) = compare(&scene, g, false);
+    println!(
+        "1-D piston, staggered, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+    );
+    assert!(steps >= 2000);
+    assert!(
+        l2 < 1e-3,
+        "1-D piston, staggered: relative L2 {l2:.3e} ≥ 1e-3"
+    );
+    let steps_2d = 300;
+    for walls in ["adami", "mirror-corner"] {
+        let text = common::pulse_box_text(2, walls, steps_2d)
+            .replace("alpha = 0.1", "alpha = 0.0")
+            .replace("kappa = 1.3", "kappa = 1.3\nintegrator = \"staggered\"");
+        let scene = parse(&text);
+        let g = device::acquire(true).unwrap();
+        let (steps, l2, _, peak) = compare(&scene, g, false);
+        println!(
+            "2-D pulse box, staggered, inviscid, {walls}, {steps} steps, peak {peak:.3} Pa: \
+             GPU/CPU relative L2 {l2:.3e}"
+        );
+        assert!(
+            l2 < 1e-3,
+            "2-D {walls}, staggered: relative L2 {l2:.3e} ≥ 1e-3"
+        );
+    }
+}
+
 /// The backend refuses what it does not run, naming it, instead of running something else.
 #[test]
 fn unported_features_are_refused_by_name() {
@@ -427,8 +466,11 @@ fn unported_features_are_refused_by_name() {
         ),
         (bundled("sph-plate-in-tube-3d.toml"), "rigid bodies"),
         (
-            parse(&text.replace("kappa = 1.0", "kappa = 1.0\nintegrator = \"staggered\"")),
-            "the staggered integrator",
+            parse(&text.replace(
+                "kappa = 1.0",
+                "kappa = 1.0\nstabilisation = { kind = \"delta-sph\" }",
+            )),
+            "sph.stabilisation = \"delta-sph\"",
         ),
     ] {
         match sim::build(&scene, Backend::SphGpu) {

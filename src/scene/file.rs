@@ -674,7 +674,7 @@ pub enum Integrator {
     /// t + dt/2, the positions drifted, then ρ and e advanced with the rates of that new
     /// velocity at the new positions. Two passes over the neighbours per step (~1.6× the
     /// cost); without viscosity the acoustic energy of the same box stays within 1 %.
-    /// sph-cpu only for now. Beyond the thesis.
+    /// sph-cpu and sph-gpu. Beyond the thesis.
     Staggered,
 }
 

@@ -1665,7 +1665,7 @@ fn check_sph(
              grid-scale sound {} (measured: a closed 2-D box \
              x32 in 2000 steps at 0.3, x1.08 at 0.15; a closed 1-D tube level for 2000 steps, \
              then x1e5 by step 6000 and diverged by 9200); half the step (sph.cfl or sph.dt) \
-             gives about x{:.2}; sph.integrator = \"staggered\" (sph-cpu) keeps it within 1 % \
+             gives about x{:.2}; sph.integrator = \"staggered\" keeps it within 1 % \
              over 20 000 steps, or set alpha = 0.1 (it then decays)",
             c_max * dt / h,
             if growth > 1e6 {

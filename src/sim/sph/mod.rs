@@ -406,7 +406,7 @@ pub(crate) struct Setup {
     pub variable_h: bool,
     /// Rigid bodies (not ported to the GPU solver).
     pub bodies: usize,
-    /// The staggered integrator (not ported to the GPU solver).
+    /// The staggered integrator (on the GPU: stage `staggered`).
     pub staggered: bool,
     /// δ-SPH or the Riemann pair terms.
     pub stabilisation: Stabilisation,

@@ -33,7 +33,7 @@ use crate::sim::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use device::Gpu;
 use params::{
     CLOCK_OFFSET, Clock, HISTORY_OFFSET, MAX_MEDIA, N_POINTS_OFFSET, Params, RECORD_BYTES, counter,
-    face_model, flag, halt, motion, split_time,
+    face_model, flag, halt, motion, split_time, state,
 };
 use wgpu::util::DeviceExt;
 
@@ -41,7 +41,7 @@ const WG: u32 = 256;
 const COMMON: &str = include_str!("shaders/common.wgsl");
 
 /// Every kernel: (file stem, entry point, source without the common header).
-pub const KERNELS: [(&str, &str, &str); 14] = [
+pub const KERNELS: [(&str, &str, &str); 15] = [
     (
         "images",
         "images_build",
@@ -76,6 +76,11 @@ pub const KERNELS: [(&str, &str, &str); 14] = [
     ("density", "density", include_str!("shaders/density.wgsl")),
     ("control", "clock", include_str!("shaders/control.wgsl")),
     ("control", "record", include_str!("shaders/control.wgsl")),
+    (
+        "leapfrog",
+        "staggered",
+        include_str!("shaders/leapfrog.wgsl"),
+    ),
 ];
 
 /// Indices into `KERNELS` of the kernels a step dispatches by name.
@@ -88,6 +93,7 @@ mod stage {
     pub const DENSITY: usize = 11;
     pub const CLOCK: usize = 12;
     pub const RECORD: usize = 13;
+    pub const STAGGERED: usize = 14;
 }
 
 /// The indirect dispatch sizes in the `args` buffer (three workgroup counts each), which
@@ -112,7 +118,7 @@ pub fn shader_source(kernel: &str) -> String {
 }
 
 /// The stages `sphonic bench` times with timestamp queries, in step order.
-pub const TIMED_STAGES: [&str; 7] = [
+pub const TIMED_STAGES: [&str; 8] = [
     "density",
     "walls",
     "interactions",
@@ -120,6 +126,7 @@ pub const TIMED_STAGES: [&str; 7] = [
     "leapfrog",
     "neighbours",
     "probes",
+    "staggered",
 ];
 
 /// Timestamp queries around each stage (two per stage), and what they summed to.
@@ -197,12 +204,6 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
         return Some(format!(
             "sph.stabilisation = \"{name}\" is not ported to sph-gpu yet; use sph-cpu"
         ));
-    }
-    if setup.staggered {
-        return Some(
-            "the staggered integrator (sph.integrator) is not ported to sph-gpu yet; use sph-cpu"
-                .into(),
-        );
     }
     None
 }
@@ -289,6 +290,8 @@ type Particles = (Vec<[f64; 3]>, Vec<[f32; 4]>, Vec<[f32; 4]>);
 struct Buffers {
     params: wgpu::Buffer,
     params_now: wgpu::Buffer,
+    /// The parameters of the staggered integrator's second pass (`state::HALF`).
+    params_half: wgpu::Buffer,
     origin: wgpu::Buffer,
     disp: wgpu::Buffer,
     vel_now: wgpu::Buffer,
@@ -308,8 +311,9 @@ struct Buffers {
 pub struct GpuSph {
     gpu: Gpu,
     pipelines: Vec<wgpu::ComputePipeline>,
-    /// Bind groups with the parameters of the state before (0) and after (1) the leapfrog.
-    bind: [wgpu::BindGroup; 2],
+    /// Bind groups with the parameters of each `state`: before (0) and after (1) the
+    /// leapfrog, and after it with the half-step velocity (2).
+    bind: [wgpu::BindGroup; 3],
     layout: wgpu::BindGroupLayout,
     /// Group 1 of stage `control`: the `args` buffer.
     control_bind: wgpu::BindGroup,
@@ -475,6 +479,7 @@ impl GpuSph {
                 None => [0.0; 4],
             },
             media,
+            staggered: s.staggered as u32,
             ..Params::default()
         };
         if s.mirrors.len() > 6 || s.face_walls.len() > 6 {
@@ -710,9 +715,15 @@ impl GpuSph {
             contents: bytemuck::bytes_of(&p),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
+        let params_half = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params-half"),
+            contents: bytemuck::bytes_of(&p),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
         let bind = [
             bind_group(dev, &layout, &params_now, &buffers),
             bind_group(dev, &layout, &params_buf, &buffers),
+            bind_group(dev, &layout, &params_half, &buffers),
         ];
         let pick = |i: usize| buffers[i].clone();
         let buf = Buffers {
@@ -725,6 +736,7 @@ impl GpuSph {
             samples: pick(slot::SAMPLES),
             params: params_buf,
             params_now,
+            params_half,
             args,
             _all: buffers,
             bytes,
@@ -943,7 +955,11 @@ impl GpuSph {
     /// submission can hold a whole step. The two differ in `state` only: which of
     /// `Control::wall` (the moving wall at t, or at t + dt) the kernels read.
     fn write_params(&self) {
-        for (buffer, state) in [(&self.buf.params_now, 0), (&self.buf.params, 1)] {
+        for (buffer, state) in [
+            (&self.buf.params_now, state::NOW),
+            (&self.buf.params, state::NEXT),
+            (&self.buf.params_half, state::HALF),
+        ] {
             let p = Params { state, ..self.p };
             self.gpu
                 .queue
@@ -1100,6 +1116,12 @@ impl GpuSph {
     /// Records stage `neighbours` (images, cells, prefix sum, counting sort) and the probe
     /// samples of the new state, all with the "next" parameters.
     fn record_neighbours_and_probes(&self, pass: &mut wgpu::ComputePass) {
+        self.record_neighbours(pass);
+        self.record_probes(pass);
+    }
+
+    /// Records stage `neighbours` alone.
+    fn record_neighbours(&self, pass: &mut wgpu::ComputePass) {
         self.timed(pass, 5, |pass| {
             self.launch(pass, 0, size::FLUID, true);
             self.launch(pass, 1, size::ITEMS, true);
@@ -1108,6 +1130,10 @@ impl GpuSph {
             self.launch(pass, 4, size::CELLS, true);
             self.launch(pass, 5, size::ITEMS, true);
         });
+    }
+
+    /// Records the probe samples of the new state.
+    fn record_probes(&self, pass: &mut wgpu::ComputePass) {
         if !self.probes.is_empty() {
             self.timed(pass, 6, |pass| {
                 self.launch(pass, stage::SAMPLE, size::PROBES, true)
@@ -1130,6 +1156,25 @@ impl GpuSph {
         }
         self.timed(pass, 2, |pass| {
             self.launch(pass, stage::INTERACTIONS, size::ALL, false)
+        });
+    }
+
+    /// Records the staggered integrator's second pass over the drifted state (after stage
+    /// `neighbours`): Adami walls and interactions with the half-step velocity, then stage
+    /// `staggered` advances ρ and e to t + dt (as `SphSolver::step` on the CPU).
+    fn record_staggered(&self, pass: &mut wgpu::ComputePass) {
+        self.timed(pass, 7, |pass| {
+            let half = &self.bind[state::HALF as usize];
+            let mut run = |kernel: usize, size: usize| {
+                pass.set_pipeline(&self.pipelines[kernel]);
+                pass.set_bind_group(0, half, &[]);
+                pass.dispatch_workgroups_indirect(&self.buf.args, 12 * size as u64);
+            };
+            if self.adami {
+                run(stage::WALLS, size::ALL);
+            }
+            run(stage::INTERACTIONS, size::ALL);
+            run(stage::STAGGERED, size::ALL);
         });
     }
 
@@ -1195,6 +1240,7 @@ impl GpuSph {
             true,
             true,
             !self.probes.is_empty(),
+            self.p.staggered == 1,
         ]
     }
 
@@ -1324,6 +1370,7 @@ impl GpuSph {
         self.bind = [
             bind_group(dev, &self.layout, &self.buf.params_now, all),
             bind_group(dev, &self.layout, &self.buf.params, all),
+            bind_group(dev, &self.layout, &self.buf.params_half, all),
         ];
         self.p.image_capacity = capacity;
         tracing::info!(capacity, "sph-gpu: mirror image buffers grown");
@@ -1519,7 +1566,13 @@ impl GpuSph {
                 self.timed(&mut pass, 4, |pass| {
                     self.launch(pass, stage::LEAPFROG, size::ALL, true)
                 });
-                self.record_neighbours_and_probes(&mut pass);
+                if self.p.staggered == 1 {
+                    self.record_neighbours(&mut pass);
+                    self.record_staggered(&mut pass);
+                    self.record_probes(&mut pass);
+                } else {
+                    self.record_neighbours_and_probes(&mut pass);
+                }
                 self.control(&mut pass, stage::RECORD);
             }
         }

@@ -68,6 +68,20 @@ pub struct Params {
     /// (ρ_ref, e_ref, liquid, ρ_ref less the scene medium's); stored density and energy are
     /// deviations from ρ_ref and e_ref (ρ0 and e0, or 0 in the naive formulation).
     pub media: [[f32; 4]; 2 * MAX_MEDIA],
+    /// 1: the staggered integrator (the leapfrog leaves ρ and e; stage `staggered` advances
+    /// them with the rates of the half-step velocity at the drifted positions).
+    pub staggered: u32,
+    pub pad: [u32; 3],
+}
+
+/// `Params::state` values: which state the kernels read.
+pub mod state {
+    /// The state at t (the rates of the step).
+    pub const NOW: u32 = 0;
+    /// The state the leapfrog makes (positions, walls and predicted velocity at t + dt).
+    pub const NEXT: u32 = 1;
+    /// As `NEXT`, with the velocity at t + dt/2 (the staggered integrator's second pass).
+    pub const HALF: u32 = 2;
 }
 
 /// Media a scene may hold on the GPU: the scene's and up to seven of `sph.media`.

@@ -30,7 +30,8 @@ struct Params {
     beta: f32,
     xsph: f32,
     state: u32,          // 0: the state at t (rates); 1: the state the leapfrog makes
-                         // (which of C.wall the kernels read)
+                         // (which of C.wall the kernels read); 2: as 1 with the velocity
+                         // at t + dt/2 (the staggered integrator's second pass)
     p0: f32,             // ambient pressure, shared by every medium
     p_offset: f32,       // added to p' in the momentum equation: 0 (gauge), p0 (absolute)
     n_points: u32,
@@ -62,6 +63,10 @@ struct Params {
     faces_b: array<vec4<f32>, 6>,
     // Two rows per medium (see `fn medium`).
     media: array<vec4<f32>, 16>,
+    staggered: u32,      // 1: the staggered integrator (stage `staggered` advances rho, e)
+    pad0: u32,
+    pad1: u32,
+    pad2: u32,
 };
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -240,7 +245,7 @@ fn sound_speed(m: Medium, rho: f32, p_abs: f32) -> f32 {
 
 // The moving wall in the state the kernel reads (`Control::wall`).
 fn wall() -> vec4<f32> {
-    return C.wall[P.state];
+    return C.wall[min(P.state, 1u)];
 }
 
 // Whether the face on `axis`, its min side (else its max), is the moving wall.
@@ -359,12 +364,19 @@ struct Item {
     image: bool,
 };
 
+// A real particle's velocity as the kernels see it: predicted at the state's time, or at
+// t + dt/2 in the staggered integrator's second pass (state 2).
+fn velocity(i: u32) -> vec3<f32> {
+    if (P.state == 2u) { return vel_half[i].xyz; }
+    return vel_now[i].xyz;
+}
+
 fn item(i: u32) -> Item {
     var it: Item;
     if (i < P.n) {
         it.origin = origin[i].xyz;
         it.disp = disp[i].xyz;
-        it.vel = vel_now[i].xyz;
+        it.vel = velocity(i);
         let t = thermo[i];
         it.rho_s = t.z;
         it.e_s = t.w;
@@ -378,7 +390,7 @@ fn item(i: u32) -> Item {
     let src = img.x;
     it.origin = origin[src].xyz;
     it.disp = disp[src].xyz;
-    it.vel = vel_now[src].xyz;
+    it.vel = velocity(src);
     for (var k = 0u; k < P.n_mirrors; k++) {
         if ((img.y & (1u << k)) == 0u) { continue; }
         let d = axis_of(k);

@@ -181,5 +181,6 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     rates_a[a] = vec4<f32>(acc, drho);
     rates_b[a] = vec4<f32>(xs, de);
     vel_half[a].w = mu_max;
-    atomicAdd(&C.counters[4], visited);
+    // The staggered second pass visits the same pairs again: counted once.
+    if (P.state != 2u) { atomicAdd(&C.counters[4], visited); }
 }

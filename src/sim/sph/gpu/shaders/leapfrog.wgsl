@@ -19,18 +19,21 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     let kick = C.kick;
     let first = C.first == 1u;
     var t = thermo[a];
-    if (first) {
-        t.x = t.z;
-        t.y = t.w;
-    }
     let m = medium(medium_of(a));
-    var de = rb.w;
-    if (m.liquid) { de = 0.0; }
-    t.x = t.x + kick * ra.w;
-    t.y = t.y + kick * de;
-    t.z = t.x + 0.5 * dt * ra.w;
-    t.w = t.y + 0.5 * dt * de;
-    thermo[a] = t;
+    // The staggered integrator leaves rho and e at t: stage `staggered` advances them.
+    if (P.staggered == 0u) {
+        if (first) {
+            t.x = t.z;
+            t.y = t.w;
+        }
+        var de = rb.w;
+        if (m.liquid) { de = 0.0; }
+        t.x = t.x + kick * ra.w;
+        t.y = t.y + kick * de;
+        t.z = t.x + 0.5 * dt * ra.w;
+        t.w = t.y + 0.5 * dt * de;
+        thermo[a] = t;
+    }
     let r = role_of(a);
     var x = disp[a].xyz;
     if (r == 0u) {
@@ -71,4 +74,23 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
             }
         }
     }
+}
+
+// Stage `staggered` (the staggered integrator, as SphSolver::step on the CPU): rho and e go
+// from t to t + dt with the rates the second `interactions` pass found from the velocity at
+// t + dt/2 at the drifted positions; both stored pairs hold the whole-step values.
+@compute @workgroup_size(256)
+fn staggered(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+             @builtin(local_invocation_id) lid: vec3<u32>) {
+    let a = flat_index(wg, nwg, lid);
+    if (a >= P.n) { return; }
+    let m = medium(medium_of(a));
+    var de = rates_b[a].w;
+    if (m.liquid) { de = 0.0; }
+    var t = thermo[a];
+    t.z = t.z + C.dt * rates_a[a].w;
+    t.w = t.w + C.dt * de;
+    t.x = t.z;
+    t.y = t.w;
+    thermo[a] = t;
 }

@@ -86,5 +86,10 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     t.z = rho_s;
     t.w = e_s;
     thermo[w] = t;
-    vel_now[w] = vec4<f32>(v, vel_now[w].w);
+    // The staggered integrator's second pass reads the half-step velocities (`velocity`).
+    if (P.state == 2u) {
+        vel_half[w] = vec4<f32>(v, vel_half[w].w);
+    } else {
+        vel_now[w] = vec4<f32>(v, vel_now[w].w);
+    }
 }
