@@ -544,9 +544,10 @@ fn pulse_2d_figures(scene: &sphonic::scene::Scene, what: &str) {
 fn temperature_gradient_sets_the_speed_of_sound() {
     let text = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
         .unwrap()
-        .replace(
+        .replacen(
             "[[probes]]",
             "[[excitation]]\nkind = \"temperature-gradient\"\naxis = 0\nfrom = 293.15\nto = 393.15\n\n[[probes]]",
+            1,
         );
     let scene = parse(&text);
     let (rec, summary) = run_in_memory(&scene);

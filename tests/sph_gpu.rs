@@ -442,6 +442,35 @@ fn the_staggered_integrator_matches_the_cpu_at_1_pa() {
     }
 }
 
+/// Reference: sph-cpu with the same stabilisation. Measure: worst relative L2 of the probes
+/// of the 1-D piston at 1 Pa over 2060 steps, mirror walls, with δ-SPH (Molteni, δ 0.1) and
+/// with the Riemann pair terms (η 3), each also under the staggered integrator.
+/// Tolerance: 1e-3, as without.
+#[test]
+fn stabilisations_match_the_cpu_at_1_pa() {
+    let Some(_) = gpu() else { return };
+    for (what, lines) in [
+        (
+            "delta-sph",
+            "stabilisation = { kind = \"delta-sph\", delta = 0.1 }",
+        ),
+        ("riemann", "stabilisation = { kind = \"riemann\" }"),
+        (
+            "staggered + delta-sph",
+            "integrator = \"staggered\"\nstabilisation = { kind = \"delta-sph\" }",
+        ),
+    ] {
+        let scene =
+            parse(&piston_1pa_text().replace("kappa = 1.0", &format!("kappa = 1.0\n{lines}")));
+        let g = device::acquire(true).unwrap();
+        let (steps, l2, _, peak) = compare(&scene, g, false);
+        println!(
+            "1-D piston, {what}, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+        );
+        assert!(l2 < 1e-3, "{what}: relative L2 {l2:.3e} ≥ 1e-3");
+    }
+}
+
 /// The backend refuses what it does not run, naming it, instead of running something else.
 #[test]
 fn unported_features_are_refused_by_name() {
@@ -468,9 +497,9 @@ fn unported_features_are_refused_by_name() {
         (
             parse(&text.replace(
                 "kappa = 1.0",
-                "kappa = 1.0\nstabilisation = { kind = \"delta-sph\" }",
+                "kappa = 1.0\nstabilisation = { kind = \"delta-sph\", form = \"antuono\" }",
             )),
-            "sph.stabilisation = \"delta-sph\"",
+            "form = \"antuono\"",
         ),
     ] {
         match sim::build(&scene, Backend::SphGpu) {

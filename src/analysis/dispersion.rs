@@ -273,8 +273,8 @@ fn run_file(
     Ok(point)
 }
 
-/// Writes dispersion.csv, dispersion.json and the charts dispersion-loss and
-/// dispersion-phase-speed into `dir`.
+/// Writes dispersion.csv, dispersion.json and, per dimension D, the charts
+/// dispersion-loss-Dd and dispersion-phase-speed-Dd into `dir`.
 pub fn write(
     dir: &std::path::Path,
     points: &[DispersionPoint],
@@ -314,53 +314,62 @@ pub fn write(
         "plane wave at {frequency} Hz, kappa {kappa}, from 2 to 12 wavelengths; {} ({} threads)",
         machine.cpu, machine.threads
     );
-    let mut keys: Vec<(usize, String)> = Vec::new();
-    for p in points {
-        let key = (p.dims, p.variant.clone());
-        if !keys.contains(&key) {
-            keys.push(key);
+    let mut dims: Vec<usize> = points.iter().map(|p| p.dims).collect();
+    dims.dedup();
+    dims.sort_unstable();
+    dims.dedup();
+    for d in dims {
+        let mut variants: Vec<&str> = Vec::new();
+        for p in points.iter().filter(|p| p.dims == d) {
+            if !variants.contains(&p.variant.as_str()) {
+                variants.push(&p.variant);
+            }
         }
-    }
-    let series = |value: &dyn Fn(&DispersionPoint) -> Option<f64>| -> Vec<Series> {
-        keys.iter()
-            .map(|(dims, variant)| {
-                Series::measured(
-                    format!("{variant}, {dims}-D"),
-                    points
-                        .iter()
-                        .filter(|p| p.dims == *dims && &p.variant == variant)
-                        .filter_map(|p| value(p).map(|v| (p.particles_per_wavelength, v)))
-                        .collect(),
-                )
-            })
-            .filter(|s| !s.points.is_empty())
-            .collect()
-    };
-    let loss = Chart {
-        title: "Loss of a plane wave per wavelength travelled".into(),
-        x_label: "particles per wavelength".into(),
-        y_label: "loss (dB per wavelength; below 0: growth)".into(),
-        x_log: true,
-        y_log: false,
-        series: series(&|p| p.loss_db_per_wavelength),
-        caption: caption.clone(),
-        legend_left: false,
-    };
-    let speed = Chart {
-        title: "Phase-speed error of a plane wave".into(),
-        x_label: "particles per wavelength".into(),
-        y_label: "(c − c0) / c0 (%)".into(),
-        x_log: true,
-        y_log: false,
-        series: series(&|p| p.phase_speed_error.map(|e| 100.0 * e)),
-        caption,
-        legend_left: false,
-    };
-    for (stem, chart) in [("dispersion-loss", loss), ("dispersion-phase-speed", speed)] {
-        if chart.series.is_empty() {
-            continue;
+        let series = |value: &dyn Fn(&DispersionPoint) -> Option<f64>| -> Vec<Series> {
+            variants
+                .iter()
+                .map(|variant| {
+                    Series::measured(
+                        *variant,
+                        points
+                            .iter()
+                            .filter(|p| p.dims == d && p.variant == *variant)
+                            .filter_map(|p| value(p).map(|v| (p.particles_per_wavelength, v)))
+                            .collect(),
+                    )
+                })
+                .filter(|s| !s.points.is_empty())
+                .collect()
+        };
+        let loss = Chart {
+            title: format!("{d}-D: loss of a plane wave per wavelength travelled"),
+            x_label: "particles per wavelength".into(),
+            y_label: "loss (dB per wavelength; below 0: growth)".into(),
+            x_log: true,
+            y_log: false,
+            series: series(&|p| p.loss_db_per_wavelength),
+            caption: caption.clone(),
+            legend_left: false,
+        };
+        let speed = Chart {
+            title: format!("{d}-D: phase-speed error of a plane wave"),
+            x_label: "particles per wavelength".into(),
+            y_label: "(c − c0) / c0 (%)".into(),
+            x_log: true,
+            y_log: false,
+            series: series(&|p| p.phase_speed_error.map(|e| 100.0 * e)),
+            caption: caption.clone(),
+            legend_left: false,
+        };
+        for (stem, chart) in [
+            (format!("dispersion-loss-{d}d"), loss),
+            (format!("dispersion-phase-speed-{d}d"), speed),
+        ] {
+            if chart.series.is_empty() {
+                continue;
+            }
+            written.extend(chart.write(dir, &stem)?);
         }
-        written.extend(chart.write(dir, stem)?);
     }
     Ok(written)
 }

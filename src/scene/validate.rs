@@ -1145,8 +1145,8 @@ fn check_fdtd(
 
 /// The growth of the acoustic energy that the thesis' leapfrog (rates at t from values
 /// predicted with the previous step's rates) gives grid-scale sound without viscosity
-/// (α = 0), over `steps` steps at Courant number `courant` = c0 dt / h, in 2-D and 3-D (None:
-/// 1-D, where it stays level, or α > 0). A fit to measurements (tests/sph_cpu.rs
+/// (α = 0), over `steps` steps at Courant number `courant` = c0 dt / h (None with α > 0).
+/// In 2-D and 3-D a fit to measurements (tests/sph_cpu.rs
 /// `the_thesis_leapfrog_grows_inviscid_sound_in_2d`; cubic spline, κ 1.3, closed boxes):
 /// per step 1.73e-3 (2-D) and 4.1e-3 (3-D) at 0.3, falling as courant^6.5 (×1.08 over
 /// 4000 steps at 0.15; κ 1 and 2, at 0.39 and 0.195, within ×2 of the fit).

@@ -25,7 +25,7 @@ pub mod params;
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
 use super::{Setup, SphSolver, face_of};
 use crate::scene::{
-    DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
+    DeltaForm, DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
 };
 use crate::sim::motion::Motion;
 use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
@@ -196,14 +196,16 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
     if setup.bodies > 0 {
         return Some("rigid bodies are not ported to sph-gpu yet; use sph-cpu".into());
     }
-    if let Some(name) = match setup.stabilisation {
-        Stabilisation::None => None,
-        Stabilisation::DeltaSph { .. } => Some("delta-sph"),
-        Stabilisation::Riemann { .. } => Some("riemann"),
-    } {
-        return Some(format!(
-            "sph.stabilisation = \"{name}\" is not ported to sph-gpu yet; use sph-cpu"
-        ));
+    if let Stabilisation::DeltaSph {
+        form: DeltaForm::Antuono,
+        ..
+    } = setup.stabilisation
+    {
+        return Some(
+            "sph.stabilisation delta-sph with form = \"antuono\" (the renormalised density \
+             gradients) is not ported to sph-gpu yet; use sph-cpu, or form = \"molteni\""
+                .into(),
+        );
     }
     None
 }
@@ -480,6 +482,25 @@ impl GpuSph {
             },
             media,
             staggered: s.staggered as u32,
+            stabilisation: match s.stabilisation {
+                Stabilisation::None => params::stabilisation::NONE,
+                Stabilisation::DeltaSph { .. } => params::stabilisation::DELTA_SPH,
+                Stabilisation::Riemann { .. } => params::stabilisation::RIEMANN,
+            },
+            stab_a: match s.stabilisation {
+                Stabilisation::DeltaSph { delta, .. } => {
+                    2.0 * delta * s.kernel.smoothing_length * m.sound_speed
+                }
+                Stabilisation::Riemann { eta, .. } => eta,
+                Stabilisation::None => 0.0,
+            } as f32,
+            stab_b: matches!(
+                s.stabilisation,
+                Stabilisation::Riemann {
+                    limit_density: true,
+                    ..
+                }
+            ) as u32,
             ..Params::default()
         };
         if s.mirrors.len() > 6 || s.face_walls.len() > 6 {

@@ -71,7 +71,19 @@ pub struct Params {
     /// 1: the staggered integrator (the leapfrog leaves ρ and e; stage `staggered` advances
     /// them with the rates of the half-step velocity at the drifted positions).
     pub staggered: u32,
-    pub pad: [u32; 3],
+    /// `stabilisation` codes below.
+    pub stabilisation: u32,
+    /// δ-SPH: 2 δ h c0; Riemann: the limiter's η.
+    pub stab_a: f32,
+    /// Riemann: 1 when the density term is limited too.
+    pub stab_b: u32,
+}
+
+/// `Params::stabilisation` codes (`STAB_*` in shaders/common.wgsl).
+pub mod stabilisation {
+    pub const NONE: u32 = 0;
+    pub const DELTA_SPH: u32 = 1;
+    pub const RIEMANN: u32 = 2;
 }
 
 /// `Params::state` values: which state the kernels read.

@@ -64,10 +64,13 @@ struct Params {
     // Two rows per medium (see `fn medium`).
     media: array<vec4<f32>, 16>,
     staggered: u32,      // 1: the staggered integrator (stage `staggered` advances rho, e)
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
+    stabilisation: u32,  // 0 none, 1 delta-SPH (Molteni), 2 Riemann (`STAB_*`)
+    stab_a: f32,         // delta-SPH: 2 delta h c0; Riemann: the limiter's eta
+    stab_b: u32,         // Riemann: 1 when the density term is limited too
 };
+
+const STAB_DELTA: u32 = 1u;
+const STAB_RIEMANN: u32 = 2u;
 
 @group(0) @binding(0) var<uniform> P: Params;
 // Lattice origin (xyz) and mass (w).

@@ -85,11 +85,37 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 acc -= grad * (vb / rhoa * (pa_g + pb_g + 2.0 * P.p_offset) + mb * pi);
                 drho += rhoa * div;
                 de += pa / rhoa * div + 0.5 * mb * pi * vg;
+            } else if (P.stabilisation == STAB_RIEMANN) {
+                // Zhang, Hu & Adams 2017 along e_ab (a towards b), as on the CPU; the
+                // pressure jump from the gauge pressures (no p0 to cancel).
+                let e_ab = rab * (-1.0 / dist);
+                let du = dot(vab, e_ab);
+                let cbar = 0.5 * (ca + sound_speed(mm, rhob, pb));
+                let z = 0.5 * (rhoa + rhob) * cbar;
+                let limiter = min(P.stab_a * max(du, 0.0) / cbar, 1.0);
+                let p_diss = 0.5 * limiter * z * du;
+                var u_diss = (pa_g - pb_g) / (2.0 * z);
+                if (P.stab_b == 1u) { u_diss = u_diss * limiter; }
+                let rel_grad = dot(0.5 * vab - e_ab * u_diss, grad);
+                let k = 2.0 * mb / (rhoa * rhob);
+                let p_star_g = 0.5 * (pa_g + pb_g) + p_diss;
+                acc -= grad * (k * (p_star_g + P.p_offset) + mb * pi);
+                drho += 2.0 * rhoa * (mb / rhob) * rel_grad;
+                de += k * (P.p0 + p_star_g) * rel_grad + 0.5 * mb * pi * vg;
             } else {
                 let inv_rhob2 = 1.0 / (rhob * rhob);
                 acc -= grad * (mb * (pa_m + (pb_g + P.p_offset) * inv_rhob2 + pi));
                 drho += mb * vg;
                 de += 0.5 * mb * (pa_e + pb * inv_rhob2 + pi) * vg;
+            }
+            // delta-SPH (Molteni & Colagrossi 2009) between the fluid and its images only:
+            // a discrete Laplacian of rho, e along the adiabat (de = p / rho^2 d rho).
+            if (P.stabilisation == STAB_DELTA && !boundary
+                && (b < P.n_fluid || (b >= P.n && images[b - P.n].x < P.n_fluid))) {
+                let diff = A.rho_s - B.rho_s;
+                let dd = P.stab_a * diff * dot(rab, grad) / (dist * dist + eta2) * (mb / rhob);
+                drho += dd;
+                de += pa_e * dd;
             }
             if (P.xsph > 0.0) {
                 xs -= vab * (P.xsph * mb / (0.5 * (rhoa + rhob)) * kernel_value(dist));
