@@ -1440,7 +1440,6 @@ impl<const D: usize> SphSolver<D> {
         sum / gamma.max(0.25)
     }
 
-    /// Stage `interactions`: rates of every real particle, gathered over its neighbours.
     /// Stage `density gradients` (δ-SPH in Antuono's form): each fluid particle's
     /// renormalised gradient ⟨∇ρ⟩_a = L_a Σ_b V_b (ρ_b − ρ_a) ∇_a W_ab with
     /// L_a = (Σ_b V_b ∇_a W_ab ⊗ (r_b − r_a))⁻¹ (Antuono et al. 2010), over the fluid and
@@ -1489,6 +1488,7 @@ impl<const D: usize> SphSolver<D> {
         self.all_grad_rho = out;
     }
 
+    /// Stage `interactions`: rates of every real particle, gathered over its neighbours.
     fn interactions(&mut self) {
         if matches!(
             self.stabilisation,
