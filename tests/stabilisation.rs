@@ -388,6 +388,36 @@ fn check_warns_of_a_long_inviscid_1d_run_on_the_thesis_leapfrog() {
     }
 }
 
+/// `check` warns of gauge pressure under a loud rarefaction (measured: a Mach 0.02 sine
+/// piston's fundamental 43 % low at half the shock distance on the staggered integrator)
+/// and not of absolute pressure, which holds it.
+#[test]
+fn check_warns_of_gauge_pressure_under_a_mach_0_02_sine_piston() {
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace(
+            "kind = \"constant\", velocity = 0.01, ramp = 0.0002",
+            "kind = \"sine\", amplitude = 6.86, frequency = 1000",
+        )
+        .replace("[sph]\n", "[sph]\nintegrator = \"staggered\"\n");
+    let gauge = parse(&base);
+    println!("{:?}", gauge.warnings);
+    assert!(
+        gauge
+            .warnings
+            .iter()
+            .any(|w| w.contains("Mach 0.020") && w.contains("absolute")),
+        "{:?}",
+        gauge.warnings
+    );
+    let absolute = parse(&base.replace("[sph]\n", "[sph]\npressure = \"absolute\"\n"));
+    assert!(
+        !absolute.warnings.iter().any(|w| w.contains("Mach")),
+        "{:?}",
+        absolute.warnings
+    );
+}
+
 fn tempfile_dir() -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("sphonic-stabilisation-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

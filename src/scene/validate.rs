@@ -1178,9 +1178,27 @@ fn sph_stability_warnings(
     dims: usize,
     steps: f64,
     stabilised: bool,
+    sound_speed: f64,
 ) {
-    use crate::scene::{Integrator, Stabilisation};
+    use crate::scene::{Integrator, MotionSpec, Stabilisation};
     let inviscid = spec.viscosity.alpha == 0.0;
+    // The piston's largest speed out of the domain (a rarefaction), as a Mach number.
+    let rarefaction = spec.piston.as_ref().map_or(0.0, |p| match &p.motion {
+        MotionSpec::Sine { amplitude, .. } => amplitude.abs(),
+        MotionSpec::Constant { velocity, .. } => (-velocity).max(0.0),
+        MotionSpec::Table { velocity, .. } => velocity.iter().fold(0.0, |m: f64, v| m.max(-v)),
+        MotionSpec::Wav { gain, .. } => gain.abs(),
+    }) / sound_speed;
+    if spec.pressure == PressureMode::Gauge && rarefaction >= 0.0195 {
+        c.warnings.push(format!(
+            "sph.pressure = \"gauge\" with the piston drawing back at Mach {rarefaction:.3}: \
+             measured at Mach 0.02 (a 1 kHz sine piston, 1-D, kappa 1, 40 particles per \
+             wavelength) the fundamental at half the shock distance is 43 % low on the \
+             staggered integrator and 94 % low on the predictor (where p' < 0 the particles \
+             pair up); pressure = \"absolute\" holds it within 0.3 % (second harmonic 14 % \
+             below Fubini's)"
+        ));
+    }
     if inviscid
         && dims >= 2
         && spec.pressure == PressureMode::Absolute
@@ -1653,7 +1671,7 @@ fn check_sph(
             ..
         }
     );
-    sph_stability_warnings(c, spec, dims, steps, stabilised);
+    sph_stability_warnings(c, spec, dims, steps, stabilised, medium.sound_speed);
     if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)
         && growth > 10.0
         && spec.integrator == crate::scene::Integrator::Predictor
