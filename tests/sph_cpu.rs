@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{bundled, crossing, mean_between, parse, run_in_memory};
+use common::{acoustic_energy, bundled, crossing, mean_between, parse, run_in_memory};
 use sphonic::run::Outcome;
 use sphonic::sink::memory::MemorySink;
 
@@ -874,14 +874,6 @@ fn mirrored_first_principle_walls_keep_a_closed_2d_box_passive() {
             );
         }
     }
-}
-
-/// The `/diagnostics` figure `acoustic_energy` (Σ ½ m v² + V p'² / (2 ρ0 c0²)) of a
-/// recorded run, relative to its first record.
-fn acoustic_energy(rec: &MemorySink) -> Vec<f64> {
-    let d = &rec.diagnostics;
-    let e = |k: usize| d[k].figures["acoustic_energy"].as_f64().unwrap();
-    (0..d.len()).map(|k| e(k) / e(0)).collect()
 }
 
 /// Reference: a closed box with viscosity is passive: the energy of its sound can only fall.

@@ -8,11 +8,10 @@
 
 mod common;
 
-use common::{parse, run_in_memory};
+use common::{acoustic_energy, parse, run_in_memory};
 use sphonic::analysis::dispersion::{DispersionCase, run_case};
 use sphonic::run::Outcome;
 use sphonic::sim::Backend;
-use sphonic::sink::memory::MemorySink;
 
 fn plane_wave(variant: &str, ppw: f64) -> sphonic::analysis::dispersion::DispersionPoint {
     let case = DispersionCase {
@@ -107,12 +106,6 @@ diagnostics_rate = {rate}
         duration = steps as f64 * dt,
         rate = 40.0 / (steps as f64 * dt),
     )
-}
-
-fn acoustic_energy(rec: &MemorySink) -> Vec<f64> {
-    let d = &rec.diagnostics;
-    let e = |k: usize| d[k].figures["acoustic_energy"].as_f64().unwrap();
-    (0..d.len()).map(|k| e(k) / e(0)).collect()
 }
 
 /// Reference: a closed tube without viscosity keeps its sound's energy. Measure: the
@@ -362,7 +355,7 @@ fn stabilisation_settings_are_checked_by_field() {
 /// 9482, 20.5 ms), and names the setting that fixes it; with it set, no such warning.
 #[test]
 fn check_warns_of_a_long_inviscid_1d_run_on_the_thesis_leapfrog() {
-    let dir = tempfile_dir();
+    let dir = tempfile::tempdir().unwrap();
     let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
         .unwrap()
         .replace("duration = 0.0045", "duration = 0.058");
@@ -374,7 +367,7 @@ fn check_warns_of_a_long_inviscid_1d_run_on_the_thesis_leapfrog() {
             false,
         ),
     ] {
-        let path = dir.join(format!("{name}.toml"));
+        let path = dir.path().join(format!("{name}.toml"));
         std::fs::write(&path, text).unwrap();
         let out = common::sphonic().arg("check").arg(&path).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
@@ -416,10 +409,4 @@ fn check_warns_of_gauge_pressure_under_a_mach_0_02_sine_piston() {
         "{:?}",
         absolute.warnings
     );
-}
-
-fn tempfile_dir() -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("sphonic-stabilisation-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }

@@ -16,7 +16,7 @@
 
 use super::study::{run_in_memory, validate_variant};
 use crate::run::Outcome;
-use crate::scene::{Format, SceneFile};
+use crate::scene::Format;
 use crate::sim::Backend;
 
 /// The named settings a dispersion study compares: each is TOML lines for `[sph]`.
@@ -231,15 +231,7 @@ pub fn grid_noise(p: &[f64]) -> f64 {
 pub fn run_case(case: &DispersionCase, backend: Backend) -> Result<DispersionPoint, String> {
     let text = scene_text(case)?;
     let (file, _) = crate::scene::parse_file(&text, Format::Toml).map_err(|e| e.to_string())?;
-    run_file(case, &file, backend)
-}
-
-fn run_file(
-    case: &DispersionCase,
-    file: &SceneFile,
-    backend: Backend,
-) -> Result<DispersionPoint, String> {
-    let scene = validate_variant(file).map_err(|e| format!("{}: {e}", case.variant))?;
+    let scene = validate_variant(&file).map_err(|e| format!("{}: {e}", case.variant))?;
     let (sink, summary) = run_in_memory(&scene, backend).map_err(|e| e.to_string())?;
     let mut point = DispersionPoint {
         dims: case.dims,
@@ -315,7 +307,6 @@ pub fn write(
         machine.cpu, machine.threads
     );
     let mut dims: Vec<usize> = points.iter().map(|p| p.dims).collect();
-    dims.dedup();
     dims.sort_unstable();
     dims.dedup();
     for d in dims {

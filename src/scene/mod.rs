@@ -60,6 +60,17 @@ impl Medium {
         }
     }
 
+    /// Absolute pressure of a state (ρ, e) on the medium's equation of state: the ideal gas
+    /// (Eq. 80) or Tait's (Eq. 81–82; e plays no part).
+    pub fn pressure(&self, rho: f64, e: f64) -> f64 {
+        match self.eos {
+            EosKind::IdealGas => (self.gamma - 1.0) * rho * e,
+            EosKind::Tait => {
+                self.pressure + self.tait_b() * ((rho / self.density).powf(self.gamma) - 1.0)
+            }
+        }
+    }
+
     /// Characteristic impedance Z0 = ρ0 c0, kg/(m² s).
     pub fn impedance(&self) -> f64 {
         self.density * self.sound_speed

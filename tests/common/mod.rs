@@ -173,3 +173,11 @@ diagnostics_rate = 5000
     }
     text
 }
+
+/// The `/diagnostics` figure `acoustic_energy` (Σ ½ m v² + V p'² / (2 ρ0 c0²)) of a
+/// recorded run, relative to its first record.
+pub fn acoustic_energy(rec: &MemorySink) -> Vec<f64> {
+    let d = &rec.diagnostics;
+    let e = |k: usize| d[k].figures["acoustic_energy"].as_f64().unwrap();
+    (0..d.len()).map(|k| e(k) / e(0)).collect()
+}

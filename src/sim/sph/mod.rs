@@ -678,16 +678,6 @@ impl<const D: usize> SphSolver<D> {
             .collect();
         let mut e: Vec<f64> = medium_of.iter().map(|&k| e0_of[k as usize]).collect();
         let mut v = vec![Vector::<D>::zeros(); n];
-        // Absolute pressure of a particle's state on its medium's equation of state.
-        let pressure_of = |k: usize, rho: f64, e: f64| {
-            let mk = &media[k];
-            match mk.eos {
-                EosKind::IdealGas => (mk.gamma - 1.0) * rho * e,
-                EosKind::Tait => {
-                    mk.pressure + mk.tait_b() * ((rho / mk.density).powf(mk.gamma) - 1.0)
-                }
-            }
-        };
         // Excitations superpose: the temperature gradient (validation allows one) sets the
         // background first, whatever the order in the file; pulses then add their pressure
         // adiabatically to each particle's state, so a pulse rides on the gradient.
@@ -716,7 +706,7 @@ impl<const D: usize> SphSolver<D> {
                     for a in 0..n_fluid {
                         let k = medium_of[a] as usize;
                         let r = pos[a] - c;
-                        let before = pressure_of(k, rho[a], e[a]);
+                        let before = media[k].pressure(rho[a], e[a]);
                         let p = before + amplitude * (-r.norm_squared() / (width * width)).exp();
                         // Adiabatic from the particle's state: ρ ∝ p^(1/γ) at its own entropy,
                         // e = p / ((γ−1) ρ); a liquid's density follows its pressure.
@@ -740,7 +730,7 @@ impl<const D: usize> SphSolver<D> {
                         let k = medium_of[a] as usize;
                         let w = ((pos[a][*axis] - lo[*axis]) / extent).clamp(0.0, 1.0);
                         let ratio = (from + (to - from) * w) / reference;
-                        let p = pressure_of(k, rho[a], e[a]);
+                        let p = media[k].pressure(rho[a], e[a]);
                         rho[a] = media[k].density_at(p) / ratio;
                         e[a] = energy_of(k, p, rho[a]);
                     }
@@ -1378,11 +1368,7 @@ impl<const D: usize> SphSolver<D> {
     /// 81).
     #[inline]
     fn eos_pressure(&self, k: u8, rho: f64, e: f64) -> f64 {
-        let m = &self.media[k as usize];
-        match m.eos {
-            EosKind::IdealGas => (m.gamma - 1.0) * rho * e,
-            EosKind::Tait => m.pressure + m.tait_b() * ((rho / m.density).powf(m.gamma) - 1.0),
-        }
+        self.media[k as usize].pressure(rho, e)
     }
 
     /// Speed of sound of medium k at (ρ, p).
@@ -1455,8 +1441,7 @@ impl<const D: usize> SphSolver<D> {
             &self.all_mass,
             &self.ghost_src,
         );
-        let fluid_like =
-            |b: usize| b < n_fluid || (b >= n_real && (ghost_src[b - n_real] as usize) < n_fluid);
+        let fluid_like = |b: usize| fluid_or_image(b, n_fluid, n_real, ghost_src);
         let mut out: Vec<Vector<D>> = (0..n_fluid)
             .into_par_iter()
             .map(|a| {
@@ -1545,8 +1530,7 @@ impl<const D: usize> SphSolver<D> {
         };
         let grad_rho = &self.all_grad_rho;
         // The fluid and its images: what density diffusion couples (a wall has no flux).
-        let fluid_like =
-            |b: usize| b < n_fluid || (b >= n_real && (ghost_src[b - n_real] as usize) < n_fluid);
+        let fluid_like = |b: usize| fluid_or_image(b, n_fluid, n_real, ghost_src);
         rates.par_iter_mut().enumerate().for_each(|(a, out)| {
             let mut r = Rates::<D>::default();
             // Adami wall particles take their state from the fluid each step: no rates (a
@@ -2146,6 +2130,12 @@ pub(crate) fn collapsed_dt(step: u64, time: f64, dt: f64, nominal: f64) -> SimEr
         location: "whole domain".into(),
         cause: format!("the CFL time step collapsed to {dt:.3e} s (nominal {nominal:.3e} s)"),
     })
+}
+
+/// Whether entry `b` of the interaction set (the `n_real` real particles, then one image per
+/// entry of `ghost_src`) is a fluid particle or the image of one.
+fn fluid_or_image(b: usize, n_fluid: usize, n_real: usize, ghost_src: &[u32]) -> bool {
+    b < n_fluid || (b >= n_real && (ghost_src[b - n_real] as usize) < n_fluid)
 }
 
 pub(crate) fn face_of(axis: usize, min: bool) -> Face {

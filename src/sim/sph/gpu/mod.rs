@@ -1000,8 +1000,14 @@ impl GpuSph {
     /// Records one kernel of a step, its workgroup counts read from the `args` buffer (zero
     /// once a batch has stopped).
     fn launch(&self, pass: &mut wgpu::ComputePass, kernel: usize, size: usize, next: bool) {
+        let state = if next { state::NEXT } else { state::NOW };
+        self.launch_in(pass, kernel, size, state);
+    }
+
+    /// `launch` with the parameters of any `state` (the staggered pass reads `state::HALF`).
+    fn launch_in(&self, pass: &mut wgpu::ComputePass, kernel: usize, size: usize, state: u32) {
         pass.set_pipeline(&self.pipelines[kernel]);
-        pass.set_bind_group(0, &self.bind[next as usize], &[]);
+        pass.set_bind_group(0, &self.bind[state as usize], &[]);
         pass.dispatch_workgroups_indirect(&self.buf.args, 12 * size as u64);
     }
 
@@ -1185,17 +1191,11 @@ impl GpuSph {
     /// `staggered` advances ρ and e to t + dt (as `SphSolver::step` on the CPU).
     fn record_staggered(&self, pass: &mut wgpu::ComputePass) {
         self.timed(pass, 7, |pass| {
-            let half = &self.bind[state::HALF as usize];
-            let mut run = |kernel: usize, size: usize| {
-                pass.set_pipeline(&self.pipelines[kernel]);
-                pass.set_bind_group(0, half, &[]);
-                pass.dispatch_workgroups_indirect(&self.buf.args, 12 * size as u64);
-            };
             if self.adami {
-                run(stage::WALLS, size::ALL);
+                self.launch_in(pass, stage::WALLS, size::ALL, state::HALF);
             }
-            run(stage::INTERACTIONS, size::ALL);
-            run(stage::STAGGERED, size::ALL);
+            self.launch_in(pass, stage::INTERACTIONS, size::ALL, state::HALF);
+            self.launch_in(pass, stage::STAGGERED, size::ALL, state::HALF);
         });
     }
 
