@@ -201,6 +201,60 @@ enum Study {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The stability matrix for long acoustic runs: each variant on each dimension × wall
+    /// model × excitation × level, for 20 transits or 50 periods, classified stable,
+    /// diverged or inaccurate against its reference (docs/studies.md). The files are
+    /// rewritten after every cell, so a stopped study keeps what it measured.
+    Matrix {
+        /// Dimensions, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        dims: Vec<usize>,
+        /// Wall models, comma-separated [default: every particle model].
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "dynamic,mirror,mirror-corner,adami,first-principle-lattice-mirrored"
+        )]
+        walls: Vec<String>,
+        /// Excitations, comma-separated: constant (a piston step), sine-1k, sine-5k, pulse.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "constant,sine-1k,sine-5k,pulse"
+        )]
+        excitations: Vec<String>,
+        /// Levels, comma-separated: linear (1 Pa), loud (Mach 0.02).
+        #[arg(long, value_delimiter = ',', default_value = "linear,loud")]
+        levels: Vec<String>,
+        /// Settings to compare, comma-separated, as for `study dispersion` (joined by +).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "none,staggered,staggered+delta-sph-antuono"
+        )]
+        variants: Vec<String>,
+        /// Lattice spacing of every case, m (3.43 mm: 20 particles per wavelength at 5 kHz).
+        #[arg(long, default_value_t = 0.00343)]
+        spacing: f64,
+        /// kappa = h / spacing.
+        #[arg(long, default_value_t = 1.0)]
+        kappa: f64,
+        /// Tube transits of the constant piston and the pulse.
+        #[arg(long, default_value_t = 20.0)]
+        transits: f64,
+        /// Periods of the sine pistons (20 to 50).
+        #[arg(long, default_value_t = 50.0)]
+        periods: f64,
+        /// Relative L2 error of the sine near the piston above which a cell is inaccurate.
+        #[arg(long, default_value_t = 0.1)]
+        threshold: f64,
+        /// sph-cpu or sph-gpu.
+        #[arg(long, value_enum, default_value = "sph-cpu")]
+        backend: Backend,
+        /// Folder for matrix.{csv,json} and the maps.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Loss (dB per wavelength) and phase-speed error of a plane wave against particles per
     /// wavelength, for each stabilisation: the chart to pick a resolution from.
     Dispersion {
@@ -612,6 +666,88 @@ fn cmd_study(study: Study) -> ExitCode {
                 }
             }
             write_outputs(write(&out, &points, frequency, kappa))
+        }
+        Study::Matrix {
+            dims,
+            walls,
+            excitations,
+            levels,
+            variants,
+            spacing,
+            kappa,
+            transits,
+            periods,
+            threshold,
+            backend,
+            out,
+        } => {
+            use sphonic::analysis::matrix::{MatrixCase, check_case, run_cell, write};
+            let mut cases = Vec::new();
+            for &d in &dims {
+                for w in &walls {
+                    for e in &excitations {
+                        for l in &levels {
+                            for v in &variants {
+                                cases.push(MatrixCase {
+                                    dims: d,
+                                    walls: w.clone(),
+                                    excitation: e.clone(),
+                                    level: l.clone(),
+                                    variant: v.clone(),
+                                    spacing,
+                                    kappa,
+                                    transits,
+                                    periods,
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+            if let Some(e) = cases.iter().find_map(|c| check_case(c).err()) {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            if !(threshold.is_finite() && threshold > 0.0) {
+                eprintln!("error: --threshold must be a positive number, got {threshold}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            eprintln!(
+                "stability matrix: {} cells on {}",
+                cases.len(),
+                backend.as_str()
+            );
+            let mut cells = Vec::new();
+            for (i, case) in cases.iter().enumerate() {
+                match run_cell(case, backend, threshold) {
+                    Ok(cell) => {
+                        eprintln!(
+                            "  [{}/{}] {}-D {} {} {} {}: {} in {:.1} s ({} steps): {}",
+                            i + 1,
+                            cases.len(),
+                            case.dims,
+                            case.walls,
+                            case.excitation,
+                            case.level,
+                            case.variant,
+                            cell.class.name(),
+                            cell.wall_seconds,
+                            cell.steps,
+                            cell.detail
+                        );
+                        cells.push(cell);
+                    }
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(EXIT_USAGE);
+                    }
+                }
+                if let Err(e) = write(&out, &cells) {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_FAILED);
+                }
+            }
+            write_outputs(write(&out, &cells))
         }
     }
 }

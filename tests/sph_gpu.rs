@@ -168,16 +168,24 @@ fn piston_1d_matches_the_cpu_at_1_pa_and_the_naive_form_does_not() {
     );
 }
 
-/// `common::pulse_box_text` over 2000 steps.
+/// Steps of the 2-D and 3-D box comparisons: several transits of the box (the 2-D box is
+/// 40 spacings long, the 3-D one 16; sound crosses 0.39 spacings a step), short enough for
+/// lavapipe, where a 3-D step takes ~0.1 s. The 1-D runs keep their 2000 steps (a float32
+/// error that grows with time shows there first, and they are cheap).
+fn box_steps(dims: usize) -> usize {
+    if dims == 3 { 400 } else { 600 }
+}
+
+/// `common::pulse_box_text` over `box_steps(dims)` steps.
 fn pulse_box(dims: usize, walls: &str) -> Scene {
     parse(&pulse_box_text(dims, walls))
 }
 
 fn pulse_box_text(dims: usize, walls: &str) -> String {
-    common::pulse_box_text(dims, walls, 2000)
+    common::pulse_box_text(dims, walls, box_steps(dims))
 }
 
-/// Reference: sph-cpu. Measure: worst relative L2 of the probes over 2000 steps of a 1 Pa
+/// Reference: sph-cpu. Measure: worst relative L2 of the probes over 600 (2-D) or 400 (3-D) steps of a 1 Pa
 /// pulse in a closed box (α = 0.1), 2-D dynamic walls and 3-D dynamic, corner mirror and
 /// Adami walls. Tolerance: 1e-3.
 #[test]
@@ -195,13 +203,13 @@ fn pulses_in_2d_and_3d_boxes_match_the_cpu_at_1_pa() {
         println!(
             "{dims}-D {walls} pulse, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
         );
-        assert!(steps >= 2000);
+        assert!(steps >= box_steps(dims) as u64);
         assert!(l2 < 1e-3, "{dims}-D {walls}: relative L2 {l2:.3e} ≥ 1e-3");
     }
 }
 
 /// Reference: sph-cpu with summation density (Eq. 63). Measure: worst relative L2 of the
-/// probes at 1 Pa: the 1-D piston (mirror walls, 2060 steps) and 2000 steps of the 2-D
+/// probes at 1 Pa: the 1-D piston (mirror walls, 2060 steps) and 600 or 400 steps of the 2-D
 /// (dynamic walls) and 3-D (corner mirror, Adami walls) pulse boxes. Tolerance: 1e-3. The
 /// GPU sums the change of each pair's kernel since t = 0 (density.wgsl); summing absolute
 /// densities in float32 (the naive form) must miss it on the piston.
@@ -232,7 +240,7 @@ fn summation_density_matches_the_cpu_at_1_pa() {
         println!(
             "{dims}-D {walls} pulse, summation, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
         );
-        assert!(steps >= 2000);
+        assert!(steps >= box_steps(dims) as u64);
         assert!(
             l2 < 1e-3,
             "summation, {dims}-D {walls}: relative L2 {l2:.3e} ≥ 1e-3"
@@ -242,7 +250,7 @@ fn summation_density_matches_the_cpu_at_1_pa() {
 
 /// Reference: sph-cpu. Measure: worst relative L2 of the probes, (a) the bundled
 /// sph-helium-1d (air then helium, a 4 Pa step from a piston, CFL dt from the device, mirror
-/// walls: the step crosses the interface at 0.5 m and reaches both helium probes), (b) 2000
+/// walls: the step crosses the interface at 0.5 m and reaches both helium probes), (b) 600
 /// steps of the 2-D 1 Pa pulse box with helium in its right half (x ≥ 0.12 m, the pulse at
 /// 0.1 m straddling the interface) and Adami walls, whose particles hold the scene's air.
 /// Tolerance: 1e-3, as for one medium. Also: more media than the GPU holds are refused.
@@ -262,8 +270,8 @@ fn several_media_match_the_cpu() {
     let text = pulse_box_text(2, "adami")
         .replace(&format!("dt = {dt_air}\n"), &format!("dt = {dt}\n"))
         .replace(
-            &format!("duration = {}\n", 2000.0 * dt_air),
-            &format!("duration = {}\n", 2000.0 * dt),
+            &format!("duration = {}\n", box_steps(2) as f64 * dt_air),
+            &format!("duration = {}\n", box_steps(2) as f64 * dt),
         )
         .replace("[[excitation]]", &format!("{helium}[[excitation]]"));
     let scene = parse(&text);
@@ -273,7 +281,7 @@ fn several_media_match_the_cpu() {
     println!(
         "2-D pulse across an air-helium interface, Adami walls, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
     );
-    assert!(steps >= 2000);
+    assert!(steps >= box_steps(2) as u64);
     assert!(l2 < 1e-3, "2-D air-helium: relative L2 {l2:.3e} ≥ 1e-3");
 
     let many = std::fs::read_to_string(common::repo("scenes/sph-helium-1d.toml")).unwrap();
@@ -286,7 +294,7 @@ fn several_media_match_the_cpu() {
 }
 
 /// Reference: a closed box of gas at rest stays at rest (the CPU issue's resting-box test).
-/// Measure: max |v| / c0 over 2000 steps, 2-D and 3-D dynamic walls, continuity and
+/// Measure: max |v| / c0 over 600 (2-D) or 400 (3-D) steps, 2-D and 3-D dynamic walls, continuity and
 /// summation density (the density rebuilt from positions every step). Tolerance: 1e-4, as
 /// on the CPU.
 #[test]
@@ -315,7 +323,7 @@ walls = {{ default = "dynamic" }}
 [output]
 diagnostics_rate = 20000
 "#,
-            duration = 2000.0 * dt
+            duration = box_steps(dims) as f64 * dt
         ));
         let mut solver = GpuSph::new(
             &scene,
@@ -348,7 +356,7 @@ diagnostics_rate = 20000
             s.steps
         );
         assert_eq!(s.outcome, Outcome::Succeeded);
-        assert!(s.steps >= 2000);
+        assert!(s.steps >= box_steps(dims) as u64);
         assert!(
             max_v < 1e-4,
             "{dims}-D, {density}: max |v|/c0 = {max_v:.3e} ≥ 1e-4"
@@ -514,7 +522,7 @@ fn unported_features_are_refused_by_name() {
 /// moving: first-principle and first-principle-lattice (each also mirrored), Monaghan, and
 /// Lennard-Jones with viscosity α = 1 (inviscid, the Lennard-Jones piston is chaotic:
 /// sph-cpu against itself with the piston speed changed by 1e-7 differs by L2 1.4).
-/// (b) 2000 steps of the 2-D 1 Pa pulse box with Adami walls but a first-principle y-min
+/// (b) 600 steps of the 2-D 1 Pa pulse box with Adami walls but a first-principle y-min
 /// and a Monaghan y-max face, and with mirrored lattice first-principle walls on every face
 /// (the thesis' form grows a mode in that closed box: `tests/sph_cpu.rs`), and the same in
 /// the 3-D box (the edge and corner tables). Tolerance: 1e-3, as for the particle walls.
@@ -553,7 +561,7 @@ fn face_force_walls_match_the_cpu_at_1_pa() {
     println!(
         "2-D pulse, Adami walls, first-principle y-min, Monaghan y-max, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
     );
-    assert!(steps >= 2000);
+    assert!(steps >= box_steps(2) as u64);
     assert!(l2 < 1e-3, "2-D mixed faces: relative L2 {l2:.3e} ≥ 1e-3");
     // Every face first-principle: only the mirrored form keeps this closed box passive.
     let g = device::acquire(true).unwrap();
@@ -561,7 +569,7 @@ fn face_force_walls_match_the_cpu_at_1_pa() {
     println!(
         "2-D pulse, first-principle-lattice-mirrored walls, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
     );
-    assert!(steps >= 2000);
+    assert!(steps >= box_steps(2) as u64);
     assert!(
         l2 < 1e-3,
         "2-D mirrored first-principle: relative L2 {l2:.3e} ≥ 1e-3"
@@ -573,7 +581,7 @@ fn face_force_walls_match_the_cpu_at_1_pa() {
     println!(
         "3-D pulse, first-principle-lattice-mirrored walls, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
     );
-    assert!(steps >= 2000);
+    assert!(steps >= box_steps(3) as u64);
     assert!(
         l2 < 1e-3,
         "3-D mirrored first-principle: relative L2 {l2:.3e} ≥ 1e-3"
@@ -962,7 +970,7 @@ fn a_device_fault_ends_the_run_as_failed_keeping_what_it_recorded() {
     );
 }
 
-/// Reference: sph-cpu. Measure: the 2-D mirror-walled pulse box at 1 Pa over 2000 steps
+/// Reference: sph-cpu. Measure: the 2-D mirror-walled pulse box at 1 Pa over 600 steps
 /// on a solver whose image buffer starts at 64 images, fewer than the walls need: it grows
 /// (to twice the images needed) and the run goes on; worst relative L2 of the probes.
 /// Tolerance: 1e-3, as for every GPU/CPU comparison.

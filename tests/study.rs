@@ -315,6 +315,85 @@ fn bad_stability_input_is_refused_naming_it() {
     }
 }
 
+/// The stability matrix (issue 17; `sphonic study matrix`, docs/studies.md) on a subset
+/// that fits CI: 1-D, mirror and Adami walls, linear level, the constant piston over 20
+/// transits, the 5 kHz sine over 50 periods and the closed-tube pulse over 20 transits.
+/// References and tolerances are each cell's (src/analysis/matrix.rs): plateaus within
+/// 1 % of n ρ0c0u0 and the top within 2 %; L2 at λ/2 against ρ0c0u(t − x/c0) within 0.1,
+/// loss within 0.5 dB per 10 wavelengths, grid noise within 1 %; acoustic energy within
+/// 1 %. The thesis' leapfrog (none) must fail every cell (measured: the piston diverges at
+/// 26 and 28 ms, the sine's L2 is 6.9 and 3.4, the pulse's energy ×16), the staggered
+/// integrator pass every one (worst: plateau 0.73 %, L2 0.049, energy 0.32 %).
+#[test]
+fn the_stability_matrix_fails_the_thesis_leapfrog_and_passes_the_staggered_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = sphonic()
+        .args([
+            "study",
+            "matrix",
+            "--dims",
+            "1",
+            "--walls",
+            "mirror,adami",
+            "--excitations",
+            "constant,sine-5k,pulse",
+            "--levels",
+            "linear",
+            "--variants",
+            "none,staggered",
+        ])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    println!("{stderr}");
+    assert_eq!(
+        png_size(&dir.path().join("matrix-1d-linear.png")),
+        (1000, 700)
+    );
+    let csv = std::fs::read_to_string(dir.path().join("matrix.csv")).unwrap();
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("matrix.json")).unwrap())
+            .unwrap();
+    let cells = json.as_array().unwrap();
+    assert_eq!(cells.len(), 12);
+    assert_eq!(csv.lines().count(), 13);
+    for c in cells {
+        let (variant, class) = (c["variant"].as_str().unwrap(), c["class"].as_str().unwrap());
+        let what = format!(
+            "{} {} {variant}: {class}: {}",
+            c["walls"], c["excitation"], c["detail"]
+        );
+        match variant {
+            "none" => assert_ne!(class, "stable", "{what}"),
+            _ => assert_eq!(class, "stable", "{what}"),
+        }
+        if variant == "none" && c["excitation"] == "constant" {
+            assert_eq!(class, "diverged", "{what}");
+        }
+    }
+    // Names are checked before anything runs.
+    for (flag, value) in [
+        ("--walls", "glass"),
+        ("--excitations", "sine-2k"),
+        ("--levels", "deafening"),
+        ("--variants", "magic"),
+        ("--periods", "60"),
+    ] {
+        let out = sphonic()
+            .args(["study", "matrix", flag, value])
+            .arg("--out")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flag} {value}: {stderr}");
+        assert!(stderr.contains(flag), "{flag} {value}: {stderr}");
+    }
+}
+
 /// Reference: the analytic 3-D pulse. Measure: `choose` on a 0.64 m FDTD cube for a 2 %
 /// target predicts a spacing from runs at 2 and 1 cm; the chosen scene, run, meets it.
 #[test]

@@ -299,10 +299,24 @@ impl Draw for MapChart {
         ))
         .map_err(e)?;
         let (nx, ny) = (self.x_values.len().max(1), self.y_values.len().max(1));
+        // Row labels at up to 16 px, smaller where many rows share the height, and room
+        // for the longest of them.
+        let row_font = (440 / ny as i32 - 4).clamp(9, 16);
+        let longest = self
+            .y_values
+            .iter()
+            .map(|v| v.chars().count())
+            .max()
+            .unwrap_or(0);
+        let label_area = if self.y_label.is_empty() {
+            20
+        } else {
+            (longest as i32 * row_font * 6 / 10 + 50).clamp(120, 420)
+        };
         let mut chart = ChartBuilder::on(&body)
             .margin(20)
             .x_label_area_size(55)
-            .y_label_area_size(if self.y_label.is_empty() { 20 } else { 120 })
+            .y_label_area_size(label_area)
             .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64)
             .map_err(e)?;
         chart
@@ -356,7 +370,7 @@ impl Draw for MapChart {
                 root.draw(&Text::new(
                     name.clone(),
                     (px - 8, py),
-                    (FAMILY, 16)
+                    (FAMILY, row_font)
                         .into_font()
                         .color(&BLACK)
                         .pos(Pos::new(HPos::Right, VPos::Center)),

@@ -167,7 +167,7 @@ line_rate = {line_rate}
 }
 
 /// Complex amplitude of `signal` at `frequency` over samples in [t0, t1).
-fn amplitude(times: &[f64], signal: &[f64], frequency: f64, t0: f64, t1: f64) -> (f64, f64) {
+pub fn amplitude(times: &[f64], signal: &[f64], frequency: f64, t0: f64, t1: f64) -> (f64, f64) {
     let w = 2.0 * std::f64::consts::PI * frequency;
     let (mut re, mut im, mut n) = (0.0, 0.0, 0usize);
     for (&t, &p) in times.iter().zip(signal) {

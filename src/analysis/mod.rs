@@ -6,6 +6,7 @@
 pub mod chart;
 pub mod choose;
 pub mod dispersion;
+pub mod matrix;
 pub mod reference;
 pub mod report;
 pub mod spectrum;
