@@ -340,14 +340,17 @@ fn thesis_first_principle_walls_in_2d_warn() {
 /// An inviscid SPH run long enough for the thesis' leapfrog to grow its grid-scale sound
 /// (about ×10 in energy by the measured fit) is warned about, naming sph.viscosity.alpha
 /// and what half the step gives; with α = 0.1, in 1-D, at half the step, or with the
-/// staggered integrator, not.
+/// staggered integrator (the default for gases since issue 17), not.
 #[test]
 fn inviscid_runs_the_leapfrog_grows_warn() {
     let text = std::fs::read_to_string(repo("scenes/sph-speaker-room-2d.toml")).unwrap();
     let at = |cfl: &str, alpha: &str| {
         Scene::parse(
             &text
-                .replace("cfl = 0.15", &format!("cfl = {cfl}"))
+                .replace(
+                    "cfl = 0.15",
+                    &format!("cfl = {cfl}\nintegrator = \"predictor\""),
+                )
                 .replace("alpha = 0.0", &format!("alpha = {alpha}")),
             Format::Toml,
         )

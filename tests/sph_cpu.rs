@@ -582,13 +582,29 @@ fn temperature_gradient_sets_the_speed_of_sound() {
 /// 1–3 ms (the plateau), as a fraction of ρ0 c0 u0, with Lennard-Jones, Monaghan
 /// (normal-distance form) and mirror walls. Expect: above 25 % for both repulsive forms (the
 /// failure, pinned: Monaghan's force reaches 2h into the gas, which it compresses by about
-/// ρ ∫R dy ≈ 0.027 ρ0 c0² until the pressure holds it off), below 1 % for mirror walls.
+/// ρ ∫R dy ≈ 0.027 ρ0 c0² until the pressure holds it off), below 1 % for mirror walls,
+/// all on the thesis' predictor leapfrog. On the staggered integrator: Lennard-Jones below
+/// 1 % (measured 0.07 %), Monaghan still above 25 %.
 #[test]
 fn repulsive_walls_make_the_piston_plateau_noisy() {
     let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml")).unwrap();
     let mut noise = Vec::new();
-    for walls in ["lennard-jones", "monaghan", "mirror"] {
-        let scene = parse(&base.replace("default = \"mirror\"", &format!("default = \"{walls}\"")));
+    let mut staggered = Vec::new();
+    for (walls, integrator) in [
+        ("lennard-jones", "predictor"),
+        ("monaghan", "predictor"),
+        ("mirror", "predictor"),
+        ("lennard-jones", "staggered"),
+        ("monaghan", "staggered"),
+    ] {
+        let scene = parse(
+            &base
+                .replace("default = \"mirror\"", &format!("default = \"{walls}\""))
+                .replace(
+                    "[sph]\n",
+                    &format!("[sph]\nintegrator = \"{integrator}\"\n"),
+                ),
+        );
         let (rec, summary) = run_in_memory(&scene);
         assert_eq!(summary.outcome, Outcome::Succeeded, "{walls}");
         let plateau = scene.medium.density * scene.medium.sound_speed * 0.01;
@@ -601,12 +617,29 @@ fn repulsive_walls_make_the_piston_plateau_noisy() {
         let mean = v.iter().sum::<f64>() / v.len() as f64;
         let sd = (v.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
         println!(
-            "piston plateau with {walls} walls: mean {:.4} × ρ0c0u0, noise (sd) {:.2} %",
+            "piston plateau with {walls} walls, {integrator}: mean {:.4} × ρ0c0u0, noise (sd) {:.2} %",
             mean / plateau,
             sd / plateau * 100.0
         );
-        noise.push(sd / plateau);
+        if integrator == "predictor" {
+            noise.push(sd / plateau);
+        } else {
+            staggered.push(sd / plateau);
+        }
     }
+    // On the staggered integrator (the gases' default since issue 17) the Lennard-Jones
+    // wall's kicks no longer ring (measured 0.07 %): the thesis' noise was its leapfrog's;
+    // Monaghan's compression stays.
+    assert!(
+        staggered[0] < 0.01,
+        "Lennard-Jones walls on the staggered integrator: noise {:.2} %",
+        staggered[0] * 100.0
+    );
+    assert!(
+        staggered[1] > 0.25,
+        "Monaghan walls quiet on the staggered integrator ({:.2} %)",
+        staggered[1] * 100.0
+    );
     assert!(
         noise[0] > 0.25,
         "Lennard-Jones walls were quiet ({:.2} %): the thesis' failure no longer shows",
@@ -929,8 +962,9 @@ fn walls_keep_the_acoustic_energy_of_a_closed_box_from_growing() {
 /// per step falls as about dt^6.5); 1-D stays within 1e-3. `check` warns of it.
 #[test]
 fn the_thesis_leapfrog_grows_inviscid_sound_in_2d() {
-    let base =
-        common::pulse_box_text(2, "mirror-corner", 2000).replace("alpha = 0.1", "alpha = 0.0");
+    let base = common::pulse_box_text(2, "mirror-corner", 2000)
+        .replace("alpha = 0.1", "alpha = 0.0")
+        .replace("kappa = 1.3", "kappa = 1.3\nintegrator = \"predictor\"");
     let dt_line = base
         .lines()
         .find(|l| l.starts_with("dt = "))
@@ -945,8 +979,11 @@ fn the_thesis_leapfrog_grows_inviscid_sound_in_2d() {
     let (at_1pa, steps) = growth(&base);
     let (at_01pa, _) = growth(&base.replace("amplitude = 1.0", "amplitude = 0.1"));
     let (half, half_steps) = growth(&base.replace(&dt_line, &format!("dt = {}", dt / 2.0)));
-    let (one_d, one_steps) =
-        growth(&std::fs::read_to_string(common::repo("scenes/sph-pulse-1d.toml")).unwrap());
+    let (one_d, one_steps) = growth(
+        &std::fs::read_to_string(common::repo("scenes/sph-pulse-1d.toml"))
+            .unwrap()
+            .replacen("[sph]\n", "[sph]\nintegrator = \"predictor\"\n", 1),
+    );
     println!(
         "inviscid acoustic energy, end over start: 2-D box 1 Pa × {at_1pa:.3} ({steps} steps), \
          0.1 Pa × {at_01pa:.3}, half dt × {half:.4} ({half_steps} steps); 1-D pulse × {one_d:.5} \

@@ -115,7 +115,7 @@ diagnostics_rate = {rate}
 /// (measured: largest deviation 0.26 %).
 #[test]
 fn staggered_integrator_holds_a_closed_1d_tube_where_the_predictor_diverges() {
-    let (rec, summary) = run_in_memory(&parse(&closed_tube(12_000, "")));
+    let (rec, summary) = run_in_memory(&parse(&closed_tube(12_000, "integrator = \"predictor\"")));
     println!(
         "predictor: {} after {} steps",
         summary.outcome.name(),
@@ -360,7 +360,11 @@ fn check_warns_of_a_long_inviscid_1d_run_on_the_thesis_leapfrog() {
         .unwrap()
         .replace("duration = 0.0045", "duration = 0.058");
     for (name, text, warns) in [
-        ("predictor", base.clone(), true),
+        (
+            "predictor",
+            base.replace("[sph]\n", "[sph]\nintegrator = \"predictor\"\n"),
+            true,
+        ),
         (
             "staggered",
             base.replace("[sph]\n", "[sph]\nintegrator = \"staggered\"\n"),

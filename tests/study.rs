@@ -191,23 +191,36 @@ fn classes(json: &Value) -> Vec<(String, String)> {
 
 /// The thesis' failures, each where the map must show it. Reference: the FDTD twin of each
 /// variant (SPH) or none (lumped). Threshold: relative L2 0.1.
-/// - a CFL number too large (sph-piston-1d at C = 1): diverged, the cause naming the step;
-/// - repulsive-force (Lennard-Jones) walls: inaccurate, while dynamic, mirror and Adami walls
-///   stay below the threshold;
+/// - a CFL number too large (sph-piston-1d at C = 1, the thesis' predictor leapfrog):
+///   diverged, the cause naming the step; the staggered integrator holds it;
+/// - repulsive-force (Lennard-Jones) walls on the predictor: inaccurate, while dynamic,
+///   mirror and Adami walls stay below the threshold;
 /// - masses crossing in the nonlinear lumped model at high amplitude: diverged, "masses
 ///   crossed", while the thesis' 20 m/s runs to the end.
 #[test]
 fn the_stability_map_reproduces_the_thesis_failures() {
-    let (json, _) = stability(&["sph-piston-1d", "--vary", "sph.cfl=0.3,1.0"]);
+    // The thesis' leapfrog (the scenes' default for gases is the staggered one since issue
+    // 17, which holds the piston at C = 1 too: L2 7.5e-3 against the FDTD twin).
+    let (json, _) = stability(&[
+        "sph-piston-1d",
+        "--vary",
+        "sph.cfl=0.3,1.0",
+        "--vary",
+        "sph.integrator=predictor,staggered",
+    ]);
     let c = classes(&json);
     assert_eq!(c[0].0, "stable", "{c:?}");
     assert_eq!(c[1].0, "diverged", "{c:?}");
     assert!(c[1].1.contains("c0 Δt / h = 1.000"), "{}", c[1].1);
+    assert_eq!(c[2].0, "stable", "staggered at C = 0.3: {c:?}");
+    assert_eq!(c[3].0, "stable", "staggered at C = 1: {c:?}");
 
     let (json, _) = stability(&[
         "sph-piston-1d",
         "--vary",
         "sph.walls.default=dynamic,mirror,lennard-jones,adami",
+        "--vary",
+        "sph.integrator=predictor",
     ]);
     let c = classes(&json);
     let got: Vec<&str> = c.iter().map(|x| x.0.as_str()).collect();

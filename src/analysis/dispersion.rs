@@ -21,6 +21,7 @@ use crate::sim::Backend;
 
 /// The named settings a dispersion study compares: each is TOML lines for `[sph]`.
 pub const VARIANTS: [(&str, &str); 8] = [
+    // The thesis' scheme (`variant_lines` names the predictor).
     ("none", ""),
     ("staggered", "integrator = \"staggered\""),
     ("absolute", "pressure = \"absolute\""),
@@ -41,9 +42,12 @@ pub const VARIANTS: [(&str, &str); 8] = [
 ];
 
 /// The `[sph]` lines of a variant name: one of `VARIANTS`, or several joined by `+`
-/// (`staggered+delta-sph-antuono`).
+/// (`staggered+delta-sph-antuono`). Every variant names its integrator: the thesis'
+/// predictor unless `staggered` is among its parts (so `none` is the thesis' scheme
+/// whatever the scenes' default).
 pub fn variant_lines(name: &str) -> Result<String, String> {
     let mut lines = Vec::new();
+    let mut staggered = false;
     for part in name.split('+') {
         let (_, text) = VARIANTS.iter().find(|(n, _)| *n == part).ok_or_else(|| {
             format!(
@@ -51,10 +55,18 @@ pub fn variant_lines(name: &str) -> Result<String, String> {
                 VARIANTS.map(|v| v.0).join(", ")
             )
         })?;
-        if !text.is_empty() {
+        if part == "staggered" {
+            staggered = true;
+        } else if !text.is_empty() {
             lines.push(*text);
         }
     }
+    let integrator = if staggered {
+        "integrator = \"staggered\""
+    } else {
+        "integrator = \"predictor\""
+    };
+    lines.insert(0, integrator);
     Ok(lines.join("\n"))
 }
 

@@ -389,7 +389,8 @@ pub struct SphSpec {
     /// density diffusion (δ-SPH) or a Riemann solver in the pair terms. Beyond the thesis.
     #[serde(default, skip_serializing_if = "Stabilisation::is_none")]
     pub stabilisation: Stabilisation,
-    /// Time integration: the thesis' predictor leapfrog or the staggered one.
+    /// Time integration: the staggered leapfrog (the default for gases) or the thesis'
+    /// predictor (the default for liquids).
     #[serde(default)]
     pub integrator: Integrator,
     /// Fixed time step, s. Without it, dt follows the CFL condition (Eq. 88–89).
@@ -663,11 +664,16 @@ pub enum DensityMode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Integrator {
+    /// `staggered` for a gas, `predictor` where any medium is a Tait liquid (the free-surface
+    /// flows the thesis ran, and the DualSPHysics comparison, on its leapfrog). Validation
+    /// resolves it: a scene's recorded copy names the integrator that ran.
+    #[default]
+    Auto,
     /// The thesis' leapfrog (Eq. 85–87): velocity, density and energy at half steps, the
     /// rates at t taking values predicted with the previous step's rates. One pass over the
     /// neighbours per step; without viscosity weakly unstable in 2-D and 3-D (a closed 2-D
-    /// box's acoustic energy ×32 in 2000 steps at c0 dt/h = 0.3).
-    #[default]
+    /// box's acoustic energy ×32 in 2000 steps at c0 dt/h = 0.3) and, later, in 1-D (a
+    /// closed tube diverges by step 9202; the bundled piston at 20.5 ms).
     Predictor,
     /// Density and energy at whole steps with the positions, velocity at half steps (the
     /// staggering of a Yee grid): the force at t from ρ(t), e(t), the velocity kicked to

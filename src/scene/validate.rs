@@ -73,6 +73,7 @@ impl Checker {
 
 /// Validates a parsed scene. `fallback_name` names it when the file does not.
 pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<FieldError>> {
+    let file = resolve_integrator(file);
     let mut c = Checker::default();
     if file.version != SCENE_VERSION {
         c.err(
@@ -1169,6 +1170,71 @@ pub fn inviscid_growth(dims: usize, alpha: f64, courant: f64, steps: f64) -> Opt
     Some(exponent.exp())
 }
 
+/// A sine-driven mirror-type piston face in 1-D at κ ≤ 1.15 on the staggered integrator
+/// without a density diffusion, for more than 20 periods: measured to grow grid noise next
+/// to the piston (docs/studies.md: the bundled tube at 2 kHz, 1 cm/s for 25 ms, 14.4 Pa
+/// where the standing wave is 8.6; `sphonic study matrix`: 1 kHz at 100 particles per
+/// wavelength, 0.75 dB per 10 wavelengths lost to it over 50 periods), which Antuono's
+/// δ-SPH removes (8.61 Pa; 0.001 dB).
+fn driven_mirror_warning(
+    c: &mut Checker,
+    spec: &SphSpec,
+    dims: usize,
+    duration: f64,
+    stabilised: bool,
+) {
+    use crate::scene::{Integrator, MotionSpec};
+    let Some(piston) = &spec.piston else { return };
+    let MotionSpec::Sine { frequency, .. } = &piston.motion else {
+        return;
+    };
+    let mirror = matches!(
+        spec.walls.model(piston.face),
+        WallModel::Mirror | WallModel::MirrorNoSlip | WallModel::MirrorCorner
+    );
+    let periods = duration * frequency;
+    if dims == 1
+        && mirror
+        && spec.kappa <= 1.15
+        && spec.integrator == Integrator::Staggered
+        && !stabilised
+        && periods > 20.0
+    {
+        c.warnings.push(format!(
+            "a sine piston on a mirror wall in 1-D at kappa {} for {periods:.0} periods: \
+             measured to grow grid noise next to the piston on the staggered integrator (the \
+             bundled tube at 2 kHz, 1 cm/s for 25 ms: 14.4 Pa where 8.6 Pa is right; 1 kHz at \
+             100 particles per wavelength: 0.75 dB per 10 wavelengths lost over 50 periods); \
+             sph.stabilisation = {{ kind = \"delta-sph\", delta = 0.1, form = \"antuono\" }} \
+             holds both (8.61 Pa, 0.001 dB), or use adami walls",
+            spec.kappa
+        ));
+    }
+}
+
+/// `sph.integrator = "auto"` made concrete: the staggered leapfrog for gases (measured to
+/// hold where the thesis' predictor diverges: `sphonic study matrix`, docs/studies.md), the
+/// predictor where any medium is a Tait liquid.
+fn resolve_integrator(mut file: SceneFile) -> SceneFile {
+    use crate::scene::{Integrator, MediumSpec};
+    let tait = |m: &MediumSpec| matches!(m, MediumSpec::Tait { .. });
+    let liquid = tait(&file.medium)
+        || file
+            .sph
+            .as_ref()
+            .is_some_and(|s| s.media.iter().any(|r| tait(&r.medium)));
+    if let Some(sph) = file.sph.as_mut()
+        && sph.integrator == Integrator::Auto
+    {
+        sph.integrator = if liquid {
+            Integrator::Predictor
+        } else {
+            Integrator::Staggered
+        };
+    }
+    file
+}
+
 /// Warnings for settings the stability runs of issue 17 measured to fail within a scene's
 /// duration (docs/studies.md, "Stabilisation"): each names the measurement and the setting
 /// that fixes it. `stabilised`: a density-diffusing stabilisation is on.
@@ -1672,6 +1738,7 @@ fn check_sph(
         }
     );
     sph_stability_warnings(c, spec, dims, steps, stabilised, medium.sound_speed);
+    driven_mirror_warning(c, spec, dims, file.duration, stabilised);
     if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)
         && growth > 10.0
         && spec.integrator == crate::scene::Integrator::Predictor

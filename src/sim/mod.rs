@@ -287,7 +287,15 @@ pub fn estimate(scene: &Scene) -> CostEstimate {
         Method::Sph => {
             let p = scene.sph.as_ref().expect("validated SPH scene");
             let steps = (scene.duration() / p.dt).ceil() as u64;
-            let rate = sph::ESTIMATED_PARTICLE_STEPS_PER_SECOND[p.dims - 1];
+            // The staggered integrator's second neighbour pass: x1.79 per step (2-D box,
+            // alternating runs, docs/studies.md "Cost").
+            let staggered = scene
+                .file
+                .sph
+                .as_ref()
+                .is_some_and(|s| s.integrator == crate::scene::Integrator::Staggered);
+            let rate = sph::ESTIMATED_PARTICLE_STEPS_PER_SECOND[p.dims - 1]
+                / if staggered { 1.79 } else { 1.0 };
             CostEstimate {
                 method: "sph",
                 elements: p.max_particles,
