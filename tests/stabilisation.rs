@@ -414,3 +414,48 @@ fn check_warns_of_gauge_pressure_under_a_mach_0_02_sine_piston() {
         absolute.warnings
     );
 }
+
+/// `check` warns of a sine-driven mirror piston face in 1-D at κ 1 on the staggered
+/// integrator for more than 20 periods (the stability matrix: 0.75 dB per 10 wavelengths
+/// lost to grid noise at the driven wall over 50 periods of 1 kHz, where Adami walls and
+/// Antuono's δ-SPH hold), naming the fix; not with Adami walls, with the δ-SPH, or for a
+/// run of a few periods.
+#[test]
+fn check_warns_of_a_long_sine_on_a_driven_mirror_wall_in_1d() {
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace(
+            "kind = \"constant\", velocity = 0.01, ramp = 0.0002",
+            "kind = \"sine\", amplitude = 0.01, frequency = 1000",
+        )
+        .replace("duration = 0.0045", "duration = 0.025");
+    let warnings = |text: &str| parse(text).warnings;
+    let warned = warnings(&base);
+    println!("{warned:?}");
+    assert_eq!(warned.len(), 1, "{warned:?}");
+    assert!(
+        warned[0].contains("25 periods") && warned[0].contains("antuono"),
+        "{}",
+        warned[0]
+    );
+    for (what, text) in [
+        (
+            "adami",
+            base.replace("default = \"mirror\"", "default = \"adami\""),
+        ),
+        (
+            "antuono",
+            base.replace(
+                "[sph]\n",
+                "[sph]\nstabilisation = { kind = \"delta-sph\", form = \"antuono\" }\n",
+            ),
+        ),
+        (
+            "4.5 periods",
+            base.replace("duration = 0.025", "duration = 0.0045"),
+        ),
+    ] {
+        let w = warnings(&text);
+        assert!(w.is_empty(), "{what}: {w:?}");
+    }
+}
