@@ -348,7 +348,7 @@ fn inviscid_runs_the_leapfrog_grows_warn() {
         Scene::parse(
             &text
                 .replace(
-                    "cfl = 0.15",
+                    "cfl = 0.3",
                     &format!("cfl = {cfl}\nintegrator = \"predictor\""),
                 )
                 .replace("alpha = 0.0", &format!("alpha = {alpha}")),
@@ -369,7 +369,7 @@ fn inviscid_runs_the_leapfrog_grows_warn() {
     assert!(at("0.15", "0.0").is_empty(), "{:?}", at("0.15", "0.0"));
     assert!(at("0.3", "0.1").is_empty(), "{:?}", at("0.3", "0.1"));
     let staggered = Scene::parse(
-        &text.replace("cfl = 0.15", "cfl = 0.3\nintegrator = \"staggered\""),
+        &text.replace("cfl = 0.3", "cfl = 0.3\nintegrator = \"staggered\""),
         Format::Toml,
     )
     .unwrap();
