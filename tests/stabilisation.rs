@@ -459,3 +459,42 @@ fn check_warns_of_a_long_sine_on_a_driven_mirror_wall_in_1d() {
         assert!(w.is_empty(), "{what}: {w:?}");
     }
 }
+
+/// `check` warns of side walls other than mirror-corner along a piston's 2-D duct run for
+/// 10 transits or more (the 2-D stability matrix: a 1 Pa step over 20 transits in a tube
+/// four spacings across, Adami side walls: worst plateau 1.4 %, top +23 %), naming the
+/// face, the model and the fix; with mirror-corner walls, or for two transits, not.
+#[test]
+fn check_warns_of_duct_side_walls_that_miss_the_staircase() {
+    use sphonic::analysis::matrix::{MatrixCase, scene_text};
+    let case = |walls: &str, transits: f64| MatrixCase {
+        dims: 2,
+        walls: walls.into(),
+        excitation: "constant".into(),
+        level: "linear".into(),
+        variant: "staggered".into(),
+        spacing: 0.00343,
+        kappa: 1.0,
+        transits,
+        periods: 50.0,
+    };
+    let warnings = |walls: &str, transits: f64| {
+        parse(&scene_text(&case(walls, transits)).unwrap())
+            .warnings
+            .into_iter()
+            .filter(|w| w.contains("side walls"))
+            .collect::<Vec<_>>()
+    };
+    let adami = warnings("adami", 20.0);
+    println!("{adami:?}");
+    assert_eq!(adami.len(), 1, "{adami:?}");
+    assert!(
+        adami[0].starts_with("sph.walls.y-min: adami")
+            && adami[0].contains("20 transits")
+            && adami[0].contains("mirror-corner"),
+        "{}",
+        adami[0]
+    );
+    assert!(warnings("mirror-corner", 20.0).is_empty());
+    assert!(warnings("adami", 2.0).is_empty());
+}

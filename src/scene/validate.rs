@@ -1217,6 +1217,50 @@ fn driven_mirror_warning(
     }
 }
 
+/// A piston driving a 2-D or 3-D duct for 10 transits or more, on the staggered integrator,
+/// with side walls other than mirror-corner: the 2-D stability matrix (a tube four spacings
+/// across, a 1 Pa step for 20 transits) measured the plateaus and the top of the staircase
+/// off along such side walls, where mirror-corner walls hold them (docs/studies.md).
+fn duct_side_wall_warning(c: &mut Checker, spec: &SphSpec, dims: usize, duration: f64, c0: f64) {
+    use crate::scene::Integrator;
+    let Some(piston) = &spec.piston else { return };
+    if dims < 2 || spec.integrator != Integrator::Staggered {
+        return;
+    }
+    let axis = piston.face.axis();
+    let (lo, hi) = (spec.domain.min.coords(), spec.domain.max.coords());
+    let transits = duration * c0 / (hi[axis] - lo[axis]).abs().max(f64::MIN_POSITIVE);
+    if transits < 10.0 {
+        return;
+    }
+    let measured = |m: WallModel| match m {
+        WallModel::Mirror | WallModel::MirrorNoSlip => Some("12 % and +47 %"),
+        WallModel::Adami => Some("1.4 % and +23 %"),
+        WallModel::FirstPrincipleLatticeMirrored | WallModel::FirstPrincipleMirrored => {
+            Some("1.2 % and +27 %")
+        }
+        WallModel::Dynamic => Some("25 % and +55 %"),
+        _ => None,
+    };
+    for face in Face::ALL
+        .iter()
+        .filter(|f| f.axis() < dims && f.axis() != axis)
+    {
+        let model = spec.walls.model(*face);
+        if let Some(figures) = measured(model) {
+            c.warnings.push(format!(
+                "sph.walls.{}: {} side walls along a piston's duct for {transits:.0} transits: \
+                 measured (a 2-D tube four spacings across, a 1 Pa step over 20 transits, \
+                 staggered integrator) the worst plateau and the staircase's top off by \
+                 {figures}; mirror-corner side walls hold them within 0.72 % and +1.2 %",
+                face.name(),
+                model.name()
+            ));
+            return;
+        }
+    }
+}
+
 /// `sph.integrator = "auto"` made concrete: the staggered leapfrog for gases (measured to
 /// hold where the thesis' predictor diverges: `sphonic study matrix`, docs/studies.md), the
 /// predictor where any medium is a Tait liquid.
@@ -1744,6 +1788,7 @@ fn check_sph(
     );
     sph_stability_warnings(c, spec, dims, steps, stabilised, medium.sound_speed);
     driven_mirror_warning(c, spec, dims, file.duration, stabilised);
+    duct_side_wall_warning(c, spec, dims, file.duration, c_max);
     if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)
         && growth > 10.0
         && spec.integrator == crate::scene::Integrator::Predictor
