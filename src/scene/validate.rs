@@ -1229,6 +1229,10 @@ fn duct_side_wall_warning(c: &mut Checker, spec: &SphSpec, dims: usize, duration
     }
     let axis = piston.face.axis();
     let (lo, hi) = (spec.domain.min.coords(), spec.domain.max.coords());
+    // A piston face beyond the domain's dimensions is refused elsewhere; never index past it.
+    if axis >= lo.len().min(hi.len()) {
+        return;
+    }
     let transits = duration * c0 / (hi[axis] - lo[axis]).abs().max(f64::MIN_POSITIVE);
     if transits < 10.0 {
         return;
