@@ -10,6 +10,7 @@ mod common;
 
 use common::{acoustic_energy, parse, run_in_memory};
 use sphonic::analysis::dispersion::{DispersionCase, run_case};
+use sphonic::analysis::matrix::plateau;
 use sphonic::run::Outcome;
 use sphonic::sim::Backend;
 
@@ -175,18 +176,11 @@ fn the_bundled_piston_holds_20_transits_on_the_staggered_integrator() {
                 .collect();
             largest = p.iter().fold(largest, |m, x| m.max(x.abs()));
             for n in 1..=20 {
-                let mut near: Vec<f64> = p
-                    .iter()
-                    .map(|x| x / step)
-                    .filter(|q| (q - n as f64).abs() < 0.3)
-                    .collect();
-                if near.len() < 20 {
+                let Some(err) = plateau(&p, n as f64 * step, step) else {
                     continue;
-                }
-                near.sort_by(f64::total_cmp);
-                let err = (near[near.len() / 2] / n as f64 - 1.0).abs();
-                if err > worst {
-                    (worst, worst_at) = (err, n);
+                };
+                if err.abs() > worst {
+                    (worst, worst_at) = (err.abs(), n);
                 }
             }
         }

@@ -21,7 +21,7 @@ use crate::sim::Backend;
 
 /// The named settings a dispersion study compares: each is TOML lines for `[sph]`.
 pub const VARIANTS: [(&str, &str); 8] = [
-    // The thesis' scheme (`variant_lines` names the predictor).
+    // The thesis' scheme (`variant_lines` names the predictor where no part sets one).
     ("none", ""),
     ("staggered", "integrator = \"staggered\""),
     ("absolute", "pressure = \"absolute\""),
@@ -42,12 +42,11 @@ pub const VARIANTS: [(&str, &str); 8] = [
 ];
 
 /// The `[sph]` lines of a variant name: one of `VARIANTS`, or several joined by `+`
-/// (`staggered+delta-sph-antuono`). Every variant names its integrator: the thesis'
-/// predictor unless `staggered` is among its parts (so `none` is the thesis' scheme
-/// whatever the scenes' default).
+/// (`staggered+delta-sph-antuono`). Every variant names its integrator: where none of
+/// its parts sets one, the thesis' predictor (so `none` is the thesis' scheme whatever the
+/// scenes' default).
 pub fn variant_lines(name: &str) -> Result<String, String> {
     let mut lines = Vec::new();
-    let mut staggered = false;
     for part in name.split('+') {
         let (_, text) = VARIANTS.iter().find(|(n, _)| *n == part).ok_or_else(|| {
             format!(
@@ -55,18 +54,13 @@ pub fn variant_lines(name: &str) -> Result<String, String> {
                 VARIANTS.map(|v| v.0).join(", ")
             )
         })?;
-        if part == "staggered" {
-            staggered = true;
-        } else if !text.is_empty() {
+        if !text.is_empty() {
             lines.push(*text);
         }
     }
-    let integrator = if staggered {
-        "integrator = \"staggered\""
-    } else {
-        "integrator = \"predictor\""
-    };
-    lines.insert(0, integrator);
+    if !lines.iter().any(|l| l.starts_with("integrator")) {
+        lines.insert(0, "integrator = \"predictor\"");
+    }
     Ok(lines.join("\n"))
 }
 
@@ -101,8 +95,9 @@ pub struct DispersionPoint {
 }
 
 /// Speed of sound of the scenes' default medium (air at 20 °C, PHYSICS.md §0), m/s.
-fn air_sound_speed() -> f64 {
-    (1.4_f64 * 101_325.0 / 1.204).sqrt()
+pub fn air_sound_speed() -> f64 {
+    use crate::math::air;
+    crate::math::ideal_gas_sound_speed(air::GAMMA, air::PRESSURE, air::DENSITY)
 }
 
 /// The plane-wave scene of a case, as TOML.

@@ -52,14 +52,9 @@ pub const EXCITATIONS: [&str; 4] = ["constant", "sine-1k", "sine-5k", "pulse"];
 /// The amplitudes, by name.
 pub const LEVELS: [&str; 2] = ["linear", "loud"];
 
-/// The scenes' medium (the default air, PHYSICS.md §0).
-const GAMMA: f64 = 1.4;
-const P0: f64 = 101_325.0;
-const RHO0: f64 = 1.204;
-
-fn c0() -> f64 {
-    (GAMMA * P0 / RHO0).sqrt()
-}
+// The scenes' medium: the default air (PHYSICS.md §0).
+use super::dispersion::air_sound_speed as c0;
+use crate::math::air::{DENSITY as RHO0, GAMMA, PRESSURE as P0};
 
 /// One cell's setting.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -346,9 +341,9 @@ pub fn piston_shock_pressure(gamma: f64, p0: f64, rho0: f64, u: f64) -> f64 {
     0.5 * (lo + hi) - p0
 }
 
-/// The median of the samples of `p` within 0.3 `step` of `level`, relative to it; None
-/// with fewer than 20 such samples.
-fn plateau(p: &[f64], level: f64, step: f64) -> Option<f64> {
+/// A plateau of a staircase: the median of the samples of `p` within 0.3 `step` of
+/// `level`, relative to it; None with fewer than 20 such samples.
+pub fn plateau(p: &[f64], level: f64, step: f64) -> Option<f64> {
     let mut near: Vec<f64> = p
         .iter()
         .copied()
