@@ -1072,3 +1072,48 @@ fn the_acoustic_energy_figure_matches_the_cpu() {
         "acoustic energy: GPU/CPU relative difference {worst:.3e} ≥ 1e-3"
     );
 }
+
+/// The GPU worker runs every SPH job on one device (`device::shared`): the second solver
+/// built on it reuses the kernels the first compiled (`SimInfo::kernels_reused`), and the
+/// reuse changes nothing it computes: 50 steps of the 1 Pa piston give bit-identical probe
+/// samples on both. Reference: the first solver. Tolerance: none (equal bits). The set-up
+/// times are printed, not asserted (timing is for benchmarks).
+#[test]
+fn a_second_run_on_the_shared_device_reuses_the_compiled_kernels() {
+    if gpu().is_none() {
+        return;
+    }
+    let scene = piston_1pa();
+    let mut first = sim::build(&scene, Backend::SphGpu).unwrap();
+    let mut second = sim::build(&scene, Backend::SphGpu).unwrap();
+    let (a, b) = (first.info(), second.info());
+    println!(
+        "set-up: first {:.4} s (kernels reused: {:?}), second {:.4} s (kernels reused: {:?})",
+        a.set_up_seconds.unwrap(),
+        a.kernels_reused,
+        b.set_up_seconds.unwrap(),
+        b.kernels_reused
+    );
+    assert_eq!(b.kernels_reused, Some(true));
+    for _ in 0..50 {
+        first.step().unwrap();
+        second.step().unwrap();
+    }
+    let (ha, hb) = (first.health(), second.health());
+    println!(
+        "after 50 steps: max |p'| {:e} and {:e} Pa, kinetic energy {:e} and {:e} J",
+        ha.max_abs_pressure, hb.max_abs_pressure, ha.kinetic_energy, hb.kinetic_energy
+    );
+    assert!(
+        ha.max_abs_pressure > 0.0,
+        "the piston has not moved the gas"
+    );
+    let bits = |h: &sim::Health| -> Vec<u64> {
+        [h.kinetic_energy, h.stored_energy, h.max_abs_pressure]
+            .iter()
+            .chain(h.figures.iter().map(|f| &f.1))
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    assert_eq!(bits(&ha), bits(&hb), "{ha:?} against {hb:?}");
+}

@@ -429,6 +429,8 @@ impl Simulation for Fdtd {
             elements: self.p.len(),
             element_name: "cells",
             dt: self.dt,
+            set_up_seconds: None,
+            kernels_reused: None,
         }
     }
 

@@ -525,6 +525,8 @@ impl Simulation for LumpedModel {
             elements: self.u.len(),
             element_name: "masses",
             dt: self.dt,
+            set_up_seconds: None,
+            kernels_reused: None,
         }
     }
 

@@ -99,6 +99,13 @@ pub struct SimInfo {
     pub element_name: &'static str,
     /// Nominal time step, s.
     pub dt: f64,
+    /// Wall time building the solver took, s, where the solver measures it (SPH).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub set_up_seconds: Option<f64>,
+    /// GPU solvers: whether the device's kernels had been compiled by an earlier run in this
+    /// process (true: reused, so `set_up_seconds` excludes compiling them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kernels_reused: Option<bool>,
 }
 
 /// A solver as the Runner drives it.
@@ -188,7 +195,9 @@ pub fn resolve_backend(method: Method, backend: Backend) -> Result<Backend, Buil
 }
 
 /// Builds the solver for a validated scene. `auto` runs SPH on a hardware GPU when one is
-/// present and the scene is one `sph-gpu` runs, else on `sph-cpu`.
+/// present and the scene is one `sph-gpu` runs, else on `sph-cpu`. GPU runs share the
+/// process's device (`device::shared`), so a second run reuses the kernels the first
+/// compiled.
 pub fn build(scene: &Scene, backend: Backend) -> Result<Box<dyn Simulation>, BuildError> {
     use sph::gpu::{Formulation, GpuSph, device};
     let cpu = |scene: &Scene| -> Box<dyn Simulation> {
@@ -203,7 +212,7 @@ pub fn build(scene: &Scene, backend: Backend) -> Result<Box<dyn Simulation>, Bui
     match resolved {
         Backend::Lumped | Backend::Auto => Ok(Box::new(lumped::LumpedModel::new(scene))),
         Backend::SphCpu if backend == Backend::Auto => {
-            match device::acquire(false)
+            match device::shared(false)
                 .map_err(|e| e.to_string())
                 .and_then(|gpu| GpuSph::new(scene, gpu, Formulation::Perturbation))
             {
@@ -217,7 +226,7 @@ pub fn build(scene: &Scene, backend: Backend) -> Result<Box<dyn Simulation>, Bui
         Backend::SphCpu => Ok(cpu(scene)),
         Backend::Fdtd => Ok(Box::new(fdtd::Fdtd::new(scene))),
         Backend::SphGpu => {
-            let gpu = device::acquire(true).map_err(|e| BuildError::Gpu(e.to_string()))?;
+            let gpu = device::shared(true).map_err(|e| BuildError::Gpu(e.to_string()))?;
             let solver =
                 GpuSph::new(scene, gpu, Formulation::Perturbation).map_err(BuildError::Gpu)?;
             Ok(Box::new(solver))

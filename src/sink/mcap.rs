@@ -473,6 +473,15 @@ impl Sink for McapRecorder {
             format!("{} {}", summary.info.elements, summary.info.element_name),
         );
         put("dt", format!("{:e}", summary.info.dt));
+        if let Some(s) = summary.info.set_up_seconds {
+            put("set_up_s", format!("{s:.6}"));
+        }
+        if let Some(reused) = summary.info.kernels_reused {
+            put(
+                "kernels",
+                if reused { "reused" } else { "compiled" }.to_string(),
+            );
+        }
         put("outcome", summary.outcome.name().to_string());
         put(
             "outcome_detail",

@@ -239,6 +239,8 @@ pub struct SphSolver<const D: usize> {
     wall_impulse: [f64; 3],
     /// The fluid's force on them at the last evaluation, N.
     wall_force: [f64; 3],
+    /// Wall time `new` took, s.
+    set_up_seconds: f64,
 }
 
 /// A face-force wall at one instant.
@@ -439,6 +441,7 @@ impl<const D: usize> SphSolver<D> {
 
     /// Builds the solver for a validated SPH scene, in its initial state.
     pub fn new(scene: &Scene) -> SphSolver<D> {
+        let started = std::time::Instant::now();
         let spec = scene
             .file
             .sph
@@ -921,12 +924,14 @@ impl<const D: usize> SphSolver<D> {
             lj_grid: CellGrid::default(),
             wall_impulse: [0.0; 3],
             wall_force: [0.0; 3],
+            set_up_seconds: 0.0,
         };
         solver.has_adami = solver
             .roles
             .iter()
             .any(|r| matches!(r, Role::Boundary { adami: true, .. }));
         solver.neighbours();
+        solver.set_up_seconds = started.elapsed().as_secs_f64();
         solver
     }
 
@@ -2203,6 +2208,8 @@ impl<const D: usize> Simulation for SphSolver<D> {
             elements: self.pos.len(),
             element_name: "particles",
             dt: self.fixed_dt.unwrap_or(self.nominal_dt),
+            set_up_seconds: Some(self.set_up_seconds),
+            kernels_reused: None,
         }
     }
 

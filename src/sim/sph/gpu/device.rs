@@ -3,14 +3,21 @@
 //! `SPHONIC_ADAPTER=<part of a name>` picks an adapter by name. Otherwise the best hardware
 //! adapter wins (discrete, integrated, virtual); a software adapter (Mesa's lavapipe) is
 //! taken only when asked for by backend name (`sph-gpu`), never by `auto`.
+//!
+//! `shared` keeps one device for the whole process (the service's GPU worker, a study, the
+//! command line), so the kernels compiled for it (`Gpu::pipelines`) serve every run on it;
+//! `acquire` opens a device of its own.
 
-use std::sync::{Arc, Mutex};
+use super::pipelines::Pipelines;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// What `sphonic bench` times stages with, requested where the adapter has it.
 const STAGE_TIMESTAMPS: wgpu::Features =
     wgpu::Features::TIMESTAMP_QUERY.union(wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES);
 
-/// A device to run kernels on.
+/// A device to run kernels on. Clones are the same device, with the same fault and the
+/// same compiled kernels.
+#[derive(Clone)]
 pub struct Gpu {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
@@ -19,9 +26,22 @@ pub struct Gpu {
     /// The first error the device reported outside an error scope (a validation error, out
     /// of memory, the device lost): from then on nothing it computes can be trusted.
     fault: Arc<Mutex<Option<String>>>,
+    /// The SPH kernels compiled for this device, once.
+    pipelines: Arc<OnceLock<Arc<Pipelines>>>,
 }
 
 impl Gpu {
+    /// The SPH kernels for this device, and whether an earlier run had compiled them
+    /// already (false: this call compiled them).
+    pub fn pipelines(&self) -> (Arc<Pipelines>, bool) {
+        let mut compiled = false;
+        let p = self.pipelines.get_or_init(|| {
+            compiled = true;
+            Arc::new(Pipelines::build(&self.device))
+        });
+        (p.clone(), !compiled)
+    }
+
     /// The device's first fault, if it had one.
     pub fn fault(&self) -> Option<String> {
         self.fault
@@ -147,7 +167,26 @@ pub fn acquire(allow_software: bool) -> Result<Gpu, GpuError> {
         info: adapter.get_info(),
         limits,
         fault,
+        pipelines: Arc::default(),
     })
+}
+
+/// The process's device: the one an earlier call opened while it has no fault (and is a
+/// hardware one, unless `allow_software`), else a new one from `acquire`, kept for later
+/// calls. Runs on it share its compiled kernels; a fault (a lost device, an error it
+/// reported) retires it, so a later run gets a fresh device.
+pub fn shared(allow_software: bool) -> Result<Gpu, GpuError> {
+    static SHARED: Mutex<Option<Gpu>> = Mutex::new(None);
+    let mut held = SHARED.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(g) = held.as_ref()
+        && g.fault().is_none()
+        && (allow_software || !g.is_software())
+    {
+        return Ok(g.clone());
+    }
+    let g = acquire(allow_software)?;
+    *held = Some(g.clone());
+    Ok(g)
 }
 
 /// Keeps the first fault.

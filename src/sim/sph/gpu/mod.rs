@@ -8,7 +8,8 @@
 //! device during a run: steps run in batches of up to `BATCH` per submission, the device
 //! choosing dt and stopping the batch itself (`GpuSph::advance`), and the host reads back
 //! each batch's records and probe samples at once (a few kB), diagnostics and snapshots
-//! only when asked.
+//! only when asked. The kernels are compiled once per device (`pipelines`, held by
+//! `device::Gpu`); a run makes only its buffers and bind groups.
 //!
 //! Both solvers start from the same particles: `SphSolver::setup` builds them. What this
 //! backend runs: continuity and summation density, artificial viscosity, energy, ideal gas
@@ -21,6 +22,7 @@
 
 pub mod device;
 pub mod params;
+pub mod pipelines;
 
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
 use super::{Setup, SphSolver, face_of};
@@ -35,6 +37,8 @@ use params::{
     CLOCK_OFFSET, Clock, HISTORY_OFFSET, MAX_MEDIA, N_POINTS_OFFSET, Params, RECORD_BYTES, counter,
     face_model, flag, halt, motion, split_time, state,
 };
+use pipelines::Pipelines;
+use std::sync::Arc;
 use wgpu::util::DeviceExt;
 
 const WG: u32 = 256;
@@ -312,11 +316,15 @@ struct Buffers {
 /// The SPH solver on a GPU.
 pub struct GpuSph {
     gpu: Gpu,
-    pipelines: Vec<wgpu::ComputePipeline>,
+    /// The device's compiled kernels (`Gpu::pipelines`), and whether an earlier run on it
+    /// had compiled them.
+    pipelines: Arc<Pipelines>,
+    pipelines_cached: bool,
+    /// Wall time `new` took, s (compiling the kernels, when it did, included).
+    set_up_seconds: f64,
     /// Bind groups with the parameters of each `state`: before (0) and after (1) the
     /// leapfrog, and after it with the half-step velocity (2).
     bind: [wgpu::BindGroup; 3],
-    layout: wgpu::BindGroupLayout,
     /// Group 1 of stage `control`: the `args` buffer.
     control_bind: wgpu::BindGroup,
     /// Stage timestamps, when `enable_stage_timing` turned them on.
@@ -407,6 +415,7 @@ fn check_fits(gpu: &Gpu, largest: u64, total: u64) -> Result<(), String> {
 impl GpuSph {
     /// Builds the solver for a scene on `gpu`.
     pub fn new(scene: &Scene, gpu: Gpu, formulation: Formulation) -> Result<GpuSph, String> {
+        let started = std::time::Instant::now();
         let s = setup_of(scene);
         if let Some(why) = unsupported(&s) {
             return Err(why);
@@ -663,36 +672,8 @@ impl GpuSph {
             init("face_table", bytemuck::cast_slice(&face_table)),
         ];
         let bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + params_buf.size();
-        let mut entries = vec![wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        }];
-        entries.extend((1..=STORAGE_BINDINGS).map(storage_entry));
-        let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("sph"),
-            entries: &entries,
-        });
-        let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("sph"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        // Stage `control` also writes the indirect dispatch sizes, in a group of their own.
-        let args_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("sph-args"),
-            entries: &[storage_entry(0)],
-        });
-        let control_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("sph-control"),
-            bind_group_layouts: &[Some(&layout), Some(&args_layout)],
-            immediate_size: 0,
-        });
+        let (pipelines, pipelines_cached) = gpu.pipelines();
+        let layout = &pipelines.layout;
         let args = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("args"),
             size: 12 * size::COUNT as u64,
@@ -703,34 +684,12 @@ impl GpuSph {
         });
         let control_bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("sph-args"),
-            layout: &args_layout,
+            layout: &pipelines.args_layout,
             entries: &[wgpu::BindGroupEntry {
                 binding: 0,
                 resource: args.as_entire_binding(),
             }],
         });
-        let pipelines = KERNELS
-            .iter()
-            .map(|(stem, entry, src)| {
-                let pipeline_layout = if *stem == "control" {
-                    &control_layout
-                } else {
-                    &pipeline_layout
-                };
-                let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
-                    label: Some(stem),
-                    source: wgpu::ShaderSource::Wgsl(shader_source(src).into()),
-                });
-                dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some(entry),
-                    layout: Some(pipeline_layout),
-                    module: &module,
-                    entry_point: Some(entry),
-                    compilation_options: Default::default(),
-                    cache: None,
-                })
-            })
-            .collect();
         let params_now = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params-now"),
             contents: bytemuck::bytes_of(&p),
@@ -742,9 +701,9 @@ impl GpuSph {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         let bind = [
-            bind_group(dev, &layout, &params_now, &buffers),
-            bind_group(dev, &layout, &params_buf, &buffers),
-            bind_group(dev, &layout, &params_half, &buffers),
+            bind_group(dev, layout, &params_now, &buffers),
+            bind_group(dev, layout, &params_buf, &buffers),
+            bind_group(dev, layout, &params_half, &buffers),
         ];
         let pick = |i: usize| buffers[i].clone();
         let buf = Buffers {
@@ -771,8 +730,9 @@ impl GpuSph {
         let mut solver = GpuSph {
             gpu,
             pipelines,
+            pipelines_cached,
+            set_up_seconds: 0.0,
             bind,
-            layout,
             control_bind,
             timing: None,
             cached: None,
@@ -810,10 +770,23 @@ impl GpuSph {
         if solver.p.summation == 1 {
             solver.record_rest_sums();
         }
+        solver.set_up_seconds = started.elapsed().as_secs_f64();
+        tracing::info!(
+            seconds = solver.set_up_seconds,
+            kernels_compiled_before = solver.pipelines_cached,
+            compile_seconds = solver.pipelines.build_seconds,
+            "sph-gpu: set up"
+        );
         match solver.fault() {
             Some(f) => Err(f),
             None => Ok(solver),
         }
+    }
+
+    /// Wall time building this solver took, s, and whether the device's kernels were
+    /// compiled already (by an earlier run on the same `Gpu`): then it excludes compiling.
+    pub fn set_up(&self) -> (f64, bool) {
+        (self.set_up_seconds, self.pipelines_cached)
     }
 
     pub fn formulation(&self) -> Formulation {
@@ -992,7 +965,7 @@ impl GpuSph {
     /// after the leapfrog (else those of the state before it).
     fn dispatch(&self, pass: &mut wgpu::ComputePass, kernel: usize, items: u32, next: bool) {
         let (x, y) = groups(items);
-        pass.set_pipeline(&self.pipelines[kernel]);
+        pass.set_pipeline(&self.pipelines.kernels[kernel]);
         pass.set_bind_group(0, &self.bind[next as usize], &[]);
         pass.dispatch_workgroups(x, y, 1);
     }
@@ -1006,14 +979,14 @@ impl GpuSph {
 
     /// `launch` with the parameters of any `state` (the staggered pass reads `state::HALF`).
     fn launch_in(&self, pass: &mut wgpu::ComputePass, kernel: usize, size: usize, state: u32) {
-        pass.set_pipeline(&self.pipelines[kernel]);
+        pass.set_pipeline(&self.pipelines.kernels[kernel]);
         pass.set_bind_group(0, &self.bind[state as usize], &[]);
         pass.dispatch_workgroups_indirect(&self.buf.args, 12 * size as u64);
     }
 
     /// Records stage `control`'s `kernel` (one invocation), the only one that writes `args`.
     fn control(&self, pass: &mut wgpu::ComputePass, kernel: usize) {
-        pass.set_pipeline(&self.pipelines[kernel]);
+        pass.set_pipeline(&self.pipelines.kernels[kernel]);
         pass.set_bind_group(0, &self.bind[1], &[]);
         pass.set_bind_group(1, &self.control_bind, &[]);
         pass.dispatch_workgroups(1, 1, 1);
@@ -1389,9 +1362,9 @@ impl GpuSph {
         all[slot::SORTED] = make("sorted", items);
         self.buf.bytes = self.buf.bytes - old + images + 2 * items;
         self.bind = [
-            bind_group(dev, &self.layout, &self.buf.params_now, all),
-            bind_group(dev, &self.layout, &self.buf.params, all),
-            bind_group(dev, &self.layout, &self.buf.params_half, all),
+            bind_group(dev, &self.pipelines.layout, &self.buf.params_now, all),
+            bind_group(dev, &self.pipelines.layout, &self.buf.params, all),
+            bind_group(dev, &self.pipelines.layout, &self.buf.params_half, all),
         ];
         self.p.image_capacity = capacity;
         tracing::info!(capacity, "sph-gpu: mirror image buffers grown");
@@ -1683,20 +1656,6 @@ impl GpuSph {
     }
 }
 
-/// A read-write storage buffer at `binding`, for compute.
-fn storage_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only: false },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
 fn bind_group(
     dev: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
@@ -1730,6 +1689,8 @@ impl Simulation for GpuSph {
             elements: self.n,
             element_name: "particles",
             dt: self.fixed_dt.unwrap_or(self.nominal_dt),
+            set_up_seconds: Some(self.set_up_seconds),
+            kernels_reused: Some(self.pipelines_cached),
         }
     }
 
