@@ -215,23 +215,13 @@ fn bench_sph_dims<const D: usize>(
     }
     let seconds = start.elapsed().as_secs_f64();
     let after = solver.stage_times();
-    let (particles, fluid) = solver.particle_counts();
+    let counts = solver.particle_counts();
+    let (particles, fluid) = (counts.all, counts.fluid);
     let interactions = (after.interactions_count - before.interactions_count) as f64;
-    let per_step = |a: f64, b: f64| (a - b) * 1e3 / steps as f64;
-    let stage_ms_per_step = [
-        ("walls", per_step(after.walls, before.walls)),
-        ("density", per_step(after.density, before.density)),
-        (
-            "interactions",
-            per_step(after.interactions, before.interactions),
-        ),
-        ("time_step", per_step(after.time_step, before.time_step)),
-        ("leapfrog", per_step(after.leapfrog, before.leapfrog)),
-        ("health", per_step(after.health, before.health)),
-        ("neighbours", per_step(after.neighbours, before.neighbours)),
-    ]
-    .into_iter()
-    .collect();
+    let stage_ms_per_step = after
+        .ms_per_step_since(&before, steps)
+        .into_iter()
+        .collect();
     Ok(SphBench {
         scene: scene.name.clone(),
         backend: "sph-cpu",
@@ -291,7 +281,8 @@ pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<
         stage_ms_per_step.extend(solver.stage_ms_per_step());
     }
     let info = solver.info();
-    let (fluid, particles) = solver.particle_counts();
+    let counts = solver.particle_counts();
+    let (particles, fluid) = (counts.all, counts.fluid);
     let (_, per_particle) = solver.device_bytes();
     Ok(SphBench {
         scene: scene.name.clone(),

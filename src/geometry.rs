@@ -483,34 +483,6 @@ pub enum Shape {
 }
 
 impl Shape {
-    /// The shape a scene's `shape` describes (coordinates as given; 0 past their count).
-    /// A `mesh` shape is read into `triangles` when the scene loads, so here it is an error.
-    pub fn from_spec(spec: &crate::scene::ShapeSpec) -> Result<Shape, String> {
-        use crate::scene::ShapeSpec;
-        let v = |p: &crate::scene::Point| {
-            let c = p.coords();
-            V3::from_fn(|i, _| c.get(i).copied().unwrap_or(0.0))
-        };
-        match spec {
-            ShapeSpec::Box { min, max } => Ok(Shape::Box {
-                lo: v(min),
-                hi: v(max),
-            }),
-            ShapeSpec::Sphere { center, radius } => Ok(Shape::Sphere {
-                center: v(center),
-                radius: *radius,
-            }),
-            ShapeSpec::Triangles {
-                vertices,
-                triangles,
-            } => Mesh::new(vertices, triangles).map(Shape::Mesh),
-            ShapeSpec::Mesh { path, .. } => Err(format!(
-                "the mesh file {path:?} was not read (a scene names files only when loaded \
-                 from a scene file)"
-            )),
-        }
-    }
-
     /// Signed distance to the surface (negative inside) and the outward normal, in `dims`.
     pub fn signed_distance(&self, p: &V3, dims: usize) -> (f64, V3) {
         match self {

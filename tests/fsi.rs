@@ -593,7 +593,7 @@ density = 100
         100.0 * volume
     );
     assert!((ball.mass / (100.0 * volume) - 1.0).abs() < 0.05);
-    let (_, n_fluid) = solver.particle_counts();
+    let n_fluid = solver.particle_counts().fluid;
     assert!(n_fluid > 0);
 
     // Open, inverted, millimetres without a scale, and a text scene naming a file.

@@ -74,6 +74,97 @@ fn every_shader_validates_and_params_match_the_rust_struct() {
     }
 }
 
+/// Reference: the Rust side of every kernel: `pipelines` (the bind group layouts),
+/// `params::WG` and the constants `params::wgsl_constants` writes. Measure: naga's
+/// reflection of each entry point. Each kernel runs `WG` threads per workgroup (stage
+/// `control`: one), and every
+/// resource it uses sits where the pipeline layout puts one of its kind: group 0 binding 0
+/// the uniform `Params`, group 0 bindings 1..=STORAGE_BINDINGS read-write storage, group 1
+/// (stage `control` alone) binding 0 the dispatch sizes. No kernel writes a shared constant
+/// as a literal (`@workgroup_size(256)`, `C.counters[2]`).
+#[test]
+fn every_kernel_binds_what_the_rust_side_lays_out() {
+    use gpu::pipelines::{STORAGE_BINDINGS, groups_of};
+    for (stem, entry, src) in gpu::KERNELS {
+        let text = gpu::shader_source(src);
+        for literal in [
+            "@workgroup_size(256)",
+            "C.counters[0",
+            "C.counters[1",
+            "C.counters[2",
+        ] {
+            assert!(!src.contains(literal), "{stem}.wgsl writes {literal}");
+        }
+        let module = naga::front::wgsl::parse_str(&text).unwrap();
+        let info = naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap();
+        let (index, ep) = module
+            .entry_points
+            .iter()
+            .enumerate()
+            .find(|(_, e)| e.name == entry)
+            .unwrap_or_else(|| panic!("{stem}.wgsl has no entry point {entry}"));
+        // Stage `control` is one thread (the clock and the step's record); every other
+        // kernel a workgroup of `WG`.
+        let threads = if stem == "control" {
+            1
+        } else {
+            gpu::params::WG
+        };
+        assert_eq!(
+            ep.workgroup_size,
+            [threads, 1, 1],
+            "{entry}: workgroup size"
+        );
+        let uses = info.get_entry_point(index);
+        let mut used = Vec::new();
+        for (handle, global) in module.global_variables.iter() {
+            if uses[handle].is_empty() {
+                continue;
+            }
+            let Some(b) = &global.binding else { continue };
+            used.push((b.group, b.binding));
+            let kind = &global.space;
+            match (b.group, b.binding) {
+                (0, 0) => assert_eq!(
+                    *kind,
+                    naga::AddressSpace::Uniform,
+                    "{entry}: @group(0) @binding(0) is not the uniform Params"
+                ),
+                (0, k) => {
+                    assert!(
+                        k <= STORAGE_BINDINGS,
+                        "{entry}: binding {k} is past the layout"
+                    );
+                    assert!(
+                        matches!(kind, naga::AddressSpace::Storage { access } if access.contains(naga::StorageAccess::STORE)),
+                        "{entry}: binding {k} is {kind:?}, the layout's is read-write storage"
+                    );
+                }
+                (1, 0) => {
+                    assert_eq!(
+                        groups_of(stem),
+                        2,
+                        "{entry} uses group 1, which only control has"
+                    );
+                    assert!(
+                        matches!(kind, naga::AddressSpace::Storage { .. }),
+                        "{entry}: group 1 is {kind:?}"
+                    );
+                }
+                (g, k) => panic!("{entry}: @group({g}) @binding({k}) is in no layout"),
+            }
+        }
+        used.sort();
+        println!("{entry}: uses {used:?}");
+        assert!(!used.is_empty(), "{entry} binds nothing");
+    }
+}
+
 /// A device for the tests, or None (skipped) when the machine has no adapter at all.
 fn gpu() -> Option<device::Gpu> {
     // Mesa's loader wants a runtime directory; CI containers often have none.
@@ -332,7 +423,7 @@ diagnostics_rate = 20000
         )
         .unwrap();
         let (bytes, per_particle) = solver.device_bytes();
-        let (fluid, all) = solver.particle_counts();
+        let sphonic::sim::sph::ParticleCounts { fluid, all } = solver.particle_counts();
         println!(
             "{dims}-D box, {density} density: {bytes} bytes of device memory, {per_particle:.1} per particle, {:.1} per fluid particle ({fluid} of {all})",
             bytes as f64 / fluid as f64

@@ -168,8 +168,8 @@ pub fn one_dimensional(file: &SceneFile) -> Result<SceneFile, String> {
         let model = |f: Face| s.walls.model(f);
         s.walls = crate::scene::WallsSpec {
             default: s.walls.default,
-            x_min: Some(model(crate::sim::sph::face_of(axis, true))),
-            x_max: Some(model(crate::sim::sph::face_of(axis, false))),
+            x_min: Some(model(crate::scene::Face::of(axis, true))),
+            x_max: Some(model(crate::scene::Face::of(axis, false))),
             ..Default::default()
         };
         s.gravity.clear();

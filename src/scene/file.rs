@@ -933,6 +933,18 @@ impl Face {
         Face::ZMax,
     ];
 
+    /// The min (`min`) or max face normal to `axis` (0, 1, 2; larger counts as 2).
+    pub fn of(axis: usize, min: bool) -> Face {
+        match (axis, min) {
+            (0, true) => Face::XMin,
+            (0, false) => Face::XMax,
+            (1, true) => Face::YMin,
+            (1, false) => Face::YMax,
+            (_, true) => Face::ZMin,
+            (_, false) => Face::ZMax,
+        }
+    }
+
     /// Coordinate axis the face is normal to.
     pub fn axis(self) -> usize {
         match self {

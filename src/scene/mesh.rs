@@ -5,7 +5,7 @@
 use super::assets::Files;
 use super::error::FieldError;
 use super::file::{SceneFile, ShapeSpec};
-use crate::geometry::{Mesh, V3};
+use crate::geometry::{Mesh, Shape, V3};
 
 /// Replaces every `mesh` shape of `file` by its triangles; each problem names the field.
 pub fn resolve(file: &mut SceneFile, files: Files) -> Vec<FieldError> {
@@ -56,4 +56,33 @@ pub fn resolve(file: &mut SceneFile, files: Files) -> Vec<FieldError> {
         }
     }
     errors
+}
+
+impl ShapeSpec {
+    /// The shape a scene's `shape` describes (coordinates as given; 0 past their count).
+    /// A `mesh` shape is read into `triangles` when the scene loads, so here it is an error.
+    pub fn shape(&self) -> Result<Shape, String> {
+        let v = |p: &super::file::Point| {
+            let c = p.coords();
+            V3::from_fn(|i, _| c.get(i).copied().unwrap_or(0.0))
+        };
+        match self {
+            ShapeSpec::Box { min, max } => Ok(Shape::Box {
+                lo: v(min),
+                hi: v(max),
+            }),
+            ShapeSpec::Sphere { center, radius } => Ok(Shape::Sphere {
+                center: v(center),
+                radius: *radius,
+            }),
+            ShapeSpec::Triangles {
+                vertices,
+                triangles,
+            } => Mesh::new(vertices, triangles).map(Shape::Mesh),
+            ShapeSpec::Mesh { path, .. } => Err(format!(
+                "the mesh file {path:?} was not read (a scene names files only when loaded \
+                 from a scene file)"
+            )),
+        }
+    }
 }

@@ -644,7 +644,7 @@ fn check_body(
                 format!("a triangle mesh is 3-D; this scene is {dims}-D (use a box or sphere)"),
             );
         }
-        ShapeSpec::Triangles { .. } => match Shape::from_spec(&b.shape) {
+        ShapeSpec::Triangles { .. } => match b.shape.shape() {
             Ok(shape) => {
                 let (lo, hi) = shape.bounds(3);
                 let size = hi - lo;
@@ -1750,7 +1750,7 @@ fn check_sph(
     let fluid_and_bodies: f64 = spec
         .bodies
         .iter()
-        .filter_map(|b| crate::geometry::Shape::from_spec(&b.shape).ok())
+        .filter_map(|b| b.shape.shape().ok())
         .map(|s| s.mass_properties(dims).volume / spec.spacing.powi(dims as i32))
         .sum();
     let shell = shell + fluid_and_bodies;

@@ -4,7 +4,7 @@
 
 use super::Shared;
 use super::error::ApiError;
-use super::http::{find_run, query_pairs};
+use super::query::{find_run, query_pairs};
 use axum::body::Body;
 use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};

@@ -4,6 +4,8 @@
 //! hand so that a bad parameter is named in the answer instead of a framework's text.
 
 use super::error::ApiError;
+use super::query::{find_run, int_param, param, query_pairs};
+use super::resource::resource;
 use super::store::{Inserted, ListFilter, NewRun, Queue, RunRow, RunState};
 use super::{Shared, download, ws};
 use crate::scene::{FieldError, Format, Method, Scene, SceneError, bundled};
@@ -19,7 +21,7 @@ use axum::routing::{MethodRouter, get, post};
 use base64::Engine;
 use base64::engine::general_purpose::URL_SAFE_NO_PAD;
 use clap::ValueEnum;
-use serde_json::{Value, json};
+use serde_json::json;
 use std::fmt::Write;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -133,74 +135,6 @@ async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Respo
 
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
-/// Query parameters as pairs; unknown names are refused by name.
-pub fn query_pairs(raw: Option<&str>, allowed: &[&str]) -> Result<Vec<(String, String)>, ApiError> {
-    let pairs: Vec<(String, String)> = serde_urlencoded::from_str(raw.unwrap_or(""))
-        .map_err(|e| ApiError::bad_request("bad-query", format!("malformed query string: {e}")))?;
-    if let Some((k, _)) = pairs.iter().find(|(k, _)| !allowed.contains(&k.as_str())) {
-        return Err(ApiError::bad_request(
-            "bad-query",
-            format!(
-                "unknown query parameter `{k}`; this route takes: {}",
-                if allowed.is_empty() {
-                    "none".to_string()
-                } else {
-                    allowed.join(", ")
-                }
-            ),
-        ));
-    }
-    Ok(pairs)
-}
-
-pub fn param<'a>(pairs: &'a [(String, String)], name: &str) -> Option<&'a str> {
-    pairs
-        .iter()
-        .rev()
-        .find(|(k, _)| k == name)
-        .map(|(_, v)| v.as_str())
-}
-
-/// A query integer within `lo..=hi`, named in the error.
-pub fn int_param(
-    pairs: &[(String, String)],
-    name: &str,
-    lo: u64,
-    hi: u64,
-) -> Result<Option<u64>, ApiError> {
-    let Some(v) = param(pairs, name) else {
-        return Ok(None);
-    };
-    match v.parse::<u64>() {
-        Ok(n) if (lo..=hi).contains(&n) => Ok(Some(n)),
-        _ => Err(ApiError::bad_request(
-            "bad-query",
-            format!("query parameter `{name}` must be an integer in {lo}..={hi}, got `{v}`"),
-        )),
-    }
-}
-
-/// A run id from the path: a UUID, or 400.
-pub fn run_id(raw: &str) -> Result<String, ApiError> {
-    uuid::Uuid::parse_str(raw)
-        .map(|u| u.to_string())
-        .map_err(|_| {
-            ApiError::bad_request(
-                "invalid-id",
-                format!("`{raw}` is not a run id (run ids are UUIDs)"),
-            )
-        })
-}
-
-/// The run with this id, or 400/404.
-pub fn find_run(shared: &Shared, raw: &str) -> Result<RunRow, ApiError> {
-    let id = run_id(raw)?;
-    shared
-        .store
-        .get(&id)?
-        .ok_or_else(|| ApiError::not_found(format!("no run with id {id}")))
 }
 
 /// Reads a scene from a request body: JSON or TOML by Content-Type, sniffed when absent.
@@ -467,73 +401,6 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
             "header `Idempotency-Key` must be 1 to 255 visible ASCII characters",
         )),
     }
-}
-
-fn parse_json(text: Option<&str>) -> Value {
-    text.and_then(|t| serde_json::from_str(t).ok())
-        .unwrap_or(Value::Null)
-}
-
-/// The run resource (see the `Run` schema in api/openapi.yaml).
-pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
-    let active = shared.active(&row.id);
-    let progress = match active
-        .as_ref()
-        .and_then(|a| a.progress.lock().unwrap_or_else(|p| p.into_inner()).clone())
-    {
-        Some(p) => serde_json::to_value(p).expect("progress serialises"),
-        None => parse_json(row.progress.as_deref()),
-    };
-    let (backend, adapter) = match active
-        .as_ref()
-        .and_then(|a| a.backend.lock().unwrap_or_else(|p| p.into_inner()).clone())
-    {
-        Some((b, a)) => (Some(b), Some(a)),
-        None => (row.backend_used.clone(), row.adapter.clone()),
-    };
-    let cancel_requested = active
-        .as_ref()
-        .is_some_and(|a| a.cancel.load(Ordering::Relaxed));
-    let base = format!("/v1/runs/{}", row.id);
-    let mut links = json!({
-        "self": base,
-        "probes": format!("{base}/probes"),
-    });
-    if row.state.is_final() && super::worker::run_file(shared, &row.id).exists() {
-        links["result"] = json!(format!("{base}/result.mcap"));
-    }
-    if !row.state.is_final() {
-        links["cancel"] = json!(format!("{base}/cancel"));
-    }
-    if let Some(r) = &row.retried_as {
-        links["retry"] = json!(format!("/v1/runs/{r}"));
-    }
-    if let Some(r) = &row.retry_of {
-        links["retry_of"] = json!(format!("/v1/runs/{r}"));
-    }
-    Ok(json!({
-        "id": row.id,
-        "scene": row.scene_name,
-        "method": row.method,
-        "backend": row.backend,
-        "backend_used": backend,
-        "adapter": adapter,
-        "queue": row.queue.as_str(),
-        "state": row.state.as_str(),
-        "queue_position": shared.store.queue_position(row)?,
-        "cancel_requested": cancel_requested,
-        "progress": progress,
-        "estimate": parse_json(Some(&row.estimate)),
-        "created_at": row.created_at,
-        "started_at": row.started_at,
-        "finished_at": row.finished_at,
-        "error": row.error,
-        "divergence": parse_json(row.divergence.as_deref()),
-        "summary": parse_json(row.summary.as_deref()),
-        "attempt": row.attempt,
-        "max_attempts": row.max_attempts,
-        "links": links,
-    }))
 }
 
 async fn get_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {

@@ -11,6 +11,8 @@ pub mod bench;
 pub mod download;
 pub mod error;
 pub mod http;
+pub mod query;
+pub mod resource;
 pub mod store;
 pub mod time;
 pub mod worker;

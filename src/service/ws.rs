@@ -17,7 +17,8 @@
 
 use super::Shared;
 use super::error::ApiError;
-use super::http::{find_run, int_param, param, query_pairs, resource};
+use super::query::{find_run, int_param, param, query_pairs};
+use super::resource::resource;
 use super::store::RunRow;
 use crate::sink::live::{Frame, LiveLog};
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, close_code};

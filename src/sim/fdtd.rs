@@ -10,9 +10,8 @@
 //! Walls are rigid (u·n = 0); a piston face imposes u·n = v(t) without moving (the linearised
 //! piston). Each step is two memory-bound passes over the grid, rows split across rayon.
 
-use super::motion::Motion;
+use super::motion::{Motion, face_velocity};
 use super::probe::to3;
-use super::sph::{face_of, face_velocity};
 use super::{
     Divergence, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue, SimError, SimInfo,
     Simulation, StepStats,
@@ -176,7 +175,7 @@ impl Fdtd {
 
     /// Velocity along +axis of the wall at the min or max face of `axis` at time t.
     fn wall_velocity(&self, axis: usize, min: bool, t: f64) -> f64 {
-        face_velocity(self.piston.as_ref(), face_of(axis, min), t)
+        face_velocity(self.piston.as_ref(), Face::of(axis, min), t)
     }
 
     /// u ← u − τ ∇p′ / ρ0 on interior faces; wall faces take their velocity at `t_wall`.

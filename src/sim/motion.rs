@@ -1,6 +1,6 @@
 //! Prescribed motion of a boundary (a piston, a driven tube end): velocity and its integral.
 
-use crate::scene::MotionSpec;
+use crate::scene::{Face, MotionSpec};
 use std::f64::consts::PI;
 
 /// A velocity history v(t), positive into the domain, zero before t = 0, with its exact
@@ -164,6 +164,28 @@ fn locate(time: &[f64], t: f64) -> Located {
     }
     let i = time.partition_point(|&x| x <= t) - 1;
     Located::Inside(i, (t - time[i]) / (time[i + 1] - time[i]))
+}
+
+/// How far a face has moved from rest at t, along its axis (only a piston face moves).
+pub fn face_shift(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
+    match piston {
+        Some((pf, motion)) if *pf == face => {
+            let sign = if face.is_min() { 1.0 } else { -1.0 };
+            sign * motion.displacement(t)
+        }
+        _ => 0.0,
+    }
+}
+
+/// A face's velocity along its axis at t (+ into the domain is +x for a min face).
+pub fn face_velocity(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
+    match piston {
+        Some((pf, motion)) if *pf == face => {
+            let sign = if face.is_min() { 1.0 } else { -1.0 };
+            sign * motion.velocity(t)
+        }
+        _ => 0.0,
+    }
 }
 
 #[cfg(test)]

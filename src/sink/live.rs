@@ -13,7 +13,7 @@
 
 use super::Sink;
 use super::mcap::encode_probe;
-use crate::run::RunStart;
+use super::record::RunStart;
 use crate::sim::ProbeFrame;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock, RwLock};

@@ -17,7 +17,7 @@
 //!   `FLUSH_INTERVAL` of wall time, so a killed process leaves every closed chunk readable.
 
 use super::Sink;
-use crate::run::{Diagnostics, RunStart, RunSummary};
+use super::record::{Diagnostics, RunStart, RunSummary};
 use crate::sim::{BodyState, FieldFrame, LineFrame, ProbeFrame, ProbeValue};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};

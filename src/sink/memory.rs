@@ -1,7 +1,7 @@
 //! A sink that keeps everything in memory: for tests, studies and analysis code.
 
 use super::Sink;
-use crate::run::{Diagnostics, RunSummary};
+use super::record::{Diagnostics, RunSummary};
 use crate::sim::{BodyState, LineFrame, ProbeFrame};
 
 /// Everything a run produced.

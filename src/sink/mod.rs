@@ -7,9 +7,10 @@ pub mod live;
 pub mod mcap;
 pub mod memory;
 pub mod progress;
+pub mod record;
 
-use crate::run::{Diagnostics, Progress, RunStart, RunSummary};
 use crate::sim::{BodyState, FieldFrame, LineFrame, ProbeFrame};
+use record::{Diagnostics, Progress, RunStart, RunSummary};
 
 /// Receives a run's output, in time order.
 pub trait Sink {

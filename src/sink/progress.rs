@@ -2,7 +2,7 @@
 //! a terminal (CI logs and pipes get the summary only).
 
 use super::Sink;
-use crate::run::{Progress, RunSummary};
+use super::record::{Progress, RunSummary};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Resolution of the bar: thousandths of the duration.

@@ -32,8 +32,9 @@ pub(crate) mod body;
 pub mod gpu;
 pub mod kernel;
 pub mod neighbors;
+pub mod stages;
 
-use super::motion::Motion;
+use super::motion::{self, Motion};
 use super::probe::{BodyState, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use crate::scene::{
@@ -44,6 +45,7 @@ use kernel::{EdgeIntegrals, FaceIntegrals, Kernel};
 use nalgebra::SVector;
 use neighbors::CellGrid;
 use rayon::prelude::*;
+pub use stages::{ParticleCounts, Stage, StageTimes};
 
 type Vector<const D: usize> = SVector<f64, D>;
 
@@ -118,20 +120,6 @@ impl<const D: usize> Default for Rates<D> {
             neighbours: 0,
         }
     }
-}
-
-/// Wall time spent in each stage of the step, summed since the solver was built.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct StageTimes {
-    pub walls: f64,
-    pub density: f64,
-    pub interactions: f64,
-    pub time_step: f64,
-    pub leapfrog: f64,
-    pub health: f64,
-    pub neighbours: f64,
-    /// Neighbour pairs visited in `interactions` (each pair counted from both sides).
-    pub interactions_count: u64,
 }
 
 /// The SPH solver in D dimensions.
@@ -434,9 +422,12 @@ impl<const D: usize> SphSolver<D> {
         &self.stage_times
     }
 
-    /// Particles in the run (fluid and boundary) and how many are fluid.
-    pub fn particle_counts(&self) -> (usize, usize) {
-        (self.pos.len(), self.n_fluid)
+    /// Particles in the run.
+    pub fn particle_counts(&self) -> ParticleCounts {
+        ParticleCounts {
+            fluid: self.n_fluid,
+            all: self.pos.len(),
+        }
     }
 
     /// Builds the solver for a validated SPH scene, in its initial state.
@@ -509,7 +500,7 @@ impl<const D: usize> SphSolver<D> {
         let shapes: Vec<crate::geometry::Shape> = spec
             .bodies
             .iter()
-            .map(|b| crate::geometry::Shape::from_spec(&b.shape).expect("a validated shape"))
+            .map(|b| b.shape.shape().expect("a validated shape"))
             .collect();
         let boxes: Vec<(V3, V3)> = shapes
             .iter()
@@ -537,9 +528,9 @@ impl<const D: usize> SphSolver<D> {
             let outside: Vec<Face> = (0..D)
                 .filter_map(|d| {
                     if idx[d] < 0 {
-                        Some(face_of(d, true))
+                        Some(Face::of(d, true))
                     } else if idx[d] >= cells[d] {
-                        Some(face_of(d, false))
+                        Some(Face::of(d, false))
                     } else {
                         None
                     }
@@ -817,7 +808,7 @@ impl<const D: usize> SphSolver<D> {
                 .filter(|&d| {
                     [true, false].iter().any(|&min| {
                         spec.walls
-                            .model(face_of(d, min))
+                            .model(Face::of(d, min))
                             .first_principle()
                             .is_some_and(|fp| fp.lattice || !lattice_only)
                     })
@@ -951,7 +942,10 @@ impl<const D: usize> SphSolver<D> {
                 .map(|r| match r {
                     Role::Fluid => 0,
                     Role::Boundary { adami, piston } => {
-                        1 | (*piston as u32) << 1 | (*adami as u32) << 2
+                        use gpu::params::role;
+                        role::BOUNDARY
+                            | if *piston { role::PISTON } else { 0 }
+                            | if *adami { role::ADAMI } else { 0 }
                     }
                 })
                 .collect(),
@@ -1049,12 +1043,12 @@ impl<const D: usize> SphSolver<D> {
         } else {
             self.hi[d]
         };
-        rest + face_shift(self.piston.as_ref(), face, t)
+        rest + motion::face_shift(self.piston.as_ref(), face, t)
     }
 
     /// Velocity of a face along its axis (+ into the domain is +x for a min face).
     fn face_velocity(&self, face: Face, t: f64) -> f64 {
-        face_velocity(self.piston.as_ref(), face, t)
+        motion::face_velocity(self.piston.as_ref(), face, t)
     }
 
     /// Piston velocity vector at t (zero without a piston).
@@ -1277,7 +1271,7 @@ impl<const D: usize> SphSolver<D> {
         // along +axis (a max face moving in has a negative one).
         let faces: Vec<((f64, f64), (f64, f64))> = (0..D)
             .map(|d| {
-                let (lo, hi) = (face_of(d, true), face_of(d, false));
+                let (lo, hi) = (Face::of(d, true), Face::of(d, false));
                 (
                     (
                         self.face_position(lo, self.time),
@@ -2020,8 +2014,8 @@ impl<const D: usize> SphSolver<D> {
             }
             for d in 0..D {
                 let (lo, hi) = (
-                    self.face_position(face_of(d, true), self.time),
-                    self.face_position(face_of(d, false), self.time),
+                    self.face_position(Face::of(d, true), self.time),
+                    self.face_position(Face::of(d, false), self.time),
                 );
                 if x[d] < lo - support || x[d] > hi + support {
                     return Err(diverged(
@@ -2035,7 +2029,7 @@ impl<const D: usize> SphSolver<D> {
                         a,
                         format!(
                             "the fluid particle penetrated the {} wall",
-                            face_of(d, true).name()
+                            Face::of(d, true).name()
                         ),
                     ));
                 }
@@ -2044,7 +2038,7 @@ impl<const D: usize> SphSolver<D> {
                         a,
                         format!(
                             "the fluid particle penetrated the {} wall",
-                            face_of(d, false).name()
+                            Face::of(d, false).name()
                         ),
                     ));
                 }
@@ -2105,28 +2099,6 @@ impl<const D: usize> SphSolver<D> {
     }
 }
 
-/// How far a face has moved from rest at t, along its axis (only a piston face moves).
-pub(crate) fn face_shift(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
-    match piston {
-        Some((pf, motion)) if *pf == face => {
-            let sign = if face.is_min() { 1.0 } else { -1.0 };
-            sign * motion.displacement(t)
-        }
-        _ => 0.0,
-    }
-}
-
-/// A face's velocity along its axis at t (+ into the domain is +x for a min face).
-pub(crate) fn face_velocity(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
-    match piston {
-        Some((pf, motion)) if *pf == face => {
-            let sign = if face.is_min() { 1.0 } else { -1.0 };
-            sign * motion.velocity(t)
-        }
-        _ => 0.0,
-    }
-}
-
 /// The divergence of a CFL time step that collapsed to `dt` in step `step` (both solvers).
 pub(crate) fn collapsed_dt(step: u64, time: f64, dt: f64, nominal: f64) -> SimError {
     SimError::Diverged(Divergence {
@@ -2141,17 +2113,6 @@ pub(crate) fn collapsed_dt(step: u64, time: f64, dt: f64, nominal: f64) -> SimEr
 /// entry of `ghost_src`) is a fluid particle or the image of one.
 fn fluid_or_image(b: usize, n_fluid: usize, n_real: usize, ghost_src: &[u32]) -> bool {
     b < n_fluid || (b >= n_real && (ghost_src[b - n_real] as usize) < n_fluid)
-}
-
-pub(crate) fn face_of(axis: usize, min: bool) -> Face {
-    match (axis, min) {
-        (0, true) => Face::XMin,
-        (0, false) => Face::XMax,
-        (1, true) => Face::YMin,
-        (1, false) => Face::YMax,
-        (_, true) => Face::ZMin,
-        (_, false) => Face::ZMax,
-    }
 }
 
 fn distinct_axes(axes: impl Iterator<Item = usize>) -> bool {
@@ -2224,33 +2185,33 @@ impl<const D: usize> Simulation for SphSolver<D> {
     /// The step as its list of stages (module docs), each timed for `sphonic bench`.
     fn step(&mut self) -> Result<StepStats, SimError> {
         let mut clock = std::time::Instant::now();
-        let mut lap = |slot: &mut f64| {
+        let mut lap = |times: &mut StageTimes, stage: Stage| {
             let now = std::time::Instant::now();
-            *slot += (now - clock).as_secs_f64();
+            times.add(stage, (now - clock).as_secs_f64());
             clock = now;
         };
         self.refresh_values();
-        lap(&mut self.stage_times.walls);
+        lap(&mut self.stage_times, Stage::Walls);
         if self.density_mode == DensityMode::Summation {
             self.summation_density();
             self.refresh_values();
-            lap(&mut self.stage_times.density);
+            lap(&mut self.stage_times, Stage::Density);
         }
         self.interactions();
         self.lennard_jones_bodies();
         self.body_forces();
-        lap(&mut self.stage_times.interactions);
+        lap(&mut self.stage_times, Stage::Interactions);
         let dt = self.time_step();
-        lap(&mut self.stage_times.time_step);
+        lap(&mut self.stage_times, Stage::TimeStep);
         if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
             return Err(collapsed_dt(self.steps + 1, self.time, dt, self.nominal_dt));
         }
         self.leapfrog(dt);
-        lap(&mut self.stage_times.leapfrog);
+        lap(&mut self.stage_times, Stage::Leapfrog);
         self.check().map_err(SimError::Diverged)?;
-        lap(&mut self.stage_times.health);
+        lap(&mut self.stage_times, Stage::Health);
         self.neighbours();
-        lap(&mut self.stage_times.neighbours);
+        lap(&mut self.stage_times, Stage::Neighbours);
         if self.staggered {
             // Stage `staggered density`: the leapfrog kicked v to t + dt/2 and drifted the
             // positions but left ρ and e at t (the force took them); they go to t + dt with
@@ -2272,7 +2233,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
             }
             self.v_now = v_pred;
             self.values_fresh = false;
-            lap(&mut self.stage_times.interactions);
+            lap(&mut self.stage_times, Stage::Staggered);
         }
         self.stage_times.interactions_count +=
             self.rates.iter().map(|r| r.neighbours as u64).sum::<u64>();

@@ -25,7 +25,7 @@ pub mod params;
 pub mod pipelines;
 
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
-use super::{Setup, SphSolver, face_of};
+use super::{ParticleCounts, Setup, SphSolver, Stage};
 use crate::scene::{
     DeltaForm, DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
 };
@@ -34,14 +34,13 @@ use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use crate::sim::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use device::Gpu;
 use params::{
-    CLOCK_OFFSET, Clock, HISTORY_OFFSET, MAX_MEDIA, N_POINTS_OFFSET, Params, RECORD_BYTES, counter,
-    face_model, flag, halt, motion, split_time, state,
+    CLOCK_OFFSET, Clock, HISTORY_OFFSET, MAX_MEDIA, N_POINTS_OFFSET, Params, RECORD_BYTES, WG,
+    counter, face_model, flag, halt, motion, role, split_time, state,
 };
-use pipelines::Pipelines;
+use pipelines::{Pipelines, STORAGE_BINDINGS};
 use std::sync::Arc;
 use wgpu::util::DeviceExt;
 
-const WG: u32 = 256;
 const COMMON: &str = include_str!("shaders/common.wgsl");
 
 /// Every kernel: (file stem, entry point, source without the common header).
@@ -88,7 +87,7 @@ pub const KERNELS: [(&str, &str, &str); 15] = [
 ];
 
 /// Indices into `KERNELS` of the kernels a step dispatches by name.
-mod stage {
+mod entry {
     pub const INTERACTIONS: usize = 6;
     pub const TIME_STEP: usize = 7;
     pub const LEAPFROG: usize = 8;
@@ -116,22 +115,32 @@ mod size {
 /// (a few kB), and the host reads them back once per batch.
 pub const BATCH: usize = 64;
 
-/// The full WGSL text of a kernel file (the common header, then the kernel).
+/// The full WGSL text of a kernel file: the constants shared with the host
+/// (`params::wgsl_constants`), the common header, then the kernel.
 pub fn shader_source(kernel: &str) -> String {
-    format!("{COMMON}\n{kernel}")
+    format!("{}\n{COMMON}\n{kernel}", params::wgsl_constants())
 }
 
-/// The stages `sphonic bench` times with timestamp queries, in step order.
-pub const TIMED_STAGES: [&str; 8] = [
-    "density",
-    "walls",
-    "interactions",
-    "time_step",
-    "leapfrog",
-    "neighbours",
-    "probes",
-    "staggered",
+/// The stages this backend times with timestamp queries (`Stage::Health` runs inside
+/// `Stage::Leapfrog` here), in the order of `Stage::ALL`.
+pub const TIMED_STAGES: [Stage; 8] = [
+    Stage::Density,
+    Stage::Walls,
+    Stage::Interactions,
+    Stage::TimeStep,
+    Stage::Leapfrog,
+    Stage::Neighbours,
+    Stage::Probes,
+    Stage::Staggered,
 ];
+
+/// The place of `stage` in `TIMED_STAGES` (its timestamps are queries 2k and 2k + 1).
+fn timed_index(stage: Stage) -> u32 {
+    TIMED_STAGES
+        .iter()
+        .position(|s| *s == stage)
+        .expect("a stage sph-gpu times") as u32
+}
 
 /// Timestamp queries around each stage (two per stage), and what they summed to.
 struct Timing {
@@ -157,9 +166,6 @@ mod slot {
     pub const POINTS: usize = 14;
     pub const SAMPLES: usize = 15;
 }
-
-/// Storage bindings 1..=18 of common.wgsl.
-const STORAGE_BINDINGS: u32 = 18;
 
 /// How the float32 state is held.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -568,13 +574,13 @@ impl GpuSph {
         let mut disp = Vec::with_capacity(n);
         for a in 0..n {
             let x = s.pos[a];
-            let split = !naive || s.role[a] & 2 != 0;
+            let split = !naive || s.role[a] & role::PISTON != 0;
             let mut o: [f32; 4] = if split { v4(x) } else { [0.0; 4] };
             let d: [f32; 4] = std::array::from_fn(|k| {
                 if k < 3 {
                     (x[k] - o[k] as f64) as f32
                 } else {
-                    (s.role[a] | (s.medium_of[a] as u32) << 3) as f32
+                    (s.role[a] | (s.medium_of[a] as u32) << role::MEDIUM_SHIFT) as f32
                 }
             });
             o[3] = s.mass[a] as f32;
@@ -760,7 +766,7 @@ impl GpuSph {
             medium_of: s.medium_of[..n_fluid].to_vec(),
             gases,
             mass_host: s.mass.clone(),
-            adami: s.role.iter().any(|r| r & 4 != 0),
+            adami: s.role.iter().any(|r| r & role::ADAMI != 0),
             pairs: 0,
             images: 0,
             submissions: 0,
@@ -808,9 +814,12 @@ impl GpuSph {
         self.submissions
     }
 
-    /// (fluid, all) particles.
-    pub fn particle_counts(&self) -> (usize, usize) {
-        (self.n_fluid, self.n)
+    /// Particles in the run.
+    pub fn particle_counts(&self) -> ParticleCounts {
+        ParticleCounts {
+            fluid: self.n_fluid,
+            all: self.n,
+        }
     }
 
     /// Replaces the mirror-image buffers with ones for `capacity` images and rebuilds the
@@ -843,11 +852,11 @@ impl GpuSph {
         let Some((face, _)) = &self.piston else {
             return [0.0; 4];
         };
-        let v = |t: f64| super::face_velocity(self.piston.as_ref(), *face, t);
+        let v = |t: f64| crate::sim::motion::face_velocity(self.piston.as_ref(), *face, t);
         let h = 1e-3 * self.nominal_dt;
         let (t0, t1) = ((t - h).max(0.0), t + h);
         [
-            super::face_shift(self.piston.as_ref(), *face, t),
+            crate::sim::motion::face_shift(self.piston.as_ref(), *face, t),
             v(t),
             (v(t1) - v(t0)) / (t1 - t0),
             v(t),
@@ -939,8 +948,8 @@ impl GpuSph {
             self.p.faces_b[k] = [r, s, moving(face) as u8 as f32, factor as f32];
         }
         for d in 0..self.dims.min(3) {
-            self.p.face_lo[d] = rest_of(face_of(d, true)) as f32;
-            self.p.face_hi[d] = rest_of(face_of(d, false)) as f32;
+            self.p.face_lo[d] = rest_of(Face::of(d, true)) as f32;
+            self.p.face_hi[d] = rest_of(Face::of(d, false)) as f32;
         }
     }
 
@@ -1122,7 +1131,7 @@ impl GpuSph {
 
     /// Records stage `neighbours` alone.
     fn record_neighbours(&self, pass: &mut wgpu::ComputePass) {
-        self.timed(pass, 5, |pass| {
+        self.timed(pass, Stage::Neighbours, |pass| {
             self.launch(pass, 0, size::FLUID, true);
             self.launch(pass, 1, size::ITEMS, true);
             self.launch(pass, 2, size::CELLS, true);
@@ -1135,8 +1144,8 @@ impl GpuSph {
     /// Records the probe samples of the new state.
     fn record_probes(&self, pass: &mut wgpu::ComputePass) {
         if !self.probes.is_empty() {
-            self.timed(pass, 6, |pass| {
-                self.launch(pass, stage::SAMPLE, size::PROBES, true)
+            self.timed(pass, Stage::Probes, |pass| {
+                self.launch(pass, entry::SAMPLE, size::PROBES, true)
             });
         }
     }
@@ -1145,17 +1154,17 @@ impl GpuSph {
     /// it), Adami walls from the fluid (when it has any), then interactions.
     fn record_rates(&self, pass: &mut wgpu::ComputePass) {
         if self.p.summation == 1 {
-            self.timed(pass, 0, |pass| {
-                self.launch(pass, stage::DENSITY, size::FLUID, false)
+            self.timed(pass, Stage::Density, |pass| {
+                self.launch(pass, entry::DENSITY, size::FLUID, false)
             });
         }
         if self.adami {
-            self.timed(pass, 1, |pass| {
-                self.launch(pass, stage::WALLS, size::ALL, false)
+            self.timed(pass, Stage::Walls, |pass| {
+                self.launch(pass, entry::WALLS, size::ALL, false)
             });
         }
-        self.timed(pass, 2, |pass| {
-            self.launch(pass, stage::INTERACTIONS, size::ALL, false)
+        self.timed(pass, Stage::Interactions, |pass| {
+            self.launch(pass, entry::INTERACTIONS, size::ALL, false)
         });
     }
 
@@ -1163,17 +1172,23 @@ impl GpuSph {
     /// `neighbours`): Adami walls and interactions with the half-step velocity, then stage
     /// `staggered` advances ρ and e to t + dt (as `SphSolver::step` on the CPU).
     fn record_staggered(&self, pass: &mut wgpu::ComputePass) {
-        self.timed(pass, 7, |pass| {
+        self.timed(pass, Stage::Staggered, |pass| {
             if self.adami {
-                self.launch_in(pass, stage::WALLS, size::ALL, state::HALF);
+                self.launch_in(pass, entry::WALLS, size::ALL, state::HALF);
             }
-            self.launch_in(pass, stage::INTERACTIONS, size::ALL, state::HALF);
-            self.launch_in(pass, stage::STAGGERED, size::ALL, state::HALF);
+            self.launch_in(pass, entry::INTERACTIONS, size::ALL, state::HALF);
+            self.launch_in(pass, entry::STAGGERED, size::ALL, state::HALF);
         });
     }
 
-    /// Records `f` between the timestamps of `TIMED_STAGES[k]` (when timing is on).
-    fn timed(&self, pass: &mut wgpu::ComputePass, k: u32, f: impl FnOnce(&mut wgpu::ComputePass)) {
+    /// Records `f` between the timestamps of `stage` (when timing is on).
+    fn timed(
+        &self,
+        pass: &mut wgpu::ComputePass,
+        stage: Stage,
+        f: impl FnOnce(&mut wgpu::ComputePass),
+    ) {
+        let k = timed_index(stage);
         if let Some(t) = &self.timing {
             pass.write_timestamp(&t.set, 2 * k);
         }
@@ -1220,7 +1235,7 @@ impl GpuSph {
         let ran = self.stages_run();
         (0..TIMED_STAGES.len())
             .filter(|&k| ran[k] && t.steps > 0)
-            .map(|k| (TIMED_STAGES[k], t.ns[k] * 1e-6 / t.steps as f64))
+            .map(|k| (TIMED_STAGES[k].name(), t.ns[k] * 1e-6 / t.steps as f64))
             .collect()
     }
 
@@ -1380,7 +1395,7 @@ impl GpuSph {
         let n_fluid = self.n_fluid as u32;
         self.submit_and_read(
             "rest sums",
-            |pass| self.dispatch(pass, stage::DENSITY, n_fluid, false),
+            |pass| self.dispatch(pass, entry::DENSITY, n_fluid, false),
             &[],
         );
         self.p.rest_setup = 0;
@@ -1472,7 +1487,7 @@ impl GpuSph {
         let np = points.len() as u32;
         let data = self.run_and_read(
             "sample",
-            |pass| self.dispatch(pass, stage::SAMPLE, np, true),
+            |pass| self.dispatch(pass, entry::SAMPLE, np, true),
             &self.buf.samples,
             32 * points.len() as u64,
         );
@@ -1552,13 +1567,13 @@ impl GpuSph {
             for _ in 0..k {
                 self.record_rates(&mut pass);
                 if dt.is_none() {
-                    self.timed(&mut pass, 3, |pass| {
-                        self.launch(pass, stage::TIME_STEP, size::FLUID, false)
+                    self.timed(&mut pass, Stage::TimeStep, |pass| {
+                        self.launch(pass, entry::TIME_STEP, size::FLUID, false)
                     });
                 }
-                self.control(&mut pass, stage::CLOCK);
-                self.timed(&mut pass, 4, |pass| {
-                    self.launch(pass, stage::LEAPFROG, size::ALL, true)
+                self.control(&mut pass, entry::CLOCK);
+                self.timed(&mut pass, Stage::Leapfrog, |pass| {
+                    self.launch(pass, entry::LEAPFROG, size::ALL, true)
                 });
                 if self.p.staggered == 1 {
                     self.record_neighbours(&mut pass);
@@ -1567,7 +1582,7 @@ impl GpuSph {
                 } else {
                     self.record_neighbours_and_probes(&mut pass);
                 }
-                self.control(&mut pass, stage::RECORD);
+                self.control(&mut pass, entry::RECORD);
             }
         }
         let probe_bytes = 32 * self.probes.len() as u64;

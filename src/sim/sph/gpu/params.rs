@@ -79,6 +79,19 @@ pub struct Params {
     pub stab_b: u32,
 }
 
+/// Threads per workgroup of every kernel (`WG` in the kernels; the scans and the dt
+/// reduction hold one workgroup's worth in workgroup memory).
+pub const WG: u32 = 256;
+
+/// Bits of a particle's role word (`Setup::role`; on the device `disp.w`, which also
+/// holds the particle's medium from bit `MEDIUM_SHIFT` up).
+pub mod role {
+    pub const BOUNDARY: u32 = 1;
+    pub const PISTON: u32 = 2;
+    pub const ADAMI: u32 = 4;
+    pub const MEDIUM_SHIFT: u32 = 3;
+}
+
 /// `Params::stabilisation` codes (`STAB_*` in shaders/common.wgsl).
 pub mod stabilisation {
     pub const NONE: u32 = 0;
@@ -105,6 +118,100 @@ pub mod face_model {
     pub const MONAGHAN: u32 = 2;
     pub const FIRST_PRINCIPLE: u32 = 3;
     pub const FIRST_PRINCIPLE_LATTICE: u32 = 4;
+}
+
+/// The constants the kernels share with the host, as WGSL: the first lines of every
+/// kernel's source (`shader_source`), so each is written once, here, and the shaders name
+/// them (`WG`, `ROLE_*`, `STAB_*`, `FACE_*`, `STATE_*`, `MOTION_*`, `HALT_*`, `COUNTER_*`,
+/// `FLAG_*`).
+pub fn wgsl_constants() -> String {
+    let mut out = String::from(
+        "// Generated from the Rust constants (sim/sph/gpu/params.rs, `wgsl_constants`).\n",
+    );
+    let groups: [(&str, &[(&str, u32)]); 9] = [
+        ("", &[("WG", WG)]),
+        (
+            "ROLE_",
+            &[
+                ("BOUNDARY", role::BOUNDARY),
+                ("PISTON", role::PISTON),
+                ("ADAMI", role::ADAMI),
+                ("MEDIUM_SHIFT", role::MEDIUM_SHIFT),
+            ],
+        ),
+        (
+            "STAB_",
+            &[
+                ("NONE", stabilisation::NONE),
+                ("DELTA", stabilisation::DELTA_SPH),
+                ("RIEMANN", stabilisation::RIEMANN),
+            ],
+        ),
+        (
+            "FACE_",
+            &[
+                ("LENNARD_JONES", face_model::LENNARD_JONES),
+                ("MONAGHAN", face_model::MONAGHAN),
+                ("FIRST_PRINCIPLE", face_model::FIRST_PRINCIPLE),
+                (
+                    "FIRST_PRINCIPLE_LATTICE",
+                    face_model::FIRST_PRINCIPLE_LATTICE,
+                ),
+            ],
+        ),
+        (
+            "STATE_",
+            &[
+                ("NOW", state::NOW),
+                ("NEXT", state::NEXT),
+                ("HALF", state::HALF),
+            ],
+        ),
+        (
+            "MOTION_",
+            &[
+                ("NONE", motion::NONE),
+                ("CONSTANT", motion::CONSTANT),
+                ("SINE", motion::SINE),
+                ("TABLE", motion::TABLE),
+            ],
+        ),
+        (
+            "HALT_",
+            &[
+                ("RUN", halt::RUN),
+                ("STOPPED", halt::STOPPED),
+                ("COLLAPSED", halt::COLLAPSED),
+            ],
+        ),
+        (
+            "COUNTER_",
+            &[
+                ("IMAGES", counter::IMAGES as u32),
+                ("DT_BITS", counter::DT_BITS as u32),
+                ("FLAGS", counter::FLAGS as u32),
+                ("FIRST_BAD", counter::FIRST_BAD as u32),
+                ("PAIRS", counter::PAIRS as u32),
+                ("OVERFLOW", counter::OVERFLOW as u32),
+                ("COUNT", counter::COUNT as u32),
+            ],
+        ),
+        (
+            "FLAG_",
+            &[
+                ("NOT_FINITE", flag::NOT_FINITE),
+                ("DENSITY_RANGE", flag::DENSITY_RANGE),
+                ("ENERGY", flag::ENERGY),
+                ("WALL", flag::WALL),
+            ],
+        ),
+    ];
+    for (prefix, constants) in groups {
+        for (name, value) in constants {
+            out += &format!("const {prefix}{name}: u32 = {value}u;\n");
+        }
+    }
+    out
 }
 
 /// Byte offset of `n_points` (written alone before each sampling dispatch).
@@ -159,6 +266,8 @@ pub mod motion {
 /// `halt` values.
 pub mod halt {
     pub const RUN: u32 = 0;
+    /// Stopped by the device: the time reached `until`, a health flag, an image overflow.
+    pub const STOPPED: u32 = 1;
     pub const COLLAPSED: u32 = 2;
 }
 

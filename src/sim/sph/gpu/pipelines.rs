@@ -3,8 +3,19 @@
 //! every later run on it (`Gpu::pipelines`). On Mesa's lavapipe compiling them is most of a
 //! small run's set-up; on a hardware driver it is still the largest part.
 
-use super::{KERNELS, STORAGE_BINDINGS, shader_source};
+use super::{KERNELS, shader_source};
 use std::time::Instant;
+
+/// Storage bindings 1..=18 of group 0 (binding 0 is the uniform `Params`): the buffers
+/// common.wgsl declares.
+pub const STORAGE_BINDINGS: u32 = 18;
+
+/// Bind groups a kernel file's pipelines have: group 0 (parameters and buffers) for all,
+/// and group 1 (binding 0: the indirect dispatch sizes, storage) for stage `control`,
+/// which writes them.
+pub fn groups_of(stem: &str) -> u32 {
+    if stem == "control" { 2 } else { 1 }
+}
 
 /// What every run on a device binds its buffers to and dispatches.
 pub struct Pipelines {
@@ -54,10 +65,9 @@ impl Pipelines {
         let kernels = KERNELS
             .iter()
             .map(|(stem, entry, src)| {
-                let pipeline_layout = if *stem == "control" {
-                    &control_layout
-                } else {
-                    &pipeline_layout
+                let pipeline_layout = match groups_of(stem) {
+                    2 => &control_layout,
+                    _ => &pipeline_layout,
                 };
                 let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some(stem),

@@ -8,8 +8,6 @@
 // naive formulation (naive = 1) keeps absolute positions, density, energy and pressure, to
 // show the thesis' single-precision failure.
 
-const WG: u32 = 256u;
-
 struct Params {
     n: u32,              // real particles (fluid first, then boundary)
     n_fluid: u32,
@@ -69,9 +67,6 @@ struct Params {
     stab_b: u32,         // Riemann: 1 when the density term is limited too
 };
 
-const STAB_DELTA: u32 = 1u;
-const STAB_RIEMANN: u32 = 2u;
-
 @group(0) @binding(0) var<uniform> P: Params;
 // Lattice origin (xyz) and mass (w).
 @group(0) @binding(1) var<storage, read_write> origin: array<vec4<f32>>;
@@ -96,7 +91,7 @@ const STAB_RIEMANN: u32 = 2u;
 struct Control {
     // 0 images, 1 dt bits (atomicMin), 2 health flags, 3 first bad particle, 4 pairs
     // visited, 5 image overflow.
-    counters: array<atomic<u32>, 8>,
+    counters: array<atomic<u32>, COUNTER_COUNT>,
     dt: f32,          // this step's dt and kick (stage `clock`; the leapfrog reads them)
     kick: f32,
     first: u32,       // 1: the next step is the first (kick by dt/2 from the state at t)
@@ -216,11 +211,11 @@ fn medium(k: u32) -> Medium {
 }
 
 fn role_of(i: u32) -> u32 {
-    return u32(disp[i].w) & 7u;
+    return u32(disp[i].w) & ((1u << ROLE_MEDIUM_SHIFT) - 1u);
 }
 
 fn medium_of(i: u32) -> u32 {
-    return u32(disp[i].w) >> 3u;
+    return u32(disp[i].w) >> ROLE_MEDIUM_SHIFT;
 }
 
 // Gauge pressure p - p0 from stored density and energy. Every medium is at the ambient p0
@@ -300,6 +295,16 @@ fn face_offsets(k: u32, o: vec3<f32>, d: vec3<f32>) -> vec2<f32> {
     return f.y * vec2<f32>(o[axis] - b.x, d[axis] - b.y);
 }
 
+// Face-force wall k's model (`FACE_*`).
+fn face_model(k: u32) -> u32 {
+    return u32(P.faces_a[k].z);
+}
+
+// Whether face-force wall k is a first-principle-lattice wall.
+fn is_lattice_face(k: u32) -> bool {
+    return face_model(k) == FACE_FIRST_PRINCIPLE_LATTICE;
+}
+
 // Face-force wall k's velocity along +axis.
 fn face_velocity(k: u32) -> f32 {
     return select(0.0, wall().y, P.faces_b[k].z > 0.5);
@@ -370,7 +375,7 @@ struct Item {
 // A real particle's velocity as the kernels see it: predicted at the state's time, or at
 // t + dt/2 in the staggered integrator's second pass (state 2).
 fn velocity(i: u32) -> vec3<f32> {
-    if (P.state == 2u) { return vel_half[i].xyz; }
+    if (P.state == STATE_HALF) { return vel_half[i].xyz; }
     return vel_now[i].xyz;
 }
 

@@ -13,7 +13,7 @@ const NO_BOUND: u32 = 0x7f7fffffu; // f32::MAX, the reduction's start value
 @group(1) @binding(0) var<storage, read_write> args: array<u32>;
 
 fn halted() -> bool {
-    return C.halt != 0u;
+    return C.halt != HALT_RUN;
 }
 
 fn stop(why: u32) {
@@ -28,7 +28,7 @@ fn clock() {
     if (halted()) { return; }
     var dt = C.dt;
     if (C.device_dt == 1u) {
-        let bits = atomicLoad(&C.counters[1]);
+        let bits = atomicLoad(&C.counters[COUNTER_DT_BITS]);
         if (bits == NO_BOUND) {
             dt = C.nominal_dt;
         } else {
@@ -37,7 +37,7 @@ fn clock() {
         if (!(dt > C.min_dt)) {
             // Collapsed (or NaN): the step is not taken; the host names the value.
             C.collapsed = dt;
-            stop(2u);
+            stop(HALT_COLLAPSED);
             return;
         }
     }
@@ -47,10 +47,10 @@ fn clock() {
     } else {
         C.kick = 0.5 * (C.dt_prev + dt);
     }
-    atomicStore(&C.counters[1], NO_BOUND);
-    atomicStore(&C.counters[0], 0u);
-    atomicStore(&C.counters[5], 0u);
-    if (C.motion_kind != 0u) {
+    atomicStore(&C.counters[COUNTER_DT_BITS], NO_BOUND);
+    atomicStore(&C.counters[COUNTER_IMAGES], 0u);
+    atomicStore(&C.counters[COUNTER_OVERFLOW], 0u);
+    if (C.motion_kind != MOTION_NONE) {
         // The moving wall at t + dt, and its velocity at t + dt/2, from the time since the
         // batch's start (small, so float32 holds it to its last bits).
         let since = (C.t_hi - C.t0_hi) + (C.t_lo - C.t0_lo);
@@ -71,7 +71,7 @@ fn wall_at(tau: f32) -> vec4<f32> {
     var v = 0.0;
     var acc = 0.0;
     switch C.motion_kind {
-        case 1u: {
+        case MOTION_CONSTANT: {
             // Constant velocity V after a raised-cosine ramp: (V, t0 - start, ramp, 0).
             let s = m.y + tau;
             if (s >= 0.0 && s < m.z) {
@@ -85,7 +85,7 @@ fn wall_at(tau: f32) -> vec4<f32> {
                 x = m.x * (s - 0.5 * m.z);
             }
         }
-        case 2u: {
+        case MOTION_SINE: {
             // A sin(omega t + phase): (A, omega, omega t0 + phase mod 2 pi, x(t0)); the
             // displacement's change is 2 A / omega sin(theta0 + omega tau / 2) sin(omega tau
             // / 2), without the cancellation of a difference of cosines.
@@ -95,7 +95,7 @@ fn wall_at(tau: f32) -> vec4<f32> {
             let hw = 0.5 * m.y * tau;
             x = m.w + 2.0 * m.x / m.y * sin(m.z + hw) * sin(hw);
         }
-        case 3u: {
+        case MOTION_TABLE: {
             // A piecewise-linear velocity table, rows (time, velocity, displacement, 0) in
             // face_table from row `first`: (first, rows, 0, 0) as u32 bits.
             let first = bitcast<u32>(m.x);
@@ -146,14 +146,14 @@ fn reached_until() -> bool {
 fn record() {
     if (halted()) { return; }
     let s = C.step;
-    let flags = atomicLoad(&C.counters[2]);
-    let overflow = atomicLoad(&C.counters[5]);
-    C.history[2u * s] = vec4<u32>(bitcast<u32>(C.dt), atomicLoad(&C.counters[4]), flags,
-                                  atomicLoad(&C.counters[3]));
-    C.history[2u * s + 1u] = vec4<u32>(atomicLoad(&C.counters[0]), overflow, 1u, 0u);
-    atomicStore(&C.counters[4], 0u);
-    atomicStore(&C.counters[2], 0u);
-    atomicStore(&C.counters[3], 0xffffffffu);
+    let flags = atomicLoad(&C.counters[COUNTER_FLAGS]);
+    let overflow = atomicLoad(&C.counters[COUNTER_OVERFLOW]);
+    C.history[2u * s] = vec4<u32>(bitcast<u32>(C.dt), atomicLoad(&C.counters[COUNTER_PAIRS]), flags,
+                                  atomicLoad(&C.counters[COUNTER_FIRST_BAD]));
+    C.history[2u * s + 1u] = vec4<u32>(atomicLoad(&C.counters[COUNTER_IMAGES]), overflow, 1u, 0u);
+    atomicStore(&C.counters[COUNTER_PAIRS], 0u);
+    atomicStore(&C.counters[COUNTER_FLAGS], 0u);
+    atomicStore(&C.counters[COUNTER_FIRST_BAD], 0xffffffffu);
     advance_time(C.dt);
     C.wall[0] = C.wall[1];
     C.dt_prev = C.dt;
@@ -161,6 +161,6 @@ fn record() {
     C.step = s + 1u;
     let full = 2u * (s + 2u) > arrayLength(&C.history);
     if (flags != 0u || overflow != 0u || full || (C.device_dt == 1u && reached_until())) {
-        stop(1u);
+        stop(HALT_STOPPED);
     }
 }

@@ -48,7 +48,7 @@ fn kernel_change(s0: f32, s1: f32, r0: vec3<f32>, dd: vec3<f32>) -> f32 {
     return kernel_value(s1) - kernel_value(s0);
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn density(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
            @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);

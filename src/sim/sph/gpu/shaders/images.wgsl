@@ -22,7 +22,7 @@ fn all_corner(mask: u32) -> bool {
     return true;
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn images_build(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);
@@ -40,11 +40,11 @@ fn images_build(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         if (subset == 0u) { break; }
         let single = countOneBits(subset) == 1u;
         if (single || (all_corner(subset) && distinct_axes(subset))) {
-            let slot = atomicAdd(&C.counters[0], 1u);
+            let slot = atomicAdd(&C.counters[COUNTER_IMAGES], 1u);
             if (slot < P.image_capacity) {
                 images[slot] = vec2<u32>(a, subset);
             } else {
-                atomicAdd(&C.counters[5], 1u);
+                atomicAdd(&C.counters[COUNTER_OVERFLOW], 1u);
             }
         }
         subset = (subset - 1u) & near;

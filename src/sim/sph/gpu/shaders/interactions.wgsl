@@ -4,13 +4,13 @@
 // several media the volume-weighted form (Colagrossi & Landrini 2003). The same equations
 // as SphSolver::interactions on the CPU.
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);
     if (a >= P.n) { return; }
     // Adami wall particles take their state from the fluid each step (stage `walls`).
-    if ((role_of(a) & 4u) != 0u) {
+    if ((role_of(a) & ROLE_ADAMI) != 0u) {
         rates_a[a] = vec4<f32>(0.0);
         rates_b[a] = vec4<f32>(0.0);
         vel_half[a].w = 0.0;
@@ -138,10 +138,10 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             let f = P.faces_a[k];
             let d = u32(f.x);
             let inward = f.y;
-            let model = u32(f.z);
+            let model = face_model(k);
             let parts = face_offsets(k, A.origin, A.disp);
             let dist = parts.x + parts.y;
-            if (model == 1u && dist < P.lj_r0) {
+            if (model == FACE_LENNARD_JONES && dist < P.lj_r0) {
                 // D (q^12 - q^4) / r, q = r0 / r. A fluid particle rests at q = 1, where the
                 // force is a difference of two equal terms and its slope 8 D / r0^2 is
                 // steep: from r0 - r formed without cancellation (the lattice site's offset
@@ -158,12 +158,12 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                     bracket = q4 * (y4 * (2.0 + y4));
                 }
                 acc[d] += inward * P.lj_d * bracket / r;
-            } else if (model == 2u && dist < 2.0 * P.h) {
+            } else if (model == FACE_MONAGHAN && dist < 2.0 * P.h) {
                 let q = max(dist / (2.0 * P.h), 1e-6);
                 acc[d] += inward * P.mk_a * (1.0 - q) / sqrt(q);
-            } else if (model >= 3u && dist < P.support) {
+            } else if (model >= FACE_FIRST_PRINCIPLE && dist < P.support) {
                 fp_dist[k] = max(dist, 0.0);
-                fp_grad[k] = face_lookup(dist, model - 3u);
+                fp_grad[k] = face_lookup(dist, model - FACE_FIRST_PRINCIPLE);
             }
         }
         // Where faces on two (three) axes are in reach, each face's half-space counts the
@@ -176,14 +176,14 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
                 for (var j = i + 1u; j < P.n_faces; j++) {
                     let aj = u32(P.faces_a[j].x);
                     if (fp_dist[j] < 0.0 || aj == ai) { continue; }
-                    let lat2 = P.faces_a[i].z > 3.5 && P.faces_a[j].z > 3.5;
+                    let lat2 = is_lattice_face(i) && is_lattice_face(j);
                     let c2 = select(0u, 1u, lat2);
                     fp_grad[i] -= edge_lookup(fp_dist[i], fp_dist[j], c2);
                     fp_grad[j] -= edge_lookup(fp_dist[j], fp_dist[i], c2);
                     for (var l = j + 1u; l < P.n_faces; l++) {
                         let al = u32(P.faces_a[l].x);
                         if (fp_dist[l] < 0.0 || al == ai || al == aj) { continue; }
-                        let c3 = select(0u, 1u, lat2 && P.faces_a[l].z > 3.5);
+                        let c3 = select(0u, 1u, lat2 && is_lattice_face(l));
                         fp_grad[i] += corner_lookup(fp_dist[i], fp_dist[j], fp_dist[l], c3);
                         fp_grad[j] += corner_lookup(fp_dist[j], fp_dist[i], fp_dist[l], c3);
                         fp_grad[l] += corner_lookup(fp_dist[l], fp_dist[i], fp_dist[j], c3);
@@ -208,5 +208,5 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     rates_b[a] = vec4<f32>(xs, de);
     vel_half[a].w = mu_max;
     // The staggered second pass visits the same pairs again: counted once.
-    if (P.state != 2u) { atomicAdd(&C.counters[4], visited); }
+    if (P.state != STATE_HALF) { atomicAdd(&C.counters[COUNTER_PAIRS], visited); }
 }

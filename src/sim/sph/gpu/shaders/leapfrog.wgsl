@@ -1,14 +1,14 @@
 // Stage `leapfrog` (Eq. 85-87), with the dt and kick stage `clock` set: kick to t + dt/2,
 // drift to t + dt, predict at t + dt; then the health check of the new state (flags in
-// C.counters[2], first offender in C.counters[3]).
+// C.counters[COUNTER_FLAGS], first offender in C.counters[COUNTER_FIRST_BAD]).
 // Boundary particles keep their place, or move with the piston.
 
 fn flag(a: u32, bit: u32) {
-    atomicOr(&C.counters[2], bit);
-    atomicMin(&C.counters[3], a);
+    atomicOr(&C.counters[COUNTER_FLAGS], bit);
+    atomicMin(&C.counters[COUNTER_FIRST_BAD], a);
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
             @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);
@@ -44,7 +44,7 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
         x = x + (vh + rb.xyz) * dt;
         disp[a] = vec4<f32>(x, disp[a].w);
         vel_now[a] = vec4<f32>(vh + ra.xyz * (0.5 * dt), 0.0);
-    } else if ((r & 2u) != 0u) {
+    } else if ((r & ROLE_PISTON) != 0u) {
         let w = wall();
         vel_half[a] = vec4<f32>(along_piston(w.w), 0.0);
         vel_now[a] = vec4<f32>(along_piston(w.y), 0.0);
@@ -60,17 +60,17 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     let v = vel_now[a].xyz;
     let finite = abs(rho) < 3.0e38 && abs(e) < 3.0e38 && all(abs(x) < vec3<f32>(3.0e38))
         && all(abs(v) < vec3<f32>(3.0e38)) && rho == rho && e == e;
-    if (!finite) { flag(a, 1u); return; }
+    if (!finite) { flag(a, FLAG_NOT_FINITE); return; }
     let ratio = rho / m.rho0;
-    if (ratio < 1e-3 || ratio > 1e3) { flag(a, 2u); }
-    if (!m.liquid && e <= 0.0) { flag(a, 4u); }
+    if (ratio < 1e-3 || ratio > 1e3) { flag(a, FLAG_DENSITY_RANGE); }
+    if (!m.liquid && e <= 0.0) { flag(a, FLAG_ENERGY); }
     if (r == 0u) {
         let xa = absolute(origin[a].xyz, x);
         for (var d = 0u; d < P.dims; d++) {
             let lo = face_plane(d, true).x;
             let hi = face_plane(d, false).x;
             if (xa[d] < lo - P.check_tolerance || xa[d] > hi + P.check_tolerance) {
-                flag(a, 8u);
+                flag(a, FLAG_WALL);
             }
         }
     }
@@ -79,7 +79,7 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
 // Stage `staggered` (the staggered integrator, as SphSolver::step on the CPU): rho and e go
 // from t to t + dt with the rates the second `interactions` pass found from the velocity at
 // t + dt/2 at the drifted positions; both stored pairs hold the whole-step values.
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn staggered(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);

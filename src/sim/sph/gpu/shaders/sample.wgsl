@@ -3,7 +3,7 @@
 // Writes per point (sum w, sum w p', sum w (rho - the scene medium's rho_ref), 0) and
 // (sum w v, 0), in the slot of the batch's step.
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                  @builtin(local_invocation_id) lid: vec3<u32>) {
     let k = flat_index(wg, nwg, lid);

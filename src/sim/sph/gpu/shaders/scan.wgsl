@@ -1,8 +1,8 @@
 // Stage `neighbours` (prefix sum): cell_start = exclusive scan of cell_count, in three
-// passes: scan each block of 256 cells and keep its total, scan the block totals (one
-// workgroup, 256 at a time), add each block's offset. cell_start[cells] = all items.
+// passes: scan each block of WG cells and keep its total, scan the block totals (one
+// workgroup, WG at a time), add each block's offset. cell_start[cells] = all items.
 
-var<workgroup> part: array<u32, 256>;
+var<workgroup> part: array<u32, WG>;
 
 fn block_scan(lid: u32, value: u32) -> u32 {
     // Inclusive Hillis-Steele scan of part[], returns the exclusive value for lid.
@@ -18,7 +18,7 @@ fn block_scan(lid: u32, value: u32) -> u32 {
     return part[lid] - value;
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn scan_blocks(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = flat_index(wg, nwg, lid);
@@ -30,7 +30,7 @@ fn scan_blocks(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     if (lid.x == WG - 1u) { block_sums[block] = ex + v; }
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn scan_sums(@builtin(local_invocation_id) lid: vec3<u32>) {
     let blocks = (P.cells.w + WG - 1u) / WG;
     var carry = 0u;
@@ -47,7 +47,7 @@ fn scan_sums(@builtin(local_invocation_id) lid: vec3<u32>) {
     if (lid.x == 0u) { cell_start[P.cells.w] = carry; }
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn scan_add(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
             @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = flat_index(wg, nwg, lid);

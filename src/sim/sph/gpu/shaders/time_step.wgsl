@@ -2,9 +2,9 @@
 // in the workgroup, then across workgroups with atomicMin on the bits (a positive float's
 // bits order like the float). The host multiplies by the CFL number.
 
-var<workgroup> smallest: array<f32, 256>;
+var<workgroup> smallest: array<f32, WG>;
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn time_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
              @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);
@@ -34,6 +34,6 @@ fn time_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
         workgroupBarrier();
     }
     if (lid.x == 0u) {
-        atomicMin(&C.counters[1], bitcast<u32>(smallest[0]));
+        atomicMin(&C.counters[COUNTER_DT_BITS], bitcast<u32>(smallest[0]));
     }
 }

@@ -4,15 +4,15 @@
 // pressure, and a free-slip velocity (the fluid's, its normal part mirrored about the
 // wall's motion). The same as SphSolver::adami_walls, in gauge form.
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_id) lid: vec3<u32>) {
     let w = flat_index(wg, nwg, lid);
     if (w < P.n_fluid || w >= P.n) { return; }
     let r = role_of(w);
-    if ((r & 4u) == 0u) { return; }
+    if ((r & ROLE_ADAMI) == 0u) { return; }
     var body = P.gravity.xyz;
-    if ((r & 2u) != 0u) { body = body - along_piston(wall().z); }
+    if ((r & ROLE_PISTON) != 0u) { body = body - along_piston(wall().z); }
     let W = item(w);
     let xw = absolute(W.origin, W.disp);
     let block = cell_block(xw);
@@ -87,7 +87,7 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     t.w = e_s;
     thermo[w] = t;
     // The staggered integrator's second pass reads the half-step velocities (`velocity`).
-    if (P.state == 2u) {
+    if (P.state == STATE_HALF) {
         vel_half[w] = vec4<f32>(v, vel_half[w].w);
     } else {
         vel_now[w] = vec4<f32>(v, vel_now[w].w);

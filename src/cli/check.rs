@@ -1,0 +1,177 @@
+//! `sphonic check`: validation, warnings and the cost estimate of a scene.
+
+use super::{EXIT_FAILED, EXIT_USAGE, human_bytes, load_scene, singular};
+use sphonic::sim::{self};
+use std::path::Path;
+use std::process::ExitCode;
+
+pub(crate) fn cmd_check(
+    path: &Path,
+    json: bool,
+    target_error: Option<f64>,
+    write_scene: Option<&Path>,
+) -> ExitCode {
+    let scene = match load_scene(path) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    let est = sim::estimate(&scene);
+    let target = target_error.or(scene.file.accuracy.as_ref().map(|a| a.relative_error));
+    let choice = match target {
+        None => None,
+        Some(t) if !(t.is_finite() && t > 0.0 && t < 1.0) => {
+            eprintln!("error: --target-error must lie in (0, 1), got {t}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+        Some(t) => {
+            eprintln!("choosing a model for relative error ≤ {t} (trial runs):");
+            match sphonic::analysis::choose::choose(&scene.file, t, |line| eprintln!("{line}")) {
+                Ok(c) => Some(c),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            }
+        }
+    };
+    if let (Some(c), Some(out)) = (&choice, write_scene) {
+        let Some(chosen) = &c.scene else {
+            eprintln!("error: no model met the target, so no scene was written");
+            return ExitCode::from(EXIT_FAILED);
+        };
+        let text = match toml::to_string_pretty(chosen) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("error: the chosen scene does not serialise as TOML: {e}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        };
+        let header = format!(
+            "# Chosen by `sphonic check` for relative error ≤ {}:\n{}\n",
+            c.target,
+            c.reasons
+                .iter()
+                .map(|r| format!("# - {r}"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+        if let Err(e) = std::fs::write(out, header + &text) {
+            eprintln!("error: {}: {e}", out.display());
+            return ExitCode::from(EXIT_FAILED);
+        }
+        eprintln!("wrote the chosen scene to {}", out.display());
+    }
+    if let Some(c) = &choice
+        && !json
+    {
+        println!(
+            "accuracy target: relative error ≤ {} (reference: {})",
+            c.target, c.reference
+        );
+        for cand in &c.candidates {
+            println!(
+                "  {} {}-D ({}): order {}, spacing {}, predicted error {}, estimated ~{} s",
+                cand.method,
+                cand.dims,
+                cand.note,
+                cand.order.map_or("n/a".into(), |o| format!("{o:.2}")),
+                cand.spacing.map_or("n/a".into(), |h| format!("{h:.4e} m")),
+                cand.predicted_error
+                    .map_or("n/a".into(), |e| format!("{e:.2e}")),
+                cand.predicted_seconds
+                    .map_or("n/a".into(), |t| format!("{t:.2e}"))
+            );
+        }
+        for r in &c.reasons {
+            println!("  {r}");
+        }
+    }
+    if json {
+        let v = serde_json::json!({
+            "valid": true,
+            "name": scene.name,
+            "warnings": scene.warnings,
+            "estimate": est,
+            "choice": choice,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+    } else {
+        println!(
+            "{}: valid ({} scene, {}-D)",
+            scene.name, est.method, est.dims
+        );
+        println!(
+            "  {} {}, dt {:.3e} s, {} steps over {:.4e} s",
+            est.elements,
+            est.element_name,
+            est.dt,
+            est.steps,
+            scene.duration()
+        );
+        println!(
+            "  solver memory ~{}, {} probe samples to record",
+            human_bytes(est.memory_bytes),
+            est.probe_samples
+        );
+        println!(
+            "  estimated wall time ~{:.3} s (at {:.1e} {}-updates/s)",
+            est.seconds,
+            est.assumed_rate,
+            singular(est.element_name)
+        );
+        if let Some(params) = scene.sph.as_ref().filter(|p| !p.media.is_empty()) {
+            let describe = |m: &sphonic::scene::Medium| {
+                format!(
+                    "{} ρ0 {} kg/m³, c0 {:.1} m/s, Z {:.1} Pa s/m",
+                    match m.eos {
+                        sphonic::scene::EosKind::IdealGas => "ideal gas",
+                        sphonic::scene::EosKind::Tait => "Tait liquid",
+                    },
+                    m.density,
+                    m.sound_speed,
+                    m.density * m.sound_speed
+                )
+            };
+            println!("  medium (the rest): {}", describe(&scene.medium));
+            for (i, m) in params.media.iter().enumerate() {
+                println!("  sph.media[{i}]: {}", describe(m));
+            }
+        }
+        for b in scene.file.sph.iter().flat_map(|s| &s.bodies) {
+            println!("  {}", body_line(&scene, b));
+        }
+    }
+    ExitCode::SUCCESS
+}
+
+/// A body's mass, volume and constraint as `check` prints them.
+pub(crate) fn body_line(scene: &sphonic::scene::Scene, b: &sphonic::scene::BodySpec) -> String {
+    let dims = scene.sph.as_ref().map_or(3, |p| p.dims);
+    let constraint = match &b.constraint {
+        sphonic::scene::ConstraintSpec::Free { .. } => "free",
+        sphonic::scene::ConstraintSpec::Fixed => "fixed",
+        sphonic::scene::ConstraintSpec::Slider { .. } => "slider",
+        sphonic::scene::ConstraintSpec::Pivot { .. } => "pivot",
+        sphonic::scene::ConstraintSpec::Prescribed { .. } => "prescribed",
+    };
+    match b.shape.shape() {
+        Ok(shape) => {
+            let mp = shape.mass_properties(dims);
+            let mass = b.mass_for(mp.volume);
+            format!(
+                "body {}: volume {:.4e} m³, mass {}, centre {:?} m, {constraint}, {} particles",
+                b.name,
+                mp.volume,
+                mass.map_or("n/a (moves as prescribed)".into(), |m| format!(
+                    "{m:.4e} kg"
+                )),
+                &mp.center.as_slice()[..dims],
+                b.model.name()
+            )
+        }
+        Err(e) => format!("body {}: {e}", b.name),
+    }
+}

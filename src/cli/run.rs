@@ -1,0 +1,107 @@
+//! `sphonic run`: one scene into an MCAP file, with a progress bar and a summary.
+
+use super::{EXIT_CANCELLED, EXIT_DIVERGED, EXIT_FAILED, EXIT_USAGE, load_scene, singular};
+use sphonic::run::{Outcome, RunOptions, RunSummary};
+use sphonic::scene::Scene;
+use sphonic::sim::{self, Backend};
+use sphonic::sink::Sink;
+use sphonic::sink::mcap::McapRecorder;
+use sphonic::sink::progress::ProgressBarSink;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+
+pub(crate) fn cmd_run(
+    path: &Path,
+    output: Option<PathBuf>,
+    backend: Backend,
+    quiet: bool,
+) -> ExitCode {
+    let scene = match load_scene(path) {
+        Ok(s) => s,
+        Err(code) => return code,
+    };
+    let mut solver = match sim::build(&scene, backend) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+    };
+    let out = output.unwrap_or_else(|| PathBuf::from(format!("{}.mcap", scene.name)));
+    let mut recorder = match McapRecorder::create(&out) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let options = RunOptions::default();
+    let cancel = options.cancel.clone();
+    // Ctrl-C stops at the next step and still finishes the run file.
+    let _ = ctrlc::set_handler(move || cancel.store(true, Ordering::Relaxed));
+    let show_bar = !quiet && std::io::stderr().is_terminal();
+    let mut bar = ProgressBarSink::new(&scene.name);
+    let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder];
+    if show_bar {
+        sinks.push(&mut bar);
+    }
+    let summary = sphonic::run::run(&scene, solver.as_mut(), &mut sinks, &options);
+    print_summary(&scene, &summary, &out);
+    match summary.outcome {
+        Outcome::Succeeded => ExitCode::SUCCESS,
+        Outcome::Diverged(_) => ExitCode::from(EXIT_DIVERGED),
+        Outcome::Cancelled => ExitCode::from(EXIT_CANCELLED),
+        Outcome::Failed { .. } => ExitCode::from(EXIT_FAILED),
+    }
+}
+
+pub(crate) fn print_summary(scene: &Scene, s: &RunSummary, out: &Path) {
+    let rate = if s.wall_seconds > 0.0 {
+        s.steps as f64 / s.wall_seconds
+    } else {
+        0.0
+    };
+    println!(
+        "{}: {} ({} {} on {}, {} {})",
+        scene.name,
+        s.outcome.name(),
+        s.info.method,
+        s.info.dims.to_string() + "-D",
+        s.info.adapter,
+        s.info.elements,
+        s.info.element_name
+    );
+    println!(
+        "  simulated {:.6e} of {:.6e} s in {} steps (dt {:.3e} s), wall {:.3} s, {:.3e} steps/s, {:.3e} {}-updates/s",
+        s.sim_time,
+        scene.duration(),
+        s.steps,
+        s.info.dt,
+        s.wall_seconds,
+        rate,
+        rate * s.info.elements as f64,
+        singular(s.info.element_name)
+    );
+    if let Some(h) = &s.health {
+        println!(
+            "  last diagnostics: max |p'| {:.4e} Pa, energy {:.6e} J",
+            h.max_abs_pressure,
+            h.total_energy()
+        );
+    }
+    match &s.outcome {
+        Outcome::Diverged(d) => println!("  {d}"),
+        Outcome::Failed { error } => println!("  failed: {error}"),
+        Outcome::Cancelled => println!("  cancelled at t = {:.6e} s", s.sim_time),
+        Outcome::Succeeded => {}
+    }
+    println!(
+        "  recorded {} probe samples, {} line frames, {} field snapshots into {}",
+        s.probe_samples,
+        s.line_frames,
+        s.field_frames,
+        out.display()
+    );
+}

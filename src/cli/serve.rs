@@ -1,0 +1,77 @@
+//! `sphonic serve`: the HTTP service until SIGTERM or Ctrl-C.
+
+use super::EXIT_FAILED;
+use crate::ServeArgs;
+use std::process::ExitCode;
+
+pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
+    use sphonic::service::{Config, serve};
+    let mut config = Config::new(&args.data);
+    config.token = args.token.filter(|t| !t.is_empty());
+    if let Some(n) = args.cpu_workers {
+        config.cpu_workers = n.max(1);
+    }
+    config.on_shutdown = args.on_shutdown;
+    config.limits.max_body_bytes = args.max_body_bytes;
+    config.limits.max_particles = args.max_particles;
+    config.limits.max_masses = args.max_masses;
+    config.limits.max_cells = args.max_cells;
+    config.limits.max_steps = args.max_steps;
+    config.limits.max_probe_samples = args.max_probe_samples;
+    config.limits.max_queued_per_client = args.max_queued_per_client;
+    config.limits.max_websockets = args.max_websockets;
+    let runtime = match sphonic::service::runtime() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let result = runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(args.bind)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
+        let addr = listener.local_addr()?;
+        if !addr.ip().is_loopback() && config.token.is_none() {
+            eprintln!(
+                "warning: listening on {addr} without --token: anyone who can reach it can run jobs"
+            );
+        }
+        println!(
+            "sphonic serve: listening on http://{addr} (data in {})",
+            args.data.display()
+        );
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        serve(listener, config, shutdown_signal()).await
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+pub(crate) async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+}

@@ -1,0 +1,332 @@
+//! `sphonic study`: the studies of `sphonic::analysis`, run from the command line.
+
+use super::{EXIT_FAILED, EXIT_USAGE, load_scene, write_outputs};
+use crate::Study;
+use sphonic::sim::Backend;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+pub(crate) fn cmd_study(study: Study) -> ExitCode {
+    use sphonic::analysis::study::{self, ReferenceSpec};
+    match study {
+        Study::WorkPrecision {
+            scene,
+            resolutions,
+            backend,
+            reference,
+            reference_spacing,
+            out,
+        } => {
+            let scene = match load_scene(&scene) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            if let Some(bad) = resolutions.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+                eprintln!(
+                    "error: --resolutions: every spacing must be a positive number of metres, got {bad}"
+                );
+                return ExitCode::from(EXIT_USAGE);
+            }
+            let backends = if backend.is_empty() {
+                vec![Backend::Auto]
+            } else {
+                backend
+            };
+            let reference = match reference.as_deref() {
+                Some("analytic") => ReferenceSpec::Analytic,
+                Some("fdtd") => ReferenceSpec::Fdtd(reference_spacing),
+                Some(path) => ReferenceSpec::File(PathBuf::from(path)),
+                None => match ReferenceSpec::default_for(&scene) {
+                    Some(ReferenceSpec::Analytic) => ReferenceSpec::Analytic,
+                    _ => ReferenceSpec::Fdtd(reference_spacing),
+                },
+            };
+            let kappa = scene.file.sph.as_ref().map(|s| s.kappa);
+            eprintln!(
+                "work-precision of {}: {} backend(s) × {} spacing(s)",
+                scene.name,
+                backends.len(),
+                resolutions.len()
+            );
+            let result =
+                study::work_precision(&scene.file, &resolutions, &backends, &reference, |p| {
+                    eprintln!(
+                        "  {:<8} spacing {:<8} {:>10} {:<9} {:>6} steps {:>9.3} s  error {}",
+                        p.backend,
+                        p.spacing,
+                        p.elements,
+                        p.element_name,
+                        p.steps,
+                        p.wall_seconds,
+                        p.error
+                            .map_or_else(|| p.outcome.clone(), |e| format!("{e:.4e}"))
+                    );
+                });
+            let study = match result {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            for f in &study.fits {
+                println!(
+                    "{}: convergence order {}, cost per step ∝ N^{}",
+                    f.backend,
+                    f.order.map_or("n/a".into(), |o| format!("{o:.3}")),
+                    f.cost_exponent.map_or("n/a".into(), |x| format!("{x:.3}"))
+                );
+            }
+            write_outputs(study.write(&out, kappa))
+        }
+        Study::Smoothing {
+            scene,
+            kappa,
+            backend,
+            out,
+        } => {
+            let scene = match load_scene(&scene) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            let kappas = match study::parse_values(&kappa, "--kappa") {
+                Ok(k) => k,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            eprintln!(
+                "smoothing study of {}: {} kappas on {}",
+                scene.name,
+                kappas.len(),
+                backend.as_str()
+            );
+            let points = match study::smoothing(&scene.file, &kappas, backend, |p| {
+                eprintln!(
+                    "  kappa {:<5} {:>8.3} s  error {}  wave speed {}",
+                    p.kappa,
+                    p.wall_seconds,
+                    p.error
+                        .map_or_else(|| p.outcome.clone(), |e| format!("{e:.4e}")),
+                    p.wave_speed_error
+                        .map_or("n/a".into(), |e| format!("{:+.3} %", 100.0 * e))
+                );
+            }) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            write_outputs(study::write_smoothing(&out, &scene.name, &points))
+        }
+        Study::Stability {
+            scene,
+            vary,
+            precision,
+            reference,
+            threshold,
+            out,
+        } => {
+            use sphonic::analysis::stability::{Axis, stability};
+            let scene = match load_scene(&scene) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            let axes = match vary
+                .iter()
+                .map(|v| Axis::parse(v))
+                .collect::<Result<Vec<_>, _>>()
+            {
+                Ok(a) => a,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+            };
+            if !(threshold.is_finite() && threshold > 0.0) {
+                eprintln!("error: --threshold must be a positive number, got {threshold}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            let reference = match reference.as_deref() {
+                Some("none") => None,
+                Some("analytic") => Some(ReferenceSpec::Analytic),
+                Some("fdtd") => Some(ReferenceSpec::Fdtd(None)),
+                Some(path) => Some(ReferenceSpec::File(PathBuf::from(path))),
+                None => ReferenceSpec::default_for(&scene),
+            };
+            let total: usize = axes.iter().map(|a| a.values.len()).product();
+            eprintln!("stability study of {}: {total} runs", scene.name);
+            let result = stability(
+                &scene.file,
+                &axes,
+                precision,
+                reference.as_ref(),
+                threshold,
+                |c| {
+                    let vals: Vec<String> = c.values.iter().map(|v| v.to_string()).collect();
+                    eprintln!(
+                        "  [{}] {:<10} {}",
+                        vals.join(", "),
+                        c.class.name(),
+                        c.detail
+                    );
+                },
+            );
+            match result {
+                Ok(s) => write_outputs(s.write(&out)),
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(EXIT_USAGE)
+                }
+            }
+        }
+        Study::Dispersion {
+            dims,
+            ppw,
+            variants,
+            frequency,
+            amplitude,
+            kappa,
+            backend,
+            out,
+        } => {
+            use sphonic::analysis::dispersion::{DispersionCase, run_case, variant_lines, write};
+            if let Some(e) = variants.iter().find_map(|v| variant_lines(v).err()) {
+                eprintln!("error: --variants: {e}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            if let Some(p) = ppw.iter().find(|p| !(p.is_finite() && **p >= 2.0)) {
+                eprintln!("error: --ppw must be at least 2 particles per wavelength, got {p}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            if !(frequency.is_finite() && frequency > 0.0) {
+                eprintln!("error: --frequency must be a positive number of Hz, got {frequency}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            let total = dims.len() * ppw.len() * variants.len();
+            eprintln!("dispersion study: {total} runs on {}", backend.as_str());
+            let mut points = Vec::new();
+            for &d in &dims {
+                for variant in &variants {
+                    for &p in &ppw {
+                        let case = DispersionCase {
+                            dims: d,
+                            particles_per_wavelength: p,
+                            frequency,
+                            kappa,
+                            amplitude,
+                            variant: variant.clone(),
+                        };
+                        match run_case(&case, backend) {
+                            Ok(point) => {
+                                eprintln!(
+                                    "  {d}-D {variant:<24} ppw {p:<5} {:>8.2} s  {}",
+                                    point.wall_seconds,
+                                    match (point.loss_db_per_wavelength, point.phase_speed_error) {
+                                        (Some(l), Some(c)) => format!(
+                                            "loss {l:+.4} dB/wavelength  phase speed {:+.3} %  \
+                                             grid noise {:.2e}",
+                                            100.0 * c,
+                                            point.grid_noise.unwrap_or(0.0)
+                                        ),
+                                        _ => point.outcome.clone(),
+                                    }
+                                );
+                                points.push(point);
+                            }
+                            Err(e) => {
+                                eprintln!("error: {e}");
+                                return ExitCode::from(EXIT_USAGE);
+                            }
+                        }
+                    }
+                }
+            }
+            write_outputs(write(&out, &points, frequency, kappa))
+        }
+        Study::Matrix {
+            dims,
+            walls,
+            excitations,
+            levels,
+            variants,
+            spacing,
+            kappa,
+            transits,
+            periods,
+            threshold,
+            backend,
+            out,
+        } => {
+            use sphonic::analysis::matrix::{MatrixCase, check_case, run_cell, write};
+            let mut cases = Vec::new();
+            for &d in &dims {
+                for w in &walls {
+                    for e in &excitations {
+                        for l in &levels {
+                            for v in &variants {
+                                cases.push(MatrixCase {
+                                    dims: d,
+                                    walls: w.clone(),
+                                    excitation: e.clone(),
+                                    level: l.clone(),
+                                    variant: v.clone(),
+                                    spacing,
+                                    kappa,
+                                    transits,
+                                    periods,
+                                });
+                            }
+                        }
+                    }
+                }
+            }
+            if let Some(e) = cases.iter().find_map(|c| check_case(c).err()) {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            if !(threshold.is_finite() && threshold > 0.0) {
+                eprintln!("error: --threshold must be a positive number, got {threshold}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+            eprintln!(
+                "stability matrix: {} cells on {}",
+                cases.len(),
+                backend.as_str()
+            );
+            let mut cells = Vec::new();
+            for (i, case) in cases.iter().enumerate() {
+                match run_cell(case, backend, threshold) {
+                    Ok(cell) => {
+                        eprintln!(
+                            "  [{}/{}] {}-D {} {} {} {}: {} in {:.1} s ({} steps): {}",
+                            i + 1,
+                            cases.len(),
+                            case.dims,
+                            case.walls,
+                            case.excitation,
+                            case.level,
+                            case.variant,
+                            cell.class.name(),
+                            cell.wall_seconds,
+                            cell.steps,
+                            cell.detail
+                        );
+                        cells.push(cell);
+                    }
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(EXIT_USAGE);
+                    }
+                }
+                if let Err(e) = write(&out, &cells) {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(EXIT_FAILED);
+                }
+            }
+            write_outputs(write(&out, &cells))
+        }
+    }
+}
