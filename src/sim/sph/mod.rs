@@ -29,10 +29,12 @@
 pub const STABLE_COURANT: f64 = 0.35;
 
 pub(crate) mod body;
+pub mod equations;
 pub mod gpu;
 pub mod kernel;
 pub mod neighbors;
 pub mod stages;
+pub mod walls;
 
 use super::motion::{self, Motion};
 use super::probe::{BodyState, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
@@ -46,6 +48,8 @@ use nalgebra::SVector;
 use neighbors::CellGrid;
 use rayon::prelude::*;
 pub use stages::{ParticleCounts, Stage, StageTimes};
+use walls::first_principle::{FirstPrincipleNear, WallTables};
+use walls::{FaceWall, first_principle, lennard_jones, monaghan};
 
 type Vector<const D: usize> = SVector<f64, D>;
 
@@ -229,104 +233,6 @@ pub struct SphSolver<const D: usize> {
     wall_force: [f64; 3],
     /// Wall time `new` took, s.
     set_up_seconds: f64,
-}
-
-/// A face-force wall at one instant.
-struct FaceWall {
-    axis: usize,
-    /// The plane's coordinate along `axis`.
-    plane: f64,
-    /// +1 for a min face, −1 for a max face: the inward normal's sign.
-    inward: f64,
-    /// The face's velocity along `axis`, m/s.
-    velocity: f64,
-    model: WallModel,
-}
-
-/// The kernel's wall integrals a solver holds for its first-principle faces.
-#[derive(Clone, Copy)]
-struct WallTables<'a> {
-    face: &'a FaceIntegrals,
-    lattice: &'a FaceIntegrals,
-    edge: &'a EdgeIntegrals,
-    lattice_edge: &'a EdgeIntegrals,
-}
-
-/// The first-principle faces within one support of a point: up to six (index into the
-/// faces, distance, the normal component of ∇γ's magnitude), and the fluid's part γ of the
-/// kernel there. Where faces on two or three axes are in reach, each face's half-space
-/// counts the region beyond the others too: the edge and corner tables take it out
-/// (inclusion–exclusion, `EdgeIntegrals`); an edge of two lattice faces takes the lattice's.
-struct FirstPrincipleNear {
-    near: [(usize, f64, f64); 6],
-    count: usize,
-    gamma: f64,
-}
-
-impl FirstPrincipleNear {
-    fn at(x: &[f64], faces: &[FaceWall], support: f64, t: WallTables) -> FirstPrincipleNear {
-        let mut out = FirstPrincipleNear {
-            near: [(0, 0.0, 0.0); 6],
-            count: 0,
-            gamma: 1.0,
-        };
-        let mut lattice = [false; 6];
-        for (k, f) in faces.iter().enumerate() {
-            let Some(fp) = f.model.first_principle() else {
-                continue;
-            };
-            let dist = f.inward * (x[f.axis] - f.plane);
-            // Beyond one support the face takes nothing (the lattice's table, summed over
-            // layers off the particle's site, is not exactly 1 there).
-            let table = if fp.lattice { t.lattice } else { t.face };
-            if dist < support && out.count < 6 {
-                out.gamma -= 1.0 - table.completeness(dist);
-                out.near[out.count] = (k, dist, table.plane(dist));
-                lattice[out.count] = fp.lattice;
-                out.count += 1;
-            }
-        }
-        if out.count < 2 || t.edge.is_empty() {
-            return out;
-        }
-        let n = out.count;
-        let axis = |i: usize| faces[out.near[i].0].axis;
-        let dist: [f64; 6] = std::array::from_fn(|i| out.near[i].1);
-        let mut grad: [f64; 6] = std::array::from_fn(|i| out.near[i].2);
-        for i in 0..n {
-            for j in i + 1..n {
-                if axis(i) == axis(j) {
-                    continue;
-                }
-                let e = if lattice[i] && lattice[j] {
-                    t.lattice_edge
-                } else {
-                    t.edge
-                };
-                grad[i] -= e.edge(dist[i], dist[j]);
-                grad[j] -= e.edge(dist[j], dist[i]);
-                out.gamma += e.edge_completeness(dist[i], dist[j]);
-                for k in j + 1..n {
-                    if axis(k) == axis(i) || axis(k) == axis(j) {
-                        continue;
-                    }
-                    let e = if lattice[i] && lattice[j] && lattice[k] {
-                        t.lattice_edge
-                    } else {
-                        t.edge
-                    };
-                    grad[i] += e.corner(dist[i], dist[j], dist[k]);
-                    grad[j] += e.corner(dist[j], dist[i], dist[k]);
-                    grad[k] += e.corner(dist[k], dist[i], dist[j]);
-                    out.gamma -= e.corner_completeness(dist[i], dist[j], dist[k]);
-                }
-            }
-        }
-        for (i, g) in grad.iter().enumerate().take(n) {
-            out.near[i].2 = *g;
-        }
-        out
-    }
 }
 
 /// A particle's acoustic potential energy V p'² / (2 ρ0 c0²), J: with the kinetic energy,
@@ -1244,118 +1150,6 @@ impl<const D: usize> SphSolver<D> {
         }
     }
 
-    /// Stage `walls` (Adami, Hu & Adams 2012, Eq. 27): each Adami wall particle takes the
-    /// Shepard average of its fluid neighbours' pressure plus the hydrostatic term
-    /// (g − a_w)·Σ ρ_f r_wf W_wf, the density of the adiabat through that pressure, and a
-    /// free-slip velocity (the fluid's, normal part mirrored about the wall's motion).
-    fn adami_walls(&mut self) {
-        if !self.has_adami {
-            return;
-        }
-        let kernel = self.kernel;
-        let support = kernel.support();
-        let (gamma, p0) = (self.gamma, self.p0);
-        let n_fluid = self.n_fluid;
-        let accel = self.piston_acceleration(self.time);
-        let (grid, pos, rho, p, roles) = (
-            &self.grid,
-            &self.all_pos,
-            &self.all_rho,
-            &self.all_p,
-            &self.roles,
-        );
-        let gravity = self.gravity;
-        let vel = &self.all_vel;
-        let (body_of, bodies, ghost_src) = (&self.body_of, &self.bodies, &self.ghost_src);
-        // Face planes and velocities now, per axis: (min, max) positions and velocities
-        // along +axis (a max face moving in has a negative one).
-        let faces: Vec<((f64, f64), (f64, f64))> = (0..D)
-            .map(|d| {
-                let (lo, hi) = (Face::of(d, true), Face::of(d, false));
-                (
-                    (
-                        self.face_position(lo, self.time),
-                        self.face_position(hi, self.time),
-                    ),
-                    (
-                        self.face_velocity(lo, self.time),
-                        self.face_velocity(hi, self.time),
-                    ),
-                )
-            })
-            .collect();
-        let states: Vec<(usize, f64, Vector<D>)> = (n_fluid..self.pos.len())
-            .into_par_iter()
-            .filter_map(|w| {
-                let Role::Boundary {
-                    adami: true,
-                    piston,
-                } = roles[w]
-                else {
-                    return None;
-                };
-                let owner = (body_of[w] != NO_BODY).then(|| &bodies[body_of[w] as usize]);
-                let a_w = match owner {
-                    Some(b) => vector::<D>(b.accel.as_slice()),
-                    None if piston => accel,
-                    None => Vector::<D>::zeros(),
-                };
-                let body = gravity - a_w;
-                let (mut num, mut den, mut v) = (0.0, 0.0, Vector::<D>::zeros());
-                grid.for_each_neighbor(&pos[w], pos, support, |f, r_wf, dist| {
-                    // Fluid particles and their mirror images, not other walls.
-                    if f < n_fluid
-                        || (f >= roles.len() && (ghost_src[f - roles.len()] as usize) < n_fluid)
-                    {
-                        let wgt = kernel.value(dist);
-                        num += (p[f] + rho[f] * body.dot(&r_wf)) * wgt;
-                        v += vel[f] * wgt;
-                        den += wgt;
-                    }
-                });
-                if den == 0.0 {
-                    return Some((w, p0, vel[w]));
-                }
-                // Free slip: the fluid's tangential velocity, the normal one mirrored about
-                // the wall's own (so the wall adds no spurious divergence to continuity).
-                let mut v = v / den;
-                if let Some(b) = owner {
-                    // Mirrored about the body's surface, moving with the body there.
-                    let j = w - b.first;
-                    let n = vector::<D>((b.q * b.normals[j]).as_slice());
-                    let v_b = vector::<D>(b.point(&b.offsets[j]).1.as_slice());
-                    return Some((w, num / den, v + n * (2.0 * n.dot(&(v_b - v)))));
-                }
-                for (d, &((lo, hi), (v_lo, v_hi))) in faces.iter().enumerate() {
-                    if pos[w][d] < lo {
-                        v[d] = 2.0 * v_lo - v[d];
-                    } else if pos[w][d] > hi {
-                        v[d] = 2.0 * v_hi - v[d];
-                    }
-                }
-                Some((w, num / den, v))
-            })
-            .collect();
-        for (w, pw, v) in states {
-            // A gas keeps a positive pressure; a liquid may go below ambient (suction).
-            // Wall particles hold the scene's medium.
-            let pw = match self.media[0].eos {
-                EosKind::IdealGas => pw.max(1e-6 * p0),
-                EosKind::Tait => pw,
-            };
-            let rho_w = self.media[0].density_at(pw);
-            self.all_p[w] = pw;
-            self.all_rho[w] = rho_w;
-            self.all_c[w] = self.eos_sound_speed(0, rho_w, pw);
-            self.all_vel[w] = v;
-            self.rho_now[w] = rho_w;
-            self.e_now[w] = match self.media[0].eos {
-                EosKind::IdealGas => pw / ((gamma - 1.0) * rho_w),
-                EosKind::Tait => 0.0,
-            };
-        }
-    }
-
     /// Piston acceleration at t (central difference of its velocity), m/s².
     fn piston_acceleration(&self, t: f64) -> Vector<D> {
         let h = 1e-3 * self.nominal_dt;
@@ -1626,9 +1420,10 @@ impl<const D: usize> SphSolver<D> {
                     r.de += k * p_star_e * rel_grad + 0.5 * mb * pi * vab.dot(&grad);
                 } else {
                     let inv_rhob2 = 1.0 / (rhob * rhob);
-                    r.acc -= grad * (mb * (pa_m + (p[b] - p_ref) * inv_rhob2 + pi));
-                    r.drho += mb * vab.dot(&grad);
-                    r.de += 0.5 * mb * (pa_e + p[b] * inv_rhob2 + pi) * vab.dot(&grad);
+                    let (pb_m, pb_e) = ((p[b] - p_ref) * inv_rhob2, p[b] * inv_rhob2);
+                    r.acc += equations::momentum(&grad, mb, pa_m, pb_m, pi);
+                    r.drho += equations::continuity(&grad, mb, &vab);
+                    r.de += equations::energy(&grad, mb, pa_e, pb_e, pi, &vab);
                 }
                 if delta_coef > 0.0 && !boundary && fluid_like(b) {
                     // δ-SPH (Molteni & Colagrossi 2009; Antuono et al. 2010): a discrete
@@ -1653,35 +1448,18 @@ impl<const D: usize> SphSolver<D> {
             });
             if a < n_fluid {
                 r.acc += gravity;
-                // ∇γ_a = |∇γ| n per face, n into the fluid; the wall's pressure and density
-                // are the particle's own (thesis Eq. 98–100), its normal velocity the wall's
-                // or, mirrored, 2 v_wall − v_a.
                 let fp = FirstPrincipleNear::at(xa.as_slice(), &faces, support, tables);
-                for &(k, _, grad) in &fp.near[..fp.count] {
-                    let f = &faces[k];
-                    let (d, g) = (f.axis, grad * f.inward);
-                    let factor = f
-                        .model
-                        .first_principle()
-                        .map_or(1.0, |m| m.velocity_factor());
-                    let closing = factor * (f.velocity - va[d]);
-                    r.acc[d] += 2.0 * (pa - p_ref) / rhoa * g;
-                    r.drho += rhoa * closing * g;
-                    r.de += pa / rhoa * closing * g;
-                }
+                first_principle::add_rates(&mut r, &fp, &faces, &va, pa, rhoa, p_ref);
                 for f in &faces {
                     let d = f.axis;
                     // Distance to the face, positive inside the domain.
                     let dist = f.inward * (xa[d] - f.plane);
                     match f.model {
                         WallModel::LennardJones if dist < lj_r0 => {
-                            let q = lj_r0 / dist.max(1e-3 * lj_r0);
-                            r.acc[d] +=
-                                f.inward * lj_d * (q.powi(12) - q.powi(4)) / dist.max(1e-3 * lj_r0);
+                            r.acc[d] += f.inward * lennard_jones::acceleration(dist, lj_r0, lj_d);
                         }
                         WallModel::Monaghan if dist < mk_range => {
-                            let q = (dist / mk_range).max(1e-6);
-                            r.acc[d] += f.inward * mk_a * (1.0 - q) / q.sqrt();
+                            r.acc[d] += f.inward * monaghan::acceleration(dist, mk_a, mk_range);
                         }
                         _ => {}
                     }
@@ -1857,9 +1635,7 @@ impl<const D: usize> SphSolver<D> {
                 if d >= r0 {
                     return None;
                 }
-                let dd = d.max(1e-3 * r0);
-                let q = r0 / dd;
-                let acc = normal * (strength * (q.powi(12) - q.powi(4)) / dd);
+                let acc = normal * lennard_jones::acceleration(d, r0, strength);
                 r.acc += vector::<D>(acc.as_slice());
                 Some((b as usize, -acc * mass[a], x - normal * d))
             })

@@ -25,7 +25,7 @@ pub mod params;
 pub mod pipelines;
 
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
-use super::{ParticleCounts, Setup, SphSolver, Stage};
+use super::{ParticleCounts, Setup, SphSolver, Stage, walls};
 use crate::scene::{
     DeltaForm, DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
 };
@@ -182,7 +182,7 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
         && let Some((_, model)) = setup
             .face_walls
             .iter()
-            .find(|(_, m)| m.first_principle().is_some())
+            .find(|(_, m)| walls::unit(*m).gpu == walls::Gpu::ContinuityOnly)
     {
         return Some(format!(
             "{} walls with summation density are not ported to sph-gpu (they want \
