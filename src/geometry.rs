@@ -207,9 +207,11 @@ impl Mesh {
             .filter(|(a, b)| !directed.contains_key(&(*b, *a)))
             .count();
         if open > 0 {
+            // The lowest-numbered open edge, so the message is the same every time.
             let &(a, b) = directed
                 .keys()
-                .find(|(a, b)| !directed.contains_key(&(*b, *a)))
+                .filter(|(a, b)| !directed.contains_key(&(*b, *a)))
+                .min()
                 .expect("counted above");
             let (pa, pb) = (self.vertices[a], self.vertices[b]);
             return Err(format!(
