@@ -779,7 +779,7 @@ impl GpuSph {
         solver.set_up_seconds = started.elapsed().as_secs_f64();
         tracing::info!(
             seconds = solver.set_up_seconds,
-            kernels_compiled_before = solver.pipelines_cached,
+            kernels_reused = solver.pipelines_cached,
             compile_seconds = solver.pipelines.build_seconds,
             "sph-gpu: set up"
         );
@@ -787,12 +787,6 @@ impl GpuSph {
             Some(f) => Err(f),
             None => Ok(solver),
         }
-    }
-
-    /// Wall time building this solver took, s, and whether the device's kernels were
-    /// compiled already (by an earlier run on the same `Gpu`): then it excludes compiling.
-    pub fn set_up(&self) -> (f64, bool) {
-        (self.set_up_seconds, self.pipelines_cached)
     }
 
     pub fn formulation(&self) -> Formulation {

@@ -1,7 +1,8 @@
 //! The SPH kernels compiled for one device: bind group layouts and one compute pipeline per
 //! entry of `KERNELS`, built the first time a run on that device asks for them and shared by
-//! every later run on it (`Gpu::pipelines`). On Mesa's lavapipe compiling them is most of a
-//! small run's set-up; on a hardware driver it is still the largest part.
+//! every later run on it (`Gpu::pipelines`). On Mesa's lavapipe compiling them was 99 % of a
+//! small run's set-up (0.26 s of the first `sph-pulse-1d` run's in one `sphonic serve`, 0.002 s
+//! left for the second's); hardware drivers are not measured yet.
 
 use super::{KERNELS, shader_source};
 use std::time::Instant;

@@ -2,12 +2,13 @@
 //! surface integral standard SPH drops, taken over the flat face with the wall's pressure and
 //! density the particle's own. With γ_a the part of the kernel inside the fluid and
 //! |∇γ_a| = ∫ W dS over the face (tabulated once, `kernel::FaceIntegrals`; over the rest
-//! lattice for the lattice forms), and n the face's normal into the fluid, ∇γ_a = |∇γ_a| n:
+//! lattice for the lattice forms), and n the face's normal into the fluid, ∇γ_a = |∇γ_a| n
+//! (thesis Eq. 98–100):
 //!
-//! - momentum: dv_a/dt += 2 (p_a − p_ref)/ρ_a ∇γ_a (thesis Eq. 98; the factor 2 matches the
-//!   symmetric interior sum's truncation);
-//! - continuity: dρ_a/dt += ρ_a k (v_wall − v_a)·∇γ_a (Eq. 99);
-//! - energy: de_a/dt += (p_a/ρ_a) k (v_wall − v_a)·∇γ_a (Eq. 100);
+//! - momentum: dv_a/dt += 2 (p_a − p_ref)/ρ_a ∇γ_a (the factor 2 matches the symmetric
+//!   interior sum's truncation);
+//! - continuity: dρ_a/dt += ρ_a k (v_wall − v_a)·∇γ_a;
+//! - energy: de_a/dt += (p_a/ρ_a) k (v_wall − v_a)·∇γ_a;
 //! - summation density: ρ_a = Σ_b m_b W_ab / γ_a.
 //!
 //! k = 1 in the thesis' form, 2 in the mirrored forms (the wall's normal velocity the
