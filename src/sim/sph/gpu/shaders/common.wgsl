@@ -458,3 +458,53 @@ fn cell_block(x: vec3<f32>) -> Block {
     }
     return b;
 }
+
+// The one neighbour loop: every item (particle or image) in the cells of `cell_block(x)`,
+// cell by cell (x fastest, then y, then z) and in each cell in sorted order, the order the
+// sums of every kernel take them in:
+//     var near = neighbours(x);
+//     loop {
+//         let b = next_neighbour(&near);
+//         if (b == NO_NEIGHBOUR) { break; }
+//         ...
+//     }
+const NO_NEIGHBOUR: u32 = 0xffffffffu;
+
+struct Neighbours {
+    block: Block,
+    cell: vec3<i32>,  // the cell being read
+    s: u32,           // its next slot in `sorted`, and its end
+    end: u32,
+};
+
+fn neighbours(x: vec3<f32>) -> Neighbours {
+    let block = cell_block(x);
+    let first = cell_index(block.lo);
+    return Neighbours(block, block.lo, cell_start[first], cell_start[first + 1u]);
+}
+
+fn next_neighbour(it: ptr<function, Neighbours>) -> u32 {
+    loop {
+        if ((*it).s < (*it).end) {
+            let b = sorted[(*it).s];
+            (*it).s += 1u;
+            return b;
+        }
+        (*it).cell.x += 1;
+        if ((*it).cell.x > (*it).block.hi.x) {
+            (*it).cell.x = (*it).block.lo.x;
+            (*it).cell.y += 1;
+            if ((*it).cell.y > (*it).block.hi.y) {
+                (*it).cell.y = (*it).block.lo.y;
+                (*it).cell.z += 1;
+                if ((*it).cell.z > (*it).block.hi.z) {
+                    break;
+                }
+            }
+        }
+        let c = cell_index((*it).cell);
+        (*it).s = cell_start[c];
+        (*it).end = cell_start[c + 1u];
+    }
+    return NO_NEIGHBOUR;
+}

@@ -60,36 +60,28 @@ fn density(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: v
     var found = 0.0;                        // sum m_b W(r0) over rest pairs visited
     var count = 0u;
     let xa = absolute(A.origin, A.disp);
-    let block = cell_block(xa);
-    let lo = block.lo;
-    let hi = block.hi;
-    for (var z = lo.z; z <= hi.z; z++) {
-    for (var y = lo.y; y <= hi.y; y++) {
-    for (var x = lo.x; x <= hi.x; x++) {
-        let cell = cell_index(vec3<i32>(x, y, z));
-        for (var s = cell_start[cell]; s < cell_start[cell + 1u]; s++) {
-            let b = sorted[s];
-            if (b == a) { continue; }
-            let B = item(b);
-            if (P.naive == 1u) {
-                let dist = length(absolute(A.origin, A.disp) - absolute(B.origin, B.disp));
-                if (dist < P.support) { total += B.mass * kernel_value(dist); }
-                continue;
-            }
-            let d0b = initial_disp(b);
-            let r0 = (A.origin - B.origin) + (d0a - d0b);
-            let dd = (A.disp - d0a) - (B.disp - d0b);
-            let s0 = length(r0);
-            let s1 = length(r0 + dd);
-            if (s0 >= P.support && s1 >= P.support) { continue; }
-            change += B.mass * kernel_change(s0, s1, r0, dd);
-            if (s0 < P.support) {
-                found += B.mass * kernel_value(s0);
-                count += 1u;
-            }
+    var near = neighbours(xa);
+    loop {
+        let b = next_neighbour(&near);
+        if (b == NO_NEIGHBOUR) { break; }
+        if (b == a) { continue; }
+        let B = item(b);
+        if (P.naive == 1u) {
+            let dist = length(absolute(A.origin, A.disp) - absolute(B.origin, B.disp));
+            if (dist < P.support) { total += B.mass * kernel_value(dist); }
+            continue;
         }
-    }
-    }
+        let d0b = initial_disp(b);
+        let r0 = (A.origin - B.origin) + (d0a - d0b);
+        let dd = (A.disp - d0a) - (B.disp - d0b);
+        let s0 = length(r0);
+        let s1 = length(r0 + dd);
+        if (s0 >= P.support && s1 >= P.support) { continue; }
+        change += B.mass * kernel_change(s0, s1, r0, dd);
+        if (s0 < P.support) {
+            found += B.mass * kernel_value(s0);
+            count += 1u;
+        }
     }
     if (P.rest_setup == 1u) {
         rest[2u * a] = vec4<f32>(rest[2u * a].x, found, f32(count), 0.0);

@@ -36,93 +36,83 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     var mu_max = 0.0;
     var visited = 0u;
     let xa = absolute(A.origin, A.disp);
-    let block = cell_block(xa);
-    let lo = block.lo;
-    let hi = block.hi;
-    for (var z = lo.z; z <= hi.z; z++) {
-    for (var y = lo.y; y <= hi.y; y++) {
-    for (var x = lo.x; x <= hi.x; x++) {
-        let cell = cell_index(vec3<i32>(x, y, z));
-        let start = cell_start[cell];
-        let end = cell_start[cell + 1u];
-        for (var s = start; s < end; s++) {
-            let b = sorted[s];
-            if (b == a) { continue; }
-            // A wall particle feels only the fluid and its images.
-            if (boundary && b >= P.n_fluid && b < P.n) { continue; }
-            let B = item(b);
-            var rab: vec3<f32>;
-            if (P.naive == 1u) {
-                rab = absolute(A.origin, A.disp) - absolute(B.origin, B.disp);
-            } else {
-                rab = (A.origin - B.origin) + (A.disp - B.disp);
-            }
-            let dist = length(rab);
-            if (dist >= P.support || dist == 0.0) { continue; }
-            visited += 1u;
-            let vab = A.vel - B.vel;
-            let mm = medium(B.medium);
-            let rhob = mm.rho_ref + B.rho_s;
-            let pb_g = gauge_pressure(mm, B.rho_s, B.e_s);
-            let pb = P.p0 + pb_g;
-            let grad = rab * (kernel_derivative(dist) / dist);
-            let vdotr = dot(vab, rab);
-            var pi = 0.0;
-            if (vdotr < 0.0 && (P.alpha > 0.0 || P.beta > 0.0)) {
-                let mu = P.h * vdotr / (dist * dist + eta2);
-                mu_max = max(mu_max, -mu);
-                let cbar = 0.5 * (ca + sound_speed(mm, rhob, pb));
-                let rhobar = 0.5 * (rhoa + rhob);
-                pi = (-P.alpha * cbar * mu + P.beta * mu * mu) / rhobar;
-            }
-            let mb = B.mass;
-            let vg = dot(vab, grad);
-            if (P.n_media > 1u) {
-                // The neighbour enters by its volume m_b / rho_b, so a heavy medium's
-                // particles do not set a light one's density rate across an interface.
-                let vb = mb / rhob;
-                let div = vb * vg;
-                acc -= grad * (vb / rhoa * (pa_g + pb_g + 2.0 * P.p_offset) + mb * pi);
-                drho += rhoa * div;
-                de += pa / rhoa * div + 0.5 * mb * pi * vg;
-            } else if (P.stabilisation == STAB_RIEMANN) {
-                // Zhang, Hu & Adams 2017 along e_ab (a towards b), as on the CPU; the
-                // pressure jump from the gauge pressures (no p0 to cancel).
-                let e_ab = rab * (-1.0 / dist);
-                let du = dot(vab, e_ab);
-                let cbar = 0.5 * (ca + sound_speed(mm, rhob, pb));
-                let z = 0.5 * (rhoa + rhob) * cbar;
-                let limiter = min(P.stab_a * max(du, 0.0) / cbar, 1.0);
-                let p_diss = 0.5 * limiter * z * du;
-                var u_diss = (pa_g - pb_g) / (2.0 * z);
-                if (P.stab_b == 1u) { u_diss = u_diss * limiter; }
-                let rel_grad = dot(0.5 * vab - e_ab * u_diss, grad);
-                let k = 2.0 * mb / (rhoa * rhob);
-                let p_star_g = 0.5 * (pa_g + pb_g) + p_diss;
-                acc -= grad * (k * (p_star_g + P.p_offset) + mb * pi);
-                drho += 2.0 * rhoa * (mb / rhob) * rel_grad;
-                de += k * (P.p0 + p_star_g) * rel_grad + 0.5 * mb * pi * vg;
-            } else {
-                let inv_rhob2 = 1.0 / (rhob * rhob);
-                acc -= grad * (mb * (pa_m + (pb_g + P.p_offset) * inv_rhob2 + pi));
-                drho += mb * vg;
-                de += 0.5 * mb * (pa_e + pb * inv_rhob2 + pi) * vg;
-            }
-            // delta-SPH (Molteni & Colagrossi 2009) between the fluid and its images only:
-            // a discrete Laplacian of rho, e along the adiabat (de = p / rho^2 d rho).
-            if (P.stabilisation == STAB_DELTA && !boundary
-                && (b < P.n_fluid || (b >= P.n && images[b - P.n].x < P.n_fluid))) {
-                let diff = A.rho_s - B.rho_s;
-                let dd = P.stab_a * diff * dot(rab, grad) / (dist * dist + eta2) * (mb / rhob);
-                drho += dd;
-                de += pa_e * dd;
-            }
-            if (P.xsph > 0.0) {
-                xs -= vab * (P.xsph * mb / (0.5 * (rhoa + rhob)) * kernel_value(dist));
-            }
+    var near = neighbours(xa);
+    loop {
+        let b = next_neighbour(&near);
+        if (b == NO_NEIGHBOUR) { break; }
+        if (b == a) { continue; }
+        // A wall particle feels only the fluid and its images.
+        if (boundary && b >= P.n_fluid && b < P.n) { continue; }
+        let B = item(b);
+        var rab: vec3<f32>;
+        if (P.naive == 1u) {
+            rab = absolute(A.origin, A.disp) - absolute(B.origin, B.disp);
+        } else {
+            rab = (A.origin - B.origin) + (A.disp - B.disp);
         }
-    }
-    }
+        let dist = length(rab);
+        if (dist >= P.support || dist == 0.0) { continue; }
+        visited += 1u;
+        let vab = A.vel - B.vel;
+        let mm = medium(B.medium);
+        let rhob = mm.rho_ref + B.rho_s;
+        let pb_g = gauge_pressure(mm, B.rho_s, B.e_s);
+        let pb = P.p0 + pb_g;
+        let grad = rab * (kernel_derivative(dist) / dist);
+        let vdotr = dot(vab, rab);
+        var pi = 0.0;
+        if (vdotr < 0.0 && (P.alpha > 0.0 || P.beta > 0.0)) {
+            let mu = P.h * vdotr / (dist * dist + eta2);
+            mu_max = max(mu_max, -mu);
+            let cbar = 0.5 * (ca + sound_speed(mm, rhob, pb));
+            let rhobar = 0.5 * (rhoa + rhob);
+            pi = (-P.alpha * cbar * mu + P.beta * mu * mu) / rhobar;
+        }
+        let mb = B.mass;
+        let vg = dot(vab, grad);
+        if (P.n_media > 1u) {
+            // The neighbour enters by its volume m_b / rho_b, so a heavy medium's
+            // particles do not set a light one's density rate across an interface.
+            let vb = mb / rhob;
+            let div = vb * vg;
+            acc -= grad * (vb / rhoa * (pa_g + pb_g + 2.0 * P.p_offset) + mb * pi);
+            drho += rhoa * div;
+            de += pa / rhoa * div + 0.5 * mb * pi * vg;
+        } else if (P.stabilisation == STAB_RIEMANN) {
+            // Zhang, Hu & Adams 2017 along e_ab (a towards b), as on the CPU; the
+            // pressure jump from the gauge pressures (no p0 to cancel).
+            let e_ab = rab * (-1.0 / dist);
+            let du = dot(vab, e_ab);
+            let cbar = 0.5 * (ca + sound_speed(mm, rhob, pb));
+            let z = 0.5 * (rhoa + rhob) * cbar;
+            let limiter = min(P.stab_a * max(du, 0.0) / cbar, 1.0);
+            let p_diss = 0.5 * limiter * z * du;
+            var u_diss = (pa_g - pb_g) / (2.0 * z);
+            if (P.stab_b == 1u) { u_diss = u_diss * limiter; }
+            let rel_grad = dot(0.5 * vab - e_ab * u_diss, grad);
+            let k = 2.0 * mb / (rhoa * rhob);
+            let p_star_g = 0.5 * (pa_g + pb_g) + p_diss;
+            acc -= grad * (k * (p_star_g + P.p_offset) + mb * pi);
+            drho += 2.0 * rhoa * (mb / rhob) * rel_grad;
+            de += k * (P.p0 + p_star_g) * rel_grad + 0.5 * mb * pi * vg;
+        } else {
+            let inv_rhob2 = 1.0 / (rhob * rhob);
+            acc -= grad * (mb * (pa_m + (pb_g + P.p_offset) * inv_rhob2 + pi));
+            drho += mb * vg;
+            de += 0.5 * mb * (pa_e + pb * inv_rhob2 + pi) * vg;
+        }
+        // delta-SPH (Molteni & Colagrossi 2009) between the fluid and its images only:
+        // a discrete Laplacian of rho, e along the adiabat (de = p / rho^2 d rho).
+        if (P.stabilisation == STAB_DELTA && !boundary
+            && (b < P.n_fluid || (b >= P.n && images[b - P.n].x < P.n_fluid))) {
+            let diff = A.rho_s - B.rho_s;
+            let dd = P.stab_a * diff * dot(rab, grad) / (dist * dist + eta2) * (mb / rhob);
+            drho += dd;
+            de += pa_e * dd;
+        }
+        if (P.xsph > 0.0) {
+            xs -= vab * (P.xsph * mb / (0.5 * (rhoa + rhob)) * kernel_value(dist));
+        }
     }
     if (boundary) {
         acc = vec3<f32>(0.0);

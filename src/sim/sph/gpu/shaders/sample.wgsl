@@ -9,31 +9,23 @@ fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) 
     let k = flat_index(wg, nwg, lid);
     if (k >= P.n_points) { return; }
     let xp = points[k].xyz;
-    let block = cell_block(xp);
-    let lo = block.lo;
-    let hi = block.hi;
     var acc = vec4<f32>(0.0);
     var vsum = vec3<f32>(0.0);
-    for (var z = lo.z; z <= hi.z; z++) {
-    for (var y = lo.y; y <= hi.y; y++) {
-    for (var x = lo.x; x <= hi.x; x++) {
-        let cell = cell_index(vec3<i32>(x, y, z));
-        for (var s = cell_start[cell]; s < cell_start[cell + 1u]; s++) {
-            let b = sorted[s];
-            if (b >= P.n_fluid && b < P.n) { continue; }
-            let B = item(b);
-            // (x_probe - o_b) - d_b: the probe's offset from the lattice site first.
-            let r = length((xp - B.origin) - B.disp);
-            if (r >= P.support) { continue; }
-            let m = medium(B.medium);
-            let w = B.mass / (m.rho_ref + B.rho_s) * kernel_value(r);
-            // Density as a deviation from the scene medium's rho_ref, whatever B's medium.
-            let rho_s = B.rho_s + m.rho_shift;
-            acc += vec4<f32>(w, w * gauge_pressure(m, B.rho_s, B.e_s), w * rho_s, 0.0);
-            vsum += B.vel * w;
-        }
-    }
-    }
+    var near = neighbours(xp);
+    loop {
+        let b = next_neighbour(&near);
+        if (b == NO_NEIGHBOUR) { break; }
+        if (b >= P.n_fluid && b < P.n) { continue; }
+        let B = item(b);
+        // (x_probe - o_b) - d_b: the probe's offset from the lattice site first.
+        let r = length((xp - B.origin) - B.disp);
+        if (r >= P.support) { continue; }
+        let m = medium(B.medium);
+        let w = B.mass / (m.rho_ref + B.rho_s) * kernel_value(r);
+        // Density as a deviation from the scene medium's rho_ref, whatever B's medium.
+        let rho_s = B.rho_s + m.rho_shift;
+        acc += vec4<f32>(w, w * gauge_pressure(m, B.rho_s, B.e_s), w * rho_s, 0.0);
+        vsum += B.vel * w;
     }
     // A batch's steps keep their samples side by side (slot C.step; 0 outside batches).
     let at = 2u * (C.step * P.n_points + k);

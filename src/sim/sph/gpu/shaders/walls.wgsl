@@ -15,38 +15,30 @@ fn adami_walls(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
     if ((r & ROLE_PISTON) != 0u) { body = body - along_piston(wall().z); }
     let W = item(w);
     let xw = absolute(W.origin, W.disp);
-    let block = cell_block(xw);
-    let lo = block.lo;
-    let hi = block.hi;
     var num = 0.0;
     var den = 0.0;
     var v = vec3<f32>(0.0);
-    for (var z = lo.z; z <= hi.z; z++) {
-    for (var y = lo.y; y <= hi.y; y++) {
-    for (var x = lo.x; x <= hi.x; x++) {
-        let cell = cell_index(vec3<i32>(x, y, z));
-        for (var s = cell_start[cell]; s < cell_start[cell + 1u]; s++) {
-            let f = sorted[s];
-            // Fluid particles and their images, not other walls.
-            if (f >= P.n_fluid && f < P.n) { continue; }
-            let F = item(f);
-            var rwf: vec3<f32>;
-            if (P.naive == 1u) {
-                rwf = xw - absolute(F.origin, F.disp);
-            } else {
-                rwf = (W.origin - F.origin) + (W.disp - F.disp);
-            }
-            let dist = length(rwf);
-            if (dist >= P.support) { continue; }
-            let k = kernel_value(dist);
-            let mf = medium(F.medium);
-            let rho_f = mf.rho_ref + F.rho_s;
-            num += (gauge_pressure(mf, F.rho_s, F.e_s) + rho_f * dot(body, rwf)) * k;
-            v += F.vel * k;
-            den += k;
+    var near = neighbours(xw);
+    loop {
+        let f = next_neighbour(&near);
+        if (f == NO_NEIGHBOUR) { break; }
+        // Fluid particles and their images, not other walls.
+        if (f >= P.n_fluid && f < P.n) { continue; }
+        let F = item(f);
+        var rwf: vec3<f32>;
+        if (P.naive == 1u) {
+            rwf = xw - absolute(F.origin, F.disp);
+        } else {
+            rwf = (W.origin - F.origin) + (W.disp - F.disp);
         }
-    }
-    }
+        let dist = length(rwf);
+        if (dist >= P.support) { continue; }
+        let k = kernel_value(dist);
+        let mf = medium(F.medium);
+        let rho_f = mf.rho_ref + F.rho_s;
+        num += (gauge_pressure(mf, F.rho_s, F.e_s) + rho_f * dot(body, rwf)) * k;
+        v += F.vel * k;
+        den += k;
     }
     if (den == 0.0) {
         return; // keeps its state
