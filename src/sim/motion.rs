@@ -168,21 +168,21 @@ fn locate(time: &[f64], t: f64) -> Located {
 
 /// How far a face has moved from rest at t, along its axis (only a piston face moves).
 pub fn face_shift(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
-    match piston {
-        Some((pf, motion)) if *pf == face => {
-            let sign = if face.is_min() { 1.0 } else { -1.0 };
-            sign * motion.displacement(t)
-        }
-        _ => 0.0,
-    }
+    along_axis(piston, face, |m| m.displacement(t))
 }
 
 /// A face's velocity along its axis at t (+ into the domain is +x for a min face).
 pub fn face_velocity(piston: Option<&(Face, Motion)>, face: Face, t: f64) -> f64 {
+    along_axis(piston, face, |m| m.velocity(t))
+}
+
+/// `of` the piston's motion (positive into the domain) along +axis, if `face` is the
+/// piston's; 0 for a face at rest.
+fn along_axis(piston: Option<&(Face, Motion)>, face: Face, of: impl Fn(&Motion) -> f64) -> f64 {
     match piston {
         Some((pf, motion)) if *pf == face => {
             let sign = if face.is_min() { 1.0 } else { -1.0 };
-            sign * motion.velocity(t)
+            sign * of(motion)
         }
         _ => 0.0,
     }

@@ -182,7 +182,7 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
         && let Some((_, model)) = setup
             .face_walls
             .iter()
-            .find(|(_, m)| walls::unit(*m).gpu == walls::Gpu::ContinuityOnly)
+            .find(|(_, m)| walls::unit(*m).gpu() == walls::Gpu::ContinuityOnly)
     {
         return Some(format!(
             "{} walls with summation density are not ported to sph-gpu (they want \
@@ -1182,14 +1182,13 @@ impl GpuSph {
         stage: Stage,
         f: impl FnOnce(&mut wgpu::ComputePass),
     ) {
+        let Some(t) = &self.timing else {
+            return f(pass);
+        };
         let k = timed_index(stage);
-        if let Some(t) = &self.timing {
-            pass.write_timestamp(&t.set, 2 * k);
-        }
+        pass.write_timestamp(&t.set, 2 * k);
         f(pass);
-        if let Some(t) = &self.timing {
-            pass.write_timestamp(&t.set, 2 * k + 1);
-        }
+        pass.write_timestamp(&t.set, 2 * k + 1);
     }
 
     /// Turns on timestamp queries around each stage (for `sphonic bench`: each step then

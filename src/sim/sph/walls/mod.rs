@@ -45,15 +45,13 @@ pub enum Needs {
     FaceForce,
 }
 
-/// One wall model as a unit.
+/// One wall model as a unit: its paper; what it needs and what sph-gpu runs of it follow
+/// from the model (`needs`, `gpu`).
 #[derive(Debug, Clone, Copy)]
 pub struct WallUnit {
     pub model: WallModel,
     /// Where its equations come from.
     pub paper: &'static str,
-    pub needs: Needs,
-    /// What of it sph-gpu runs.
-    pub gpu: Gpu,
 }
 
 /// What of a wall model sph-gpu runs.
@@ -65,73 +63,69 @@ pub enum Gpu {
     ContinuityOnly,
 }
 
+impl WallUnit {
+    pub fn needs(&self) -> Needs {
+        match self.model {
+            m if m.is_face_force() => Needs::FaceForce,
+            WallModel::Dynamic | WallModel::Adami => Needs::Particles,
+            _ => Needs::Images,
+        }
+    }
+
+    pub fn gpu(&self) -> Gpu {
+        if self.model.first_principle().is_some() {
+            Gpu::ContinuityOnly
+        } else {
+            Gpu::Full
+        }
+    }
+}
+
 /// Every wall model.
 pub const UNITS: [WallUnit; 11] = [
     WallUnit {
         model: WallModel::Dynamic,
         paper: "dynamic boundary particles (thesis 4.7.1; Crespo, Gómez-Gesteira & Dalrymple 2007)",
-        needs: Needs::Particles,
-        gpu: Gpu::Full,
     },
     WallUnit {
         model: WallModel::Mirror,
         paper: "mirror particles, free slip (thesis 4.7.3)",
-        needs: Needs::Images,
-        gpu: Gpu::Full,
     },
     WallUnit {
         model: WallModel::MirrorNoSlip,
         paper: "mirror particles, no slip (thesis 4.7.3)",
-        needs: Needs::Images,
-        gpu: Gpu::Full,
     },
     WallUnit {
         model: WallModel::MirrorCorner,
         paper: "mirror particles with corner images (thesis 4.7.3, Fig. 6.16)",
-        needs: Needs::Images,
-        gpu: Gpu::Full,
     },
     WallUnit {
         model: WallModel::LennardJones,
         paper: "repulsive Lennard-Jones wall (thesis 4.7.2; Monaghan 1994)",
-        needs: Needs::FaceForce,
-        gpu: Gpu::Full,
     },
     WallUnit {
         model: WallModel::Monaghan,
         paper: "Monaghan & Kos 1999; Monaghan 2005 §5.8",
-        needs: Needs::FaceForce,
-        gpu: Gpu::Full,
     },
     WallUnit {
         model: WallModel::FirstPrinciple,
         paper: "simplified first-principle boundary (thesis 4.7.5)",
-        needs: Needs::FaceForce,
-        gpu: Gpu::ContinuityOnly,
     },
     WallUnit {
         model: WallModel::FirstPrincipleLattice,
         paper: "first-principle boundary over the rest lattice (beyond the thesis)",
-        needs: Needs::FaceForce,
-        gpu: Gpu::ContinuityOnly,
     },
     WallUnit {
         model: WallModel::FirstPrincipleMirrored,
         paper: "first-principle boundary, mirrored wall velocity (beyond the thesis)",
-        needs: Needs::FaceForce,
-        gpu: Gpu::ContinuityOnly,
     },
     WallUnit {
         model: WallModel::FirstPrincipleLatticeMirrored,
         paper: "first-principle-lattice boundary, mirrored wall velocity (beyond the thesis)",
-        needs: Needs::FaceForce,
-        gpu: Gpu::ContinuityOnly,
     },
     WallUnit {
         model: WallModel::Adami,
         paper: "Adami, Hu & Adams 2012",
-        needs: Needs::Particles,
-        gpu: Gpu::Full,
     },
 ];
 
@@ -147,8 +141,7 @@ pub fn unit(model: WallModel) -> &'static WallUnit {
 mod tests {
     use super::*;
 
-    /// The registry covers every model once, and agrees with the scene's own split of
-    /// face-force walls from the rest.
+    /// The registry covers every model once; only the mirrors need images.
     #[test]
     fn every_wall_model_has_one_unit_that_agrees_with_the_scene() {
         let all: Vec<WallModel> = [
@@ -169,14 +162,14 @@ mod tests {
         .collect();
         assert_eq!(all.len(), UNITS.len());
         for m in all {
-            let u = unit(m);
             assert_eq!(UNITS.iter().filter(|u| u.model == m).count(), 1, "{m:?}");
-            assert_eq!(u.needs == Needs::FaceForce, m.is_face_force(), "{m:?}");
-            assert_eq!(
-                u.gpu == Gpu::ContinuityOnly,
-                m.first_principle().is_some(),
-                "{m:?}: sph-gpu refuses first-principle walls with summation density"
+            let u = unit(m);
+            assert!(!u.paper.is_empty());
+            let mirror = matches!(
+                m,
+                WallModel::Mirror | WallModel::MirrorNoSlip | WallModel::MirrorCorner
             );
+            assert_eq!(u.needs() == Needs::Images, mirror, "{m:?}");
         }
     }
 }
