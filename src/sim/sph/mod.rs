@@ -5,36 +5,40 @@
 //! corner images, Adami wall particles, a Lennard-Jones or Monaghan repulsive face, or the
 //! thesis' simplified first-principle boundary), one face may move as a piston, and solid
 //! boxes of boundary particles may stand inside. Media: ideal gas or Tait liquid.
-//! One step, in order (the same stage names the GPU solver will use):
+//! One step runs the scene's stage plan (`stages::StagePlan`, the same stages in the same
+//! order as sph-gpu; `solver` holds what the two backends share above their particles):
 //!
 //! 1. `predict`: f(t) = f(t − Δt/2) + Δt/2 · Df(t − Δt) for v, ρ, e (Eq. 86), done at the end
 //!    of the previous step and kept in the `now` arrays;
-//! 2. `walls`: mirror images of fluid near mirror faces (positions built after the last
+//! 2. `density` (summation mode only, Eq. 63);
+//! 3. `walls`: mirror images of fluid near mirror faces (positions built after the last
 //!    drift, values copied now); Adami wall states extrapolated from the fluid;
-//! 3. `density` (summation mode only, Eq. 63);
 //! 4. `interactions`: momentum with Monaghan viscosity (Eq. 68–71), continuity (Eq. 64),
 //!    energy (Eq. 76–77), XSPH (Eq. 84), gathered per particle over the cell grid;
-//! 5. `time step` (fixed, or CFL Eq. 88–89);
+//! 5. `time step` (CFL Eq. 88–89; a fixed Δt has no stage);
 //! 6. `leapfrog`: kick f(t + Δt/2), drift r(t + Δt) (Eq. 85–87), prescribed boundary motion;
 //! 7. `health`: non-finite values, density range, particles leaving or penetrating;
 //! 8. `neighbours`: mirror positions and the cell grid for the next step and the probes
-//!    (every 20 steps the fluid is first re-sorted into cell order).
+//!    (every 20 steps the fluid is first re-sorted into cell order);
+//! 9. `staggered` (the staggered integrator only): ρ and e to t + Δt from the rates of the
+//!    half-step velocity at the drifted positions.
 //!
 //! Pressure in the momentum equation is gauge (p − p0, Eq. 126) by default; the energy
 //! equation always uses absolute pressure, since de = (p/ρ²) dρ needs the whole p.
-
-/// Largest c0 Δt / h at which the inviscid SPH leapfrog stays accurate: the stability map
-/// of sph-piston-1d (docs/studies.md) turns inaccurate from 0.35–0.4 at κ 1–1.3 and
-/// diverges from 0.6 (Monaghan quotes C ≈ 0.4 with viscosity).
-pub const STABLE_COURANT: f64 = 0.35;
 
 pub(crate) mod body;
 pub mod equations;
 pub mod gpu;
 pub mod kernel;
 pub mod neighbors;
+pub(crate) mod solver;
 pub mod stages;
 pub mod walls;
+
+/// Largest c0 Δt / h at which the inviscid SPH leapfrog stays accurate: the stability map
+/// of sph-piston-1d (docs/studies.md) turns inaccurate from 0.35–0.4 at κ 1–1.3 and
+/// diverges from 0.6 (Monaghan quotes C ≈ 0.4 with viscosity).
+pub use solver::STABLE_COURANT;
 
 use super::motion::{self, Motion};
 use super::probe::{BodyState, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
@@ -47,7 +51,8 @@ use kernel::{EdgeIntegrals, FaceIntegrals, Kernel};
 use nalgebra::SVector;
 use neighbors::CellGrid;
 use rayon::prelude::*;
-pub use stages::{ParticleCounts, Stage, StageTimes};
+use solver::{Bounds, Checked, FluidSample, SolverCore};
+pub use stages::{ParticleCounts, Stage, StagePlan, StageTimes};
 use walls::first_principle::{FirstPrincipleNear, WallTables};
 use walls::{FaceWall, first_principle, lennard_jones, monaghan};
 
@@ -145,7 +150,6 @@ pub struct SphSolver<const D: usize> {
     gamma: f64,
     rho0: f64,
     p0: f64,
-    c0: f64,
     density_mode: DensityMode,
     pressure_mode: PressureMode,
     alpha: f64,
@@ -156,9 +160,6 @@ pub struct SphSolver<const D: usize> {
     /// Renormalised density gradients ⟨∇ρ⟩ of the interaction set (δ-SPH in Antuono's
     /// form only), found at the start of each `interactions`.
     all_grad_rho: Vec<Vector<D>>,
-    fixed_dt: Option<f64>,
-    cfl: f64,
-    nominal_dt: f64,
     gravity: Vector<D>,
     /// Mass of each real particle, kg (ρ s^D, or ρ over the lattice kernel sum).
     mass: Vec<f64>,
@@ -196,9 +197,8 @@ pub struct SphSolver<const D: usize> {
     grid: CellGrid<D>,
     grid_lo: [f64; D],
     grid_hi: [f64; D],
-    time: f64,
-    steps: u64,
-    dt_prev: Option<f64>,
+    /// The stage plan, time, steps and Δt (shared with sph-gpu).
+    core: SolverCore,
     probes: Vec<Vector<D>>,
     stage_times: StageTimes,
     /// Whether any boundary particle is an Adami wall particle.
@@ -231,16 +231,6 @@ pub struct SphSolver<const D: usize> {
     wall_impulse: [f64; 3],
     /// The fluid's force on them at the last evaluation, N.
     wall_force: [f64; 3],
-    /// Wall time `new` took, s.
-    set_up_seconds: f64,
-}
-
-/// A particle's acoustic potential energy V p'² / (2 ρ0 c0²), J: with the kinetic energy,
-/// the second-order energy of sound, which (unlike kinetic + internal energy above rest)
-/// has no first-order term p0 ΔV, so it stays level in a passive closed box whatever
-/// volume the walls let the gas take (`Health` figure `acoustic_energy`).
-pub(crate) fn acoustic_potential(m: &Medium, volume: f64, gauge: f64) -> f64 {
-    volume * gauge * gauge / (2.0 * m.density * m.sound_speed * m.sound_speed)
 }
 
 /// `body_of` of a particle that belongs to no body.
@@ -735,7 +725,6 @@ impl<const D: usize> SphSolver<D> {
             gamma: m.gamma,
             rho0: m.density,
             p0: m.pressure,
-            c0: m.sound_speed,
             density_mode: spec.density,
             pressure_mode: spec.pressure,
             alpha: spec.viscosity.alpha,
@@ -743,9 +732,6 @@ impl<const D: usize> SphSolver<D> {
             xsph: spec.xsph,
             stabilisation: spec.stabilisation,
             all_grad_rho: Vec::new(),
-            fixed_dt: spec.dt,
-            cfl: spec.cfl,
-            nominal_dt: params.dt,
             gravity,
             mass,
             lo,
@@ -774,9 +760,18 @@ impl<const D: usize> SphSolver<D> {
             grid: CellGrid::default(),
             grid_lo,
             grid_hi,
-            time: 0.0,
-            steps: 0,
-            dt_prev: None,
+            core: SolverCore::new(
+                StagePlan::of(
+                    spec.density == DensityMode::Summation,
+                    spec.dt.is_none(),
+                    spec.integrator == crate::scene::Integrator::Staggered,
+                ),
+                spec.dt,
+                spec.cfl,
+                params.dt,
+                m.sound_speed,
+                kernel.smoothing_length,
+            ),
             probes: scene
                 .file
                 .probes
@@ -821,14 +816,13 @@ impl<const D: usize> SphSolver<D> {
             lj_grid: CellGrid::default(),
             wall_impulse: [0.0; 3],
             wall_force: [0.0; 3],
-            set_up_seconds: 0.0,
         };
         solver.has_adami = solver
             .roles
             .iter()
             .any(|r| matches!(r, Role::Boundary { adami: true, .. }));
         solver.neighbours();
-        solver.set_up_seconds = started.elapsed().as_secs_f64();
+        solver.core.set_up_seconds = started.elapsed().as_secs_f64();
         solver
     }
 
@@ -870,9 +864,9 @@ impl<const D: usize> SphSolver<D> {
             alpha: self.alpha,
             beta: self.beta,
             xsph: self.xsph,
-            fixed_dt: self.fixed_dt,
-            cfl: self.cfl,
-            nominal_dt: self.nominal_dt,
+            fixed_dt: self.core.fixed_dt,
+            cfl: self.core.cfl,
+            nominal_dt: self.core.nominal_dt,
             gravity: to3(&self.gravity),
             lo: pad(&self.lo),
             hi: pad(&self.hi),
@@ -933,9 +927,9 @@ impl<const D: usize> SphSolver<D> {
             .iter()
             .map(|&(f, model)| FaceWall {
                 axis: f.axis(),
-                plane: self.face_position(f, self.time),
+                plane: self.face_position(f, self.core.time),
                 inward: if f.is_min() { 1.0 } else { -1.0 },
-                velocity: self.face_velocity(f, self.time),
+                velocity: self.face_velocity(f, self.core.time),
                 model,
             })
             .collect()
@@ -979,7 +973,7 @@ impl<const D: usize> SphSolver<D> {
     /// cell order (neighbours then sit close in memory), then the mirror images of fluid
     /// near mirror faces and the cell grid over real and image particles are built.
     fn neighbours(&mut self) {
-        if self.steps.is_multiple_of(REORDER_INTERVAL) {
+        if self.core.steps.is_multiple_of(REORDER_INTERVAL) {
             self.build_images_and_grid();
             self.reorder_fluid_by_cell();
         }
@@ -1035,7 +1029,7 @@ impl<const D: usize> SphSolver<D> {
         let planes: Vec<f64> = self
             .mirrors
             .iter()
-            .map(|m| self.face_position(m.face, self.time))
+            .map(|m| self.face_position(m.face, self.core.time))
             .collect();
         // Fluid and body particles have images (a body's, so that the fluid near a mirror
         // wall meets the body's image where the body's particle meets the fluid's).
@@ -1134,7 +1128,7 @@ impl<const D: usize> SphSolver<D> {
                     continue;
                 }
                 let d = m.face.axis();
-                let vw = self.face_velocity(m.face, self.time);
+                let vw = self.face_velocity(m.face, self.core.time);
                 if m.no_slip {
                     let mut wall = Vector::<D>::zeros();
                     wall[d] = vw;
@@ -1152,7 +1146,7 @@ impl<const D: usize> SphSolver<D> {
 
     /// Piston acceleration at t (central difference of its velocity), m/s².
     fn piston_acceleration(&self, t: f64) -> Vector<D> {
-        let h = 1e-3 * self.nominal_dt;
+        let h = 1e-3 * self.core.nominal_dt;
         (self.piston_velocity(t + h) - self.piston_velocity((t - h).max(0.0)))
             / (t + h - (t - h).max(0.0))
     }
@@ -1307,13 +1301,13 @@ impl<const D: usize> SphSolver<D> {
         let tables = self.tables();
         let interface_form = self.media.len() > 1;
         let (variable_h, all_h, h_max) = (self.variable_h, &self.all_h, self.h_max);
-        let (lj_r0, lj_d) = (0.5 * self.spacing, self.c0 * self.c0);
+        let (lj_r0, lj_d) = (0.5 * self.spacing, self.core.c0 * self.core.c0);
         // Monaghan's strength and range.
-        let (mk_a, mk_range) = (0.01 * self.c0 * self.c0 / h, 2.0 * h);
+        let (mk_a, mk_range) = (0.01 * self.core.c0 * self.core.c0 / h, 2.0 * h);
         // δ-SPH's 2 δ h c0 (PHYSICS.md §6), with Antuono's gradients or without.
         let (delta_coef, antuono) = match self.stabilisation {
             Stabilisation::DeltaSph { delta, form } => {
-                (2.0 * delta * h * self.c0, form == DeltaForm::Antuono)
+                (2.0 * delta * h * self.core.c0, form == DeltaForm::Antuono)
             }
             _ => (0.0, false),
         };
@@ -1478,7 +1472,7 @@ impl<const D: usize> SphSolver<D> {
 
     /// Stage `time step`: fixed, or Eq. 88–89 from the rates just found.
     fn time_step(&self) -> f64 {
-        if let Some(dt) = self.fixed_dt {
+        if let Some(dt) = self.core.fixed_dt {
             return dt;
         }
         let mut dt = f64::INFINITY;
@@ -1497,21 +1491,21 @@ impl<const D: usize> SphSolver<D> {
             }
         }
         if dt.is_finite() {
-            self.cfl * dt
+            self.core.cfl * dt
         } else {
-            self.nominal_dt
+            self.core.nominal_dt
         }
     }
 
     /// Stage `leapfrog` (Eq. 85–87): kick to t + Δt/2, drift to t + Δt, predict at t + Δt.
     fn leapfrog(&mut self, dt: f64) {
-        let kick = match self.dt_prev {
+        let kick = match self.core.dt_prev {
             None => 0.5 * dt,
             Some(prev) => 0.5 * (prev + dt),
         };
-        let first = self.dt_prev.is_none();
-        let t_mid = self.time + 0.5 * dt;
-        let t_next = self.time + dt;
+        let first = self.core.dt_prev.is_none();
+        let t_mid = self.core.time + 0.5 * dt;
+        let t_next = self.core.time + dt;
         let v_piston_mid = self.piston_velocity(t_mid);
         let v_piston_next = self.piston_velocity(t_next);
         let x_piston_next = self.piston_displacement(t_next);
@@ -1564,9 +1558,30 @@ impl<const D: usize> SphSolver<D> {
         for d in 0..3 {
             self.wall_impulse[d] += self.wall_force[d] * kick;
         }
-        self.dt_prev = Some(dt);
-        self.steps += 1;
-        self.time = t_next;
+        self.core.took_step(dt);
+        self.values_fresh = false;
+    }
+
+    /// Stage `staggered`: the leapfrog kicked v to t + dt/2 and drifted the positions but
+    /// left ρ and e at t (the force took them); they go to t + dt with the rates of that
+    /// velocity at the new positions. (`rho_now`/`e_now` are permuted with the particles
+    /// when the neighbour rebuild sorts them.)
+    fn staggered_density(&mut self, dt: f64) {
+        let v_pred = std::mem::replace(&mut self.v_now, self.v_half.clone());
+        self.values_fresh = false;
+        self.refresh_values();
+        self.interactions();
+        for a in 0..self.pos.len() {
+            let r = self.rates[a];
+            let liquid = self.media[self.medium_of[a] as usize].eos == EosKind::Tait;
+            self.rho_now[a] += dt * r.drho;
+            if !liquid {
+                self.e_now[a] += dt * r.de;
+            }
+            self.rho_half[a] = self.rho_now[a];
+            self.e_half[a] = self.e_now[a];
+        }
+        self.v_now = v_pred;
         self.values_fresh = false;
     }
 
@@ -1610,7 +1625,7 @@ impl<const D: usize> SphSolver<D> {
         if self.lj_points.is_empty() {
             return;
         }
-        let (r0, strength) = (0.5 * self.spacing, self.c0 * self.c0);
+        let (r0, strength) = (0.5 * self.spacing, self.core.c0 * self.core.c0);
         let reach = 1.5 * self.spacing;
         let (grid, points, src, bodies) =
             (&self.lj_grid, &self.lj_points, &self.lj_src, &self.bodies);
@@ -1702,7 +1717,7 @@ impl<const D: usize> SphSolver<D> {
             let q = b.q.coords;
             out.push(BodyState {
                 name: b.name.clone(),
-                time: self.time,
+                time: self.core.time,
                 position: [b.x.x, b.x.y, b.x.z],
                 orientation: [q.x, q.y, q.z, q.w],
                 velocity: [b.v_now.x, b.v_now.y, b.v_now.z],
@@ -1716,26 +1731,6 @@ impl<const D: usize> SphSolver<D> {
 
     /// Stage `health`: the first particle whose state left what the method can hold.
     fn check(&self) -> Result<(), Divergence> {
-        let support = self.kernel.support();
-        // c0 Δt / h of the run: past ~0.4 the leapfrog is outside its stable range (Eq. 88).
-        let courant = match self.fixed_dt {
-            Some(dt) => self.c0 * dt / self.kernel.smoothing_length,
-            None => self.cfl,
-        };
-        let hint = if courant > STABLE_COURANT {
-            format!(
-                " (the time step is c0 Δt / h = {courant:.3}, past the leapfrog's stable range \
-                 ≤ {STABLE_COURANT}: lower sph.cfl or sph.dt)"
-            )
-        } else {
-            String::new()
-        };
-        let diverged = |a: usize, cause: String| Divergence {
-            step: self.steps,
-            time: self.time,
-            location: format!("particle {a} at {:?}", self.pos[a].as_slice()),
-            cause: cause + &hint,
-        };
         for b in &self.bodies {
             let x = b.x;
             let finite = x
@@ -1746,8 +1741,8 @@ impl<const D: usize> SphSolver<D> {
             let outside = (0..D).any(|d| x[d] < self.grid_lo[d] || x[d] > self.grid_hi[d]);
             if !finite || outside {
                 return Err(Divergence {
-                    step: self.steps,
-                    time: self.time,
+                    step: self.core.steps,
+                    time: self.core.time,
                     location: format!("body {:?} at {:?}", b.name, x.as_slice()),
                     cause: if finite {
                         "the body's centre of mass left the domain (bodies meet the walls only \
@@ -1759,65 +1754,27 @@ impl<const D: usize> SphSolver<D> {
                 });
             }
         }
+        let bounds = Bounds {
+            dims: D,
+            lo: &self.lo,
+            hi: &self.hi,
+            piston: self.piston.as_ref(),
+            time: self.core.time,
+            support: self.kernel.support(),
+            tolerance: 0.5 * self.spacing,
+        };
         for a in 0..self.pos.len() {
-            let (x, rho, e) = (self.pos[a], self.rho_now[a], self.e_now[a]);
-            if !(x.iter().all(|v| v.is_finite())
-                && rho.is_finite()
-                && e.is_finite()
-                && self.v_now[a].iter().all(|v| v.is_finite()))
-            {
-                return Err(diverged(
-                    a,
-                    "a position, velocity, density or energy is not finite".into(),
-                ));
-            }
-            let medium = &self.media[self.medium_of[a] as usize];
-            let ratio = rho / medium.density;
-            if !(1e-3..=1e3).contains(&ratio) {
-                return Err(diverged(
-                    a,
-                    format!("density {rho:.4e} kg/m³ is {ratio:.3e} × ρ0, outside 1e-3 .. 1e3"),
-                ));
-            }
-            if e <= 0.0 && medium.eos == EosKind::IdealGas {
-                return Err(diverged(
-                    a,
-                    format!("internal energy {e:.4e} J/kg ≤ 0 (absolute pressure went negative)"),
-                ));
-            }
-            if a >= self.n_fluid {
-                continue;
-            }
-            for d in 0..D {
-                let (lo, hi) = (
-                    self.face_position(Face::of(d, true), self.time),
-                    self.face_position(Face::of(d, false), self.time),
-                );
-                if x[d] < lo - support || x[d] > hi + support {
-                    return Err(diverged(
-                        a,
-                        format!("the fluid particle left the domain along axis {d}"),
-                    ));
-                }
-                let tolerance = 0.5 * self.spacing;
-                if x[d] < lo - tolerance {
-                    return Err(diverged(
-                        a,
-                        format!(
-                            "the fluid particle penetrated the {} wall",
-                            Face::of(d, true).name()
-                        ),
-                    ));
-                }
-                if x[d] > hi + tolerance {
-                    return Err(diverged(
-                        a,
-                        format!(
-                            "the fluid particle penetrated the {} wall",
-                            Face::of(d, false).name()
-                        ),
-                    ));
-                }
+            let particle = Checked {
+                x: self.pos[a].as_slice(),
+                v: self.v_now[a].as_slice(),
+                density: self.rho_now[a],
+                energy: self.e_now[a],
+                medium: &self.media[self.medium_of[a] as usize],
+                fluid: a < self.n_fluid,
+            };
+            if let Some(cause) = solver::diagnose(&particle, &bounds) {
+                let location = format!("particle {a} at {:?}", self.pos[a].as_slice());
+                return Err(self.core.diverged(location, cause));
             }
         }
         Ok(())
@@ -1875,16 +1832,6 @@ impl<const D: usize> SphSolver<D> {
     }
 }
 
-/// The divergence of a CFL time step that collapsed to `dt` in step `step` (both solvers).
-pub(crate) fn collapsed_dt(step: u64, time: f64, dt: f64, nominal: f64) -> SimError {
-    SimError::Diverged(Divergence {
-        step,
-        time,
-        location: "whole domain".into(),
-        cause: format!("the CFL time step collapsed to {dt:.3e} s (nominal {nominal:.3e} s)"),
-    })
-}
-
 /// Whether entry `b` of the interaction set (the `n_real` real particles, then one image per
 /// entry of `ghost_src`) is a fluid particle or the image of one.
 fn fluid_or_image(b: usize, n_fluid: usize, n_real: usize, ghost_src: &[u32]) -> bool {
@@ -1937,79 +1884,48 @@ fn lattice_kernel_sum<const D: usize>(kernel: &Kernel, s: f64) -> f64 {
 
 impl<const D: usize> Simulation for SphSolver<D> {
     fn info(&self) -> SimInfo {
-        SimInfo {
-            method: "sph",
-            backend: "sph-cpu",
-            adapter: format!("cpu ({} threads)", rayon::current_num_threads()),
-            dims: D,
-            elements: self.pos.len(),
-            element_name: "particles",
-            dt: self.fixed_dt.unwrap_or(self.nominal_dt),
-            set_up_seconds: Some(self.set_up_seconds),
-            kernels_reused: None,
-        }
+        let adapter = format!("cpu ({} threads)", rayon::current_num_threads());
+        self.core.info("sph-cpu", adapter, D, self.pos.len(), None)
     }
 
     fn time(&self) -> f64 {
-        self.time
+        self.core.time
     }
 
     fn steps(&self) -> u64 {
-        self.steps
+        self.core.steps
     }
 
-    /// The step as its list of stages (module docs), each timed for `sphonic bench`.
+    /// The step as the scene's stage plan, each stage timed for `sphonic bench`.
     fn step(&mut self) -> Result<StepStats, SimError> {
         let mut clock = std::time::Instant::now();
-        let mut lap = |times: &mut StageTimes, stage: Stage| {
-            let now = std::time::Instant::now();
-            times.add(stage, (now - clock).as_secs_f64());
-            clock = now;
-        };
-        self.refresh_values();
-        lap(&mut self.stage_times, Stage::Walls);
-        if self.density_mode == DensityMode::Summation {
-            self.summation_density();
-            self.refresh_values();
-            lap(&mut self.stage_times, Stage::Density);
-        }
-        self.interactions();
-        self.lennard_jones_bodies();
-        self.body_forces();
-        lap(&mut self.stage_times, Stage::Interactions);
-        let dt = self.time_step();
-        lap(&mut self.stage_times, Stage::TimeStep);
-        if dt.is_nan() || dt <= 1e-4 * self.nominal_dt {
-            return Err(collapsed_dt(self.steps + 1, self.time, dt, self.nominal_dt));
-        }
-        self.leapfrog(dt);
-        lap(&mut self.stage_times, Stage::Leapfrog);
-        self.check().map_err(SimError::Diverged)?;
-        lap(&mut self.stage_times, Stage::Health);
-        self.neighbours();
-        lap(&mut self.stage_times, Stage::Neighbours);
-        if self.staggered {
-            // Stage `staggered density`: the leapfrog kicked v to t + dt/2 and drifted the
-            // positions but left ρ and e at t (the force took them); they go to t + dt with
-            // the rates of that velocity at the new positions. (`rho_now`/`e_now` are
-            // permuted with the particles when the neighbour rebuild sorts them.)
-            let v_pred = std::mem::replace(&mut self.v_now, self.v_half.clone());
-            self.values_fresh = false;
-            self.refresh_values();
-            self.interactions();
-            for a in 0..self.pos.len() {
-                let r = self.rates[a];
-                let liquid = self.media[self.medium_of[a] as usize].eos == EosKind::Tait;
-                self.rho_now[a] += dt * r.drho;
-                if !liquid {
-                    self.e_now[a] += dt * r.de;
+        let mut dt = self.core.fixed_dt.unwrap_or(f64::NAN);
+        let plan = self.core.plan;
+        for &stage in plan.stages() {
+            match stage {
+                Stage::Density => self.summation_density(),
+                Stage::Walls => self.refresh_values(),
+                Stage::Interactions => {
+                    self.interactions();
+                    self.lennard_jones_bodies();
+                    self.body_forces();
                 }
-                self.rho_half[a] = self.rho_now[a];
-                self.e_half[a] = self.e_now[a];
+                Stage::TimeStep => {
+                    dt = self.time_step();
+                    if self.core.has_collapsed(dt) {
+                        return Err(self.core.collapsed(dt));
+                    }
+                }
+                Stage::Leapfrog => self.leapfrog(dt),
+                Stage::Health => self.check().map_err(SimError::Diverged)?,
+                Stage::Neighbours => self.neighbours(),
+                Stage::Staggered => self.staggered_density(dt),
+                // The probes are sampled when the run asks (`sample`).
+                Stage::Probes => continue,
             }
-            self.v_now = v_pred;
-            self.values_fresh = false;
-            lap(&mut self.stage_times, Stage::Staggered);
+            let now = std::time::Instant::now();
+            self.stage_times.add(stage, (now - clock).as_secs_f64());
+            clock = now;
         }
         self.stage_times.interactions_count +=
             self.rates.iter().map(|r| r.neighbours as u64).sum::<u64>();
@@ -2018,7 +1934,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
 
     fn sample(&mut self, frame: &mut ProbeFrame) {
         self.refresh_values();
-        frame.time = self.time;
+        frame.time = self.core.time;
         frame.values.clear();
         for x in &self.probes {
             frame.values.push(self.read_at(x));
@@ -2028,7 +1944,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
     fn sample_lines(&mut self, lines: &mut [LineFrame]) {
         self.refresh_values();
         for line in lines.iter_mut() {
-            line.time = self.time;
+            line.time = self.core.time;
             for k in 0..line.positions.len() {
                 let v = self.read_at(&vector::<D>(&line.positions[k]));
                 line.pressure[k] = v.pressure;
@@ -2039,7 +1955,7 @@ impl<const D: usize> Simulation for SphSolver<D> {
     }
 
     fn snapshot(&mut self, frame: &mut FieldFrame) -> bool {
-        frame.time = self.time;
+        frame.time = self.core.time;
         frame.positions.clear();
         frame.pressure.clear();
         frame.velocity.clear();
@@ -2064,36 +1980,21 @@ impl<const D: usize> Simulation for SphSolver<D> {
     }
 
     fn health(&self) -> Health {
-        let (mut kinetic, mut stored, mut max_p, mut acoustic) = (0.0, 0.0, 0.0f64, 0.0);
-        for a in 0..self.n_fluid {
-            kinetic += 0.5 * self.mass[a] * self.v_now[a].norm_squared();
-            let k = self.medium_of[a];
-            stored += self.mass[a] * (self.e_now[a] - self.e0_of[k as usize]);
-            let p = self.eos_pressure(k, self.rho_now[a], self.e_now[a]) - self.p0;
-            max_p = max_p.max(p.abs());
-            acoustic +=
-                acoustic_potential(&self.media[k as usize], self.mass[a] / self.rho_now[a], p);
-        }
-        let max_v = self.v_now[..self.n_fluid]
-            .iter()
-            .map(|v| v.norm())
-            .fold(0.0, f64::max);
-        Health {
-            kinetic_energy: kinetic,
-            stored_energy: stored,
-            mass: self.mass[..self.n_fluid].iter().sum(),
-            max_abs_pressure: max_p,
-            figures: vec![
-                ("max_speed", max_v),
-                ("max_speed_over_c0", max_v / self.c0),
-                ("acoustic_energy", kinetic + acoustic),
-                ("images", self.ghost_src.len() as f64),
-                ("boundary_particles", (self.pos.len() - self.n_fluid) as f64),
-                (
-                    "bodies_kinetic_energy",
-                    self.bodies.iter().map(|b| b.kinetic_energy()).sum(),
-                ),
-            ],
-        }
+        let fluid = (0..self.n_fluid).map(|a| {
+            let k = self.medium_of[a] as usize;
+            FluidSample {
+                mass: self.mass[a],
+                speed_squared: self.v_now[a].norm_squared(),
+                stored: self.e_now[a] - self.e0_of[k],
+                gauge: self.eos_pressure(k as u8, self.rho_now[a], self.e_now[a]) - self.p0,
+                density: self.rho_now[a],
+                medium: &self.media[k],
+            }
+        });
+        let boundary = self.pos.len() - self.n_fluid;
+        let mut health = solver::health(fluid, self.core.c0, self.ghost_src.len(), boundary);
+        let bodies = self.bodies.iter().map(|b| b.kinetic_energy()).sum();
+        health.figures.push(("bodies_kinetic_energy", bodies));
+        health
     }
 }

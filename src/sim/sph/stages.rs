@@ -1,12 +1,16 @@
 //! The stages of an SPH step, named once for both backends: what their stage timers count
 //! and the keys of `sphonic bench`'s `stage_ms_per_step`.
 //!
-//! Both backends run `Density` (summation density only), `Walls`, `Interactions`,
-//! `TimeStep`, `Leapfrog`, `Neighbours` and `Staggered` (the staggered integrator's second
-//! pass: walls, interactions at the half-step velocity, ρ and e to t + dt). sph-cpu refreshes
-//! the walls before and again after summation density, and runs the divergence check as
-//! `Health`; sph-gpu checks inside `Leapfrog`, and samples the probes on the device at every
-//! step (`Probes`), where sph-cpu samples them only when the run asks.
+//! A scene's `StagePlan`, derived once from its model, lists the stages of its step in the
+//! order both backends run them: `Density` (summation density only), `Walls`,
+//! `Interactions`, `TimeStep` (a CFL time step only), `Leapfrog`, `Health`, `Neighbours`,
+//! `Staggered` (the staggered integrator's second pass: walls, interactions at the
+//! half-step velocity, ρ and e to t + dt) and `Probes`. Each backend records every stage of
+//! the plan; a stage a backend folds into another does nothing of its own: sph-gpu checks
+//! the state inside `Leapfrog` (so its `Health` is empty) and refreshes the walls only where
+//! there are Adami wall particles (mirror images read their sources directly), and sph-cpu
+//! samples the probes only when the run asks (its `Probes` is empty), where sph-gpu samples
+//! them on the device at every step.
 
 /// One stage of a step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -18,12 +22,12 @@ pub enum Stage {
     Leapfrog,
     Health,
     Neighbours,
-    Probes,
     Staggered,
+    Probes,
 }
 
 impl Stage {
-    /// Every stage, in the order `stage_ms_per_step` lists them.
+    /// Every stage, in the order a step runs them and `stage_ms_per_step` lists them.
     pub const ALL: [Stage; 9] = [
         Stage::Density,
         Stage::Walls,
@@ -32,8 +36,8 @@ impl Stage {
         Stage::Leapfrog,
         Stage::Health,
         Stage::Neighbours,
-        Stage::Probes,
         Stage::Staggered,
+        Stage::Probes,
     ];
 
     /// Its key in `sphonic bench`'s output.
@@ -54,6 +58,47 @@ impl Stage {
     /// Its place in `ALL`.
     pub const fn index(self) -> usize {
         self as usize
+    }
+}
+
+/// The stages of one step of a scene, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StagePlan {
+    stages: [Stage; Stage::ALL.len()],
+    len: usize,
+}
+
+impl StagePlan {
+    /// The plan of a scene with summation density (else continuity), a CFL time step (else
+    /// a fixed one) and the staggered integrator (else the thesis' predictor).
+    pub fn of(summation: bool, cfl_dt: bool, staggered: bool) -> StagePlan {
+        let mut plan = StagePlan {
+            stages: Stage::ALL,
+            len: 0,
+        };
+        for stage in Stage::ALL {
+            let runs = match stage {
+                Stage::Density => summation,
+                Stage::TimeStep => cfl_dt,
+                Stage::Staggered => staggered,
+                _ => true,
+            };
+            if runs {
+                plan.stages[plan.len] = stage;
+                plan.len += 1;
+            }
+        }
+        plan
+    }
+
+    /// The stages, in the order a step runs them.
+    pub fn stages(&self) -> &[Stage] {
+        &self.stages[..self.len]
+    }
+
+    /// Whether a step runs `stage`.
+    pub fn has(&self, stage: Stage) -> bool {
+        self.stages().contains(&stage)
     }
 }
 
@@ -115,6 +160,33 @@ mod tests {
         names.sort();
         names.dedup();
         assert_eq!(names.len(), Stage::ALL.len());
+    }
+
+    #[test]
+    fn a_plan_runs_what_the_model_needs_in_one_order() {
+        use Stage::*;
+        let full = StagePlan::of(true, true, true);
+        assert_eq!(full.stages(), &Stage::ALL);
+        let plain = StagePlan::of(false, false, false);
+        assert_eq!(
+            plain.stages(),
+            &[Walls, Interactions, Leapfrog, Health, Neighbours, Probes]
+        );
+        assert!(!plain.has(Density) && !plain.has(TimeStep) && !plain.has(Staggered));
+        let staggered = StagePlan::of(false, true, true);
+        assert_eq!(
+            staggered.stages(),
+            &[
+                Walls,
+                Interactions,
+                TimeStep,
+                Leapfrog,
+                Health,
+                Neighbours,
+                Staggered,
+                Probes
+            ]
+        );
     }
 
     #[test]

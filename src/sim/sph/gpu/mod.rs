@@ -25,7 +25,8 @@ pub mod params;
 pub mod pipelines;
 
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
-use super::{ParticleCounts, Setup, SphSolver, Stage, walls};
+use super::solver::{self, Bounds, Checked, FluidSample, SolverCore};
+use super::{ParticleCounts, Setup, SphSolver, Stage, StagePlan, walls};
 use crate::scene::{
     DeltaForm, DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
 };
@@ -130,8 +131,8 @@ pub const TIMED_STAGES: [Stage; 8] = [
     Stage::TimeStep,
     Stage::Leapfrog,
     Stage::Neighbours,
-    Stage::Probes,
     Stage::Staggered,
+    Stage::Probes,
 ];
 
 /// The place of `stage` in `TIMED_STAGES` (its timestamps are queries 2k and 2k + 1).
@@ -295,7 +296,7 @@ impl Gas {
     }
 }
 
-/// Fluid particles read back: positions, velocities, stored (ρ½, e½, ρ, e).
+/// The first particles read back: positions, velocities, stored (ρ½, e½, ρ, e).
 type Particles = (Vec<[f64; 3]>, Vec<[f32; 4]>, Vec<[f32; 4]>);
 
 /// Device buffers of one run.
@@ -326,8 +327,6 @@ pub struct GpuSph {
     /// had compiled them.
     pipelines: Arc<Pipelines>,
     pipelines_cached: bool,
-    /// Wall time `new` took, s (compiling the kernels, when it did, included).
-    set_up_seconds: f64,
     /// Bind groups with the parameters of each `state`: before (0) and after (1) the
     /// leapfrog, and after it with the half-step velocity (2).
     bind: [wgpu::BindGroup; 3],
@@ -344,12 +343,12 @@ pub struct GpuSph {
     n_fluid: usize,
     dims: usize,
     cells: u32,
-    time: f64,
-    steps: u64,
-    dt_prev: Option<f64>,
-    fixed_dt: Option<f64>,
-    cfl: f64,
-    nominal_dt: f64,
+    /// The stage plan, time, steps and Δt (shared with sph-cpu); its `set_up_seconds`
+    /// includes compiling the kernels, when `new` did.
+    core: SolverCore,
+    /// The kernel's support and the particle spacing, m (the divergence diagnosis).
+    support: f64,
+    spacing: f64,
     piston: Option<(Face, Motion)>,
     mirrors: Vec<(Face, bool, bool)>,
     /// Face-force walls (Lennard-Jones, Monaghan, first-principle).
@@ -358,8 +357,7 @@ pub struct GpuSph {
     hi: [f64; 3],
     probes: Vec<[f64; 3]>,
     p0: f64,
-    c0: f64,
-    /// Every medium (the scene's first) and each fluid particle's.
+    /// Every medium (the scene's first) and each particle's.
     gases: Vec<Gas>,
     medium_of: Vec<u8>,
     mass_host: Vec<f64>,
@@ -737,7 +735,6 @@ impl GpuSph {
             gpu,
             pipelines,
             pipelines_cached,
-            set_up_seconds: 0.0,
             bind,
             control_bind,
             timing: None,
@@ -749,12 +746,20 @@ impl GpuSph {
             n_fluid,
             dims: s.dims,
             cells: cells[3],
-            time: 0.0,
-            steps: 0,
-            dt_prev: None,
-            fixed_dt: s.fixed_dt,
-            cfl: s.cfl,
-            nominal_dt: s.nominal_dt,
+            core: SolverCore::new(
+                StagePlan::of(
+                    s.density_mode == DensityMode::Summation,
+                    s.fixed_dt.is_none(),
+                    s.staggered,
+                ),
+                s.fixed_dt,
+                s.cfl,
+                s.nominal_dt,
+                m.sound_speed,
+                s.kernel.smoothing_length,
+            ),
+            support: s.kernel.support(),
+            spacing: s.spacing,
             piston: s.piston.clone(),
             mirrors: s.mirrors.clone(),
             faces: s.face_walls.clone(),
@@ -762,8 +767,7 @@ impl GpuSph {
             hi: s.hi,
             probes: s.probes.clone(),
             p0: m.pressure,
-            c0: m.sound_speed,
-            medium_of: s.medium_of[..n_fluid].to_vec(),
+            medium_of: s.medium_of.clone(),
             gases,
             mass_host: s.mass.clone(),
             adami: s.role.iter().any(|r| r & role::ADAMI != 0),
@@ -776,9 +780,9 @@ impl GpuSph {
         if solver.p.summation == 1 {
             solver.record_rest_sums();
         }
-        solver.set_up_seconds = started.elapsed().as_secs_f64();
+        solver.core.set_up_seconds = started.elapsed().as_secs_f64();
         tracing::info!(
-            seconds = solver.set_up_seconds,
+            seconds = solver.core.set_up_seconds,
             kernels_reused = solver.pipelines_cached,
             compile_seconds = solver.pipelines.build_seconds,
             "sph-gpu: set up"
@@ -847,7 +851,7 @@ impl GpuSph {
             return [0.0; 4];
         };
         let v = |t: f64| crate::sim::motion::face_velocity(self.piston.as_ref(), *face, t);
-        let h = 1e-3 * self.nominal_dt;
+        let h = 1e-3 * self.core.nominal_dt;
         let (t0, t1) = ((t - h).max(0.0), t + h);
         [
             crate::sim::motion::face_shift(self.piston.as_ref(), *face, t),
@@ -1144,22 +1148,26 @@ impl GpuSph {
         }
     }
 
-    /// Records the rates of the state at t: summation density (when the scene asks for
-    /// it), Adami walls from the fluid (when it has any), then interactions.
-    fn record_rates(&self, pass: &mut wgpu::ComputePass) {
-        if self.p.summation == 1 {
-            self.timed(pass, Stage::Density, |pass| {
-                self.launch(pass, entry::DENSITY, size::FLUID, false)
-            });
-        }
-        if self.adami {
-            self.timed(pass, Stage::Walls, |pass| {
-                self.launch(pass, entry::WALLS, size::ALL, false)
-            });
-        }
-        self.timed(pass, Stage::Interactions, |pass| {
-            self.launch(pass, entry::INTERACTIONS, size::ALL, false)
-        });
+    /// Records `stage` of the scene's plan. Stage `walls` runs only where there are Adami
+    /// wall particles (images read their sources' values), `health` inside `leapfrog`, and
+    /// `leapfrog` after stage `clock` has set the step's dt and kick.
+    fn record(&self, pass: &mut wgpu::ComputePass, stage: Stage) {
+        let kernel = match stage {
+            Stage::Density => (entry::DENSITY, size::FLUID, false),
+            Stage::Walls if self.adami => (entry::WALLS, size::ALL, false),
+            Stage::Interactions => (entry::INTERACTIONS, size::ALL, false),
+            Stage::TimeStep => (entry::TIME_STEP, size::FLUID, false),
+            Stage::Leapfrog => {
+                self.control(pass, entry::CLOCK);
+                (entry::LEAPFROG, size::ALL, true)
+            }
+            Stage::Neighbours => return self.record_neighbours(pass),
+            Stage::Staggered => return self.record_staggered(pass),
+            Stage::Probes => return self.record_probes(pass),
+            Stage::Walls | Stage::Health => return,
+        };
+        let (entry, size, next) = kernel;
+        self.timed(pass, stage, |pass| self.launch(pass, entry, size, next));
     }
 
     /// Records the staggered integrator's second pass over the drifted state (after stage
@@ -1232,18 +1240,16 @@ impl GpuSph {
             .collect()
     }
 
-    /// Which of `TIMED_STAGES` a step of this scene runs.
+    /// Which of `TIMED_STAGES` a step of this scene records (`record`).
     fn stages_run(&self) -> [bool; TIMED_STAGES.len()] {
-        [
-            self.p.summation == 1,
-            self.adami,
-            true,
-            self.fixed_dt.is_none(),
-            true,
-            true,
-            !self.probes.is_empty(),
-            self.p.staggered == 1,
-        ]
+        TIMED_STAGES.map(|stage| {
+            self.core.plan.has(stage)
+                && match stage {
+                    Stage::Walls => self.adami,
+                    Stage::Probes => !self.probes.is_empty(),
+                    _ => true,
+                }
+        })
     }
 
     /// Adds the step's stage timestamps to the sums.
@@ -1294,7 +1300,7 @@ impl GpuSph {
             .get(1)
             .map(|d| self.decode_samples(d, self.probes.len()))
             .unwrap_or_default();
-        self.cached = Some((self.steps, values));
+        self.cached = Some((self.core.steps, values));
         Ok(c)
     }
 
@@ -1396,8 +1402,8 @@ impl GpuSph {
     }
 
     /// Reads every fluid particle's (origin + displacement, velocity, stored thermo).
-    fn read_particles(&self) -> Particles {
-        let bytes = 16 * self.n_fluid as u64;
+    fn read_particles(&self, count: usize) -> Particles {
+        let bytes = 16 * count as u64;
         if bytes == 0 {
             return (Vec::new(), Vec::new(), Vec::new());
         }
@@ -1491,26 +1497,26 @@ impl GpuSph {
     /// Writes the clock the next submission starts from: the host's time, dt (`None`: the
     /// device's CFL dt) and first-step state, running, at step 0 of a batch.
     fn write_clock(&self, dt: Option<f64>, until: f64) {
-        let (t_hi, t_lo) = split_time(self.time);
+        let (t_hi, t_lo) = split_time(self.core.time);
         let (until_hi, until_lo) = split_time(until);
-        let (motion_kind, motion, motion_sign) = self.motion_at(self.time);
-        let wall = self.wall_at(self.time);
+        let (motion_kind, motion, motion_sign) = self.motion_at(self.core.time);
+        let wall = self.wall_at(self.core.time);
         let clock = Clock {
             dt: dt.unwrap_or(0.0) as f32,
             kick: 0.0,
-            first: self.dt_prev.is_none() as u32,
+            first: self.core.dt_prev.is_none() as u32,
             halt: halt::RUN,
             t_hi,
             t_lo,
             until_hi,
             until_lo,
-            dt_prev: self.dt_prev.unwrap_or(0.0) as f32,
+            dt_prev: self.core.dt_prev.unwrap_or(0.0) as f32,
             step: 0,
             device_dt: dt.is_none() as u32,
             collapsed: 0.0,
-            cfl: self.cfl as f32,
-            nominal_dt: self.nominal_dt as f32,
-            min_dt: (1e-4 * self.nominal_dt) as f32,
+            cfl: self.core.cfl as f32,
+            nominal_dt: self.core.nominal_dt as f32,
+            min_dt: (1e-4 * self.core.nominal_dt) as f32,
             motion_kind,
             motion,
             t0_hi: t_hi,
@@ -1527,11 +1533,11 @@ impl GpuSph {
     /// Lets kernels the host dispatches alone run (a stopped batch stops every kernel), their
     /// samples in slot 0.
     fn resume(&self) {
-        self.write_clock(self.fixed_dt, f64::INFINITY);
+        self.write_clock(self.core.fixed_dt, f64::INFINITY);
     }
 
     fn collapsed(&self, dt: f64) -> SimError {
-        super::collapsed_dt(self.steps + 1, self.time, dt, self.nominal_dt)
+        self.core.collapsed(dt)
     }
 
     /// Records `k` steps in one submission and takes in their records and probe samples (one
@@ -1558,22 +1564,8 @@ impl GpuSph {
                 timestamp_writes: None,
             });
             for _ in 0..k {
-                self.record_rates(&mut pass);
-                if dt.is_none() {
-                    self.timed(&mut pass, Stage::TimeStep, |pass| {
-                        self.launch(pass, entry::TIME_STEP, size::FLUID, false)
-                    });
-                }
-                self.control(&mut pass, entry::CLOCK);
-                self.timed(&mut pass, Stage::Leapfrog, |pass| {
-                    self.launch(pass, entry::LEAPFROG, size::ALL, true)
-                });
-                if self.p.staggered == 1 {
-                    self.record_neighbours(&mut pass);
-                    self.record_staggered(&mut pass);
-                    self.record_probes(&mut pass);
-                } else {
-                    self.record_neighbours_and_probes(&mut pass);
+                for &stage in self.core.plan.stages() {
+                    self.record(&mut pass, stage);
                 }
                 self.control(&mut pass, entry::RECORD);
             }
@@ -1593,9 +1585,7 @@ impl GpuSph {
         let before = frames.len();
         for (j, rec) in words.chunks_exact(8).take(clock.step as usize).enumerate() {
             let step_dt = dt.unwrap_or(f32::from_bits(rec[0]) as f64);
-            self.time += step_dt;
-            self.steps += 1;
-            self.dt_prev = Some(step_dt);
+            self.core.took_step(step_dt);
             self.pairs += rec[1] as u64;
             self.images = rec[4];
             if rec[2] != 0 {
@@ -1607,8 +1597,8 @@ impl GpuSph {
                 if let Err(e) = self.rebuild_neighbours() {
                     self.check_device()?;
                     return Err(SimError::Diverged(Divergence {
-                        step: self.steps,
-                        time: self.time,
+                        step: self.core.steps,
+                        time: self.core.time,
                         location: "mirror walls".into(),
                         cause: format!("sph-gpu ran out of image buffer: {e}"),
                     }));
@@ -1623,13 +1613,13 @@ impl GpuSph {
                 Vec::new()
             };
             frames.push(ProbeFrame {
-                time: self.time,
+                time: self.core.time,
                 values,
             });
         }
         if frames.len() > before {
             let values = frames[frames.len() - 1].values.clone();
-            self.cached = Some((self.steps, values));
+            self.cached = Some((self.core.steps, values));
         }
         if clock.halt == halt::COLLAPSED {
             return Err(self.collapsed(clock.collapsed as f64));
@@ -1645,22 +1635,43 @@ impl GpuSph {
         }
     }
 
+    /// The divergence the leapfrog's check flagged: `first` is the lowest particle it
+    /// flagged. Its state is read back and diagnosed as sph-cpu diagnoses its particles
+    /// (`solver::diagnose`); the flags name the cause where the f64 reading passes.
     fn diverged(&self, flags: u32, first: u32) -> Divergence {
-        let cause = if flags & flag::NOT_FINITE != 0 {
-            "a position, velocity, density or energy is not finite".to_string()
-        } else if flags & flag::DENSITY_RANGE != 0 {
-            "the density left 1e-3 .. 1e3 × ρ0".to_string()
-        } else if flags & flag::ENERGY != 0 {
-            "the internal energy fell to ≤ 0 (absolute pressure went negative)".to_string()
-        } else {
-            "a fluid particle penetrated a wall or left the domain".to_string()
+        let a = (first as usize).min(self.n.saturating_sub(1));
+        let (pos, vel, thermo) = self.read_particles(a + 1);
+        let g = &self.gases[self.medium_of[a] as usize];
+        let (x, v) = (&pos[a][..self.dims], vel[a].map(|c| c as f64));
+        let particle = Checked {
+            x,
+            v: &v[..self.dims],
+            density: thermo[a][2] as f64 + g.rho_ref,
+            energy: thermo[a][3] as f64 + g.e_ref,
+            medium: &g.medium,
+            fluid: a < self.n_fluid,
         };
-        Divergence {
-            step: self.steps,
-            time: self.time,
-            location: format!("particle {first}"),
-            cause,
-        }
+        let bounds = Bounds {
+            dims: self.dims,
+            lo: &self.lo,
+            hi: &self.hi,
+            piston: self.piston.as_ref(),
+            time: self.core.time,
+            support: self.support,
+            tolerance: 0.5 * self.spacing,
+        };
+        let cause = solver::diagnose(&particle, &bounds).unwrap_or_else(|| {
+            if flags & flag::NOT_FINITE != 0 {
+                "a position, velocity, density or energy is not finite".to_string()
+            } else if flags & flag::DENSITY_RANGE != 0 {
+                "the density left 1e-3 .. 1e3 × ρ0".to_string()
+            } else if flags & flag::ENERGY != 0 {
+                "the internal energy fell to ≤ 0 (absolute pressure went negative)".to_string()
+            } else {
+                "a fluid particle penetrated a wall or left the domain".to_string()
+            }
+        });
+        self.core.diverged(format!("particle {a} at {x:?}"), cause)
     }
 }
 
@@ -1689,25 +1700,17 @@ fn bind_group(
 
 impl Simulation for GpuSph {
     fn info(&self) -> SimInfo {
-        SimInfo {
-            method: "sph",
-            backend: "sph-gpu",
-            adapter: self.gpu.describe(),
-            dims: self.dims,
-            elements: self.n,
-            element_name: "particles",
-            dt: self.fixed_dt.unwrap_or(self.nominal_dt),
-            set_up_seconds: Some(self.set_up_seconds),
-            kernels_reused: Some(self.pipelines_cached),
-        }
+        let (backend, adapter) = ("sph-gpu", self.gpu.describe());
+        let reused = Some(self.pipelines_cached);
+        self.core.info(backend, adapter, self.dims, self.n, reused)
     }
 
     fn time(&self) -> f64 {
-        self.time
+        self.core.time
     }
 
     fn steps(&self) -> u64 {
-        self.steps
+        self.core.steps
     }
 
     /// One step: a batch of one (see `advance`).
@@ -1715,7 +1718,7 @@ impl Simulation for GpuSph {
         let mut frames = Vec::with_capacity(1);
         self.advance(f64::INFINITY, 1, &mut frames)?;
         Ok(StepStats {
-            dt: self.dt_prev.unwrap_or(self.nominal_dt),
+            dt: self.core.dt_prev.unwrap_or(self.core.nominal_dt),
         })
     }
 
@@ -1737,9 +1740,9 @@ impl Simulation for GpuSph {
         } else {
             max.clamp(1, BATCH)
         };
-        let k = match self.fixed_dt {
+        let k = match self.core.fixed_dt {
             Some(dt) => {
-                let (mut t, mut k) = (self.time + dt, 1);
+                let (mut t, mut k) = (self.core.time + dt, 1);
                 while k < max && t < until {
                     t += dt;
                     k += 1;
@@ -1748,8 +1751,8 @@ impl Simulation for GpuSph {
             }
             // The device stops at `until`; the estimate only bounds the work recorded.
             None => {
-                let dt = self.dt_prev.unwrap_or(self.nominal_dt);
-                let ahead = ((until - self.time) / dt).ceil();
+                let dt = self.core.dt_prev.unwrap_or(self.core.nominal_dt);
+                let ahead = ((until - self.core.time) / dt).ceil();
                 if ahead.is_finite() {
                     (ahead.max(0.0) as usize).saturating_add(1).min(max)
                 } else {
@@ -1758,18 +1761,18 @@ impl Simulation for GpuSph {
             }
         };
         self.write_params();
-        let until = if self.fixed_dt.is_some() {
+        let until = if self.core.fixed_dt.is_some() {
             f64::INFINITY
         } else {
             until
         };
-        self.run_batch(k, self.fixed_dt, until, frames)
+        self.run_batch(k, self.core.fixed_dt, until, frames)
     }
 
     fn sample(&mut self, frame: &mut ProbeFrame) {
-        frame.time = self.time;
+        frame.time = self.core.time;
         frame.values = match &self.cached {
-            Some((steps, values)) if *steps == self.steps => values.clone(),
+            Some((steps, values)) if *steps == self.core.steps => values.clone(),
             _ => {
                 let probes = self.probes.clone();
                 self.sample_points(&probes)
@@ -1779,7 +1782,7 @@ impl Simulation for GpuSph {
 
     fn sample_lines(&mut self, lines: &mut [LineFrame]) {
         for line in lines.iter_mut() {
-            line.time = self.time;
+            line.time = self.core.time;
             let values = self.sample_points(&line.positions);
             for (k, v) in values.into_iter().enumerate() {
                 line.pressure[k] = v.pressure;
@@ -1790,8 +1793,8 @@ impl Simulation for GpuSph {
     }
 
     fn snapshot(&mut self, frame: &mut FieldFrame) -> bool {
-        let (pos, vel, thermo) = self.read_particles();
-        frame.time = self.time;
+        let (pos, vel, thermo) = self.read_particles(self.n_fluid);
+        frame.time = self.core.time;
         frame.positions = pos.iter().map(|x| x.map(|c| c as f32)).collect();
         frame.velocity = vel.iter().map(|v| [v[0], v[1], v[2]]).collect();
         frame.pressure = thermo
@@ -1809,37 +1812,22 @@ impl Simulation for GpuSph {
     }
 
     fn health(&self) -> Health {
-        let (_, vel, thermo) = self.read_particles();
-        let (mut kinetic, mut stored, mut max_p, mut max_v) = (0.0, 0.0, 0.0f64, 0.0f64);
-        let mut acoustic = 0.0;
-        for a in 0..self.n_fluid {
-            let v = vel[a];
-            let v2 = (0..3).map(|k| (v[k] as f64).powi(2)).sum::<f64>();
-            kinetic += 0.5 * self.mass_host[a] * v2;
+        let (_, vel, thermo) = self.read_particles(self.n_fluid);
+        let fluid = (0..self.n_fluid).map(|a| {
+            let g = &self.gases[self.medium_of[a] as usize];
             // Stored energy is e − e0 (f64 e0 of its medium) in the perturbation form, e in
             // the naive one.
-            let g = &self.gases[self.medium_of[a] as usize];
-            let e_dev = thermo[a][3] as f64 + g.e_ref - g.e0;
-            stored += self.mass_host[a] * e_dev;
-            let p = self.gauge(a, thermo[a][2], thermo[a][3]);
-            max_p = max_p.max(p.abs());
-            max_v = max_v.max(v2.sqrt());
-            let rho = thermo[a][2] as f64 + g.rho_ref;
-            acoustic += super::acoustic_potential(&g.medium, self.mass_host[a] / rho, p);
-        }
-        Health {
-            kinetic_energy: kinetic,
-            stored_energy: stored,
-            mass: self.mass_host[..self.n_fluid].iter().sum(),
-            max_abs_pressure: max_p,
-            figures: vec![
-                ("max_speed", max_v),
-                ("max_speed_over_c0", max_v / self.c0),
-                ("acoustic_energy", kinetic + acoustic),
-                ("images", self.images as f64),
-                ("boundary_particles", (self.n - self.n_fluid) as f64),
-            ],
-        }
+            FluidSample {
+                mass: self.mass_host[a],
+                speed_squared: (0..3).map(|k| (vel[a][k] as f64).powi(2)).sum::<f64>(),
+                stored: thermo[a][3] as f64 + g.e_ref - g.e0,
+                gauge: self.gauge(a, thermo[a][2], thermo[a][3]),
+                density: thermo[a][2] as f64 + g.rho_ref,
+                medium: &g.medium,
+            }
+        });
+        let (images, boundary) = (self.images as usize, self.n - self.n_fluid);
+        solver::health(fluid, self.core.c0, images, boundary)
     }
 }
 

@@ -25,7 +25,7 @@ impl<const D: usize> SphSolver<D> {
         let support = kernel.support();
         let (gamma, p0) = (self.gamma, self.p0);
         let n_fluid = self.n_fluid;
-        let accel = self.piston_acceleration(self.time);
+        let accel = self.piston_acceleration(self.core.time);
         let (grid, pos, rho, p, roles) = (
             &self.grid,
             &self.all_pos,
@@ -43,12 +43,12 @@ impl<const D: usize> SphSolver<D> {
                 let (lo, hi) = (Face::of(d, true), Face::of(d, false));
                 (
                     (
-                        self.face_position(lo, self.time),
-                        self.face_position(hi, self.time),
+                        self.face_position(lo, self.core.time),
+                        self.face_position(hi, self.core.time),
                     ),
                     (
-                        self.face_velocity(lo, self.time),
-                        self.face_velocity(hi, self.time),
+                        self.face_velocity(lo, self.core.time),
+                        self.face_velocity(hi, self.core.time),
                     ),
                 )
             })
