@@ -12,6 +12,7 @@ use common::{bundled, parse};
 use sphonic::run::{Outcome, RunOptions, RunSummary};
 use sphonic::scene::Scene;
 use sphonic::sim::sph::gpu::{self, Formulation, GpuSph, device};
+use sphonic::sim::sph::{SphSolver, StageOutputs};
 use sphonic::sim::{self, Backend, Simulation};
 use sphonic::sink::Sink;
 use sphonic::sink::memory::MemorySink;
@@ -225,6 +226,126 @@ fn compare(scene: &Scene, g: device::Gpu, naive_too: bool) -> (u64, f64, Option<
         worst_l2(&c, &gn, n)
     });
     (cs.steps, l2, naive, peak)
+}
+
+/// Per fluid particle of `cpu`, its counterpart in `gpu` (the same rest position: both
+/// solvers start from one lattice; sph-cpu re-sorts its fluid, sph-gpu does not).
+fn matched(cpu: &StageOutputs, gpu: &StageOutputs, spacing: f64) -> Vec<(usize, usize)> {
+    let key = |x: &[f64; 3]| x.map(|c| (c / (1e-3 * spacing)).round() as i64);
+    let at: std::collections::HashMap<_, _> = (0..gpu.rest.len())
+        .map(|b| (key(&gpu.rest[b]), b))
+        .collect();
+    (0..cpu.rest.len())
+        .filter(|&a| cpu.fluid[a])
+        .map(|a| (a, at[&key(&cpu.rest[a])]))
+        .collect()
+}
+
+/// Relative L2, over the matched pairs, of `of(gpu)` against `of(cpu)` (vectors by their
+/// components).
+fn stage_l2<const K: usize>(pairs: &[(usize, usize)], of: impl Fn(bool, usize) -> [f64; K]) -> f64 {
+    let (mut diff, mut norm) = (0.0, 0.0);
+    for &(a, b) in pairs {
+        let (c, g) = (of(true, a), of(false, b));
+        for k in 0..K {
+            diff += (g[k] - c[k]).powi(2);
+            norm += c[k].powi(2);
+        }
+    }
+    (diff / norm).sqrt()
+}
+
+/// The CPU solver's stage outputs after `steps` steps.
+fn cpu_stage_outputs<const D: usize>(scene: &Scene, steps: usize) -> StageOutputs {
+    let mut solver = SphSolver::<D>::new(scene);
+    for _ in 0..steps {
+        solver.step().unwrap();
+    }
+    solver.stage_outputs()
+}
+
+/// Reference: sph-cpu's rate stages (`density`, `walls`, `interactions`) on the same
+/// particles. Measure: relative L2 over the fluid particles of each stage's output (the
+/// acceleration, dρ/dt and de/dt; with summation density also ρ − ρ0) after 20 steps of a
+/// 1 Pa pulse at the walls, when the velocity field has grown (at t = 0 it is zero, and so
+/// are dρ/dt and de/dt); both solvers start from one lattice, so their states differ only by float32
+/// rounding. 2-D and 3-D boxes, mirror (3-D: corner mirror) and Adami walls, continuity
+/// and summation density; a first-principle (face force) and a dynamic box. Tolerance: 1e-3
+/// each.
+#[test]
+fn each_rate_stage_matches_the_cpu_in_2d_and_3d() {
+    let Some(g) = gpu() else { return };
+    let steps = 20;
+    for (dims, walls, density) in [
+        (2, "mirror", "continuity"),
+        (2, "adami", "continuity"),
+        (3, "mirror-corner", "continuity"),
+        (3, "adami", "continuity"),
+        (2, "mirror", "summation"),
+        (3, "adami", "summation"),
+        (2, "first-principle", "continuity"),
+        (3, "dynamic", "continuity"),
+    ] {
+        // In 2-D the pulse starts 4 and 6 spacings from two walls (the box's centre is 20
+        // from each, too far for the walls' stages to matter after 20 steps); the 3-D box is
+        // 6 spacings across.
+        let text = common::pulse_box_text(dims, walls, steps)
+            .replace(
+                "kappa = 1.3",
+                &format!("kappa = 1.3\ndensity = \"{density}\""),
+            )
+            .replace("center = [0.1, 0.1]", "center = [0.02, 0.03]");
+        let scene = parse(&text);
+        let cpu = match dims {
+            2 => cpu_stage_outputs::<2>(&scene, steps),
+            _ => cpu_stage_outputs::<3>(&scene, steps),
+        };
+        let mut solver = GpuSph::new(&scene, g.clone(), Formulation::Perturbation).unwrap();
+        for _ in 0..steps {
+            solver.step().unwrap();
+        }
+        let gpu = solver.stage_outputs();
+        let spacing = scene.file.sph.as_ref().unwrap().spacing;
+        let pairs = matched(&cpu, &gpu, spacing);
+        let side = |is_cpu: bool| if is_cpu { &cpu } else { &gpu };
+        let rho0 = scene.medium.density;
+        let mut figures = vec![
+            (
+                "acceleration",
+                stage_l2(&pairs, |c, a| side(c).acceleration[a]),
+            ),
+            (
+                "density rate",
+                stage_l2(&pairs, |c, a| [side(c).density_rate[a]]),
+            ),
+            (
+                "energy rate",
+                stage_l2(&pairs, |c, a| [side(c).energy_rate[a]]),
+            ),
+        ];
+        if density == "summation" {
+            figures.push((
+                "density",
+                stage_l2(&pairs, |c, a| [side(c).density[a] - rho0]),
+            ));
+        }
+        println!(
+            "{dims}-D {walls}, {density}, {} fluid particles after {steps} steps: GPU/CPU relative L2 {}",
+            pairs.len(),
+            figures
+                .iter()
+                .map(|(name, l2)| format!("{name} {l2:.2e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        assert_eq!(pairs.len(), solver.particle_counts().fluid);
+        for (name, l2) in figures {
+            assert!(
+                l2 < 1e-3,
+                "{dims}-D {walls} {density}: {name} relative L2 {l2:.3e} ≥ 1e-3"
+            );
+        }
+    }
 }
 
 /// The bundled 1-D piston scene with the piston speed for a 1 Pa (94 dB) step.

@@ -52,7 +52,7 @@ use nalgebra::SVector;
 use neighbors::CellGrid;
 use rayon::prelude::*;
 use solver::{Bounds, Checked, FluidSample, SolverCore};
-pub use stages::{ParticleCounts, Stage, StagePlan, StageTimes};
+pub use stages::{ParticleCounts, Stage, StageOutputs, StagePlan, StageTimes};
 use walls::first_principle::{FirstPrincipleNear, WallTables};
 use walls::{FaceWall, first_principle, lennard_jones, monaghan};
 
@@ -1729,6 +1729,54 @@ impl<const D: usize> SphSolver<D> {
         }
     }
 
+    /// Runs `stage` of the plan (`dt`: the step's, which stage `time_step` sets); false
+    /// for a stage that does nothing here (the probes are sampled when the run asks).
+    fn run_stage(&mut self, stage: Stage, dt: &mut f64) -> Result<bool, SimError> {
+        match stage {
+            Stage::Density => self.summation_density(),
+            Stage::Walls => self.refresh_values(),
+            Stage::Interactions => {
+                self.interactions();
+                self.lennard_jones_bodies();
+                self.body_forces();
+            }
+            Stage::TimeStep => {
+                *dt = self.time_step();
+                if self.core.has_collapsed(*dt) {
+                    return Err(self.core.collapsed(*dt));
+                }
+            }
+            Stage::Leapfrog => self.leapfrog(*dt),
+            Stage::Health => self.check().map_err(SimError::Diverged)?,
+            Stage::Neighbours => self.neighbours(),
+            Stage::Staggered => self.staggered_density(*dt),
+            Stage::Probes => return Ok(false),
+        }
+        Ok(true)
+    }
+
+    /// Runs the plan's rate stages (`stages::RATE_STAGES`) on the current state and returns
+    /// what they give, per real particle; the state does not advance (the next step finds
+    /// the same rates again).
+    pub fn stage_outputs(&mut self) -> StageOutputs {
+        let mut dt = f64::NAN;
+        for stage in stages::RATE_STAGES {
+            if self.core.plan.has(stage) {
+                self.run_stage(stage, &mut dt)
+                    .expect("a rate stage does not fail");
+            }
+        }
+        let n = self.pos.len();
+        StageOutputs {
+            rest: self.rest.iter().map(to3).collect(),
+            fluid: (0..n).map(|a| a < self.n_fluid).collect(),
+            density: self.rho_now.clone(),
+            acceleration: self.rates.iter().map(|r| to3(&r.acc)).collect(),
+            density_rate: self.rates.iter().map(|r| r.drho).collect(),
+            energy_rate: self.rates.iter().map(|r| r.de).collect(),
+        }
+    }
+
     /// Stage `health`: the first particle whose state left what the method can hold.
     fn check(&self) -> Result<(), Divergence> {
         for b in &self.bodies {
@@ -1902,26 +1950,8 @@ impl<const D: usize> Simulation for SphSolver<D> {
         let mut dt = self.core.fixed_dt.unwrap_or(f64::NAN);
         let plan = self.core.plan;
         for &stage in plan.stages() {
-            match stage {
-                Stage::Density => self.summation_density(),
-                Stage::Walls => self.refresh_values(),
-                Stage::Interactions => {
-                    self.interactions();
-                    self.lennard_jones_bodies();
-                    self.body_forces();
-                }
-                Stage::TimeStep => {
-                    dt = self.time_step();
-                    if self.core.has_collapsed(dt) {
-                        return Err(self.core.collapsed(dt));
-                    }
-                }
-                Stage::Leapfrog => self.leapfrog(dt),
-                Stage::Health => self.check().map_err(SimError::Diverged)?,
-                Stage::Neighbours => self.neighbours(),
-                Stage::Staggered => self.staggered_density(dt),
-                // The probes are sampled when the run asks (`sample`).
-                Stage::Probes => continue,
+            if !self.run_stage(stage, &mut dt)? {
+                continue;
             }
             let now = std::time::Instant::now();
             self.stage_times.add(stage, (now - clock).as_secs_f64());

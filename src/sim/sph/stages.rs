@@ -138,6 +138,28 @@ impl StageTimes {
     }
 }
 
+/// What the rate stages of a plan (`Density`, `Walls`, `Interactions`) give for a state,
+/// per real particle (fluid, then boundary particles; mirror images not included): for
+/// comparing the backends stage by stage (`SphSolver::stage_outputs`,
+/// `GpuSph::stage_outputs`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StageOutputs {
+    /// Each particle's rest position, m: where it started (boundary particles move from
+    /// it). The two backends order their fluid differently; this matches them.
+    pub rest: Vec<[f64; 3]>,
+    pub fluid: Vec<bool>,
+    /// Density after stage `density` (the state's own under continuity), kg/m³.
+    pub density: Vec<f64>,
+    /// Stage `interactions`: acceleration, m/s², and the density and specific internal
+    /// energy rates, kg/(m³ s) and J/(kg s).
+    pub acceleration: Vec<[f64; 3]>,
+    pub density_rate: Vec<f64>,
+    pub energy_rate: Vec<f64>,
+}
+
+/// The stages that find a state's rates, in plan order.
+pub const RATE_STAGES: [Stage; 3] = [Stage::Density, Stage::Walls, Stage::Interactions];
+
 /// Particles a solver holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ParticleCounts {

@@ -26,6 +26,7 @@ pub mod pipelines;
 
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
 use super::solver::{self, Bounds, Checked, FluidSample, SolverCore};
+use super::stages::{RATE_STAGES, StageOutputs};
 use super::{ParticleCounts, Setup, SphSolver, Stage, StagePlan, walls};
 use crate::scene::{
     DeltaForm, DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
@@ -160,6 +161,8 @@ mod slot {
     pub const DISP: usize = 1;
     pub const VEL_NOW: usize = 3;
     pub const THERMO: usize = 4;
+    pub const RATES_A: usize = 5;
+    pub const RATES_B: usize = 6;
     pub const IMAGES: usize = 7;
     pub const COUNTERS: usize = 8;
     pub const CELL_OF: usize = 9;
@@ -1427,6 +1430,53 @@ impl GpuSph {
             .map(|(o, d)| std::array::from_fn(|k| o[k] as f64 + d[k] as f64))
             .collect();
         (pos, arr(2), arr(3))
+    }
+
+    /// Runs the plan's rate stages (`stages::RATE_STAGES`) on the current state, on the
+    /// device, and reads back what they give per real particle (as
+    /// `SphSolver::stage_outputs`); the state does not advance. The rest positions are the
+    /// lattice origins of the perturbation form (the naive form keeps none: there they are
+    /// the positions now).
+    pub fn stage_outputs(&mut self) -> StageOutputs {
+        let bytes = 16 * self.n as u64;
+        let (b, all) = (&self.buf, &self.buf._all);
+        let data = self.submit_and_read(
+            "stage outputs",
+            |pass| {
+                for stage in RATE_STAGES {
+                    if self.core.plan.has(stage) {
+                        self.record(pass, stage);
+                    }
+                }
+            },
+            &[
+                (&b.origin, bytes),
+                (&b.disp, bytes),
+                (&b.thermo, bytes),
+                (&all[slot::RATES_A], bytes),
+                (&all[slot::RATES_B], bytes),
+            ],
+        );
+        let arr = |k: usize| -> &[[f32; 4]] { bytemuck::cast_slice(&data[k]) };
+        let (origin, disp, thermo, ra, rb) = (arr(0), arr(1), arr(2), arr(3), arr(4));
+        let naive = self.formulation == Formulation::Naive;
+        let rest = (0..self.n)
+            .map(|a| {
+                let d = if naive { disp[a] } else { [0.0; 4] };
+                std::array::from_fn(|k| origin[a][k] as f64 + d[k] as f64)
+            })
+            .collect();
+        let rho_ref = |a: usize| self.gases[self.medium_of[a] as usize].rho_ref;
+        StageOutputs {
+            rest,
+            fluid: (0..self.n).map(|a| a < self.n_fluid).collect(),
+            density: (0..self.n)
+                .map(|a| thermo[a][2] as f64 + rho_ref(a))
+                .collect(),
+            acceleration: ra.iter().map(|r| [0, 1, 2].map(|k| r[k] as f64)).collect(),
+            density_rate: ra.iter().map(|r| r[3] as f64).collect(),
+            energy_rate: rb.iter().map(|r| r[3] as f64).collect(),
+        }
     }
 
     /// Fluid particle a's gauge pressure from its stored density and energy.
