@@ -1,0 +1,121 @@
+//! sph-cpu's integrator stages: `time_step` (CFL, Eq. 88–89), `leapfrog` (Eq. 85–87) and
+//! the staggered integrator's second pass.
+
+use super::*;
+
+impl<const D: usize> SphSolver<D> {
+    /// Stage `time step`: fixed, or Eq. 88–89 from the rates just found.
+    pub(super) fn time_step(&self) -> f64 {
+        if let Some(dt) = self.core.fixed_dt {
+            return dt;
+        }
+        let mut dt = f64::INFINITY;
+        for a in 0..self.n_fluid {
+            let h = if self.variable_h {
+                self.all_h[a]
+            } else {
+                self.kernel.smoothing_length
+            };
+            let ca = self.all_c[a];
+            let mu = self.rates[a].max_mu;
+            dt = dt.min(h / (ca + 0.6 * (self.alpha * ca + self.beta * mu)));
+            let f = self.rates[a].acc.norm();
+            if f > 0.0 {
+                dt = dt.min((h / f).sqrt());
+            }
+        }
+        if dt.is_finite() {
+            self.core.cfl * dt
+        } else {
+            self.core.nominal_dt
+        }
+    }
+
+    /// Stage `leapfrog` (Eq. 85–87): kick to t + Δt/2, drift to t + Δt, predict at t + Δt.
+    pub(super) fn leapfrog(&mut self, dt: f64) {
+        let kick = match self.core.dt_prev {
+            None => 0.5 * dt,
+            Some(prev) => 0.5 * (prev + dt),
+        };
+        let first = self.core.dt_prev.is_none();
+        let t_mid = self.core.time + 0.5 * dt;
+        let t_next = self.core.time + dt;
+        let v_piston_mid = self.piston_velocity(t_mid);
+        let v_piston_next = self.piston_velocity(t_next);
+        let x_piston_next = self.piston_displacement(t_next);
+        for a in 0..self.pos.len() {
+            let r = self.rates[a];
+            let base_rho = if first {
+                self.rho_now[a]
+            } else {
+                self.rho_half[a]
+            };
+            let base_e = if first { self.e_now[a] } else { self.e_half[a] };
+            // The staggered integrator advances ρ and e after the drift (`step`).
+            if !self.staggered {
+                self.rho_half[a] = base_rho + kick * r.drho;
+                // A Tait liquid's pressure depends on density alone: its e is not evolved.
+                let liquid = self.media[self.medium_of[a] as usize].eos == EosKind::Tait;
+                let de = if liquid { 0.0 } else { r.de };
+                self.e_half[a] = base_e + kick * de;
+                self.rho_now[a] = self.rho_half[a] + 0.5 * dt * r.drho;
+                self.e_now[a] = self.e_half[a] + 0.5 * dt * de;
+            }
+            match self.roles[a] {
+                Role::Fluid => {
+                    let base_v = if first { self.v_now[a] } else { self.v_half[a] };
+                    self.v_half[a] = base_v + r.acc * kick;
+                    self.pos[a] += (self.v_half[a] + r.xsph) * dt;
+                    self.v_now[a] = self.v_half[a] + r.acc * (0.5 * dt);
+                }
+                Role::Boundary { piston, .. } => {
+                    if piston {
+                        self.v_half[a] = v_piston_mid;
+                        self.v_now[a] = v_piston_next;
+                        self.pos[a] = self.rest[a] + x_piston_next;
+                    }
+                }
+            }
+        }
+        // Bodies, then their particles; the domain's walls take the fluid's impulse.
+        let g = v3_of(&self.gravity);
+        for body in &mut self.bodies {
+            body.advance(g, dt, kick, first, t_mid, t_next);
+            for (j, offset) in body.offsets.iter().enumerate() {
+                let a = body.first + j;
+                let (x, v) = body.point(offset);
+                self.pos[a] = vector::<D>(x.as_slice());
+                self.v_now[a] = vector::<D>(v.as_slice());
+                self.v_half[a] = vector::<D>(body.point_half(offset).as_slice());
+            }
+        }
+        for d in 0..3 {
+            self.wall_impulse[d] += self.wall_force[d] * kick;
+        }
+        self.core.took_step(dt);
+        self.values_fresh = false;
+    }
+
+    /// Stage `staggered`: the leapfrog kicked v to t + dt/2 and drifted the positions but
+    /// left ρ and e at t (the force took them); they go to t + dt with the rates of that
+    /// velocity at the new positions. (`rho_now`/`e_now` are permuted with the particles
+    /// when the neighbour rebuild sorts them.)
+    pub(super) fn staggered_density(&mut self, dt: f64) {
+        let v_pred = std::mem::replace(&mut self.v_now, self.v_half.clone());
+        self.values_fresh = false;
+        self.refresh_values();
+        self.interactions();
+        for a in 0..self.pos.len() {
+            let r = self.rates[a];
+            let liquid = self.media[self.medium_of[a] as usize].eos == EosKind::Tait;
+            self.rho_now[a] += dt * r.drho;
+            if !liquid {
+                self.e_now[a] += dt * r.de;
+            }
+            self.rho_half[a] = self.rho_now[a];
+            self.e_half[a] = self.e_now[a];
+        }
+        self.v_now = v_pred;
+        self.values_fresh = false;
+    }
+}
