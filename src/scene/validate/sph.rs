@@ -1,0 +1,701 @@
+//! Validation of an SPH scene: domain, walls per face, the piston, pulses, the stability
+//! and accuracy warnings of the defaults, and the derived `SphParams`.
+
+use super::*;
+
+/// The growth of the acoustic energy that the thesis' leapfrog (rates at t from values
+/// predicted with the previous step's rates) gives grid-scale sound without viscosity
+/// (α = 0), over `steps` steps at Courant number `courant` = c0 dt / h (None with α > 0).
+/// In 2-D and 3-D a fit to measurements (tests/sph_cpu.rs
+/// `the_thesis_leapfrog_grows_inviscid_sound_in_2d`; cubic spline, κ 1.3, closed boxes):
+/// per step 1.73e-3 (2-D) and 4.1e-3 (3-D) at 0.3, falling as courant^6.5 (×1.08 over
+/// 4000 steps at 0.15; κ 1 and 2, at 0.39 and 0.195, within ×2 of the fit).
+///
+/// In 1-D the growth waits: a closed 1-D tube (a 1 Pa pulse 4 spacings wide, κ 1, mirror
+/// or dynamic walls, 0.3) holds its energy within ×1.2 for 2000 steps, then grows at 4.3e-3
+/// per step from about step 3300 (×26 by step 4000, ×1e5 by 6000, diverged at 9202; κ 1.3
+/// at step 6251; the bundled sph-piston-1d run for 58 ms diverges at step 9482); at 0.15
+/// ×1.24 by step 40 000.
+pub fn inviscid_growth(dims: usize, alpha: f64, courant: f64, steps: f64) -> Option<f64> {
+    if alpha > 0.0 {
+        return None;
+    }
+    let scale = (courant / 0.3).powf(6.5);
+    let exponent = match dims {
+        1 => 4.3e-3 * scale * (steps - 3300.0).max(0.0),
+        2 => 1.73e-3 * scale * steps,
+        _ => 4.1e-3 * scale * steps,
+    };
+    Some(exponent.exp())
+}
+
+/// A sine-driven mirror-type piston face (mirror images, also under the mirrored
+/// first-principle walls: 0.747 dB measured there) in 1-D at κ ≤ 1.15 on the staggered integrator
+/// without a density diffusion, for more than 20 periods: measured to grow grid noise next
+/// to the piston (docs/studies.md: the bundled tube at 2 kHz, 1 cm/s for 25 ms, 14.4 Pa
+/// where the standing wave is 8.6; `sphonic study matrix`: 1 kHz at 100 particles per
+/// wavelength, 0.75 dB per 10 wavelengths lost to it over 50 periods), which Antuono's
+/// δ-SPH removes (8.61 Pa; 0.001 dB).
+pub(super) fn driven_mirror_warning(
+    c: &mut Checker,
+    spec: &SphSpec,
+    dims: usize,
+    duration: f64,
+    stabilised: bool,
+) {
+    use crate::scene::{Integrator, MotionSpec};
+    let Some(piston) = &spec.piston else { return };
+    let MotionSpec::Sine { frequency, .. } = &piston.motion else {
+        return;
+    };
+    let mirror = matches!(
+        spec.walls.model(piston.face),
+        WallModel::Mirror
+            | WallModel::MirrorNoSlip
+            | WallModel::MirrorCorner
+            | WallModel::FirstPrincipleMirrored
+            | WallModel::FirstPrincipleLatticeMirrored
+    );
+    let periods = duration * frequency;
+    if dims == 1
+        && mirror
+        && spec.kappa <= 1.15
+        && spec.integrator == Integrator::Staggered
+        && !stabilised
+        && periods > 20.0
+    {
+        c.warnings.push(format!(
+            "a sine piston on a mirror wall in 1-D at kappa {} for {periods:.0} periods: \
+             measured to grow grid noise next to the piston on the staggered integrator (the \
+             bundled tube at 2 kHz, 1 cm/s for 25 ms: 14.4 Pa where 8.6 Pa is right; 1 kHz at \
+             100 particles per wavelength: 0.75 dB per 10 wavelengths lost over 50 periods); \
+             sph.stabilisation = {{ kind = \"delta-sph\", delta = 0.1, form = \"antuono\" }} \
+             holds both (8.61 Pa, 0.001 dB), or use adami walls",
+            spec.kappa
+        ));
+    }
+}
+
+/// A piston driving a 2-D or 3-D duct for 10 transits or more, on the staggered integrator,
+/// with side walls other than mirror-corner: the 2-D stability matrix (a tube four spacings
+/// across, a 1 Pa step for 20 transits) measured the plateaus and the top of the staircase
+/// off along such side walls, where mirror-corner walls hold them (docs/studies.md).
+pub(super) fn duct_side_wall_warning(
+    c: &mut Checker,
+    spec: &SphSpec,
+    dims: usize,
+    duration: f64,
+    c0: f64,
+) {
+    use crate::scene::Integrator;
+    let Some(piston) = &spec.piston else { return };
+    if dims < 2 || spec.integrator != Integrator::Staggered {
+        return;
+    }
+    let axis = piston.face.axis();
+    let (lo, hi) = (spec.domain.min.coords(), spec.domain.max.coords());
+    // A piston face beyond the domain's dimensions is refused elsewhere; never index past it.
+    if axis >= lo.len().min(hi.len()) {
+        return;
+    }
+    let transits = duration * c0 / (hi[axis] - lo[axis]).abs().max(f64::MIN_POSITIVE);
+    if transits < 10.0 {
+        return;
+    }
+    let measured = |m: WallModel| match m {
+        WallModel::Mirror | WallModel::MirrorNoSlip => Some("12 % and +47 %"),
+        WallModel::Adami => Some("1.4 % and +23 %"),
+        WallModel::FirstPrincipleLatticeMirrored | WallModel::FirstPrincipleMirrored => {
+            Some("1.2 % and +27 %")
+        }
+        WallModel::Dynamic => Some("25 % and +55 %"),
+        _ => None,
+    };
+    for face in Face::ALL
+        .iter()
+        .filter(|f| f.axis() < dims && f.axis() != axis)
+    {
+        let model = spec.walls.model(*face);
+        if let Some(figures) = measured(model) {
+            c.warnings.push(format!(
+                "sph.walls.{}: {} side walls along a piston's duct for {transits:.0} transits: \
+                 measured (a 2-D tube four spacings across, a 1 Pa step over 20 transits, \
+                 staggered integrator) the worst plateau and the staircase's top off by \
+                 {figures}; mirror-corner side walls hold them within 0.72 % and +1.2 %",
+                face.name(),
+                model.name()
+            ));
+            return;
+        }
+    }
+}
+
+/// `sph.integrator = "auto"` made concrete: the staggered leapfrog for gases (measured to
+/// hold where the thesis' predictor diverges: `sphonic study matrix`, docs/studies.md), the
+/// predictor where any medium is a Tait liquid.
+pub(super) fn resolve_integrator(mut file: SceneFile) -> SceneFile {
+    use crate::scene::{Integrator, MediumSpec};
+    let tait = |m: &MediumSpec| matches!(m, MediumSpec::Tait { .. });
+    let liquid = tait(&file.medium)
+        || file
+            .sph
+            .as_ref()
+            .is_some_and(|s| s.media.iter().any(|r| tait(&r.medium)));
+    if let Some(sph) = file.sph.as_mut()
+        && sph.integrator == Integrator::Auto
+    {
+        sph.integrator = if liquid {
+            Integrator::Predictor
+        } else {
+            Integrator::Staggered
+        };
+    }
+    file
+}
+
+/// Warnings for settings the stability runs of issue 17 measured to fail within a scene's
+/// duration (docs/studies.md, "Stabilisation"): each names the measurement and the setting
+/// that fixes it. `stabilised`: a density-diffusing stabilisation is on.
+pub(super) fn sph_stability_warnings(
+    c: &mut Checker,
+    spec: &SphSpec,
+    dims: usize,
+    steps: f64,
+    stabilised: bool,
+    sound_speed: f64,
+) {
+    use crate::scene::{Integrator, MotionSpec, Stabilisation};
+    let inviscid = spec.viscosity.alpha == 0.0;
+    // The piston's largest speed out of the domain (a rarefaction), as a Mach number.
+    let rarefaction = spec.piston.as_ref().map_or(0.0, |p| match &p.motion {
+        MotionSpec::Sine { amplitude, .. } => amplitude.abs(),
+        MotionSpec::Constant { velocity, .. } => (-velocity).max(0.0),
+        MotionSpec::Table { velocity, .. } => velocity.iter().fold(0.0, |m: f64, v| m.max(-v)),
+        MotionSpec::Wav { gain, .. } => gain.abs(),
+    }) / sound_speed;
+    if spec.pressure == PressureMode::Gauge && rarefaction >= 0.0195 {
+        c.warnings.push(format!(
+            "sph.pressure = \"gauge\" with the piston drawing back at Mach {rarefaction:.3}: \
+             measured at Mach 0.02 (a 1 kHz sine piston, 1-D, kappa 1, 40 particles per \
+             wavelength) the fundamental at half the shock distance is 43 % low on the \
+             staggered integrator and 94 % low on the predictor (where p' < 0 the particles \
+             pair up); pressure = \"absolute\" holds it within 0.3 % (second harmonic 14 % \
+             below Fubini's)"
+        ));
+    }
+    if inviscid
+        && dims >= 2
+        && spec.pressure == PressureMode::Absolute
+        && !stabilised
+        && steps > 500.0
+    {
+        c.warnings.push(format!(
+            "sph.pressure = \"absolute\" without viscosity in {dims}-D: measured to diverge (a \
+             closed box with a 1 Pa pulse, kappa 1.3: 2-D at step 660, 3-D at step 1432) where \
+             gauge pressure with sph.integrator = \"staggered\" stays within 1 %; this scene \
+             runs {steps:.0} steps"
+        ));
+    }
+    let adami = Face::ALL
+        .iter()
+        .filter(|f| f.axis() < dims)
+        .any(|&f| spec.walls.model(f) == WallModel::Adami);
+    if inviscid && dims >= 2 && adami && spec.integrator == Integrator::Staggered && steps > 6000.0
+    {
+        c.warnings.push(format!(
+            "adami walls under sph.integrator = \"staggered\" without viscosity: a closed 2-D \
+             box's acoustic energy grows x1.06 in 2000 steps and x8.3 in 20 000 (mirror walls: \
+             within 1 %); this scene runs {steps:.0} steps: use mirror or mirror-corner walls, \
+             or viscosity alpha = 0.1"
+        ));
+    }
+    match spec.stabilisation {
+        Stabilisation::Riemann {
+            limit_density: false,
+            ..
+        } => c.warnings.push(
+            "sph.stabilisation = \"riemann\": its density term is a diffusion of delta ~ 0.5; \
+             measured on a 2 kHz plane wave: a loss of 5 dB per wavelength at 20 particles per \
+             wavelength (delta-sph-antuono: 0.01); fine for shocks, not for sound"
+                .into(),
+        ),
+        Stabilisation::Riemann {
+            limit_density: true,
+            ..
+        } if inviscid && spec.integrator == Integrator::Predictor => c.warnings.push(
+            "sph.stabilisation = \"riemann\" with limit_density leaves linear sound \
+             unstabilised: under the predictor leapfrog a 1-D sine piston grew to 644 Pa (a \
+             4 Pa wave) in 25 ms; use sph.integrator = \"staggered\""
+                .into(),
+        ),
+        Stabilisation::DeltaSph {
+            delta,
+            form: crate::scene::DeltaForm::Molteni,
+        } if delta > 0.0 => c.warnings.push(format!(
+            "sph.stabilisation delta-sph (Molteni) diffuses resolved sound too: measured loss \
+             {:.2} dB per wavelength at 20 particles per wavelength (1-D plane wave, 2 kHz; \
+             linear in delta); form = \"antuono\" loses 0.01",
+            0.9 * delta / 0.1
+        )),
+        _ => {}
+    }
+}
+
+pub(super) fn check_sph(
+    c: &mut Checker,
+    spec: &SphSpec,
+    file: &SceneFile,
+    medium: Option<&Medium>,
+) -> Option<SphParams> {
+    let before = c.errors.len();
+    let dims = spec.dims;
+    if !(1..=3).contains(&dims) {
+        c.err("sph.dims", format!("must be 1, 2 or 3, got {dims}"));
+        return None;
+    }
+    c.positive("sph.spacing", spec.spacing, "m");
+    if !spec.kappa.is_finite() || spec.kappa < 0.5 || spec.kappa > 4.0 {
+        c.err(
+            "sph.kappa",
+            format!("must lie in 0.5 ..= 4, got {}", spec.kappa),
+        );
+    }
+    for (path, v) in [
+        ("sph.viscosity.alpha", spec.viscosity.alpha),
+        ("sph.viscosity.beta", spec.viscosity.beta),
+    ] {
+        if !v.is_finite() || v < 0.0 {
+            c.err(path, format!("must be a finite number ≥ 0, got {v}"));
+        }
+    }
+    match spec.stabilisation {
+        crate::scene::Stabilisation::DeltaSph { delta: v, .. } if !v.is_finite() || v < 0.0 => {
+            c.err(
+                "sph.stabilisation.delta",
+                format!("must be a finite number ≥ 0, got {v}"),
+            );
+        }
+        crate::scene::Stabilisation::Riemann { eta: v, .. } if !v.is_finite() || v < 0.0 => {
+            c.err(
+                "sph.stabilisation.eta",
+                format!("must be a finite number ≥ 0, got {v}"),
+            );
+        }
+        _ => {}
+    }
+    if !spec.xsph.is_finite() || !(0.0..=1.0).contains(&spec.xsph) {
+        c.err(
+            "sph.xsph",
+            format!("must lie in 0 ..= 1, got {}", spec.xsph),
+        );
+    }
+    if let Some(dt) = spec.dt {
+        c.positive("sph.dt", dt, "s");
+    }
+    if !spec.cfl.is_finite() || spec.cfl <= 0.0 || spec.cfl > 2.0 {
+        c.err("sph.cfl", format!("must lie in (0, 2], got {}", spec.cfl));
+    }
+    if !spec.gravity.is_empty() {
+        if spec.gravity.len() != dims {
+            c.err(
+                "sph.gravity",
+                format!(
+                    "give {dims} components (one per dimension), got {}",
+                    spec.gravity.len()
+                ),
+            );
+        } else if spec.gravity.iter().any(|g| !g.is_finite()) {
+            c.err("sph.gravity", "must be finite");
+        }
+    }
+    let (min, max, cells) = check_domain(c, "sph", dims, spec.spacing, &spec.domain);
+    for face in Face::ALL.iter().filter(|f| f.axis() >= dims) {
+        let named = match face {
+            Face::YMin => spec.walls.y_min,
+            Face::YMax => spec.walls.y_max,
+            Face::ZMin => spec.walls.z_min,
+            Face::ZMax => spec.walls.z_max,
+            _ => None,
+        };
+        if named.is_some() {
+            c.err(
+                format!("sph.walls.{}", face.name()),
+                format!("a {dims}-D domain has no {} face", face.name()),
+            );
+        }
+    }
+    if let Some(piston) = &spec.piston {
+        check_piston(c, "sph", dims, piston);
+    }
+    if spec.variable_h {
+        let face = Face::ALL.iter().filter(|f| f.axis() < dims).find(|&&f| {
+            matches!(spec.walls.model(f), WallModel::Adami)
+                || spec.walls.model(f).first_principle().is_some()
+        });
+        if let Some(&face) = face {
+            c.err(
+                format!("sph.walls.{}", face.name()),
+                format!(
+                    "{} walls take one fixed h (their extrapolation or tabulated integrals); \
+                     with sph.variable_h use dynamic, mirror or repulsive walls",
+                    spec.walls.model(face).name()
+                ),
+            );
+        }
+        if spec.obstacles.iter().any(|o| o.model == WallModel::Adami) {
+            c.err(
+                "sph.obstacles",
+                "adami obstacles take one fixed h: with sph.variable_h use dynamic obstacles",
+            );
+        }
+        if !spec.bodies.is_empty() {
+            c.err(
+                "sph.variable_h",
+                "rigid bodies run with a fixed h: leave variable_h out of a scene with bodies",
+            );
+        }
+    }
+    let first_principle = Face::ALL
+        .iter()
+        .filter(|f| f.axis() < dims)
+        .find(|&&f| spec.walls.model(f).first_principle().is_some());
+    if let (Some(face), DensityMode::Summation) = (first_principle, spec.density) {
+        c.warnings.push(format!(
+            "sph.walls.{}: a first-principle wall with summation density has no restoring \
+             force normal to the wall (the kernel completeness divides out what a particle \
+             moving towards it loses), so particles drift into it: use density = \
+             \"continuity\"",
+            face.name()
+        ));
+    }
+    // The thesis' first-principle form does net work at a resting wall; in 1-D that stays
+    // small, in 2-D and 3-D it feeds a growing mode (tests/sph_cpu.rs measures it).
+    let thesis_form = Face::ALL.iter().filter(|f| f.axis() < dims).find(|&&f| {
+        spec.walls
+            .model(f)
+            .first_principle()
+            .is_some_and(|fp| !fp.mirrored)
+    });
+    if let (Some(&face), true) = (thesis_form, dims >= 2) {
+        let model = spec.walls.model(face).name();
+        c.warnings.push(format!(
+            "sph.walls.{}: the thesis' {model} wall does net work on the fluid at rest (its \
+             velocity terms take factor 1, its pressure term 2): in {dims}-D that grows a \
+             mode (a closed 2-D box with a 1 Pa pulse diverges within 4000 steps); \
+             {model}-mirrored keeps it passive",
+            face.name()
+        ));
+    }
+    let region = Region {
+        what: "the domain",
+        min: min.clone(),
+        max: max.clone(),
+    };
+    let mut media = Vec::with_capacity(spec.media.len());
+    for (i, region) in spec.media.iter().enumerate() {
+        let path = format!("sph.media[{i}]");
+        if let Some(m) = check_medium(c, &format!("{path}.medium"), &region.medium) {
+            if let Some(scene) = medium
+                && (m.pressure - scene.pressure).abs() > 1e-9 * scene.pressure.max(1.0)
+            {
+                c.err(
+                    format!("{path}.medium.pressure"),
+                    format!(
+                        "{} Pa differs from the scene medium's ambient {} Pa: media at rest \
+                         share one pressure (the gauge form subtracts it once)",
+                        m.pressure, scene.pressure
+                    ),
+                );
+            }
+            media.push(m);
+        }
+        if region.min.coords().len() != dims || region.max.coords().len() != dims {
+            c.err(
+                format!("{path}.max"),
+                format!("give {dims} coordinates for min and max"),
+            );
+        }
+    }
+    if !spec.media.is_empty() && spec.density == DensityMode::Summation {
+        c.err(
+            "sph.density",
+            "summation smooths density across a media interface (a 7:1 jump between air and \
+             helium becomes a pressure step): scenes with sph.media need density = \"continuity\"",
+        );
+    }
+    if !spec.media.is_empty() && !spec.stabilisation.is_none() {
+        c.err(
+            "sph.stabilisation",
+            "density diffusion would smooth the density jump at a media interface (it is \
+             physical there): sph.stabilisation needs a scene of one medium (no sph.media)",
+        );
+    }
+    if min.len() == dims && max.len() == dims {
+        for (i, b) in spec.fill.iter().enumerate() {
+            c.point_in(&format!("sph.fill[{i}].min"), &b.min, &region);
+            c.point_in(&format!("sph.fill[{i}].max"), &b.max, &region);
+        }
+        for (i, o) in spec.obstacles.iter().enumerate() {
+            c.point_in(&format!("sph.obstacles[{i}].min"), &o.min, &region);
+            if o.max.coords().len() != dims {
+                c.err(
+                    format!("sph.obstacles[{i}].max"),
+                    format!("give {dims} coordinates"),
+                );
+            }
+            if !matches!(o.model, WallModel::Dynamic | WallModel::Adami) {
+                c.err(
+                    format!("sph.obstacles[{i}].model"),
+                    "an obstacle is dynamic or adami; mirror models apply to the domain's faces",
+                );
+            }
+        }
+    }
+    if min.len() == dims && max.len() == dims {
+        check_probes_and_lines(c, file, &region);
+        for (i, sphere) in spec.fill_spheres.iter().enumerate() {
+            c.point_in(
+                &format!("sph.fill_spheres[{i}].center"),
+                &sphere.center,
+                &region,
+            );
+            if c.positive(&format!("sph.fill_spheres[{i}].radius"), sphere.radius, "m")
+                && sphere.radius < spec.spacing
+            {
+                c.err(
+                    format!("sph.fill_spheres[{i}].radius"),
+                    format!(
+                        "{} m is below the spacing {} m: the sphere would hold no fluid",
+                        sphere.radius, spec.spacing
+                    ),
+                );
+            }
+        }
+        let mut names = Vec::new();
+        for (i, b) in spec.bodies.iter().enumerate() {
+            check_body(c, &format!("sph.bodies[{i}]"), b, spec, &region, &mut names);
+        }
+    }
+    // Excitations superpose (pulses adiabatically on whatever background a temperature
+    // gradient set); two gradients would each define the whole temperature field.
+    let gradients: Vec<usize> = (0..file.excitation.len())
+        .filter(|&i| {
+            matches!(
+                file.excitation[i],
+                ExcitationSpec::TemperatureGradient { .. }
+            )
+        })
+        .collect();
+    if let [first, second, ..] = gradients[..] {
+        c.err(
+            format!("excitation[{second}]"),
+            format!(
+                "a second temperature gradient: excitation[{first}] and excitation[{second}] \
+                 would each set every particle's temperature, so they do not superpose; give \
+                 one gradient"
+            ),
+        );
+    }
+    for (i, e) in file.excitation.iter().enumerate() {
+        let path = format!("excitation[{i}]");
+        match e {
+            ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {
+                check_pulse(c, &path, e, &region, medium)
+            }
+            ExcitationSpec::TemperatureGradient {
+                axis,
+                from,
+                to,
+                reference,
+            } => {
+                if *axis >= dims {
+                    c.err(
+                        format!("{path}.axis"),
+                        format!("must be below the dimension {dims}, got {axis}"),
+                    );
+                }
+                for (name, t) in [("from", *from), ("to", *to), ("reference", *reference)] {
+                    c.positive(&format!("{path}.{name}"), t, "K");
+                }
+                if medium.is_some_and(|m| m.eos != EosKind::IdealGas) {
+                    c.err(
+                        format!("{path}.kind"),
+                        "a temperature gradient needs an ideal gas",
+                    );
+                }
+            }
+            ExcitationSpec::Region {
+                min,
+                max,
+                density,
+                pressure,
+                velocity,
+            } => {
+                let box_region = Region {
+                    what: "the domain",
+                    min: region.min.iter().map(|x| x - spec.spacing).collect(),
+                    max: region.max.iter().map(|x| x + spec.spacing).collect(),
+                };
+                c.point_in(&format!("{path}.min"), min, &box_region);
+                c.point_in(&format!("{path}.max"), max, &box_region);
+                if let Some(d) = density {
+                    c.positive(&format!("{path}.density"), *d, "kg/m³");
+                }
+                if let Some(p) = pressure {
+                    c.positive(&format!("{path}.pressure"), *p, "Pa");
+                }
+                if !velocity.is_empty() && velocity.len() != dims {
+                    c.err(
+                        format!("{path}.velocity"),
+                        format!("give {dims} components, got {}", velocity.len()),
+                    );
+                }
+            }
+            _ => c.err(
+                format!("{path}.kind"),
+                "this excitation belongs to method \"lumped\" (a tube)",
+            ),
+        }
+    }
+    if c.errors.len() > before || cells.len() != dims {
+        return None;
+    }
+    let medium = medium?;
+    let h = spec.kappa * spec.spacing;
+    let support = match spec.kernel {
+        KernelKind::Gaussian => 3.0 * h,
+        _ => 2.0 * h,
+    };
+    let layers = (support / spec.spacing - 1e-9).ceil() as usize;
+    let whole: f64 = cells.iter().map(|&n| n as f64).product();
+    // Boundary particles stand beyond the dynamic and Adami faces: a slab of `layers` per
+    // such face, over the face's extent grown by the layers (corners counted twice).
+    let shell: f64 = Face::ALL
+        .iter()
+        .filter(|f| f.axis() < dims)
+        .filter(|&&f| matches!(spec.walls.model(f), WallModel::Dynamic | WallModel::Adami))
+        .map(|f| {
+            (0..dims)
+                .map(|d| {
+                    if d == f.axis() {
+                        layers as f64
+                    } else {
+                        (cells[d] + 2 * layers) as f64
+                    }
+                })
+                .product::<f64>()
+        })
+        .sum();
+    // Fluid: the whole domain, or the fill boxes' lattice points (overlaps counted twice).
+    let fluid = if spec.fill.is_empty() {
+        whole
+    } else {
+        spec.fill
+            .iter()
+            .map(|b| {
+                let (lo, hi) = (b.min.coords(), b.max.coords());
+                (0..dims)
+                    .map(|d| ((hi[d] - lo[d]) / spec.spacing).round().max(0.0))
+                    .product::<f64>()
+            })
+            .sum::<f64>()
+            .min(whole)
+    };
+    let fluid = fluid
+        + spec
+            .fill_spheres
+            .iter()
+            .map(|b| crate::geometry::Shape::Sphere {
+                center: crate::geometry::V3::zeros(),
+                radius: b.radius,
+            })
+            .map(|s| s.mass_properties(dims).volume / spec.spacing.powi(dims as i32))
+            .sum::<f64>();
+    // Bodies: at most their volume's lattice points (a shell of `layers` is kept).
+    let fluid_and_bodies: f64 = spec
+        .bodies
+        .iter()
+        .filter_map(|b| b.shape.shape().ok())
+        .map(|s| s.mass_properties(dims).volume / spec.spacing.powi(dims as i32))
+        .sum();
+    let shell = shell + fluid_and_bodies;
+    if fluid < 1.0 {
+        c.err(
+            "sph.fill",
+            "the fill boxes span less than one spacing along some axis: they would hold no fluid",
+        );
+        return None;
+    }
+    let particles = fluid + shell;
+    if particles > MAX_PARTICLES {
+        c.err("sph.spacing", format!("{particles:.3e} particles exceeds the limit of {MAX_PARTICLES:.0e}; use a coarser spacing"));
+        return None;
+    }
+    // Nominal dt: the CFL limit of the fastest medium at rest (Eq. 88), or the fixed one.
+    let c_max = media
+        .iter()
+        .map(|m| m.sound_speed)
+        .fold(medium.sound_speed, f64::max);
+    let cfl_dt = spec.cfl * h / c_max;
+    let dt = spec.dt.unwrap_or(cfl_dt);
+    if spec.dt.is_some_and(|dt| dt > h / c_max) {
+        c.warnings.push(format!(
+            "sph.dt = {dt:.3e} s exceeds h / c0 = {:.3e} s: expect the run to diverge",
+            h / c_max
+        ));
+    }
+    let steps = (file.duration / dt).ceil();
+    let stabilised = matches!(
+        spec.stabilisation,
+        crate::scene::Stabilisation::DeltaSph { delta, .. } if delta > 0.0
+    ) || matches!(
+        spec.stabilisation,
+        crate::scene::Stabilisation::Riemann {
+            limit_density: false,
+            ..
+        }
+    );
+    sph_stability_warnings(c, spec, dims, steps, stabilised, medium.sound_speed);
+    driven_mirror_warning(c, spec, dims, file.duration, stabilised);
+    duct_side_wall_warning(c, spec, dims, file.duration, c_max);
+    if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)
+        && growth > 10.0
+        && spec.integrator == crate::scene::Integrator::Predictor
+        && !stabilised
+    {
+        c.warnings.push(format!(
+            "sph.viscosity.alpha = 0: without viscosity the leapfrog (thesis Eq. 85-87) is \
+             weakly unstable in {dims}-D: at c0 dt / h = {:.3} over {steps:.0} steps the \
+             grid-scale sound {} (measured: a closed 2-D box \
+             x32 in 2000 steps at 0.3, x1.08 at 0.15; a closed 1-D tube level for 2000 steps, \
+             then x1e5 by step 6000 and diverged by 9200); half the step (sph.cfl or sph.dt) \
+             gives about x{:.2}; sph.integrator = \"staggered\" keeps it within 1 % \
+             over 20 000 steps, or set alpha = 0.1 (it then decays)",
+            c_max * dt / h,
+            if growth > 1e6 {
+                "grows until the run diverges".to_string()
+            } else {
+                format!("grows by about x{growth:.0} in energy")
+            },
+            inviscid_growth(dims, 0.0, 0.5 * c_max * dt / h, 2.0 * steps).unwrap_or(1.0)
+        ));
+    }
+    if steps * particles > MAX_WORK {
+        c.err(
+            "sph.spacing",
+            format!("{particles:.3e} particles × {steps:.3e} steps exceeds the work limit of {MAX_WORK:.0e}"),
+        );
+        return None;
+    }
+    Some(SphParams {
+        dims,
+        smoothing_length: h,
+        support,
+        boundary_layers: layers,
+        cells,
+        fluid_particles: fluid as usize,
+        max_particles: particles as usize,
+        dt,
+        media,
+    })
+}
