@@ -77,17 +77,20 @@ fn every_shader_validates_and_params_match_the_rust_struct() {
 
 /// Reference: the Rust side of every kernel: `pipelines` (the bind group layouts),
 /// `params::WG` and the constants `params::wgsl_constants` writes. Measure: naga's
-/// reflection of each entry point. Each kernel runs `WG` threads per workgroup (stage
-/// `control`: one), and every
-/// resource it uses sits where the pipeline layout puts one of its kind: group 0 binding 0
-/// the uniform `Params`, group 0 bindings 1..=STORAGE_BINDINGS read-write storage, group 1
-/// (stage `control` alone) binding 0 the dispatch sizes. No kernel writes a shared constant
-/// as a literal (`@workgroup_size(256)`, `C.counters[2]`).
+/// reflection of each entry point, as compiled (`pipelines::kernel_source`). Each kernel
+/// runs `WG` threads per workgroup (stage `control`: one), and every resource it uses sits
+/// where its own layout puts one of its kind: group 0 binding 0 the uniform `Params`,
+/// group 0 bindings 1..=STORAGE_BINDINGS storage, read-only exactly where the kernel's file
+/// writes the buffer nowhere (and it holds no atomics), group 1 (stage `control` alone)
+/// binding 0 the dispatch sizes; the layout holds nothing the kernel does not use. No kernel
+/// writes a shared constant as a literal (`@workgroup_size(256)`, `C.counters[2]`).
 #[test]
 fn every_kernel_binds_what_the_rust_side_lays_out() {
-    use gpu::pipelines::{STORAGE_BINDINGS, groups_of};
-    for (stem, entry, src) in gpu::KERNELS {
-        let text = gpu::shader_source(src);
+    use gpu::pipelines::{Access, STORAGE_BINDINGS, groups_of, kernel_source};
+    let mut read_only = 0;
+    for (k, (stem, entry, src)) in gpu::KERNELS.into_iter().enumerate() {
+        let compiled = kernel_source(k);
+        let text = compiled.text;
         for literal in [
             "@workgroup_size(256)",
             "C.counters[0",
@@ -130,6 +133,25 @@ fn every_kernel_binds_what_the_rust_side_lays_out() {
             let Some(b) = &global.binding else { continue };
             used.push((b.group, b.binding));
             let kind = &global.space;
+            if b.group == 0 {
+                let laid = compiled.bindings.iter().find(|(x, _)| *x == b.binding);
+                let expected = match kind {
+                    naga::AddressSpace::Uniform => Access::Uniform,
+                    naga::AddressSpace::Storage { access }
+                        if access.contains(naga::StorageAccess::STORE) =>
+                    {
+                        Access::ReadWrite
+                    }
+                    _ => Access::ReadOnly,
+                };
+                assert_eq!(
+                    laid.map(|(_, a)| *a),
+                    Some(expected),
+                    "{entry}: binding {} as declared and as laid out",
+                    b.binding
+                );
+                read_only += (expected == Access::ReadOnly) as usize;
+            }
             match (b.group, b.binding) {
                 (0, 0) => assert_eq!(
                     *kind,
@@ -142,8 +164,8 @@ fn every_kernel_binds_what_the_rust_side_lays_out() {
                         "{entry}: binding {k} is past the layout"
                     );
                     assert!(
-                        matches!(kind, naga::AddressSpace::Storage { access } if access.contains(naga::StorageAccess::STORE)),
-                        "{entry}: binding {k} is {kind:?}, the layout's is read-write storage"
+                        matches!(kind, naga::AddressSpace::Storage { .. }),
+                        "{entry}: binding {k} is {kind:?}, not storage"
                     );
                 }
                 (1, 0) => {
@@ -161,9 +183,17 @@ fn every_kernel_binds_what_the_rust_side_lays_out() {
             }
         }
         used.sort();
-        println!("{entry}: uses {used:?}");
+        let laid: Vec<_> = compiled.bindings.iter().map(|(b, _)| (0, *b)).collect();
+        let group0: Vec<_> = used.iter().copied().filter(|(g, _)| *g == 0).collect();
+        assert_eq!(group0, laid, "{entry}: bindings used and laid out");
+        println!("{entry}: binds {:?}", compiled.bindings);
         assert!(!used.is_empty(), "{entry} binds nothing");
     }
+    println!(
+        "{read_only} read-only storage bindings over {} kernels",
+        gpu::KERNELS.len()
+    );
+    assert!(read_only > 0, "no kernel binds a buffer read-only");
 }
 
 /// A device for the tests, or None (skipped) when the machine has no adapter at all.

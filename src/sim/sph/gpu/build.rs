@@ -265,7 +265,6 @@ impl GpuSph {
         ];
         let bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + params_buf.size();
         let (pipelines, pipelines_cached) = gpu.pipelines();
-        let layout = &pipelines.layout;
         let args = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("args"),
             size: 12 * size::COUNT as u64,
@@ -292,11 +291,12 @@ impl GpuSph {
             contents: bytemuck::bytes_of(&p),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
-        let bind = [
-            bind_group(dev, layout, &params_now, &buffers),
-            bind_group(dev, layout, &params_buf, &buffers),
-            bind_group(dev, layout, &params_half, &buffers),
-        ];
+        let bind = bind_groups(
+            dev,
+            &pipelines,
+            [&params_now, &params_buf, &params_half],
+            &buffers,
+        );
         let pick = |i: usize| buffers[i].clone();
         let buf = Buffers {
             origin: pick(slot::ORIGIN),
@@ -310,7 +310,7 @@ impl GpuSph {
             params_now,
             params_half,
             args,
-            _all: buffers,
+            storage: buffers,
             bytes,
         };
         p.n_points = s.probes.len() as u32;
@@ -417,18 +417,16 @@ impl GpuSph {
                 mapped_at_creation: false,
             })
         };
-        let all = &mut self.buf._all;
+        let all = &mut self.buf.storage;
         let sized = [slot::IMAGES, slot::CELL_OF, slot::SORTED];
         let old: u64 = sized.iter().map(|&i| all[i].size()).sum();
         all[slot::IMAGES] = make("images", images);
         all[slot::CELL_OF] = make("cell_of", items);
         all[slot::SORTED] = make("sorted", items);
         self.buf.bytes = self.buf.bytes - old + images + 2 * items;
-        self.bind = [
-            bind_group(dev, &self.pipelines.layout, &self.buf.params_now, all),
-            bind_group(dev, &self.pipelines.layout, &self.buf.params, all),
-            bind_group(dev, &self.pipelines.layout, &self.buf.params_half, all),
-        ];
+        let b = &self.buf;
+        let params = [&b.params_now, &b.params, &b.params_half];
+        self.bind = bind_groups(dev, &self.pipelines, params, &b.storage);
         self.p.image_capacity = capacity;
         tracing::info!(capacity, "sph-gpu: mirror image buffers grown");
         Ok(())

@@ -159,7 +159,7 @@ struct Timing {
     steps: u64,
 }
 
-/// Index of each storage buffer in `Buffers::_all`: binding `slot + 1` of common.wgsl.
+/// Index of each storage buffer in `Buffers::storage`: binding `slot + 1` of common.wgsl.
 mod slot {
     pub const ORIGIN: usize = 0;
     pub const DISP: usize = 1;
@@ -322,7 +322,7 @@ struct Buffers {
     /// The steps' indirect dispatch sizes (`size`), bound to stage `control` alone.
     args: wgpu::Buffer,
     /// Every storage buffer, in binding order (the bind group refers to them).
-    _all: Vec<wgpu::Buffer>,
+    storage: Vec<wgpu::Buffer>,
     /// Bytes of device memory in all.
     bytes: u64,
 }
@@ -334,9 +334,10 @@ pub struct GpuSph {
     /// had compiled them.
     pipelines: Arc<Pipelines>,
     pipelines_cached: bool,
-    /// Bind groups with the parameters of each `state`: before (0) and after (1) the
-    /// leapfrog, and after it with the half-step velocity (2).
-    bind: [wgpu::BindGroup; 3],
+    /// Per kernel (`KERNELS` order), its bind groups with the parameters of each `state`:
+    /// before (0) and after (1) the leapfrog, and after it with the half-step velocity (2).
+    /// Each holds only the buffers that kernel uses (`Pipelines`).
+    bind: Vec<[wgpu::BindGroup; 3]>,
     /// Group 1 of stage `control`: the `args` buffer.
     control_bind: wgpu::BindGroup,
     /// Stage timestamps, when `enable_stage_timing` turned them on.
@@ -466,27 +467,38 @@ impl GpuSph {
     }
 }
 
-fn bind_group(
+/// Each kernel's bind groups (`GpuSph::bind`): what its layout holds, with the parameters of
+/// each `state` in turn.
+fn bind_groups(
     dev: &wgpu::Device,
-    layout: &wgpu::BindGroupLayout,
-    params: &wgpu::Buffer,
+    pipelines: &Pipelines,
+    params: [&wgpu::Buffer; 3],
     buffers: &[wgpu::Buffer],
-) -> wgpu::BindGroup {
-    let mut entries = vec![wgpu::BindGroupEntry {
-        binding: 0,
-        resource: params.as_entire_binding(),
-    }];
-    for (i, b) in buffers.iter().enumerate() {
-        entries.push(wgpu::BindGroupEntry {
-            binding: i as u32 + 1,
-            resource: b.as_entire_binding(),
-        });
-    }
-    dev.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("sph"),
-        layout,
-        entries: &entries,
-    })
+) -> Vec<[wgpu::BindGroup; 3]> {
+    pipelines
+        .kernels
+        .iter()
+        .map(|kernel| {
+            params.map(|params| {
+                let entries: Vec<_> = kernel
+                    .bindings
+                    .iter()
+                    .map(|&(binding, _)| wgpu::BindGroupEntry {
+                        binding,
+                        resource: match binding {
+                            0 => params.as_entire_binding(),
+                            b => buffers[b as usize - 1].as_entire_binding(),
+                        },
+                    })
+                    .collect();
+                dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("sph"),
+                    layout: &kernel.layout,
+                    entries: &entries,
+                })
+            })
+        })
+        .collect()
 }
 
 impl Simulation for GpuSph {

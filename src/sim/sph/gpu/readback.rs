@@ -206,7 +206,7 @@ impl GpuSph {
     /// the positions now).
     pub fn stage_outputs(&mut self) -> StageOutputs {
         let bytes = 16 * self.n as u64;
-        let (b, all) = (&self.buf, &self.buf._all);
+        let (b, all) = (&self.buf, &self.buf.storage);
         let data = self.submit_and_read(
             "stage outputs",
             |pass| {

@@ -15,8 +15,8 @@ impl GpuSph {
         next: bool,
     ) {
         let (x, y) = groups(items);
-        pass.set_pipeline(&self.pipelines.kernels[kernel]);
-        pass.set_bind_group(0, &self.bind[next as usize], &[]);
+        pass.set_pipeline(&self.pipelines.kernels[kernel].pipeline);
+        pass.set_bind_group(0, &self.bind[kernel][next as usize], &[]);
         pass.dispatch_workgroups(x, y, 1);
     }
 
@@ -41,15 +41,15 @@ impl GpuSph {
         size: usize,
         state: u32,
     ) {
-        pass.set_pipeline(&self.pipelines.kernels[kernel]);
-        pass.set_bind_group(0, &self.bind[state as usize], &[]);
+        pass.set_pipeline(&self.pipelines.kernels[kernel].pipeline);
+        pass.set_bind_group(0, &self.bind[kernel][state as usize], &[]);
         pass.dispatch_workgroups_indirect(&self.buf.args, 12 * size as u64);
     }
 
     /// Records stage `control`'s `kernel` (one invocation), the only one that writes `args`.
     pub(super) fn control(&self, pass: &mut wgpu::ComputePass, kernel: usize) {
-        pass.set_pipeline(&self.pipelines.kernels[kernel]);
-        pass.set_bind_group(0, &self.bind[1], &[]);
+        pass.set_pipeline(&self.pipelines.kernels[kernel].pipeline);
+        pass.set_bind_group(0, &self.bind[kernel][1], &[]);
         pass.set_bind_group(1, &self.control_bind, &[]);
         pass.dispatch_workgroups(1, 1, 1);
         pass.set_bind_group(1, None, &[]);
