@@ -1,6 +1,7 @@
 //! The `sphonic serve` process itself: killed with SIGKILL mid-run and restarted, it loses
 //! nothing queued, says which run was interrupted, requeues it, and serves that run's
-//! partial MCAP, which reads with chunk CRC validation. SIGTERM exits cleanly (status 0).
+//! partial MCAP repaired (complete, `run` metadata `interrupted`), which the strict Rust
+//! reader and Python `mcap` read with chunk CRC validation. SIGTERM exits cleanly (status 0).
 
 #![cfg(unix)]
 
@@ -133,10 +134,48 @@ async fn sigkill_mid_run_loses_nothing_and_keeps_the_partial_file() {
         .bytes()
         .await
         .unwrap();
-    let file = RunFile::from_bytes(&bytes).expect("the partial file reads with CRC checks");
-    assert!(file.truncated, "a killed run's file has no summary");
+    // The restart repaired it: complete (indexes, summary, footer), so that the strict
+    // reader takes it, with what the killed process had closed, and its `run` metadata says
+    // it was interrupted.
+    let strict = mcap::MessageStream::new(&bytes)
+        .expect("the repaired file is a complete MCAP")
+        .collect::<Result<Vec<_>, _>>()
+        .expect("every message of the repaired file reads");
+    let file = RunFile::from_bytes(&bytes).expect("the repaired file reads with CRC checks");
+    assert!(!file.truncated, "the restart did not repair the killed run's file");
+    let run = &file.metadata["run"];
+    assert_eq!(run["outcome"], "interrupted", "{run:?}");
+    assert!(run["outcome_detail"].contains("stopped"), "{run:?}");
+    assert_eq!(run["method"], "lumped", "{run:?}");
     let n = file.probes["near-end"].t.len();
     assert!(n > 100, "only {n} probe samples survived");
+    assert_eq!(run["probe_samples"], n.to_string(), "{run:?}");
+    assert_eq!(strict.len() as u64, file.topics.values().sum::<u64>());
+    println!(
+        "killed after 2.5 s: repaired file {} bytes, {} messages, {n} probe samples; {}",
+        bytes.len(),
+        strict.len(),
+        run["repaired"]
+    );
+    // The independent reader (Python `mcap`, as CI installs it) takes it too.
+    let saved = dir.path().join("repaired.mcap");
+    std::fs::write(&saved, &bytes).unwrap();
+    let python = Command::new("python3")
+        .args(["-c", "import mcap"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if python {
+        let out = Command::new("python3")
+            .arg(common::repo("tests/interop/read_mcap.py"))
+            .arg(&saved)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        println!("{text}");
+        assert!(out.status.success(), "Python mcap: {text}");
+    } else {
+        eprintln!("Python mcap not installed: the independent reader check is skipped");
+    }
     // The interrupted run's WebSocket replays what the file holds, then says how it ended.
     let (mut ws, _) = tokio_tungstenite::connect_async(format!(
         "{}/v1/runs/{running}/probes",

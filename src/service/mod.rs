@@ -25,10 +25,14 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use store::{Queue, Store};
+use store::{Queue, RunState, Store};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use worker::{ActiveRun, JobBoard, StopReason};
+
+/// Why a run that a dead process left running ended: its store record's error and its
+/// repaired file's `run` metadata.
+pub const INTERRUPTED: &str = "the server stopped while the run was running";
 
 /// What the service refuses, so that no request can crash it or run it out of memory.
 #[derive(Debug, Clone)]
@@ -182,6 +186,36 @@ impl Shared {
     }
 }
 
+/// What the store knows of a run that a dead process left running, as its file's `run`
+/// metadata (`sink::repair` adds what the file's messages say: steps, simulated time).
+fn interrupted_run_metadata(row: &store::RunRow) -> std::collections::BTreeMap<String, String> {
+    let mut run = std::collections::BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        run.insert(k.to_string(), v);
+    };
+    put("method", row.method.clone());
+    put(
+        "backend",
+        row.backend_used
+            .clone()
+            .unwrap_or_else(|| row.backend.clone()),
+    );
+    put(
+        "adapter",
+        row.adapter.clone().unwrap_or_else(|| "unknown".into()),
+    );
+    put("outcome", RunState::Interrupted.as_str().to_string());
+    put("outcome_detail", INTERRUPTED.to_string());
+    let progress: Option<serde_json::Value> = row
+        .progress
+        .as_deref()
+        .and_then(|p| serde_json::from_str(p).ok());
+    if let Some(elapsed) = progress.as_ref().and_then(|p| p["elapsed"].as_f64()) {
+        put("wall_time_s", format!("{elapsed:.6}"));
+    }
+    run
+}
+
 /// A started service: its shared state and worker threads.
 pub struct Service {
     pub shared: Arc<Shared>,
@@ -203,6 +237,33 @@ impl Service {
                 runs = ?recovered,
                 "runs left running by an earlier process are marked interrupted"
             );
+        }
+        // Their files end in the chunk that was open: rewrite each up to its last complete
+        // chunk, with summary and footer, so that standard MCAP readers take it.
+        for id in &recovered {
+            let path = runs_dir.join(format!("{id}.mcap"));
+            if !path.exists() {
+                continue;
+            }
+            let run = match store.get(id) {
+                Ok(Some(row)) => interrupted_run_metadata(&row),
+                _ => Default::default(),
+            };
+            match crate::sink::repair::repair(&path, &run) {
+                Ok(Some(kept)) => tracing::info!(
+                    run = %id,
+                    messages = kept.messages,
+                    chunks = kept.chunks,
+                    bytes_before = kept.bytes_before,
+                    bytes_after = kept.bytes_after,
+                    stopped_at = %kept.stopped_at,
+                    "interrupted run's file repaired"
+                ),
+                Ok(None) => {}
+                Err(e) => {
+                    tracing::error!(run = %id, error = %e, "interrupted run's file not repaired")
+                }
+            }
         }
         let cpu_workers = config.cpu_workers.max(1);
         let shared = Arc::new(Shared {

@@ -504,7 +504,7 @@ impl Store {
                 .collect::<rusqlite::Result<_>>()?
         };
         for id in &ids {
-            self.interrupt(id, "the server stopped while the run was running")?;
+            self.interrupt(id, super::INTERRUPTED)?;
         }
         Ok(ids)
     }

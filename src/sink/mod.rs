@@ -8,6 +8,7 @@ pub mod mcap;
 pub mod memory;
 pub mod progress;
 pub mod record;
+pub mod repair;
 
 use crate::sim::{BodyState, FieldFrame, LineFrame, ProbeFrame};
 use record::{Diagnostics, Progress, RunStart, RunSummary};
