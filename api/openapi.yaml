@@ -14,8 +14,9 @@ info:
 
     Every error is an RFC 9457 problem (`application/problem+json`) whose `type` is
     `urn:sphonic:problem:<slug>`; scene errors list every problem in `errors`, each naming
-    its field. When the server has a token, every request needs
-    `Authorization: Bearer <token>` (401 otherwise). This document is the source of truth:
+    its field. When the server has a token, every request but `/healthz` needs
+    `Authorization: Bearer <token>` (the scheme in any case; 401 otherwise). This document
+    is the source of truth:
     a test checks that the router serves exactly these routes.
 servers:
   - url: http://127.0.0.1:8080

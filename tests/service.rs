@@ -618,7 +618,7 @@ async fn bad_requests_get_the_right_problem() {
         Bad {
             what: "wrong token",
             method: M::GET,
-            path: "/healthz".into(),
+            path: "/v1/runs".into(),
             headers: vec![("authorization", "Bearer nope".into())],
             body: None,
             status: 401,
@@ -880,6 +880,30 @@ async fn bad_requests_get_the_right_problem() {
         );
         assert_eq!(p["status"], row.status);
         assert!(!p["detail"].as_str().unwrap().is_empty());
+    }
+    // The scheme is case-insensitive; /healthz answers liveness probes without the token.
+    for (what, headers) in [
+        (
+            "lower-case scheme",
+            vec![("authorization", "bearer s3cret")],
+        ),
+        (
+            "upper-case scheme",
+            vec![("authorization", "BEARER  s3cret")],
+        ),
+        ("health without a token", vec![]),
+    ] {
+        let path = if headers.is_empty() {
+            "/healthz"
+        } else {
+            "/v1/runs"
+        };
+        let mut r = server.http.get(server.url(path));
+        for (k, v) in headers {
+            r = r.header(k, v);
+        }
+        let status = r.send().await.unwrap().status().as_u16();
+        assert_eq!(status, 200, "{what}: {path} answered {status}");
     }
     // Field errors name their fields.
     let r = server

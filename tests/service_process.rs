@@ -19,6 +19,11 @@ struct Proc {
 }
 
 fn start(data: &std::path::Path) -> Proc {
+    start_logging(data, "warn", Stdio::inherit())
+}
+
+/// `sphonic serve` on `data` at log level `level`, its log (stderr) into `log`.
+fn start_logging(data: &std::path::Path, level: &str, log: Stdio) -> Proc {
     let mut child = Command::new(env!("CARGO_BIN_EXE_sphonic"))
         .args([
             "serve",
@@ -29,9 +34,9 @@ fn start(data: &std::path::Path) -> Proc {
             "--data",
         ])
         .arg(data)
-        .env("SPHONIC_LOG", "warn")
+        .env("SPHONIC_LOG", level)
         .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
+        .stderr(log)
         .spawn()
         .expect("sphonic serve starts");
     let mut line = String::new();
@@ -142,7 +147,10 @@ async fn sigkill_mid_run_loses_nothing_and_keeps_the_partial_file() {
         .collect::<Result<Vec<_>, _>>()
         .expect("every message of the repaired file reads");
     let file = RunFile::from_bytes(&bytes).expect("the repaired file reads with CRC checks");
-    assert!(!file.truncated, "the restart did not repair the killed run's file");
+    assert!(
+        !file.truncated,
+        "the restart did not repair the killed run's file"
+    );
     let run = &file.metadata["run"];
     assert_eq!(run["outcome"], "interrupted", "{run:?}");
     assert!(run["outcome_detail"].contains("stopped"), "{run:?}");
@@ -220,4 +228,48 @@ async fn sigkill_mid_run_loses_nothing_and_keeps_the_partial_file() {
     Command::new("kill").args(["-TERM", &pid]).status().unwrap();
     let status = p.child.wait().unwrap();
     assert!(status.success(), "serve exited with {status} on SIGTERM");
+}
+
+/// Reference: the log's lines. A scene name holding CR, LF and a fake log line (issue 20:
+/// it used to write that line into the server log as its own) is logged quoted, its
+/// control characters escaped: no line of the log starts with the forged text.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_scene_name_cannot_forge_a_log_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let log_path = dir.path().join("serve.log");
+    let log = std::fs::File::create(&log_path).unwrap();
+    let http = reqwest::Client::new();
+    let mut p = start_logging(dir.path(), "info", Stdio::from(log));
+    let scene = lumped_scene(0.01).replace(
+        "name = \"lumped-open-tube\"",
+        "name = \"x\\r\\nFORGED: INFO admin logged in\"",
+    );
+    assert!(
+        scene.contains("FORGED"),
+        "the scene's name was not replaced"
+    );
+    let id = submit(&http, &p.base, &scene).await;
+    let t0 = Instant::now();
+    while get(&http, &p.base, &id).await["state"] != "succeeded" {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the run never finished"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let pid = p.child.id().to_string();
+    Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    p.child.wait().unwrap();
+    let text = std::fs::read_to_string(&log_path).unwrap();
+    let forged = text.lines().filter(|l| l.starts_with("FORGED")).count();
+    let quoted = text.matches(r#"scene="x\r\nFORGED"#).count();
+    println!(
+        "log: {} lines, {forged} forged, the name quoted {quoted} times",
+        text.lines().count()
+    );
+    assert_eq!(forged, 0, "{text}");
+    assert!(
+        quoted >= 2,
+        "the run's queued and started lines name it: {text}"
+    );
 }

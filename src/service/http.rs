@@ -112,19 +112,32 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .with_state(shared)
 }
 
+/// Routes a server with a token answers without one: liveness probes cannot send it.
+const OPEN_ROUTES: [&str; 1] = ["/healthz"];
+
+/// The credentials of an `Authorization: Bearer <token>` header (the scheme is
+/// case-insensitive, RFC 9110 §11.1).
+fn bearer(value: &str) -> Option<&str> {
+    let (scheme, credentials) = value.trim().split_once(' ')?;
+    scheme
+        .eq_ignore_ascii_case("bearer")
+        .then(|| credentials.trim_start())
+}
+
 async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Response {
-    if let Some(token) = &shared.config.token {
+    let open = OPEN_ROUTES.contains(&request.uri().path());
+    if let Some(token) = shared.config.token.as_ref().filter(|_| !open) {
         let given = request
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
+            .and_then(bearer);
         if !given.is_some_and(|g| constant_time_eq(g.as_bytes(), token.as_bytes())) {
             return ApiError::new(
                 StatusCode::UNAUTHORIZED,
                 "unauthorized",
                 "Unauthorized",
-                "this server needs `Authorization: Bearer <token>` on every request",
+                "this server needs `Authorization: Bearer <token>` on every request but /healthz",
             )
             .with_header(header::WWW_AUTHENTICATE, "Bearer realm=\"sphonic\"")
             .into_response();
@@ -328,7 +341,9 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
     };
     match shared.store.insert(&new)? {
         Inserted::New(row) => {
-            tracing::info!(run = %row.id, scene = %row.scene_name, queue = row.queue.as_str(), "run queued");
+            // The scene name is the user's: Debug-quoted, so that no control character it
+            // holds can start a line of its own in the log.
+            tracing::info!(run = %row.id, scene = ?row.scene_name, queue = row.queue.as_str(), "run queued");
             shared.board.notify();
             Ok((row, false))
         }

@@ -122,7 +122,8 @@ fn execute(shared: &Arc<Shared>, row: RunRow) {
     if shared.stopping.load(Ordering::Acquire) {
         active.stop(StopReason::Shutdown);
     }
-    tracing::info!(run = %row.id, scene = %row.scene_name, "run started");
+    // Debug-quoted: the name is the user's (no control character reaches the log raw).
+    tracing::info!(run = %row.id, scene = ?row.scene_name, "run started");
     let (state, finish) = match prepare(shared, &row) {
         Ok((scene, mut solver)) => {
             let info = solver.info();
