@@ -333,7 +333,34 @@ pub(crate) enum BenchMethod {
     Service,
 }
 
+/// Gives the process a runtime directory when it has none: the Vulkan loader's window-system
+/// probe (Mesa's Wayland WSI) prints "XDG_RUNTIME_DIR is invalid or not set" twice at every
+/// adapter enumeration otherwise, which service logs and CI output showed at each run. A
+/// private directory under the temporary one (mode 0700, as the XDG spec asks) stands in.
+fn ensure_runtime_dir() {
+    let valid = std::env::var_os("XDG_RUNTIME_DIR")
+        .map(PathBuf::from)
+        .is_some_and(|d| d.is_absolute() && d.is_dir());
+    if valid {
+        return;
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+        let uid = std::fs::metadata("/proc/self")
+            .map(|m| m.uid())
+            .unwrap_or(0);
+        let dir = std::env::temp_dir().join(format!("sphonic-runtime-{uid}"));
+        let made = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+        if made.is_ok() || dir.is_dir() {
+            // SAFETY: called first in `main`, before any other thread exists.
+            unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+        }
+    }
+}
+
 fn main() -> ExitCode {
+    ensure_runtime_dir();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

@@ -1359,3 +1359,27 @@ fn a_second_run_on_the_shared_device_reuses_the_compiled_kernels() {
     };
     assert_eq!(bits(&ha), bits(&hb), "{ha:?} against {hb:?}");
 }
+
+/// Reference: the process's standard error. Without `XDG_RUNTIME_DIR` (CI containers,
+/// services) the Vulkan loader's window-system probe used to print "XDG_RUNTIME_DIR is
+/// invalid or not set" twice at each run start (issue 20); `sphonic` now gives itself a
+/// private runtime directory first, so a GPU run prints nothing of the kind.
+#[test]
+fn a_gpu_run_without_a_runtime_dir_prints_no_loader_noise() {
+    let Some(_) = gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("box.toml");
+    std::fs::write(&scene, common::pulse_box_text(2, "mirror", 5)).unwrap();
+    let out = common::sphonic()
+        .args(["run", "-q", "--backend", "sph-gpu"])
+        .arg(&scene)
+        .arg("-o")
+        .arg(dir.path().join("box.mcap"))
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    println!("stderr: {err}");
+    assert!(out.status.success(), "{err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+}
