@@ -452,10 +452,24 @@ async fn list_runs(State(shared): Shr, RawQuery(raw): RawQuery) -> Result<Respon
             )
         })?),
     };
+    // The methods openapi lists; an empty or unknown one is refused (it matched nothing).
+    let methods = [Method::Lumped, Method::Sph, Method::Fdtd].map(Method::as_str);
+    let method = match param(&pairs, "method") {
+        Some(m) if !methods.contains(&m) => {
+            return Err(ApiError::bad_request(
+                "bad-query",
+                format!(
+                    "query parameter `method`: unknown method `{m}` (one of {})",
+                    methods.join(", ")
+                ),
+            ));
+        }
+        m => m.map(String::from),
+    };
     let limit = int_param(&pairs, "limit", 1, MAX_PAGE)?.unwrap_or(50) as usize;
     let filter = ListFilter {
         state,
-        method: param(&pairs, "method").map(String::from),
+        method,
         scene: param(&pairs, "scene").map(String::from),
         before_seq,
         limit: limit + 1,

@@ -29,7 +29,7 @@ pub(crate) struct SolverCore {
     /// The scene's fixed Δt, else the CFL number of the adaptive one.
     pub fixed_dt: Option<f64>,
     pub cfl: f64,
-    /// h / c0 scaled by the CFL number: the step a CFL Δt is measured against.
+    /// The nominal step (CFL at rest, or the fixed one): what a CFL Δt is measured against.
     pub nominal_dt: f64,
     /// The scene medium's speed of sound, m/s, and the smoothing length, m.
     pub c0: f64,
