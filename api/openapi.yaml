@@ -34,7 +34,7 @@ paths:
           in: query
           description: |
             Attempts in all: a run that a crash or shutdown interrupts is requeued as a new
-            run (`attempt` + 1, `retry_of`) while attempts are left.
+            run (`attempt` + 1, `retry_of`) while attempts are left, at the front of its queue.
           schema: {type: integer, minimum: 1, maximum: 5, default: 2}
         - name: Idempotency-Key
           in: header

@@ -121,6 +121,26 @@ async fn sigkill_mid_run_loses_nothing_and_keeps_the_partial_file() {
         .as_str()
         .expect("requeued")
         .to_string();
+    // The retry goes ahead of the runs queued before the kill (it had waited its turn):
+    // the one CPU worker takes it first. It is cancelled here, so that they run.
+    let r: Value = http
+        .get(format!("{}{retry}", p.base))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(
+        r["state"] == "running" || r["queue_position"] == 1,
+        "the retry did not go first: {r}"
+    );
+    let cancelled = http
+        .post(format!("{}{retry}/cancel", p.base))
+        .send()
+        .await
+        .unwrap();
+    assert!(cancelled.status().is_success(), "{}", cancelled.status());
     for id in &queued {
         let r = get(&http, &p.base, id).await;
         assert!(
@@ -218,11 +238,6 @@ async fn sigkill_mid_run_loses_nothing_and_keeps_the_partial_file() {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
     }
-    let _ = http
-        .post(format!("{}{retry}/cancel", p.base))
-        .send()
-        .await
-        .unwrap();
     // SIGTERM: a clean exit.
     let pid = p.child.id().to_string();
     Command::new("kill").args(["-TERM", &pid]).status().unwrap();

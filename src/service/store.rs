@@ -357,14 +357,15 @@ impl Store {
         .collect()
     }
 
-    /// Takes the oldest queued run of `queue` and marks it running.
+    /// Takes the next queued run of `queue` and marks it running: the oldest retry of an
+    /// interrupted run first (it had waited its turn once already), else the oldest run.
     pub fn claim_next(&self, queue: Queue) -> rusqlite::Result<Option<RunRow>> {
         self.conn()
             .query_row(
                 &format!(
                     "UPDATE runs SET state = 'running', started_at = ?2 WHERE seq = \
                      (SELECT seq FROM runs WHERE queue = ?1 AND state = 'queued' \
-                      ORDER BY seq LIMIT 1) RETURNING {COLUMNS}"
+                      ORDER BY retry_of IS NULL, seq LIMIT 1) RETURNING {COLUMNS}"
                 ),
                 params![queue.as_str(), time::now()],
                 row,
@@ -377,9 +378,11 @@ impl Store {
         if r.state != RunState::Queued {
             return Ok(None);
         }
+        // Ahead of it: retries before fresh runs, each in FIFO order (`claim_next`).
         let ahead: i64 = self.conn().query_row(
-            "SELECT COUNT(*) FROM runs WHERE queue = ?1 AND state = 'queued' AND seq < ?2",
-            params![r.queue.as_str(), r.seq],
+            "SELECT COUNT(*) FROM runs WHERE queue = ?1 AND state = 'queued' AND \
+             ((retry_of IS NULL) < ?3 OR ((retry_of IS NULL) = ?3 AND seq < ?2))",
+            params![r.queue.as_str(), r.seq, r.retry_of.is_none()],
             |x| x.get(0),
         )?;
         Ok(Some(ahead + 1))
@@ -563,16 +566,22 @@ mod tests {
         let s = Store::open_in_memory().unwrap();
         s.insert(&new_run("a", Queue::Cpu, None)).unwrap();
         s.claim_next(Queue::Cpu).unwrap();
+        // Queued while `a` ran: its retry still goes first (it had waited its turn).
+        s.insert(&new_run("b", Queue::Cpu, None)).unwrap();
         assert_eq!(s.recover().unwrap(), ["a"]);
         let a = s.get("a").unwrap().unwrap();
         assert_eq!(a.state, RunState::Interrupted);
         let retry = s.get(a.retried_as.as_deref().unwrap()).unwrap().unwrap();
         assert_eq!((retry.state, retry.attempt), (RunState::Queued, 2));
+        let b = s.get("b").unwrap().unwrap();
+        assert_eq!(s.queue_position(&retry).unwrap(), Some(1));
+        assert_eq!(s.queue_position(&b).unwrap(), Some(2));
         // The second attempt dies too: no third.
-        s.claim_next(Queue::Cpu).unwrap();
+        assert_eq!(s.claim_next(Queue::Cpu).unwrap().unwrap().id, retry.id);
         s.recover().unwrap();
         let r = s.get(&retry.id).unwrap().unwrap();
         assert_eq!(r.state, RunState::Interrupted);
         assert_eq!(r.retried_as, None);
+        assert_eq!(s.claim_next(Queue::Cpu).unwrap().unwrap().id, "b");
     }
 }
