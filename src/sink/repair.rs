@@ -53,12 +53,45 @@ pub fn repair(path: &Path, run: &BTreeMap<String, String>) -> Result<Option<Repa
         .map_err(|e| err(path, "not an MCAP file", e))?;
     let (profile, library) = match records.next() {
         Some(Ok(Record::Header(h))) => (h.profile, h.library),
-        Some(Ok(other)) => return Err(err(path, "first record", format!("{other:?}"))),
+        Some(Ok(other)) => {
+            let first = format!("opcode {:#04x}, not the header", other.opcode());
+            return Err(err(path, "first record", first));
+        }
         Some(Err(e)) => return Err(err(path, "header", e)),
         None => return Err(err(path, "header", "the file is empty")),
     };
     let temp = path.with_extension("mcap.repairing");
-    let file = File::create(&temp).map_err(|e| err(path, "create", e))?;
+    let copied = copy_into(
+        path,
+        &temp,
+        records,
+        profile,
+        library,
+        run,
+        bytes.len() as u64,
+    );
+    if copied.is_err() {
+        let _ = std::fs::remove_file(&temp);
+    }
+    let kept = copied?;
+    std::fs::rename(&temp, path).map_err(|e| err(path, "replace", e))?;
+    if let Some(dir) = path.parent().and_then(|d| File::open(d).ok()) {
+        let _ = dir.sync_all();
+    }
+    Ok(Some(kept))
+}
+
+/// Copies the records after the header into a new file at `temp`, synced (see `repair`).
+fn copy_into(
+    path: &Path,
+    temp: &Path,
+    records: LinearReader,
+    profile: String,
+    library: String,
+    run: &BTreeMap<String, String>,
+    bytes_before: u64,
+) -> Result<Repaired, String> {
+    let file = File::create(temp).map_err(|e| err(path, "create", e))?;
     let mut writer = WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .profile(profile)
@@ -69,7 +102,7 @@ pub fn repair(path: &Path, run: &BTreeMap<String, String>) -> Result<Option<Repa
     let mut kept = Repaired {
         messages: 0,
         chunks: 0,
-        bytes_before: bytes.len() as u64,
+        bytes_before,
         bytes_after: 0,
         stopped_at: "the end of the file".into(),
     };
@@ -214,12 +247,7 @@ pub fn repair(path: &Path, run: &BTreeMap<String, String>) -> Result<Option<Repa
         .map_err(|e| err(path, "flush", e.error().to_string()))?;
     file.sync_all().map_err(|e| err(path, "sync", e))?;
     kept.bytes_after = file.metadata().map(|m| m.len()).unwrap_or(0);
-    drop(file);
-    std::fs::rename(&temp, path).map_err(|e| err(path, "replace", e))?;
-    if let Some(dir) = path.parent().and_then(|d| File::open(d).ok()) {
-        let _ = dir.sync_all();
-    }
-    Ok(Some(kept))
+    Ok(kept)
 }
 
 #[cfg(test)]
@@ -328,6 +356,12 @@ mod tests {
             meta["repaired"].contains("30 messages of 3 complete chunks"),
             "{meta:?}"
         );
+        // Not an MCAP file: an error naming it, and nothing left beside it.
+        let junk = dir.path().join("junk.mcap");
+        std::fs::write(&junk, b"not a run file at all").unwrap();
+        let e = repair(&junk, &run).unwrap_err();
+        assert!(e.contains("junk.mcap"), "{e}");
+        assert!(!dir.path().join("junk.mcap.repairing").exists());
         // A complete file is left alone.
         assert_eq!(repair(&path, &run).unwrap(), None);
         assert_eq!(std::fs::read(&path).unwrap(), after);
