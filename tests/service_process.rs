@@ -123,14 +123,8 @@ async fn sigkill_mid_run_loses_nothing_and_keeps_the_partial_file() {
         .to_string();
     // The retry goes ahead of the runs queued before the kill (it had waited its turn):
     // the one CPU worker takes it first. It is cancelled here, so that they run.
-    let r: Value = http
-        .get(format!("{}{retry}", p.base))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let retry_id = retry.rsplit('/').next().unwrap();
+    let r = get(&http, &p.base, retry_id).await;
     assert!(
         r["state"] == "running" || r["queue_position"] == 1,
         "the retry did not go first: {r}"

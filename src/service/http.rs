@@ -453,7 +453,7 @@ async fn list_runs(State(shared): Shr, RawQuery(raw): RawQuery) -> Result<Respon
         })?),
     };
     // The methods openapi lists; an empty or unknown one is refused (it matched nothing).
-    let methods = [Method::Lumped, Method::Sph, Method::Fdtd].map(Method::as_str);
+    let methods = Method::ALL.map(Method::as_str);
     let method = match param(&pairs, "method") {
         Some(m) if !methods.contains(&m) => {
             return Err(ApiError::bad_request(

@@ -86,6 +86,9 @@ pub enum Method {
 }
 
 impl Method {
+    /// Every method, in the order the docs list them.
+    pub const ALL: [Method; 3] = [Method::Lumped, Method::Sph, Method::Fdtd];
+
     pub fn as_str(self) -> &'static str {
         match self {
             Method::Lumped => "lumped",

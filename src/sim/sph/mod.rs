@@ -364,13 +364,7 @@ impl<const D: usize> SphSolver<D> {
 
     /// Current position of a face's plane.
     fn face_position(&self, face: Face, t: f64) -> f64 {
-        let d = face.axis();
-        let rest = if face.is_min() {
-            self.lo[d]
-        } else {
-            self.hi[d]
-        };
-        rest + motion::face_shift(self.piston.as_ref(), face, t)
+        solver::face_position(&self.lo, &self.hi, self.piston.as_ref(), face, t)
     }
 
     /// Velocity of a face along its axis (+ into the domain is +x for a min face).
@@ -549,7 +543,7 @@ impl<const D: usize> SphSolver<D> {
             piston: self.piston.as_ref(),
             time: self.core.time,
             support: self.kernel.support(),
-            tolerance: 0.5 * self.spacing,
+            tolerance: Bounds::tolerance(self.spacing),
         };
         for a in 0..self.pos.len() {
             let particle = Checked {

@@ -16,6 +16,28 @@ use crate::sim::{Divergence, Health, SimError, SimInfo};
 /// c0 Δt / h past which the leapfrog leaves its stable range (Eq. 88).
 pub const STABLE_COURANT: f64 = 0.35;
 
+/// A CFL Δt at or below this fraction of the nominal step has collapsed (both backends:
+/// sph-cpu in `SolverCore::has_collapsed`, sph-gpu in stage `clock`).
+pub const COLLAPSED_DT_FRACTION: f64 = 1e-4;
+
+/// How far past a wall, in particle spacings, a fluid particle has gone through it (both
+/// backends' checks: `Bounds::tolerance`, sph-gpu's `check_tolerance`).
+pub const WALL_TOLERANCE_SPACINGS: f64 = 0.5;
+
+/// Where `face` is at t: its rest position (`lo` or `hi` along its axis) moved by the
+/// piston when it is the piston's face.
+pub(crate) fn face_position(
+    lo: &[f64],
+    hi: &[f64],
+    piston: Option<&(Face, Motion)>,
+    face: Face,
+    t: f64,
+) -> f64 {
+    let d = face.axis();
+    let rest = if face.is_min() { lo[d] } else { hi[d] };
+    rest + motion::face_shift(piston, face, t)
+}
+
 /// The time loop's bookkeeping and the step's plan.
 #[derive(Debug, Clone)]
 pub(crate) struct SolverCore {
@@ -93,7 +115,7 @@ impl SolverCore {
 
     /// Whether a CFL Δt has collapsed (NaN, or at most 1e-4 of the nominal step).
     pub fn has_collapsed(&self, dt: f64) -> bool {
-        dt.is_nan() || dt <= 1e-4 * self.nominal_dt
+        dt.is_nan() || dt <= COLLAPSED_DT_FRACTION * self.nominal_dt
     }
 
     /// The divergence of a CFL time step that collapsed to `dt` in the next step.
@@ -203,20 +225,19 @@ pub(crate) struct Bounds<'a> {
     pub piston: Option<&'a (Face, Motion)>,
     pub time: f64,
     /// Past a face by more than the kernel's support: the particle left the domain; by
-    /// more than `tolerance` (half a particle spacing): it went through the wall.
+    /// more than `tolerance` (`WALL_TOLERANCE_SPACINGS`): it went through the wall.
     pub support: f64,
     pub tolerance: f64,
 }
 
 impl Bounds<'_> {
+    /// `tolerance` for particles of this spacing, m.
+    pub fn tolerance(spacing: f64) -> f64 {
+        WALL_TOLERANCE_SPACINGS * spacing
+    }
+
     fn face(&self, face: Face) -> f64 {
-        let d = face.axis();
-        let rest = if face.is_min() {
-            self.lo[d]
-        } else {
-            self.hi[d]
-        };
-        rest + motion::face_shift(self.piston, face, self.time)
+        face_position(self.lo, self.hi, self.piston, face, self.time)
     }
 }
 

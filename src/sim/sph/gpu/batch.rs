@@ -104,7 +104,7 @@ impl GpuSph {
             collapsed: 0.0,
             cfl: self.core.cfl as f32,
             nominal_dt: self.core.nominal_dt as f32,
-            min_dt: (1e-4 * self.core.nominal_dt) as f32,
+            min_dt: (COLLAPSED_DT_FRACTION * self.core.nominal_dt) as f32,
             motion_kind,
             motion,
             t0_hi: t_hi,

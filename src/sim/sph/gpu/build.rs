@@ -65,7 +65,7 @@ impl GpuSph {
             },
             n_points: 0,
             gravity: v4(s.gravity),
-            check_tolerance: (0.5 * s.spacing) as f32,
+            check_tolerance: Bounds::tolerance(s.spacing) as f32,
             summation: (s.density_mode == DensityMode::Summation) as u32,
             n_faces: s.face_walls.len() as u32,
             lj_r0: (0.5 * s.spacing) as f32,

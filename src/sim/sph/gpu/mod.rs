@@ -29,7 +29,7 @@ mod readback;
 mod record;
 
 use super::kernel::{EdgeIntegrals, FaceIntegrals};
-use super::solver::{self, Bounds, Checked, FluidSample, SolverCore};
+use super::solver::{self, Bounds, COLLAPSED_DT_FRACTION, Checked, FluidSample, SolverCore};
 use super::stages::{RATE_STAGES, StageOutputs};
 use super::{ParticleCounts, Setup, SphSolver, Stage, StagePlan, walls};
 use crate::scene::{

@@ -334,7 +334,7 @@ impl GpuSph {
             piston: self.piston.as_ref(),
             time: self.core.time,
             support: self.support,
-            tolerance: 0.5 * self.spacing,
+            tolerance: Bounds::tolerance(self.spacing),
         };
         let cause = solver::diagnose(&particle, &bounds).unwrap_or_else(|| {
             if flags & flag::NOT_FINITE != 0 {

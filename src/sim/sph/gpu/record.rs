@@ -106,9 +106,12 @@ impl GpuSph {
     /// wall particles (images read their sources' values), `health` inside `leapfrog`, and
     /// `leapfrog` after stage `clock` has set the step's dt and kick.
     pub(super) fn record(&self, pass: &mut wgpu::ComputePass, stage: Stage) {
+        if !self.records(stage) {
+            return;
+        }
         let kernel = match stage {
             Stage::Density => (entry::DENSITY, size::FLUID, false),
-            Stage::Walls if self.adami => (entry::WALLS, size::ALL, false),
+            Stage::Walls => (entry::WALLS, size::ALL, false),
             Stage::Interactions => (entry::INTERACTIONS, size::ALL, false),
             Stage::TimeStep => (entry::TIME_STEP, size::FLUID, false),
             Stage::Leapfrog => {
@@ -118,7 +121,7 @@ impl GpuSph {
             Stage::Neighbours => return self.record_neighbours(pass),
             Stage::Staggered => return self.record_staggered(pass),
             Stage::Probes => return self.record_probes(pass),
-            Stage::Walls | Stage::Health => return,
+            Stage::Health => return,
         };
         let (entry, size, next) = kernel;
         self.timed(pass, stage, |pass| self.launch(pass, entry, size, next));
@@ -196,14 +199,20 @@ impl GpuSph {
 
     /// Which of `TIMED_STAGES` a step of this scene records (`record`).
     pub(super) fn stages_run(&self) -> [bool; TIMED_STAGES.len()] {
-        TIMED_STAGES.map(|stage| {
-            self.core.plan.has(stage)
-                && match stage {
-                    Stage::Walls => self.adami,
-                    Stage::Probes => !self.probes.is_empty(),
-                    _ => true,
-                }
-        })
+        TIMED_STAGES.map(|stage| self.records(stage))
+    }
+
+    /// Whether a step records anything for `stage`: the plan has it, and here it has work
+    /// (walls only with Adami wall particles, probes only with probes; health runs inside
+    /// `leapfrog`).
+    pub(super) fn records(&self, stage: Stage) -> bool {
+        self.core.plan.has(stage)
+            && match stage {
+                Stage::Walls => self.adami,
+                Stage::Probes => !self.probes.is_empty(),
+                Stage::Health => false,
+                _ => true,
+            }
     }
 
     /// Adds the step's stage timestamps to the sums.
