@@ -11,6 +11,10 @@ mod common;
 use common::{acoustic_energy, parse, run_in_memory};
 use sphonic::analysis::dispersion::{DispersionCase, run_case};
 use sphonic::analysis::matrix::plateau;
+use sphonic::analysis::reference::{
+    fubini_harmonic, fubini_sigma_of_second_harmonic, shock_distance,
+};
+use sphonic::analysis::spectrum::tone_amplitude;
 use sphonic::run::Outcome;
 use sphonic::sim::Backend;
 
@@ -141,6 +145,155 @@ fn staggered_integrator_holds_a_closed_1d_tube_where_the_predictor_diverges() {
         "staggered: acoustic energy off by {:.3} % (tolerance 1 %)",
         worst * 100.0
     );
+}
+
+/// Reference: a closed tube at rest, and with a 1 Pa pulse, keeps its energy. Setup: the
+/// 1-D tube above at κ 1.3 with absolute pressure, a variable h and the staggered integrator,
+/// 20 000 steps. Before sph-cpu rebuilt its interaction set after the staggered pass, each
+/// h lagged ρ by a step and the particle next to a mirror wall went through it (at rest:
+/// step 1066; with the pulse: step 800). Measure: the outcome, and the acoustic energy
+/// relative to the start. Tolerance: no growth past 1 %, and no loss past 10 % (measured:
+/// +0.9 % and −4.6 %; absolute pressure loses as much of this pulse four spacings wide with
+/// a fixed h at κ 1, −4.2 %).
+#[test]
+fn a_variable_h_on_the_staggered_integrator_holds_a_closed_tube_at_absolute_pressure() {
+    let extra = "integrator = \"staggered\"\npressure = \"absolute\"\nvariable_h = true";
+    let at_rest = closed_tube(20_000, extra)
+        .replace("kappa = 1.0", "kappa = 1.3")
+        .replace("amplitude = 1.0", "amplitude = 0.0");
+    let (_, summary) = run_in_memory(&parse(&at_rest));
+    println!(
+        "at rest: {} after {} steps",
+        summary.outcome.name(),
+        summary.steps
+    );
+    assert_eq!(summary.outcome, Outcome::Succeeded, "at rest");
+    let pulse = closed_tube(20_000, extra).replace("kappa = 1.0", "kappa = 1.3");
+    let (rec, summary) = run_in_memory(&parse(&pulse));
+    assert_eq!(summary.outcome, Outcome::Succeeded, "with the pulse");
+    let e = acoustic_energy(&rec);
+    let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| {
+        (lo.min(x), hi.max(x))
+    });
+    println!(
+        "with the pulse: acoustic energy over 20 000 steps between {lo:.4} and {hi:.4} of the start"
+    );
+    assert!(
+        hi < 1.01,
+        "the energy grew to {hi:.4} of the start (tolerance 1 %)"
+    );
+    assert!(
+        lo > 0.9,
+        "the energy fell to {lo:.4} of the start (tolerance 10 %)"
+    );
+}
+
+/// Velocity harmonics B1..B3 (relative to the piston's u0) at σ = x/x̄ = 0.5 of a 1 kHz,
+/// Mach 0.02 sine piston in 1-D air, and the shock distance that B2 fits, relative to
+/// 1/(β ε k). Setup: mirror walls, no viscosity, the staggered integrator, absolute
+/// pressure, a tube long enough that nothing reflects back within the window (8 periods
+/// from 3 ms after the front).
+fn loud_sine_harmonics(kappa: f64, ppw: f64, variable_h: bool) -> ([f64; 3], f64) {
+    let (f, mach) = (1000.0, 0.02);
+    let medium = parse("version = 1\nmethod = \"lumped\"\nduration = 1\n[tube]\nlength = 1\nleft = { kind = \"open\" }\nright = { kind = \"open\" }\n[lumped]\nmasses = 3\n").medium;
+    let c0 = medium.sound_speed;
+    let u0 = mach * c0;
+    let x_shock = shock_distance(medium.gamma, c0, u0, f);
+    let x = 0.5 * x_shock;
+    let window_start = x / c0 + 3e-3;
+    let duration = window_start + 8.0 / f + 2e-4;
+    let length = (c0 * duration + x) / 2.0 + 0.2;
+    let cells = (length / (c0 / f / ppw)).ceil();
+    let rate = 100_000.0;
+    let scene = parse(&format!(
+        r#"
+version = 1
+method = "sph"
+duration = {duration}
+[sph]
+dims = 1
+spacing = {spacing:?}
+kappa = {kappa}
+variable_h = {variable_h}
+integrator = "staggered"
+pressure = "absolute"
+viscosity = {{ alpha = 0.0, beta = 0.0 }}
+domain = {{ min = [0.0], max = [{length:?}] }}
+walls = {{ default = "mirror" }}
+piston = {{ face = "x-min", motion = {{ kind = "sine", amplitude = {u0}, frequency = {f} }} }}
+[[probes]]
+name = "sigma-0.5"
+at = {x}
+[output]
+sample_rate = {rate}
+"#,
+        spacing = length / cells
+    ));
+    let (rec, summary) = run_in_memory(&scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded, "κ {kappa}, {ppw} ppw");
+    let t = rec.times();
+    let v = rec.velocity(0);
+    let first = t.iter().position(|&s| s >= window_start).unwrap();
+    let window = &v[first..first + (8.0 / f * rate).round() as usize];
+    let b = [1.0, 2.0, 3.0].map(|n| tone_amplitude(window, rate, n * f) / u0);
+    let fitted = fubini_sigma_of_second_harmonic(b[1]).map_or(f64::NAN, |s| x / s);
+    (b, fitted / x_shock)
+}
+
+/// Reference: Fubini's solution for a sinusoidal piston, B_n = 2 J_n(nσ)/(nσ), and the shock
+/// formation distance x̄ = 1/(β ε k) (PHYSICS.md §4), at Mach 0.02, σ = 0.5. Measure: B2 and
+/// B3 against Fubini's, and x̄ fitted from B2, each with a fixed h and a variable one (h ∝
+/// 1/ρ, Eq. 92). Tolerance (the issue's): B2 within 3 %, B3 within 10 % of B2 of Fubini's,
+/// x̄ within 5 %, with a variable h at κ 1 (40 particles per wavelength) and κ 1.3 (80).
+/// With a fixed h the count of neighbours within the kernel changes with the strain, and
+/// the operators' error with it: a nonlinearity of its own that no resolution removes
+/// (measured, κ 1: B2 −14 % at 40 and −13 % at 80 particles per wavelength, a spurious B3
+/// at 90° growing with x; κ 1.3: B2 −66 %). `check` warns of it; this test also fails if
+/// that warning goes stale.
+#[test]
+fn a_variable_h_follows_fubini_at_mach_0_02() {
+    let cases = [(1.0, 40.0, true), (1.3, 80.0, true), (1.0, 40.0, false)];
+    for (kappa, ppw, variable_h) in cases {
+        let (b, shock) = loud_sine_harmonics(kappa, ppw, variable_h);
+        let want = [1, 2, 3].map(|n| fubini_harmonic(n, 0.5));
+        let b2_err = b[1] / want[1] - 1.0;
+        let b3_off = (b[2] - want[2]) / want[1];
+        println!(
+            "κ {kappa}, {ppw} ppw, variable h {variable_h}: B1 {:.4} (Fubini {:.4}), B2 {:.4} \
+             ({:+.2} %), B3 {:.4} (Fubini {:.4}, {:+.1} % of B2), fitted x̄ {:+.2} %",
+            b[0],
+            want[0],
+            b[1],
+            b2_err * 100.0,
+            b[2],
+            want[2],
+            b3_off * 100.0,
+            (shock - 1.0) * 100.0
+        );
+        if variable_h {
+            assert!(
+                b2_err.abs() < 0.03,
+                "κ {kappa}: B2 off by {:.2} %",
+                b2_err * 100.0
+            );
+            assert!(
+                b3_off.abs() < 0.1,
+                "κ {kappa}: B3 off by {:.1} % of B2",
+                b3_off * 100.0
+            );
+            assert!(
+                (shock - 1.0).abs() < 0.05,
+                "κ {kappa}: x̄ off by {:.2} %",
+                (shock - 1.0) * 100.0
+            );
+        } else {
+            assert!(
+                b2_err < -0.1,
+                "a fixed h now gives B2 within 10 % ({:+.2} %): check's warning is stale",
+                b2_err * 100.0
+            );
+        }
+    }
 }
 
 /// Reference: the exact linear staircase of the bundled piston (PHYSICS.md §4): after n
@@ -403,10 +556,44 @@ fn check_warns_of_gauge_pressure_under_a_mach_0_02_sine_piston() {
     );
     let absolute = parse(&base.replace("[sph]\n", "[sph]\npressure = \"absolute\"\n"));
     assert!(
-        !absolute.warnings.iter().any(|w| w.contains("Mach")),
+        !absolute
+            .warnings
+            .iter()
+            .any(|w| w.contains("sph.pressure = \"gauge\"")),
         "{:?}",
         absolute.warnings
     );
+}
+
+/// `check` warns of a fixed h under a sine piston that steepens within the domain (the
+/// bundled 1 m tube at 1 kHz, Mach 0.02: the far end at 0.44 of the shock distance;
+/// measured in `a_variable_h_follows_fubini_at_mach_0_02`), naming the fix; not with
+/// `variable_h = true`, and not for a 1 cm/s sine that never steepens there.
+#[test]
+fn check_warns_of_a_fixed_h_under_a_steepening_sine_piston() {
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace("[sph]\n", "[sph]\npressure = \"absolute\"\n");
+    let loud = base.replace(
+        "kind = \"constant\", velocity = 0.01, ramp = 0.0002",
+        "kind = \"sine\", amplitude = 6.86, frequency = 1000",
+    );
+    let steepening = |scene: &sphonic::scene::Scene| {
+        scene
+            .warnings
+            .iter()
+            .any(|w| w.contains("sph.variable_h = false") && w.contains("variable_h = true"))
+    };
+    let fixed = parse(&loud);
+    println!("{:?}", fixed.warnings);
+    assert!(steepening(&fixed), "{:?}", fixed.warnings);
+    let variable = parse(&loud.replace("[sph]\n", "[sph]\nvariable_h = true\n"));
+    assert!(!steepening(&variable), "{:?}", variable.warnings);
+    let quiet = parse(&base.replace(
+        "kind = \"constant\", velocity = 0.01, ramp = 0.0002",
+        "kind = \"sine\", amplitude = 0.01, frequency = 1000",
+    ));
+    assert!(!steepening(&quiet), "{:?}", quiet.warnings);
 }
 
 /// `check` warns of a sine-driven mirror piston face in 1-D at κ 1 on the staggered

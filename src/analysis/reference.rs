@@ -33,6 +33,26 @@ pub fn shock_distance(gamma: f64, sound_speed: f64, u0: f64, frequency: f64) -> 
     1.0 / (beta * eps * k)
 }
 
+/// The σ = x/x̄ at which Fubini's second harmonic has amplitude `b2` (B2 rises monotonically
+/// over 0 < σ ≤ 1, to 0.353 at the shock), by bisection; `None` where no σ in (0, 1]
+/// gives it. A measured B2 at distance x from the piston
+/// then fits the shock formation distance x̄ = x / σ.
+pub fn fubini_sigma_of_second_harmonic(b2: f64) -> Option<f64> {
+    let (mut lo, mut hi) = (1e-9, 1.0);
+    if !(b2 > fubini_harmonic(2, lo) && b2 <= fubini_harmonic(2, hi)) {
+        return None;
+    }
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if fubini_harmonic(2, mid) < b2 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(0.5 * (lo + hi))
+}
+
 /// Whether a tube's ends are both open (pressure node) or both closed (velocity node).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TubeEnds {
@@ -416,6 +436,18 @@ mod tests {
         assert!((fubini_harmonic(1, 1e-6) - 1.0).abs() < 1e-9);
         // B2(σ = 0.5) = 2 J2(1) / 1 = 0.2298...
         assert!((fubini_harmonic(2, 0.5) - 2.0 * 0.114_903_484_9).abs() < 1e-9);
+    }
+
+    /// Reference: Fubini's B2 itself; the fit returns the σ it was given (1e-9), and refuses
+    /// amplitudes no σ < 1 reaches.
+    #[test]
+    fn the_second_harmonic_fits_its_sigma() {
+        for sigma in [0.01, 0.25, 0.5, 0.9] {
+            let got = fubini_sigma_of_second_harmonic(fubini_harmonic(2, sigma)).unwrap();
+            assert!((got - sigma).abs() < 1e-9, "σ {sigma}: fitted {got}");
+        }
+        assert_eq!(fubini_sigma_of_second_harmonic(0.36), None);
+        assert_eq!(fubini_sigma_of_second_harmonic(-0.1), None);
     }
 
     /// Reference: tabulated J0 (Abramowitz & Stegun 9.1); tolerance 1e-7, both branches.

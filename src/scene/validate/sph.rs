@@ -179,8 +179,8 @@ pub(super) fn sph_stability_warnings(
              measured at Mach 0.02 (a 1 kHz sine piston, 1-D, kappa 1, 40 particles per \
              wavelength) the fundamental at half the shock distance is 43 % low on the \
              staggered integrator and 94 % low on the predictor (where p' < 0 the particles \
-             pair up); pressure = \"absolute\" holds it within 0.3 % (second harmonic 14 % \
-             below Fubini's)"
+             pair up); pressure = \"absolute\" with sph.variable_h = true holds it within \
+             0.3 % (second harmonic within 1.4 % of Fubini's)"
         ));
     }
     if inviscid
@@ -239,6 +239,50 @@ pub(super) fn sph_stability_warnings(
         )),
         _ => {}
     }
+}
+
+/// A sine piston loud enough to steepen within the domain (σ = L/x̄ ≥ 0.1 along the piston's
+/// axis, where Fubini's second harmonic reaches 5 % of the fundamental) under a fixed h: the
+/// kernel's neighbour count changes with the strain, and with it the operators' error, a
+/// nonlinearity of its own (`a_variable_h_follows_fubini_at_mach_0_02`).
+fn fixed_h_steepening_warning(c: &mut Checker, spec: &SphSpec, medium: &Medium) {
+    use crate::analysis::reference::shock_distance;
+    use crate::scene::MotionSpec;
+    if spec.variable_h {
+        return;
+    }
+    let Some(piston) = spec.piston.as_ref() else {
+        return;
+    };
+    let MotionSpec::Sine {
+        amplitude,
+        frequency,
+        ..
+    } = piston.motion
+    else {
+        return;
+    };
+    let axis = piston.face.axis();
+    let (Some(lo), Some(hi)) = (
+        spec.domain.min.coords().get(axis).copied(),
+        spec.domain.max.coords().get(axis).copied(),
+    ) else {
+        return;
+    };
+    let x_shock = shock_distance(medium.gamma, medium.sound_speed, amplitude.abs(), frequency);
+    let sigma = (hi - lo) / x_shock;
+    if medium.eos != crate::scene::EosKind::IdealGas || sigma.is_nan() || sigma < 0.1 {
+        return;
+    }
+    c.warnings.push(format!(
+        "sph.variable_h = false under a sine piston that steepens within the domain (the far \
+         end at {sigma:.2} of the shock distance): with a fixed h the kernel's neighbour \
+         count changes with the compression, a nonlinearity of its own; measured (1 kHz, \
+         Mach 0.02, 1-D) the second harmonic at half the shock distance 14 % below Fubini's \
+         at kappa 1 and 66 % at kappa 1.3, at any resolution; sph.variable_h = true with \
+         pressure = \"absolute\" holds it within 1.4 % (kappa 1, 40 particles per \
+         wavelength) and 2.7 % (kappa 1.3, 80)"
+    ));
 }
 
 pub(super) fn check_sph(
@@ -656,6 +700,7 @@ pub(super) fn check_sph(
         }
     );
     sph_stability_warnings(c, spec, dims, steps, stabilised, medium.sound_speed);
+    fixed_h_steepening_warning(c, spec, medium);
     driven_mirror_warning(c, spec, dims, file.duration, stabilised);
     duct_side_wall_warning(c, spec, dims, file.duration, c_max);
     if let Some(growth) = inviscid_growth(dims, spec.viscosity.alpha, c_max * dt / h, steps)

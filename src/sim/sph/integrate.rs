@@ -116,6 +116,13 @@ impl<const D: usize> SphSolver<D> {
             self.e_half[a] = self.e_now[a];
         }
         self.v_now = v_pred;
+        if self.variable_h {
+            // Stage `neighbours` took each h from ρ at t; the next step's forces are at ρ
+            // at t + Δt. A stale h put the constant part of an absolute pressure out of
+            // step with the density and drove the particles next to a mirror wall through
+            // it (a closed 1-D tube at rest, κ 1.3: penetrated at step 1066).
+            self.build_images_and_grid();
+        }
         self.values_fresh = false;
     }
 }

@@ -21,7 +21,8 @@
 //! 8. `neighbours`: mirror positions and the cell grid for the next step and the probes
 //!    (every 20 steps the fluid is first re-sorted into cell order);
 //! 9. `staggered` (the staggered integrator only): ρ and e to t + Δt from the rates of the
-//!    half-step velocity at the drifted positions.
+//!    half-step velocity at the drifted positions; with a variable h the interaction set
+//!    is rebuilt after it, so that each h follows the new ρ.
 //!
 //! Pressure in the momentum equation is gauge (p − p0, Eq. 126) by default; the energy
 //! equation always uses absolute pressure, since de = (p/ρ²) dρ needs the whole p.
