@@ -692,6 +692,106 @@ fn the_staggered_integrator_matches_the_cpu_at_1_pa() {
     }
 }
 
+/// Reference: sph-cpu with a variable h (Eq. 92: each particle's h = κ (m/ρ)^(1/d), pairs
+/// at the mean h). Measure: worst relative L2 of the probes: (a) the 1-D piston at 1 Pa over
+/// 2060 steps (staggered); (b) a 1 kHz sine piston at Mach 0.02, absolute pressure, κ 1.3,
+/// 20 particles per wavelength, 4 ms (where a variable h is what follows Fubini:
+/// `tests/stabilisation.rs`); (c) 300 steps of the 2-D pulse box (dynamic walls) and 200 of
+/// the 3-D one (corner mirror walls). Tolerance: 1e-3, as with a fixed h. Then (d): a Sod
+/// tube on continuity density, whose rarefaction stretches h past the cell grid sph-gpu
+/// sized at the start (`H_MARGIN` × the largest h), stops with an error that says so
+/// instead of missing neighbours.
+#[test]
+fn a_variable_h_matches_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let variable = |text: &str, kappa: &str| {
+        text.replace(
+            &format!("kappa = {kappa}"),
+            &format!("kappa = {kappa}\nvariable_h = true"),
+        )
+    };
+    let piston = variable(&piston_1pa_text(), "1.0")
+        .replace("[sph]\n", "[sph]\nintegrator = \"staggered\"\n");
+    let (steps, l2, _, peak) = compare(&parse(&piston), g, false);
+    println!(
+        "1-D piston, variable h, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+    );
+    assert!(steps >= 2000);
+    assert!(
+        l2 < 1e-3,
+        "1-D piston, variable h: relative L2 {l2:.3e} ≥ 1e-3"
+    );
+    let c0: f64 = 343.25;
+    let cells = (1.0 / (c0 / 1000.0 / 20.0)).round();
+    let loud = format!(
+        r#"
+version = 1
+method = "sph"
+duration = 0.004
+[sph]
+dims = 1
+spacing = {spacing:?}
+kappa = 1.3
+variable_h = true
+integrator = "staggered"
+pressure = "absolute"
+viscosity = {{ alpha = 0.0, beta = 0.0 }}
+domain = {{ min = [0.0], max = [1.0] }}
+walls = {{ default = "mirror" }}
+piston = {{ face = "x-min", motion = {{ kind = "sine", amplitude = {u0}, frequency = 1000 }} }}
+[[probes]]
+name = "near"
+at = 0.2
+[[probes]]
+name = "far"
+at = 0.9
+[output]
+sample_rate = 50000
+"#,
+        spacing = 1.0 / cells,
+        u0 = 0.02 * c0
+    );
+    let g = device::acquire(true).unwrap();
+    let (steps, l2, _, peak) = compare(&parse(&loud), g, false);
+    println!(
+        "1-D Mach 0.02 sine, variable h, {steps} steps, peak {peak:.1} Pa: GPU/CPU relative L2 {l2:.3e}"
+    );
+    assert!(
+        l2 < 1e-3,
+        "1-D Mach 0.02 sine, variable h: relative L2 {l2:.3e} ≥ 1e-3"
+    );
+    for (dims, walls, steps) in [(2, "dynamic", 300), (3, "mirror-corner", 200)] {
+        let text = variable(&common::pulse_box_text(dims, walls, steps), "1.3");
+        let g = device::acquire(true).unwrap();
+        let (steps, l2, _, peak) = compare(&parse(&text), g, false);
+        println!(
+            "{dims}-D {walls} pulse, variable h, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative L2 {l2:.3e}"
+        );
+        assert!(
+            l2 < 1e-3,
+            "{dims}-D {walls}, variable h: relative L2 {l2:.3e} ≥ 1e-3"
+        );
+    }
+    let sod = std::fs::read_to_string(common::repo("scenes/sph-sod-1d.toml"))
+        .unwrap()
+        .replace(
+            "density = \"summation\"",
+            "density = \"continuity\"\nvariable_h = true",
+        );
+    let scene = parse(&sod);
+    let g = device::acquire(true).unwrap();
+    let mut solver = GpuSph::new(&scene, g, Formulation::Perturbation).unwrap();
+    let (_, summary) = run(&scene, &mut solver);
+    println!(
+        "Sod on continuity density, variable h: {:?}",
+        summary.outcome
+    );
+    match &summary.outcome {
+        Outcome::Diverged(d) => assert!(d.to_string().contains("variable h grew past"), "{d}"),
+        other => panic!("the Sod tube ran past the grid's h: {other:?}"),
+    }
+}
+
 /// Reference: sph-cpu with the same stabilisation. Measure: worst relative L2 of the probes
 /// of the 1-D piston at 1 Pa over 2060 steps, mirror walls, with δ-SPH (Molteni, δ 0.1) and
 /// with the Riemann pair terms (η 3), each also under the staggered integrator.
@@ -740,8 +840,11 @@ fn unported_features_are_refused_by_name() {
             "first-principle-lattice walls with summation density",
         ),
         (
-            parse(&text.replace("kappa = 1.0", "kappa = 1.0\nvariable_h = true")),
-            "variable h",
+            parse(&text.replace(
+                "kappa = 1.0",
+                "kappa = 1.0\nvariable_h = true\ndensity = \"summation\"",
+            )),
+            "variable h (sph.variable_h) with summation density",
         ),
         (bundled("sph-plate-in-tube-3d.toml"), "rigid bodies"),
         (

@@ -17,10 +17,24 @@ impl GpuSph {
         let n_fluid = s.n_fluid;
         let m = s.medium;
         let support = s.kernel.support();
+        let h = s.kernel.smoothing_length;
+        let kappa = h / s.spacing;
+        // With a variable h the cells are as wide as the support at `H_MARGIN` times the
+        // largest h at the start (`flag::H_RANGE` stops a run that outgrows them).
+        let h_limit = if s.variable_h {
+            let inv_d = 1.0 / s.dims as f64;
+            let h_max = (0..n)
+                .map(|a| kappa * (s.mass[a] / s.rho[a]).powf(inv_d))
+                .fold(h, f64::max);
+            H_MARGIN * h_max
+        } else {
+            h
+        };
+        let reach = s.kernel.support_at(h_limit);
         // Cell grid over the whole travel of the particles and images.
         let mut cells = [1u32; 4];
         for (d, c) in cells.iter_mut().enumerate().take(s.dims) {
-            *c = ((s.grid_hi[d] - s.grid_lo[d]) / support).ceil().max(1.0) as u32;
+            *c = ((s.grid_hi[d] - s.grid_lo[d]) / reach).ceil().max(1.0) as u32;
         }
         cells[3] = cells[0] * cells[1] * cells[2];
         // Room for mirror images (grown when a step needs more); none without mirror faces.
@@ -53,7 +67,7 @@ impl GpuSph {
             n_mirrors: s.mirrors.len() as u32,
             h: s.kernel.smoothing_length as f32,
             support: support as f32,
-            inv_cell: (1.0 / support) as f32,
+            inv_cell: (1.0 / reach) as f32,
             norm: s.kernel.norm() as f32,
             alpha: s.alpha as f32,
             beta: s.beta as f32,
@@ -102,6 +116,10 @@ impl GpuSph {
                     ..
                 }
             ) as u32,
+            variable_h: s.variable_h as u32,
+            kappa: kappa as f32,
+            h_limit: h_limit as f32,
+            reach: reach as f32,
             ..Params::default()
         };
         if s.mirrors.len() > 6 || s.face_walls.len() > 6 {
@@ -347,6 +365,7 @@ impl GpuSph {
                 s.kernel.smoothing_length,
             ),
             support: s.kernel.support(),
+            h_limit,
             spacing: s.spacing,
             piston: s.piston.clone(),
             mirrors: s.mirrors.clone(),

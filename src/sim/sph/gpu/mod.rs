@@ -17,8 +17,10 @@
 //! no-slip, corner), Adami and the face-force walls (Lennard-Jones, Monaghan, first-principle
 //! and first-principle-lattice, each also mirrored, with continuity density), up to `MAX_MEDIA`
 //! media (each particle's medium in its role word, each medium's constants in
-//! `Params::media`). Scenes that need variable h or rigid bodies are refused with a clear
-//! error (they run on `sph-cpu`).
+//! `Params::media`), a variable h with continuity density (`h_of` in common.wgsl; the cell
+//! grid sized for `H_MARGIN` times the largest h at the start). Scenes that need rigid
+//! bodies, or a variable h with summation density, are refused with a clear error (they run
+//! on `sph-cpu`).
 
 mod batch;
 mod build;
@@ -48,6 +50,10 @@ use std::sync::Arc;
 use wgpu::util::DeviceExt;
 
 const COMMON: &str = include_str!("shaders/common.wgsl");
+
+/// With a variable h, the cell grid covers h up to this many times the largest h at the
+/// start (the neighbour search's cost grows with its d-th power).
+pub const H_MARGIN: f64 = 1.25;
 
 /// Every kernel: (file stem, entry point, source without the common header).
 pub const KERNELS: [(&str, &str, &str); 15] = [
@@ -198,9 +204,12 @@ pub(crate) fn unsupported(setup: &Setup) -> Option<String> {
             model.name()
         ));
     }
-    if setup.variable_h {
+    if setup.variable_h && setup.density_mode == DensityMode::Summation {
         return Some(
-            "variable h (sph.variable_h) is not ported to sph-gpu yet; use sph-cpu".into(),
+            "variable h (sph.variable_h) with summation density is not ported to sph-gpu \
+             (its float32 sum is taken as a change since t = 0, at one h); use continuity \
+             density or sph-cpu"
+                .into(),
         );
     }
     if setup.media.len() > MAX_MEDIA {
@@ -356,6 +365,8 @@ pub struct GpuSph {
     core: SolverCore,
     /// The kernel's support and the particle spacing, m (the divergence diagnosis).
     support: f64,
+    /// With a variable h, the largest h the cell grid covers, m (else the fixed h).
+    h_limit: f64,
     spacing: f64,
     piston: Option<(Face, Motion)>,
     mirrors: Vec<(Face, bool, bool)>,

@@ -77,6 +77,17 @@ pub struct Params {
     pub stab_a: f32,
     /// Riemann: 1 when the density term is limited too.
     pub stab_b: u32,
+    /// 1: a variable smoothing length, each particle's h = κ (m/ρ)^(1/d) from its current
+    /// density (Eq. 92), pairs at the mean h̄_ab; continuity density only.
+    pub variable_h: u32,
+    /// κ = h / spacing.
+    pub kappa: f32,
+    /// The largest h the cell grid covers (`reach` is its support): a particle past it
+    /// stops the run (`flag::H_RANGE`).
+    pub h_limit: f32,
+    /// The cell grid's width and the mirror images' reach from their face: the kernel's
+    /// support, or with a variable h the support at `h_limit`.
+    pub reach: f32,
 }
 
 /// Threads per workgroup of every kernel (`WG` in the kernels; the scans and the dt
@@ -203,6 +214,7 @@ pub fn wgsl_constants() -> String {
                 ("DENSITY_RANGE", flag::DENSITY_RANGE),
                 ("ENERGY", flag::ENERGY),
                 ("WALL", flag::WALL),
+                ("H_RANGE", flag::H_RANGE),
             ],
         ),
     ];
@@ -303,4 +315,6 @@ pub mod flag {
     pub const DENSITY_RANGE: u32 = 2;
     pub const ENERGY: u32 = 4;
     pub const WALL: u32 = 8;
+    /// A variable h grew past the cell grid's `h_limit`.
+    pub const H_RANGE: u32 = 16;
 }

@@ -339,6 +339,13 @@ impl GpuSph {
         let cause = solver::diagnose(&particle, &bounds).unwrap_or_else(|| {
             if flags & flag::NOT_FINITE != 0 {
                 "a position, velocity, density or energy is not finite".to_string()
+            } else if flags & flag::H_RANGE != 0 {
+                format!(
+                    "its variable h grew past {:.4e} m, {H_MARGIN} times the largest h at the \
+                     start, which sph-gpu's cell grid covers (the density fell that far); use \
+                     sph-cpu",
+                    self.h_limit
+                )
             } else if flags & flag::DENSITY_RANGE != 0 {
                 "the density left 1e-3 .. 1e3 × ρ0".to_string()
             } else if flags & flag::ENERGY != 0 {

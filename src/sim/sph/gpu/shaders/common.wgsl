@@ -65,6 +65,11 @@ struct Params {
     stabilisation: u32,  // 0 none, 1 delta-SPH (Molteni), 2 Riemann (`STAB_*`)
     stab_a: f32,         // delta-SPH: 2 delta h c0; Riemann: the limiter's eta
     stab_b: u32,         // Riemann: 1 when the density term is limited too
+    variable_h: u32,     // 1: each particle's h = kappa (m / rho)^(1/D) (`h_of`), pairs at
+                         // the mean h (Eq. 92); continuity density only
+    kappa: f32,
+    h_limit: f32,        // the largest h the cell grid covers (`reach` is its support)
+    reach: f32,          // the cell grid's width, and how far from a mirror face images go
 };
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -145,27 +150,59 @@ fn flat_index(wg: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {
 }
 
 fn kernel_value(r: f32) -> f32 {
-    let q = r / P.h;
+    return kernel_value_at(r, P.h, P.norm);
+}
+
+fn kernel_derivative(r: f32) -> f32 {
+    return kernel_derivative_at(r, P.h, P.norm);
+}
+
+// The kernel's normalisation sigma / h^D for smoothing length h (P.norm is at P.h).
+fn norm_at(h: f32) -> f32 {
+    let s = P.h / h;
+    if (P.dims == 1u) { return P.norm * s; }
+    if (P.dims == 2u) { return P.norm * s * s; }
+    return P.norm * s * s * s;
+}
+
+// The kernel's support for smoothing length h.
+fn support_at(h: f32) -> f32 {
+    return P.support * (h / P.h);
+}
+
+// A particle's smoothing length: P.h, or with a variable h kappa (m / rho)^(1/D) (Eq. 92),
+// rho its absolute density.
+fn h_of(mass: f32, rho: f32) -> f32 {
+    if (P.variable_h == 0u) { return P.h; }
+    let v = mass / rho;
+    if (P.dims == 1u) { return P.kappa * v; }
+    if (P.dims == 2u) { return P.kappa * sqrt(v); }
+    return P.kappa * pow(v, 1.0 / 3.0);
+}
+
+// W(r) and W'(r) for smoothing length h, whose normalisation sigma / h^D is `norm`.
+fn kernel_value_at(r: f32, h: f32, norm: f32) -> f32 {
+    let q = r / h;
     if (P.kernel == 0u) {
-        if (q < 1.0) { return P.norm * (1.0 - 1.5 * q * q + 0.75 * q * q * q); }
-        if (q < 2.0) { let t = 2.0 - q; return P.norm * 0.25 * t * t * t; }
+        if (q < 1.0) { return norm * (1.0 - 1.5 * q * q + 0.75 * q * q * q); }
+        if (q < 2.0) { let t = 2.0 - q; return norm * 0.25 * t * t * t; }
         return 0.0;
     }
     if (P.kernel == 1u) {
-        if (q < 3.0) { return P.norm * (exp(-q * q) - 1.2340980408667955e-4); }
+        if (q < 3.0) { return norm * (exp(-q * q) - 1.2340980408667955e-4); }
         return 0.0;
     }
     if (q < 2.0) {
         let t = 1.0 - 0.5 * q;
-        if (P.dims == 1u) { return P.norm * t * t * t * (1.5 * q + 1.0); }
-        return P.norm * t * t * t * t * (2.0 * q + 1.0);
+        if (P.dims == 1u) { return norm * t * t * t * (1.5 * q + 1.0); }
+        return norm * t * t * t * t * (2.0 * q + 1.0);
     }
     return 0.0;
 }
 
-fn kernel_derivative(r: f32) -> f32 {
-    let q = r / P.h;
-    let s = P.norm / P.h;
+fn kernel_derivative_at(r: f32, h: f32, norm: f32) -> f32 {
+    let q = r / h;
+    let s = norm / h;
     if (P.kernel == 0u) {
         if (q < 1.0) { return s * (-3.0 * q + 2.25 * q * q); }
         if (q < 2.0) { let t = 2.0 - q; return s * (-0.75 * t * t); }
@@ -443,7 +480,7 @@ fn cell_index(c: vec3<i32>) -> u32 {
 }
 
 // The 3^D cells around a position (clipped to the grid): every neighbour within the
-// support lies in them, the cells being a support wide.
+// support lies in them, the cells being a support wide (`P.reach`).
 struct Block {
     lo: vec3<i32>,
     hi: vec3<i32>,

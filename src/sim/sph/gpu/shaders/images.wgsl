@@ -1,4 +1,4 @@
-// Stage `neighbours` (mirror walls): every fluid particle within the kernel's support of a
+// Stage `neighbours` (mirror walls): every fluid particle within the kernel's reach of a
 // mirror face gets an image there; near several corner faces on distinct axes, also the
 // images of their combinations (the same subsets as SphSolver::build_images_and_grid).
 // Images are appended with an atomic counter; past the buffer's capacity the overflow is
@@ -33,7 +33,7 @@ fn images_build(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         let pl = plane(k);
         // Distance to the plane in split form: (o - rest) + (d - plane displacement).
         let dist = (origin[a][d] - pl.x) + (disp[a][d] - pl.y);
-        if (abs(dist) < P.support) { near = near | (1u << k); }
+        if (abs(dist) < P.reach) { near = near | (1u << k); }
     }
     var subset = near;
     loop {

@@ -2,7 +2,8 @@
 // the 3^D cells around it (no float atomics: each invocation writes only its own rates).
 // Continuity (Eq. 64), momentum with Monaghan viscosity (Eq. 70), energy, XSPH; with
 // several media the volume-weighted form (Colagrossi & Landrini 2003). The same equations
-// as SphSolver::interactions on the CPU.
+// as SphSolver::interactions on the CPU; with a variable h each pair at the mean of the
+// two particles' h (`h_of`).
 
 @compute @workgroup_size(WG)
 fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
@@ -29,6 +30,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     let pa_m = (pa_g + P.p_offset) / (rhoa * rhoa);
     let pa_e = pa / (rhoa * rhoa);
     let eta2 = 0.01 * P.h * P.h;
+    let ha = h_of(A.mass, rhoa);
     var acc = vec3<f32>(0.0);
     var xs = vec3<f32>(0.0);
     var drho = 0.0;
@@ -51,18 +53,28 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             rab = (A.origin - B.origin) + (A.disp - B.disp);
         }
         let dist = length(rab);
-        if (dist >= P.support || dist == 0.0) { continue; }
+        if (dist == 0.0) { continue; }
+        // The pair's smoothing length: fixed, or the mean h of the two (Eq. 92).
+        var hab = P.h;
+        var norm_ab = P.norm;
+        var support_ab = P.support;
+        if (P.variable_h == 1u) {
+            hab = 0.5 * (ha + h_of(B.mass, medium(B.medium).rho_ref + B.rho_s));
+            norm_ab = norm_at(hab);
+            support_ab = support_at(hab);
+        }
+        if (dist >= support_ab) { continue; }
         visited += 1u;
         let vab = A.vel - B.vel;
         let mm = medium(B.medium);
         let rhob = mm.rho_ref + B.rho_s;
         let pb_g = gauge_pressure(mm, B.rho_s, B.e_s);
         let pb = P.p0 + pb_g;
-        let grad = rab * (kernel_derivative(dist) / dist);
+        let grad = rab * (kernel_derivative_at(dist, hab, norm_ab) / dist);
         let vdotr = dot(vab, rab);
         var pi = 0.0;
         if (vdotr < 0.0 && (P.alpha > 0.0 || P.beta > 0.0)) {
-            let mu = P.h * vdotr / (dist * dist + eta2);
+            let mu = hab * vdotr / (dist * dist + 0.01 * hab * hab);
             mu_max = max(mu_max, -mu);
             let cbar = 0.5 * (ca + sound_speed(mm, rhob, pb));
             let rhobar = 0.5 * (rhoa + rhob);
@@ -111,7 +123,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             de += pa_e * dd;
         }
         if (P.xsph > 0.0) {
-            xs -= vab * (P.xsph * mb / (0.5 * (rhoa + rhob)) * kernel_value(dist));
+            xs -= vab * (P.xsph * mb / (0.5 * (rhoa + rhob)) * kernel_value_at(dist, hab, norm_ab));
         }
     }
     if (boundary) {

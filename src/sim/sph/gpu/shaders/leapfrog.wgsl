@@ -8,6 +8,11 @@ fn flag(a: u32, bit: u32) {
     atomicMin(&C.counters[COUNTER_FIRST_BAD], a);
 }
 
+// A variable h past what the cell grid covers (P.h_limit) would miss neighbours.
+fn check_h(a: u32, rho: f32) {
+    if (P.variable_h == 1u && h_of(origin[a].w, rho) > P.h_limit) { flag(a, FLAG_H_RANGE); }
+}
+
 @compute @workgroup_size(WG)
 fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
             @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -64,6 +69,7 @@ fn leapfrog(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
     let ratio = rho / m.rho0;
     if (ratio < 1e-3 || ratio > 1e3) { flag(a, FLAG_DENSITY_RANGE); }
     if (!m.liquid && e <= 0.0) { flag(a, FLAG_ENERGY); }
+    check_h(a, rho);
     if (r == 0u) {
         let xa = absolute(origin[a].xyz, x);
         for (var d = 0u; d < P.dims; d++) {
@@ -93,4 +99,5 @@ fn staggered(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
     t.x = t.z;
     t.y = t.w;
     thermo[a] = t;
+    check_h(a, m.rho_ref + t.z);
 }

@@ -1,5 +1,6 @@
 // Probes and line points: Shepard interpolation (PHYSICS.md "Probes") of fluid particles
-// and their images around each point; dynamic boundary particles carry no probe values.
+// and their images around each point (each at its own h, with a variable h); dynamic
+// boundary particles carry no probe values.
 // Writes per point (sum w, sum w p', sum w (rho - the scene medium's rho_ref), 0) and
 // (sum w v, 0), in the slot of the batch's step.
 
@@ -19,9 +20,11 @@ fn sample_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) 
         let B = item(b);
         // (x_probe - o_b) - d_b: the probe's offset from the lattice site first.
         let r = length((xp - B.origin) - B.disp);
-        if (r >= P.support) { continue; }
         let m = medium(B.medium);
-        let w = B.mass / (m.rho_ref + B.rho_s) * kernel_value(r);
+        let rho_b = m.rho_ref + B.rho_s;
+        let hb = h_of(B.mass, rho_b);
+        if (r >= support_at(hb)) { continue; }
+        let w = B.mass / rho_b * kernel_value_at(r, hb, norm_at(hb));
         // Density as a deviation from the scene medium's rho_ref, whatever B's medium.
         let rho_s = B.rho_s + m.rho_shift;
         acc += vec4<f32>(w, w * gauge_pressure(m, B.rho_s, B.e_s), w * rho_s, 0.0);

@@ -16,10 +16,11 @@ fn time_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
         let p = P.p0 + gauge_pressure(m, t.z, t.w);
         let c = sound_speed(m, rho, p);
         let mu = vel_half[a].w;
-        bound = P.h / (c + 0.6 * (P.alpha * c + P.beta * mu));
+        let h = h_of(origin[a].w, rho);
+        bound = h / (c + 0.6 * (P.alpha * c + P.beta * mu));
         let f = length(rates_a[a].xyz);
         if (f > 0.0) {
-            bound = min(bound, sqrt(P.h / f));
+            bound = min(bound, sqrt(h / f));
         }
         if (!(bound > 0.0)) {
             bound = 0.0; // NaN or negative: the host reports a collapsed step
