@@ -253,8 +253,10 @@ pub(crate) enum Study {
         /// Particles per wavelength, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "5,10,20,40")]
         ppw: Vec<f64>,
-        /// Settings to compare, comma-separated: none, staggered, absolute, viscosity,
-        /// delta-sph, delta-sph-antuono, riemann, riemann-limited, or several joined by +.
+        /// Settings to compare, comma-separated: none, staggered, absolute, variable-h,
+        /// viscosity, delta-sph, delta-sph-antuono, riemann, riemann-limited, or several
+        /// joined by + (each pins the thesis' predictor, gauge pressure and a fixed h unless
+        /// it sets them); or defaults (the scene defaults, resolved per case).
         #[arg(
             long,
             value_delimiter = ',',

@@ -340,7 +340,7 @@ fn sod_shock_tube_with_variable_h_matches_the_riemann_solution() {
         .unwrap()
         .replace("kappa = 2.0", "kappa = 2.0\nvariable_h = true");
     let variable = parse(&text);
-    assert!(variable.file.sph.as_ref().unwrap().variable_h);
+    assert!(variable.file.sph.as_ref().unwrap().variable_h());
     let l1_fixed = sod_l1(&fixed, "fixed h");
     let l1 = sod_l1(&variable, "variable h");
     println!(
@@ -466,7 +466,7 @@ fn pulse_2d_with_variable_h_matches_the_analytic_solution() {
         .unwrap()
         .replacen("kappa = ", "variable_h = true\nkappa = ", 1);
     let scene = parse(&text);
-    assert!(scene.file.sph.as_ref().unwrap().variable_h);
+    assert!(scene.file.sph.as_ref().unwrap().variable_h());
     pulse_2d_figures(&scene, "variable h");
 }
 

@@ -190,10 +190,14 @@ fn a_variable_h_on_the_staggered_integrator_holds_a_closed_tube_at_absolute_pres
 
 /// Velocity harmonics B1..B3 (relative to the piston's u0) at σ = x/x̄ = 0.5 of a 1 kHz,
 /// Mach 0.02 sine piston in 1-D air, and the shock distance that B2 fits, relative to
-/// 1/(β ε k). Setup: mirror walls, no viscosity, the staggered integrator, absolute
-/// pressure, a tube long enough that nothing reflects back within the window (8 periods
-/// from 3 ms after the front).
-fn loud_sine_harmonics(kappa: f64, ppw: f64, variable_h: bool) -> ([f64; 3], f64) {
+/// 1/(β ε k), with the scene as validation resolved it. Setup: mirror walls, no viscosity,
+/// the scene defaults but for `extra` (lines of `[sph]`), a tube long enough that nothing
+/// reflects back within the window (8 periods from 3 ms after the front).
+fn loud_sine_harmonics(
+    kappa: f64,
+    ppw: f64,
+    extra: &str,
+) -> ([f64; 3], f64, sphonic::scene::Scene) {
     let (f, mach) = (1000.0, 0.02);
     let medium = parse("version = 1\nmethod = \"lumped\"\nduration = 1\n[tube]\nlength = 1\nleft = { kind = \"open\" }\nright = { kind = \"open\" }\n[lumped]\nmasses = 3\n").medium;
     let c0 = medium.sound_speed;
@@ -214,9 +218,7 @@ duration = {duration}
 dims = 1
 spacing = {spacing:?}
 kappa = {kappa}
-variable_h = {variable_h}
-integrator = "staggered"
-pressure = "absolute"
+{extra}
 viscosity = {{ alpha = 0.0, beta = 0.0 }}
 domain = {{ min = [0.0], max = [{length:?}] }}
 walls = {{ default = "mirror" }}
@@ -237,14 +239,16 @@ sample_rate = {rate}
     let window = &v[first..first + (8.0 / f * rate).round() as usize];
     let b = [1.0, 2.0, 3.0].map(|n| tone_amplitude(window, rate, n * f) / u0);
     let fitted = fubini_sigma_of_second_harmonic(b[1]).map_or(f64::NAN, |s| x / s);
-    (b, fitted / x_shock)
+    (b, fitted / x_shock, scene)
 }
 
 /// Reference: Fubini's solution for a sinusoidal piston, B_n = 2 J_n(nσ)/(nσ), and the shock
 /// formation distance x̄ = 1/(β ε k) (PHYSICS.md §4), at Mach 0.02, σ = 0.5. Measure: B2 and
-/// B3 against Fubini's, and x̄ fitted from B2, each with a fixed h and a variable one (h ∝
-/// 1/ρ, Eq. 92). Tolerance (the issue's): B2 within 3 %, B3 within 10 % of B2 of Fubini's,
-/// x̄ within 5 %, with a variable h at κ 1 (40 particles per wavelength) and κ 1.3 (80).
+/// B3 against Fubini's, and x̄ fitted from B2, on the scene defaults (which resolve to the
+/// staggered integrator, absolute pressure and a variable h, h ∝ 1/ρ, Eq. 92, here) and
+/// with a fixed h. Tolerance (the issue's): B2 within 3 %, B3 within 10 % of B2 of
+/// Fubini's, x̄ within 5 %, on the defaults at κ 1 (40 particles per wavelength) and κ 1.3
+/// (80).
 /// With a fixed h the count of neighbours within the kernel changes with the strain, and
 /// the operators' error with it: a nonlinearity of its own that no resolution removes
 /// (measured, κ 1: B2 −14 % at 40 and −13 % at 80 particles per wavelength, a spurious B3
@@ -252,15 +256,33 @@ sample_rate = {rate}
 /// that warning goes stale.
 #[test]
 fn a_variable_h_follows_fubini_at_mach_0_02() {
-    let cases = [(1.0, 40.0, true), (1.3, 80.0, true), (1.0, 40.0, false)];
-    for (kappa, ppw, variable_h) in cases {
-        let (b, shock) = loud_sine_harmonics(kappa, ppw, variable_h);
+    let cases = [
+        (1.0, 40.0, ""),
+        (1.3, 80.0, ""),
+        (1.0, 40.0, "variable_h = false"),
+    ];
+    for (kappa, ppw, extra) in cases {
+        let (b, shock, scene) = loud_sine_harmonics(kappa, ppw, extra);
+        let sph = scene.file.sph.as_ref().unwrap();
+        let variable_h = sph.variable_h();
+        assert_eq!(
+            sph.pressure,
+            sphonic::scene::PressureMode::Absolute,
+            "{extra:?}"
+        );
+        assert_eq!(
+            sph.integrator,
+            sphonic::scene::Integrator::Staggered,
+            "{extra:?}"
+        );
+        assert_eq!(variable_h, extra.is_empty(), "{extra:?}");
         let want = [1, 2, 3].map(|n| fubini_harmonic(n, 0.5));
         let b2_err = b[1] / want[1] - 1.0;
         let b3_off = (b[2] - want[2]) / want[1];
         println!(
-            "κ {kappa}, {ppw} ppw, variable h {variable_h}: B1 {:.4} (Fubini {:.4}), B2 {:.4} \
+            "κ {kappa}, {ppw} ppw, {:?} (variable h {variable_h}): B1 {:.4} (Fubini {:.4}), B2 {:.4} \
              ({:+.2} %), B3 {:.4} (Fubini {:.4}, {:+.1} % of B2), fitted x̄ {:+.2} %",
+            if extra.is_empty() { "defaults" } else { extra },
             b[0],
             want[0],
             b[1],
@@ -544,7 +566,7 @@ fn check_warns_of_gauge_pressure_under_a_mach_0_02_sine_piston() {
             "kind = \"sine\", amplitude = 6.86, frequency = 1000",
         )
         .replace("[sph]\n", "[sph]\nintegrator = \"staggered\"\n");
-    let gauge = parse(&base);
+    let gauge = parse(&base.replace("[sph]\n", "[sph]\npressure = \"gauge\"\n"));
     println!("{:?}", gauge.warnings);
     assert!(
         gauge
@@ -567,8 +589,10 @@ fn check_warns_of_gauge_pressure_under_a_mach_0_02_sine_piston() {
 
 /// `check` warns of a fixed h under a sine piston that steepens within the domain (the
 /// bundled 1 m tube at 1 kHz, Mach 0.02: the far end at 0.44 of the shock distance;
-/// measured in `a_variable_h_follows_fubini_at_mach_0_02`), naming the fix; not with
-/// `variable_h = true`, and not for a 1 cm/s sine that never steepens there.
+/// measured in `a_variable_h_follows_fubini_at_mach_0_02`), naming the fix; not where the
+/// scene leaves `variable_h` unset (validation then turns it on, and says so in the
+/// recorded scene) or sets it, and not for a 1 cm/s sine that never steepens there. Where
+/// the walls rule a variable h out (Adami), unset resolves to a fixed h, and it warns.
 #[test]
 fn check_warns_of_a_fixed_h_under_a_steepening_sine_piston() {
     let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
@@ -584,15 +608,22 @@ fn check_warns_of_a_fixed_h_under_a_steepening_sine_piston() {
             .iter()
             .any(|w| w.contains("sph.variable_h = false") && w.contains("variable_h = true"))
     };
-    let fixed = parse(&loud);
+    let fixed = parse(&loud.replace("[sph]\n", "[sph]\nvariable_h = false\n"));
     println!("{:?}", fixed.warnings);
     assert!(steepening(&fixed), "{:?}", fixed.warnings);
+    let unset = parse(&loud);
+    assert!(unset.file.sph.as_ref().unwrap().variable_h());
+    assert!(!steepening(&unset), "{:?}", unset.warnings);
     let variable = parse(&loud.replace("[sph]\n", "[sph]\nvariable_h = true\n"));
     assert!(!steepening(&variable), "{:?}", variable.warnings);
+    let adami = parse(&loud.replace("default = \"mirror\"", "default = \"adami\""));
+    assert!(!adami.file.sph.as_ref().unwrap().variable_h());
+    assert!(steepening(&adami), "{:?}", adami.warnings);
     let quiet = parse(&base.replace(
         "kind = \"constant\", velocity = 0.01, ramp = 0.0002",
         "kind = \"sine\", amplitude = 0.01, frequency = 1000",
     ));
+    assert!(!quiet.file.sph.as_ref().unwrap().variable_h());
     assert!(!steepening(&quiet), "{:?}", quiet.warnings);
 }
 

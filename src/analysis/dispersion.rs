@@ -20,11 +20,12 @@ use crate::scene::Format;
 use crate::sim::Backend;
 
 /// The named settings a dispersion study compares: each is TOML lines for `[sph]`.
-pub const VARIANTS: [(&str, &str); 8] = [
+pub const VARIANTS: [(&str, &str); 9] = [
     // The thesis' scheme (`variant_lines` names the predictor where no part sets one).
     ("none", ""),
     ("staggered", "integrator = \"staggered\""),
     ("absolute", "pressure = \"absolute\""),
+    ("variable-h", "variable_h = true"),
     ("viscosity", "viscosity = { alpha = 0.1, beta = 0.0 }"),
     (
         "delta-sph",
@@ -42,15 +43,20 @@ pub const VARIANTS: [(&str, &str); 8] = [
 ];
 
 /// The `[sph]` lines of a variant name: one of `VARIANTS`, or several joined by `+`
-/// (`staggered+delta-sph-antuono`). Every variant names its integrator: where none of
-/// its parts sets one, the thesis' predictor (so `none` is the thesis' scheme whatever the
-/// scenes' default).
+/// (`staggered+delta-sph-antuono`). Every variant names its integrator, pressure form and
+/// smoothing length: where none of its parts sets one, the thesis' predictor, gauge
+/// pressure and a fixed h (so `none` is the thesis' scheme whatever the scenes' defaults).
+/// `defaults` alone is the scenes' defaults, each resolved for the case as validation does.
 pub fn variant_lines(name: &str) -> Result<String, String> {
+    if name == "defaults" {
+        return Ok(String::new());
+    }
     let mut lines = Vec::new();
     for part in name.split('+') {
         let (_, text) = VARIANTS.iter().find(|(n, _)| *n == part).ok_or_else(|| {
             format!(
-                "unknown variant {part:?} in {name:?}: give one of {} (joined by +)",
+                "unknown variant {part:?} in {name:?}: give one of {} (joined by +), or \
+                 defaults",
                 VARIANTS.map(|v| v.0).join(", ")
             )
         })?;
@@ -58,8 +64,14 @@ pub fn variant_lines(name: &str) -> Result<String, String> {
             lines.push(*text);
         }
     }
-    if !lines.iter().any(|l| l.starts_with("integrator")) {
-        lines.insert(0, "integrator = \"predictor\"");
+    for (key, pinned) in [
+        ("integrator", "integrator = \"predictor\""),
+        ("pressure", "pressure = \"gauge\""),
+        ("variable_h", "variable_h = false"),
+    ] {
+        if !lines.iter().any(|l| l.starts_with(key)) {
+            lines.insert(0, pinned);
+        }
     }
     Ok(lines.join("\n"))
 }
@@ -425,6 +437,11 @@ mod tests {
                 .unwrap()
                 .contains("integrator")
         );
+        let none = variant_lines("none").unwrap();
+        for pinned in ["predictor", "\"gauge\"", "variable_h = false"] {
+            assert!(none.contains(pinned), "{none}");
+        }
+        assert_eq!(variant_lines("defaults").unwrap(), "");
         let e = variant_lines("staggered+magic").unwrap_err();
         assert!(e.contains("\"magic\""), "{e}");
     }

@@ -19,9 +19,15 @@ pub struct SphSpec {
     pub kappa: f64,
     /// Variable smoothing length (Eq. 92): each particle's h = kappa (m/ρ)^(1/d) from its
     /// density at the step's start, pairs use the mean h̄_ab, so a rarefied gas keeps its
-    /// neighbours and a compressed one its resolution. Dynamic and mirror walls only.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub variable_h: bool,
+    /// neighbours and a compressed one its resolution. Dynamic and mirror walls only. With a
+    /// fixed h the particles within a kernel change with the compression, a nonlinearity
+    /// of the scheme's own: a Mach 0.02 sine piston's second harmonic 14 % (kappa 1) to
+    /// 66 % (kappa 1.3) below Fubini's, where a variable h is within 1.4 %. Unset,
+    /// validation decides: on where a sine piston steepens within the domain (its far end
+    /// at 0.1 of the shock distance or more) and the walls take a variable h, else off; the
+    /// run's recorded scene says which.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variable_h: Option<bool>,
     #[serde(default)]
     pub kernel: KernelKind,
     #[serde(default)]
@@ -79,6 +85,13 @@ pub struct SphSpec {
     /// rest at the scene medium's ambient pressure.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub media: Vec<MediumRegionSpec>,
+}
+
+impl SphSpec {
+    /// Whether the run uses a variable h (`variable_h` as validation resolved it).
+    pub fn variable_h(&self) -> bool {
+        self.variable_h == Some(true)
+    }
 }
 
 /// A box of the fluid with its own medium.
@@ -364,8 +377,15 @@ pub enum DeltaForm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PressureMode {
-    /// p − p0 (Eq. 126): small numbers, the same forces where the support is full.
+    /// `absolute` for a 1-D gas driven by a sine piston at Mach 0.005 or more (gauge
+    /// pressure there has no background to hold the lattice where p' < 0: the fundamental
+    /// 59 % low at Mach 0.005, 32 % at 0.02, at half the shock distance; absolute 0.3 %),
+    /// `gauge` otherwise (absolute pressure diverges in closed 2-D and 3-D boxes, and in
+    /// float32 rounds a 1 Pa wave to p0's 8 mPa step). Validation resolves it: a scene's
+    /// recorded copy names the form that ran.
     #[default]
+    Auto,
+    /// p − p0 (Eq. 126): small numbers, the same forces where the support is full.
     Gauge,
     /// p itself.
     Absolute,

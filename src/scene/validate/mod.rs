@@ -10,7 +10,7 @@ use body::check_body;
 use domain::{check_domain, check_piston, check_pulse};
 use fdtd::check_fdtd;
 pub use sph::inviscid_growth;
-use sph::{check_sph, resolve_integrator};
+use sph::{check_sph, resolve_integrator, resolve_loud_defaults};
 
 use super::error::FieldError;
 use super::file::*;
@@ -119,6 +119,8 @@ pub fn validate(file: SceneFile, fallback_name: &str) -> Result<Scene, Vec<Field
         }
     }
     let medium = check_medium(&mut c, "medium", &file.medium);
+    let mut file = file;
+    resolve_loud_defaults(&mut file, medium.as_ref());
     check_output(&mut c, &file.output);
 
     let mut lumped = None;

@@ -153,6 +153,98 @@ pub(super) fn resolve_integrator(mut file: SceneFile) -> SceneFile {
     file
 }
 
+/// A sine piston's (Mach number, σ = L/x̄ at the domain's far end along its axis) in an
+/// ideal gas: how loud it is and how far towards a shock it steepens within the domain.
+fn sine_piston_loudness(spec: &SphSpec, medium: &Medium) -> Option<(f64, f64)> {
+    use crate::analysis::reference::shock_distance;
+    use crate::scene::MotionSpec;
+    let piston = spec.piston.as_ref()?;
+    let MotionSpec::Sine {
+        amplitude,
+        frequency,
+        ..
+    } = piston.motion
+    else {
+        return None;
+    };
+    if medium.eos != crate::scene::EosKind::IdealGas {
+        return None;
+    }
+    let axis = piston.face.axis();
+    let lo = spec.domain.min.coords().get(axis).copied()?;
+    let hi = spec.domain.max.coords().get(axis).copied()?;
+    let x_shock = shock_distance(medium.gamma, medium.sound_speed, amplitude.abs(), frequency);
+    let sigma = (hi - lo) / x_shock;
+    (sigma.is_finite() && x_shock > 0.0).then_some((amplitude.abs() / medium.sound_speed, sigma))
+}
+
+/// Why a scene cannot take a variable h: the first wall, obstacle or body that holds one
+/// fixed h, as (field path, message); `None` where a variable h may run.
+fn variable_h_conflict(spec: &SphSpec) -> Option<(String, String)> {
+    let face = Face::ALL
+        .iter()
+        .filter(|f| f.axis() < spec.dims)
+        .find(|&&f| {
+            matches!(spec.walls.model(f), WallModel::Adami)
+                || spec.walls.model(f).first_principle().is_some()
+        });
+    if let Some(&face) = face {
+        return Some((
+            format!("sph.walls.{}", face.name()),
+            format!(
+                "{} walls take one fixed h (their extrapolation or tabulated integrals); with \
+                 sph.variable_h use dynamic, mirror or repulsive walls",
+                spec.walls.model(face).name()
+            ),
+        ));
+    }
+    if spec.obstacles.iter().any(|o| o.model == WallModel::Adami) {
+        return Some((
+            "sph.obstacles".into(),
+            "adami obstacles take one fixed h: with sph.variable_h use dynamic obstacles".into(),
+        ));
+    }
+    if !spec.bodies.is_empty() {
+        return Some((
+            "sph.variable_h".into(),
+            "rigid bodies run with a fixed h: leave variable_h out of a scene with bodies".into(),
+        ));
+    }
+    None
+}
+
+/// Sine pistons at Mach 0.005 and above: where gauge pressure was measured to lose the
+/// wave in 1-D (`PressureMode::Auto`).
+const ABSOLUTE_FROM_MACH: f64 = 0.005;
+/// σ at the far end from which a sine piston's steepening wants a variable h (Fubini's
+/// second harmonic then reaches 5 % of the fundamental within the domain).
+const STEEPENING_SIGMA: f64 = 0.1;
+
+/// `sph.pressure = "auto"` and an unset `sph.variable_h` made concrete (their docs say
+/// the rules, `tests/stabilisation.rs` the measurements): absolute pressure for a 1-D gas
+/// driven by a sine piston at Mach ≥ 0.005, and a variable h where a sine piston steepens
+/// within the domain (σ ≥ 0.1) and the walls take one. A scene whose medium is invalid
+/// resolves to gauge pressure and a fixed h (its errors are reported anyway).
+pub(super) fn resolve_loud_defaults(file: &mut SceneFile, medium: Option<&Medium>) {
+    let Some(spec) = file.sph.as_mut() else {
+        return;
+    };
+    let loudness = medium.and_then(|m| sine_piston_loudness(spec, m));
+    if spec.pressure == PressureMode::Auto {
+        let loud_1d =
+            spec.dims == 1 && loudness.is_some_and(|(mach, _)| mach >= ABSOLUTE_FROM_MACH);
+        spec.pressure = if loud_1d {
+            PressureMode::Absolute
+        } else {
+            PressureMode::Gauge
+        };
+    }
+    if spec.variable_h.is_none() {
+        let steepens = loudness.is_some_and(|(_, sigma)| sigma >= STEEPENING_SIGMA);
+        spec.variable_h = Some(steepens && variable_h_conflict(spec).is_none());
+    }
+}
+
 /// Warnings for settings the stability runs of issue 17 measured to fail within a scene's
 /// duration (docs/studies.md, "Stabilisation"): each names the measurement and the setting
 /// that fixes it. `stabilised`: a density-diffusing stabilisation is on.
@@ -241,37 +333,18 @@ pub(super) fn sph_stability_warnings(
     }
 }
 
-/// A sine piston loud enough to steepen within the domain (σ = L/x̄ ≥ 0.1 along the piston's
-/// axis, where Fubini's second harmonic reaches 5 % of the fundamental) under a fixed h: the
-/// kernel's neighbour count changes with the strain, and with it the operators' error, a
-/// nonlinearity of its own (`a_variable_h_follows_fubini_at_mach_0_02`).
+/// A sine piston that steepens within the domain (σ ≥ 0.1 at its far end) under a fixed h
+/// (set so, or where the walls rule a variable h out): the kernel's neighbour count changes
+/// with the strain, and with it the operators' error, a nonlinearity of its own
+/// (`a_variable_h_follows_fubini_at_mach_0_02`).
 fn fixed_h_steepening_warning(c: &mut Checker, spec: &SphSpec, medium: &Medium) {
-    use crate::analysis::reference::shock_distance;
-    use crate::scene::MotionSpec;
-    if spec.variable_h {
+    if spec.variable_h() {
         return;
     }
-    let Some(piston) = spec.piston.as_ref() else {
+    let Some((_, sigma)) = sine_piston_loudness(spec, medium) else {
         return;
     };
-    let MotionSpec::Sine {
-        amplitude,
-        frequency,
-        ..
-    } = piston.motion
-    else {
-        return;
-    };
-    let axis = piston.face.axis();
-    let (Some(lo), Some(hi)) = (
-        spec.domain.min.coords().get(axis).copied(),
-        spec.domain.max.coords().get(axis).copied(),
-    ) else {
-        return;
-    };
-    let x_shock = shock_distance(medium.gamma, medium.sound_speed, amplitude.abs(), frequency);
-    let sigma = (hi - lo) / x_shock;
-    if medium.eos != crate::scene::EosKind::IdealGas || sigma.is_nan() || sigma < 0.1 {
+    if sigma < STEEPENING_SIGMA {
         return;
     }
     c.warnings.push(format!(
@@ -371,33 +444,10 @@ pub(super) fn check_sph(
     if let Some(piston) = &spec.piston {
         check_piston(c, "sph", dims, piston);
     }
-    if spec.variable_h {
-        let face = Face::ALL.iter().filter(|f| f.axis() < dims).find(|&&f| {
-            matches!(spec.walls.model(f), WallModel::Adami)
-                || spec.walls.model(f).first_principle().is_some()
-        });
-        if let Some(&face) = face {
-            c.err(
-                format!("sph.walls.{}", face.name()),
-                format!(
-                    "{} walls take one fixed h (their extrapolation or tabulated integrals); \
-                     with sph.variable_h use dynamic, mirror or repulsive walls",
-                    spec.walls.model(face).name()
-                ),
-            );
-        }
-        if spec.obstacles.iter().any(|o| o.model == WallModel::Adami) {
-            c.err(
-                "sph.obstacles",
-                "adami obstacles take one fixed h: with sph.variable_h use dynamic obstacles",
-            );
-        }
-        if !spec.bodies.is_empty() {
-            c.err(
-                "sph.variable_h",
-                "rigid bodies run with a fixed h: leave variable_h out of a scene with bodies",
-            );
-        }
+    if spec.variable_h()
+        && let Some((path, why)) = variable_h_conflict(spec)
+    {
+        c.err(path, why);
     }
     let first_principle = Face::ALL
         .iter()

@@ -393,7 +393,7 @@ impl<const D: usize> SphSolver<D> {
         let edges = fp_axes(false) >= 2;
         let mut solver = SphSolver {
             kernel,
-            variable_h: spec.variable_h,
+            variable_h: spec.variable_h(),
             kappa: spec.kappa,
             all_h: Vec::new(),
             h_max: kernel.smoothing_length,

@@ -115,8 +115,9 @@ impl<const D: usize> SphSolver<D> {
         let (alpha, beta, xsph) = (self.alpha, self.beta, self.xsph);
         let mass = &self.all_mass;
         let p_ref = match self.pressure_mode {
-            PressureMode::Gauge => self.p0,
             PressureMode::Absolute => 0.0,
+            // Validation resolves `auto` (to gauge where nothing asks for absolute).
+            PressureMode::Gauge | PressureMode::Auto => self.p0,
         };
         let gravity = self.gravity;
         let n_fluid = self.n_fluid;

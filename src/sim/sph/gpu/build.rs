@@ -74,7 +74,7 @@ impl GpuSph {
             xsph: s.xsph as f32,
             p0: m.pressure as f32,
             p_offset: match (naive, s.pressure_mode) {
-                (false, PressureMode::Gauge) => 0.0,
+                (false, PressureMode::Gauge | PressureMode::Auto) => 0.0,
                 _ => m.pressure as f32,
             },
             n_points: 0,
