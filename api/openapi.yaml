@@ -15,7 +15,11 @@ info:
     Every error is an RFC 9457 problem (`application/problem+json`) whose `type` is
     `urn:sphonic:problem:<slug>`; scene errors list every problem in `errors`, each naming
     its field. When the server has a token, every request but `/healthz` needs
-    `Authorization: Bearer <token>` (the scheme in any case; 401 otherwise). This document
+    `Authorization: Bearer <token>` (the scheme in any case; 401 otherwise). A request whose
+    `Host` is not one the server answers to (on loopback: localhost, 127.0.0.1, ::1) gets 403
+    `host-not-allowed`; one from a web page whose `Origin` is neither the server's own nor
+    allowed (`--allow-origin`; `--allow-read-origin` to read only, by default
+    https://app.foxglove.dev) gets 403 `origin-not-allowed`. This document
     is the source of truth:
     a test checks that the router serves exactly these routes.
 servers:
@@ -59,6 +63,7 @@ paths:
               schema: {$ref: "#/components/schemas/Run"}
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
@@ -86,6 +91,7 @@ paths:
                   next_cursor: {type: [string, "null"]}
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
   /v1/runs/{id}:
     parameters:
       - $ref: "#/components/parameters/RunId"
@@ -100,6 +106,7 @@ paths:
               schema: {$ref: "#/components/schemas/Run"}
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
   /v1/runs/{id}/cancel:
     parameters:
@@ -121,6 +128,7 @@ paths:
               schema: {$ref: "#/components/schemas/Run"}
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
   /v1/runs/{id}/result.mcap:
@@ -158,6 +166,7 @@ paths:
         "304": {description: Not modified (If-None-Match matched).}
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
         "416": {$ref: "#/components/responses/Problem"}
@@ -186,6 +195,7 @@ paths:
         "101": {description: Switching to the WebSocket protocol.}
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "426": {$ref: "#/components/responses/Problem"}
         "503": {$ref: "#/components/responses/Problem"}
@@ -215,6 +225,7 @@ paths:
                         estimate: {$ref: "#/components/schemas/Estimate"}
                         source: {type: string, description: The scene's TOML text.}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
   /v1/scenes/check:
     post:
       operationId: checkScene
@@ -249,6 +260,7 @@ paths:
                   estimate: {$ref: "#/components/schemas/Estimate"}
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
         "413": {$ref: "#/components/responses/Problem"}
         "415": {$ref: "#/components/responses/Problem"}
         "422": {$ref: "#/components/responses/Problem"}
@@ -275,6 +287,7 @@ paths:
                     type: object
                     properties: {gpu: {type: integer}, cpu: {type: integer}}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
   /metrics:
     get:
       operationId: metrics
@@ -289,6 +302,7 @@ paths:
             text/plain:
               schema: {type: string}
         "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
 components:
   parameters:
     RunId:

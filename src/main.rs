@@ -292,6 +292,19 @@ pub(crate) struct ServeArgs {
     /// Require `Authorization: Bearer <token>` on every request.
     #[arg(long, env = "SPHONIC_TOKEN", hide_env_values = true)]
     token: Option<String>,
+    /// Host names the server answers to (the Host header, any port), comma-separated; `*`
+    /// for any [default: localhost, 127.0.0.1 and ::1 on a loopback address, against DNS
+    /// rebinding; any otherwise].
+    #[arg(long, value_delimiter = ',')]
+    allowed_hosts: Option<Vec<String>>,
+    /// Web origins (scheme://host[:port]) whose pages may submit, cancel and read, besides
+    /// the server's own, comma-separated.
+    #[arg(long = "allow-origin", value_delimiter = ',')]
+    allow_origin: Vec<String>,
+    /// Web origins whose pages may only read (GET, WebSockets), comma-separated; `*` for
+    /// any, `none` for none [default: https://app.foxglove.dev, which opens a run by URL].
+    #[arg(long = "allow-read-origin", value_delimiter = ',')]
+    allow_read_origin: Option<Vec<String>>,
     /// CPU workers for lumped and FDTD runs [default: cores - 1, at least 1].
     #[arg(long)]
     cpu_workers: Option<usize>,

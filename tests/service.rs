@@ -1015,7 +1015,8 @@ async fn results_download_in_ranges_with_etag() {
         format!("bytes 10-19/{}", whole.len()).as_str()
     );
     assert_eq!(h["accept-ranges"], "bytes");
-    assert_eq!(h["access-control-allow-origin"], "*");
+    // Foxglove's web app may read by default (and only read: `hostile_hosts_and_origins_are_refused`).
+    assert_eq!(h["access-control-allow-origin"], "https://app.foxglove.dev");
     assert!(
         h["access-control-expose-headers"]
             .to_str()
@@ -1171,5 +1172,217 @@ async fn websocket_limit_refuses_with_a_problem() {
         .req(reqwest::Method::POST, &format!("/v1/runs/{id}/cancel"))
         .send()
         .await;
+    server.stop().await;
+}
+
+/// Reference: the browser security model (issue 20 item 2). Measure: the status, problem
+/// type and CORS header of requests a hostile page or a DNS rebinding would make, and of
+/// those the server must still take. Tolerance: exact. On the defaults (loopback names,
+/// Foxglove's web app may read): a foreign `Host` is refused (403 host-not-allowed); a
+/// foreign `Origin` may neither submit (nothing is queued), read, open a WebSocket, nor
+/// pass a preflight; the server's own origin, clients without an `Origin` and Foxglove's
+/// reads pass. Configured: an allowed origin may submit and gets its CORS header; `*`
+/// read origins let any page read but not write; `allowed_hosts = None` takes any Host.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn hostile_hosts_and_origins_are_refused() {
+    use reqwest::Method as M;
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let scene = lumped_scene(0.01, 2000);
+    let own = format!("http://{}", server.addr);
+    let evil = "http://attacker.example";
+    let foxglove = "https://app.foxglove.dev";
+    // (what, method, path, headers, status, problem slug or the CORS origin expected)
+    type Case<'a> = (&'a str, M, &'a str, Vec<(&'a str, String)>, u16, &'a str);
+    let cases: Vec<Case> = vec![
+        (
+            "foreign Host",
+            M::POST,
+            "/v1/runs",
+            vec![("host", "attacker.example:8080".into())],
+            403,
+            "host-not-allowed",
+        ),
+        (
+            "rebound name",
+            M::GET,
+            "/v1/runs",
+            vec![("host", "rebind.attacker.example".into())],
+            403,
+            "host-not-allowed",
+        ),
+        (
+            "foreign Origin submits",
+            M::POST,
+            "/v1/runs",
+            vec![("origin", evil.into())],
+            403,
+            "origin-not-allowed",
+        ),
+        (
+            "foreign Origin checks",
+            M::POST,
+            "/v1/scenes/check",
+            vec![("origin", evil.into())],
+            403,
+            "origin-not-allowed",
+        ),
+        (
+            "foreign Origin reads",
+            M::GET,
+            "/v1/runs",
+            vec![("origin", evil.into())],
+            403,
+            "origin-not-allowed",
+        ),
+        (
+            "null Origin",
+            M::POST,
+            "/v1/runs",
+            vec![("origin", "null".into())],
+            403,
+            "origin-not-allowed",
+        ),
+        (
+            "own origin checks",
+            M::POST,
+            "/v1/scenes/check",
+            vec![("origin", own.clone())],
+            200,
+            "",
+        ),
+        (
+            "no Origin (curl)",
+            M::POST,
+            "/v1/scenes/check",
+            vec![],
+            200,
+            "",
+        ),
+        (
+            "localhost by name",
+            M::POST,
+            "/v1/scenes/check",
+            vec![("host", format!("localhost:{}", server.addr.port()))],
+            200,
+            "",
+        ),
+        (
+            "Foxglove reads",
+            M::GET,
+            "/v1/runs",
+            vec![("origin", foxglove.into())],
+            200,
+            foxglove,
+        ),
+        (
+            "Foxglove may not submit",
+            M::POST,
+            "/v1/runs",
+            vec![("origin", foxglove.into())],
+            403,
+            "origin-not-allowed",
+        ),
+    ];
+    for (what, method, path, headers, status, expect) in cases {
+        let mut r = server
+            .http
+            .request(method, server.url(path))
+            .body(scene.clone());
+        for (k, v) in &headers {
+            r = r.header(*k, v);
+        }
+        let resp = r.send().await.unwrap();
+        let got = resp.status().as_u16();
+        let acao = resp
+            .headers()
+            .get("access-control-allow-origin")
+            .map(|v| v.to_str().unwrap().to_string());
+        let body = resp.text().await.unwrap();
+        println!("{what}: {got} (allow-origin {acao:?})");
+        assert_eq!(got, status, "{what}: {body}");
+        if status == 403 {
+            let p: Value = serde_json::from_str(&body).unwrap();
+            assert_eq!(
+                p["type"],
+                format!("urn:sphonic:problem:{expect}"),
+                "{what}: {body}"
+            );
+            assert_eq!(acao, None, "{what}: a refused origin got a CORS header");
+        } else if !expect.is_empty() {
+            assert_eq!(acao.as_deref(), Some(expect), "{what}");
+        }
+    }
+    let listed: Value = server
+        .req(M::GET, "/v1/runs")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        listed["runs"].as_array().map(Vec::len),
+        Some(0),
+        "a refused POST queued a run: {listed}"
+    );
+    // A preflight from the foreign page gets no CORS grant; a WebSocket from it is refused.
+    let pre = server
+        .http
+        .request(M::OPTIONS, server.url("/v1/runs"))
+        .header("origin", evil)
+        .header("access-control-request-method", "POST")
+        .send()
+        .await
+        .unwrap();
+    assert!(
+        pre.headers().get("access-control-allow-origin").is_none(),
+        "{:?}",
+        pre.headers()
+    );
+    let mut ws = format!(
+        "ws://{}/v1/runs/{}/probes",
+        server.addr,
+        uuid::Uuid::new_v4()
+    )
+    .into_client_request()
+    .unwrap();
+    ws.headers_mut().insert("origin", evil.parse().unwrap());
+    match tokio_tungstenite::connect_async(ws).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => assert_eq!(r.status(), 403),
+        other => panic!("a WebSocket from a foreign page was not refused: {other:?}"),
+    }
+    server.stop().await;
+    // Configured: a lab page may submit; any page may read; any Host is taken.
+    let dir = tempfile::tempdir().unwrap();
+    let lab = "http://lab.example:3000";
+    let server = Server::start(dir.path(), |c| {
+        c.allowed_origins = vec![lab.into()];
+        c.read_origins = vec!["*".into()];
+        c.allowed_hosts = None;
+    })
+    .await;
+    for (what, method, path, origin, status) in [
+        ("lab submits", M::POST, "/v1/scenes/check", lab, 200),
+        ("any page reads", M::GET, "/v1/runs", evil, 200),
+        ("any page may not submit", M::POST, "/v1/runs", evil, 403),
+    ] {
+        let resp = server
+            .http
+            .request(method, server.url(path))
+            .header("origin", origin)
+            .header("host", "sphonic.lab.example")
+            .body(scene.clone())
+            .send()
+            .await
+            .unwrap();
+        let got = resp.status().as_u16();
+        let acao = resp.headers().get("access-control-allow-origin").cloned();
+        println!("{what}: {got} (allow-origin {acao:?})");
+        assert_eq!(got, status, "{what}: {}", resp.text().await.unwrap());
+        if status == 200 {
+            assert!(acao.is_some(), "{what}: no CORS header");
+        }
+    }
     server.stop().await;
 }

@@ -20,6 +20,16 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     config.limits.max_probe_samples = args.max_probe_samples;
     config.limits.max_queued_per_client = args.max_queued_per_client;
     config.limits.max_websockets = args.max_websockets;
+    let origins = |list: Vec<String>| -> Vec<String> {
+        list.into_iter()
+            .map(|o| o.trim().trim_end_matches('/').to_string())
+            .filter(|o| !o.is_empty() && o != "none")
+            .collect()
+    };
+    config.allowed_origins = origins(args.allow_origin);
+    if let Some(read) = args.allow_read_origin {
+        config.read_origins = origins(read);
+    }
     let runtime = match sphonic::service::runtime() {
         Ok(r) => r,
         Err(e) => {
@@ -32,6 +42,28 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
         let addr = listener.local_addr()?;
+        config.allowed_hosts = match args.allowed_hosts {
+            Some(hosts) if hosts.iter().any(|h| h.trim() == "*") => None,
+            // Names as the Host header carries them, an IPv6 literal without brackets.
+            Some(hosts) => Some(
+                hosts
+                    .iter()
+                    .map(|h| {
+                        let h = h.trim();
+                        let h = h
+                            .strip_prefix('[')
+                            .and_then(|x| x.strip_suffix(']'))
+                            .unwrap_or(h);
+                        h.to_ascii_lowercase()
+                    })
+                    .filter(|h| !h.is_empty())
+                    .collect(),
+            ),
+            None if addr.ip().is_loopback() => {
+                Some(sphonic::service::LOOPBACK_HOSTS.map(String::from).to_vec())
+            }
+            None => None,
+        };
         if !addr.ip().is_loopback() && config.token.is_none() {
             eprintln!(
                 "warning: listening on {addr} without --token: anyone who can reach it can run jobs"

@@ -26,7 +26,7 @@ use std::fmt::Write;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use tower_http::cors::{Any, CorsLayer};
+use tower_http::cors::{AllowOrigin, CorsLayer};
 
 type Shr = State<Arc<Shared>>;
 
@@ -74,10 +74,39 @@ pub fn route_table() -> RouteTable {
     .add("/metrics", &["get"], get(metrics))
 }
 
-/// The service's router, with authentication, CORS and the body limit.
+/// Whether a request (or a preflight for one) only reads: GET and HEAD, WebSockets
+/// included.
+fn reads(method: &HttpMethod, headers: &HeaderMap) -> bool {
+    let method = if method == HttpMethod::OPTIONS {
+        headers
+            .get(header::ACCESS_CONTROL_REQUEST_METHOD)
+            .and_then(|v| HttpMethod::from_bytes(v.as_bytes()).ok())
+            .unwrap_or(HttpMethod::OPTIONS)
+    } else {
+        method.clone()
+    };
+    method == HttpMethod::GET || method == HttpMethod::HEAD
+}
+
+/// Whether a cross-origin page at `origin` may make this request: `Config::allowed_origins`
+/// anything, `Config::read_origins` (or any, with `*` there) only reads.
+fn origin_allowed(config: &super::Config, origin: &str, reading: bool) -> bool {
+    let listed = |list: &[String]| list.iter().any(|a| a.eq_ignore_ascii_case(origin));
+    listed(&config.allowed_origins)
+        || (reading
+            && (listed(&config.read_origins) || config.read_origins.iter().any(|a| a == "*")))
+}
+
+/// The service's router, with the Host and Origin checks, authentication, CORS and the
+/// body limit.
 pub fn router(shared: Arc<Shared>) -> Router {
+    let for_cors = shared.clone();
     let cors = CorsLayer::new()
-        .allow_origin(Any)
+        .allow_origin(AllowOrigin::predicate(move |origin, parts| {
+            origin.to_str().is_ok_and(|o| {
+                origin_allowed(&for_cors.config, o, reads(&parts.method, &parts.headers))
+            })
+        }))
         .allow_methods([HttpMethod::GET, HttpMethod::POST, HttpMethod::OPTIONS])
         .allow_headers([
             header::AUTHORIZATION,
@@ -107,6 +136,10 @@ pub fn router(shared: Arc<Shared>) -> Router {
         })
         .layer(DefaultBodyLimit::max(shared.config.limits.max_body_bytes))
         .layer(middleware::from_fn_with_state(shared.clone(), authenticate))
+        .layer(middleware::from_fn_with_state(
+            shared.clone(),
+            host_and_origin,
+        ))
         // CORS outermost: preflights carry no token and must be answered before auth.
         .layer(cors)
         .with_state(shared)
@@ -122,6 +155,77 @@ fn bearer(value: &str) -> Option<&str> {
     scheme
         .eq_ignore_ascii_case("bearer")
         .then(|| credentials.trim_start())
+}
+
+/// The host name of a `Host` header value: the port and an IPv6 literal's brackets taken
+/// off, lower case.
+fn host_name(value: &str) -> String {
+    let v = value.trim();
+    let name = if let Some(rest) = v.strip_prefix('[') {
+        rest.split(']').next().unwrap_or("")
+    } else {
+        v.rsplit_once(':').map_or(v, |(name, port)| {
+            if port.chars().all(|c| c.is_ascii_digit()) {
+                name
+            } else {
+                v
+            }
+        })
+    };
+    name.trim_end_matches('.').to_ascii_lowercase()
+}
+
+/// DNS rebinding and cross-site requests (issue 20): the `Host` header must name this
+/// server (`Config::allowed_hosts`), and a request from a web page (an `Origin` header)
+/// must come from the server's own origin or an allowed one, any origin only to read.
+/// Clients that are not browsers send no `Origin` and pass.
+async fn host_and_origin(State(shared): Shr, request: Request, next: Next) -> Response {
+    let headers = request.headers();
+    let host = headers
+        .get(header::HOST)
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string)
+        .or_else(|| request.uri().authority().map(|a| a.to_string()))
+        .unwrap_or_default();
+    if let Some(allowed) = &shared.config.allowed_hosts {
+        let name = host_name(&host);
+        if !allowed.iter().any(|a| a.eq_ignore_ascii_case(&name)) {
+            return ApiError::new(
+                StatusCode::FORBIDDEN,
+                "host-not-allowed",
+                "Host not allowed",
+                format!(
+                    "this server answers to {} only, not to Host {:?}; start it with \
+                     --allowed-hosts to add a name",
+                    allowed.join(", "),
+                    host
+                ),
+            )
+            .into_response();
+        }
+    }
+    if let Some(origin) = headers.get(header::ORIGIN) {
+        let origin = origin.to_str().unwrap_or("");
+        let own = ["http", "https"]
+            .iter()
+            .any(|scheme| origin.eq_ignore_ascii_case(&format!("{scheme}://{host}")));
+        let reading = reads(request.method(), headers);
+        if !own && !origin_allowed(&shared.config, origin, reading) {
+            let what = if reading { "read from" } else { "change" };
+            return ApiError::new(
+                StatusCode::FORBIDDEN,
+                "origin-not-allowed",
+                "Origin not allowed",
+                format!(
+                    "a web page at {origin:?} may not {what} this server; start it with \
+                     --allow-origin {origin} (or --allow-read-origin, to let it read) to \
+                     allow it"
+                ),
+            )
+            .into_response();
+        }
+    }
+    next.run(request).await
 }
 
 async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Response {

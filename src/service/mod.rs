@@ -102,7 +102,22 @@ pub struct Config {
     pub kept_logs: usize,
     /// Bytes those kept logs may hold together.
     pub kept_log_bytes: usize,
+    /// Host names (the `Host` header, port aside, lower case) the server answers to; `None`:
+    /// any. A web page that rebinds its own name to 127.0.0.1 still sends its name here.
+    pub allowed_hosts: Option<Vec<String>>,
+    /// Web origins (`scheme://host[:port]`) besides the server's own that may submit and
+    /// cancel runs, check scenes and read (CORS).
+    pub allowed_origins: Vec<String>,
+    /// Web origins that may only read (GET, WebSockets); `*`: any origin.
+    pub read_origins: Vec<String>,
 }
+
+/// The host names a server on a loopback address answers to by default.
+pub const LOOPBACK_HOSTS: [&str; 3] = ["localhost", "127.0.0.1", "::1"];
+
+/// The web origins that may read by default: Foxglove's web app, which opens a run's MCAP
+/// by URL.
+pub const DEFAULT_READ_ORIGINS: [&str; 1] = ["https://app.foxglove.dev"];
 
 impl Config {
     pub fn new(data_dir: impl Into<PathBuf>) -> Config {
@@ -118,6 +133,9 @@ impl Config {
             progress_write_interval: Duration::from_secs(2),
             kept_logs: 16,
             kept_log_bytes: 256 << 20,
+            allowed_hosts: Some(LOOPBACK_HOSTS.map(String::from).to_vec()),
+            allowed_origins: Vec::new(),
+            read_origins: DEFAULT_READ_ORIGINS.map(String::from).to_vec(),
         }
     }
 }
