@@ -14,7 +14,8 @@ info:
 
     Every error is an RFC 9457 problem (`application/problem+json`) whose `type` is
     `urn:sphonic:problem:<slug>`; scene errors list every problem in `errors`, each naming
-    its field. When the server has a token, every request but `/healthz` needs
+    its field. When the server has a token, every request but `/healthz` and `/readyz`
+    (and `/metrics` under `--open-metrics`) needs
     `Authorization: Bearer <token>` (the scheme in any case; 401 otherwise). A request whose
     `Host` is not one the server answers to (on loopback: localhost, 127.0.0.1, ::1) gets 403
     `host-not-allowed`; one from a web page whose `Origin` is neither the server's own nor
@@ -288,6 +289,26 @@ paths:
                     properties: {gpu: {type: integer}, cpu: {type: integer}}
         "401": {$ref: "#/components/responses/Problem"}
         "403": {$ref: "#/components/responses/Problem"}
+  /readyz:
+    get:
+      operationId: ready
+      summary: Readiness; open, like /healthz, on a server with a token.
+      description: |
+        200 while the server takes runs, its run store answers and its run folder takes a
+        file; 503 `not-ready` otherwise, the problem's detail naming each failing check
+        (shutting down, the store, the folder).
+      responses:
+        "200":
+          description: Ready.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [status]
+                properties:
+                  status: {type: string, enum: [ready]}
+        "403": {$ref: "#/components/responses/Problem"}
+        "503": {$ref: "#/components/responses/Problem"}
   /metrics:
     get:
       operationId: metrics

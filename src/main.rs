@@ -305,6 +305,10 @@ pub(crate) struct ServeArgs {
     /// any, `none` for none [default: https://app.foxglove.dev, which opens a run by URL].
     #[arg(long = "allow-read-origin", value_delimiter = ',')]
     allow_read_origin: Option<Vec<String>>,
+    /// `/metrics` without the token (a Prometheus scraper that cannot send one); `/healthz`
+    /// and `/readyz` are always open.
+    #[arg(long)]
+    open_metrics: bool,
     /// CPU workers for lumped and FDTD runs [default: cores - 1, at least 1].
     #[arg(long)]
     cpu_workers: Option<usize>,

@@ -1386,3 +1386,37 @@ async fn hostile_hosts_and_origins_are_refused() {
     }
     server.stop().await;
 }
+
+/// Reference: the probes' contract (issue 20 item 3): liveness and readiness answer without
+/// the token; `/metrics` needs it unless the server opens it; readiness fails, naming the
+/// check, when the run folder takes no file. Measure: statuses and the problem's detail.
+/// Tolerance: exact.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn health_and_readiness_are_open_and_metrics_as_configured() {
+    for open_metrics in [false, true] {
+        let dir = tempfile::tempdir().unwrap();
+        let server = Server::start(dir.path(), |c| {
+            c.token = Some("s3cret".into());
+            c.open_metrics = open_metrics;
+        })
+        .await;
+        let status = |path: &'static str| {
+            let r = server.http.get(server.url(path)).send();
+            async move { r.await.unwrap().status().as_u16() }
+        };
+        assert_eq!(status("/healthz").await, 200);
+        assert_eq!(status("/readyz").await, 200);
+        let metrics = status("/metrics").await;
+        println!("open_metrics {open_metrics}: /metrics without the token answers {metrics}");
+        assert_eq!(metrics, if open_metrics { 200 } else { 401 });
+        assert_eq!(status("/v1/runs").await, 401);
+        std::fs::remove_dir_all(dir.path().join("runs")).unwrap();
+        let r = server.http.get(server.url("/readyz")).send().await.unwrap();
+        assert_eq!(r.status(), 503);
+        let p: Value = r.json().await.unwrap();
+        println!("without its run folder: {p}");
+        assert_eq!(p["type"], "urn:sphonic:problem:not-ready");
+        assert!(p["detail"].as_str().unwrap().contains("run folder"), "{p}");
+        server.stop().await;
+    }
+}

@@ -27,6 +27,7 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
             .collect()
     };
     config.allowed_origins = origins(args.allow_origin);
+    config.open_metrics = args.open_metrics;
     if let Some(read) = args.allow_read_origin {
         config.read_origins = origins(read);
     }

@@ -71,6 +71,7 @@ pub fn route_table() -> RouteTable {
     .add("/v1/scenes", &["get"], get(list_scenes))
     .add("/v1/scenes/check", &["post"], post(check_scene))
     .add("/healthz", &["get"], get(healthz))
+    .add("/readyz", &["get"], get(readyz))
     .add("/metrics", &["get"], get(metrics))
 }
 
@@ -145,8 +146,9 @@ pub fn router(shared: Arc<Shared>) -> Router {
         .with_state(shared)
 }
 
-/// Routes a server with a token answers without one: liveness probes cannot send it.
-const OPEN_ROUTES: [&str; 1] = ["/healthz"];
+/// Routes a server with a token answers without one: liveness and readiness probes cannot
+/// send it (and `/metrics` too with `Config::open_metrics`).
+const OPEN_ROUTES: [&str; 2] = ["/healthz", "/readyz"];
 
 /// The credentials of an `Authorization: Bearer <token>` header (the scheme is
 /// case-insensitive, RFC 9110 §11.1).
@@ -229,7 +231,8 @@ async fn host_and_origin(State(shared): Shr, request: Request, next: Next) -> Re
 }
 
 async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Response {
-    let open = OPEN_ROUTES.contains(&request.uri().path());
+    let path = request.uri().path();
+    let open = OPEN_ROUTES.contains(&path) || (path == "/metrics" && shared.config.open_metrics);
     if let Some(token) = shared.config.token.as_ref().filter(|_| !open) {
         let given = request
             .headers()
@@ -241,7 +244,8 @@ async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Respo
                 StatusCode::UNAUTHORIZED,
                 "unauthorized",
                 "Unauthorized",
-                "this server needs `Authorization: Bearer <token>` on every request but /healthz",
+                "this server needs `Authorization: Bearer <token>` on every request but /healthz \
+                 and /readyz",
             )
             .with_header(header::WWW_AUTHENTICATE, "Bearer realm=\"sphonic\"")
             .into_response();
@@ -701,6 +705,35 @@ async fn healthz(State(shared): Shr) -> Result<Response, ApiError> {
         },
     }))
     .into_response())
+}
+
+/// Readiness: 200 while the server takes runs, its store answers and its run folder takes
+/// a file; else 503 `not-ready`, naming each check that failed.
+async fn readyz(State(shared): Shr) -> Response {
+    let mut failing = Vec::new();
+    if !shared.intake_open.load(Ordering::Acquire) {
+        failing.push("the server is shutting down and takes no new runs".to_string());
+    }
+    if let Err(e) = shared.store.queue_depth(Queue::Cpu) {
+        failing.push(format!("the run store does not answer: {e}"));
+    }
+    let probe = shared.runs_dir.join(".readyz");
+    if let Err(e) = std::fs::write(&probe, b"ready").and_then(|_| std::fs::remove_file(&probe)) {
+        failing.push(format!(
+            "the run folder {} takes no file: {e}",
+            shared.runs_dir.display()
+        ));
+    }
+    if failing.is_empty() {
+        return axum::Json(json!({ "status": "ready" })).into_response();
+    }
+    ApiError::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        "not-ready",
+        "Not ready",
+        failing.join("; "),
+    )
+    .into_response()
 }
 
 async fn metrics(State(shared): Shr) -> Result<Response, ApiError> {

@@ -110,6 +110,8 @@ pub struct Config {
     pub allowed_origins: Vec<String>,
     /// Web origins that may only read (GET, WebSockets); `*`: any origin.
     pub read_origins: Vec<String>,
+    /// `/metrics` answers without the token (for a scraper on a trusted network).
+    pub open_metrics: bool,
 }
 
 /// The host names a server on a loopback address answers to by default.
@@ -136,6 +138,7 @@ impl Config {
             allowed_hosts: Some(LOOPBACK_HOSTS.map(String::from).to_vec()),
             allowed_origins: Vec::new(),
             read_origins: DEFAULT_READ_ORIGINS.map(String::from).to_vec(),
+            open_metrics: false,
         }
     }
 }
