@@ -109,6 +109,22 @@ paths:
         "401": {$ref: "#/components/responses/Problem"}
         "403": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
+    delete:
+      operationId: deleteRun
+      summary: Delete a run that has ended, with its run file.
+      description: |
+        The run's record, its MCAP file and its probe log go; later requests for it get 404.
+        A queued or running run is refused (409 `run-active`): cancel it first. Retention
+        (`sphonic serve --keep-days`, `--max-disk`) deletes ended runs the same way. A retry
+        keeps the id of the attempt it retried in `retry_of` after that attempt is deleted.
+      responses:
+        "204":
+          description: Deleted.
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
+        "409": {$ref: "#/components/responses/Problem"}
   /v1/runs/{id}/cancel:
     parameters:
       - $ref: "#/components/parameters/RunId"

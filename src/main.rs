@@ -309,6 +309,14 @@ pub(crate) struct ServeArgs {
     /// and `/readyz` are always open.
     #[arg(long)]
     open_metrics: bool,
+    /// Retention: delete ended runs (record and run file) this many days after they ended
+    /// (fractions allowed) [default: keep them].
+    #[arg(long, value_parser = positive_days)]
+    keep_days: Option<f64>,
+    /// Retention: delete the earliest ended runs while the run files hold more than this
+    /// (bytes, or with a K, M, G or T suffix: 20G) [default: no limit].
+    #[arg(long, value_parser = byte_size)]
+    max_disk: Option<u64>,
     /// CPU workers for lumped and FDTD runs [default: cores - 1, at least 1].
     #[arg(long)]
     cpu_workers: Option<usize>,
@@ -340,6 +348,36 @@ pub(crate) struct ServeArgs {
     /// Most open probe WebSockets.
     #[arg(long, default_value_t = 256)]
     max_websockets: usize,
+}
+
+/// `--keep-days`: a finite number of days ≥ 0.
+fn positive_days(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(d) if d.is_finite() && d >= 0.0 => Ok(d),
+        _ => Err(format!(
+            "{s:?} is not a number of days ≥ 0 (0.5 is twelve hours)"
+        )),
+    }
+}
+
+/// `--max-disk`: bytes, or a number with a K, M, G or T suffix (powers of 1024).
+fn byte_size(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let (digits, scale) = match t.chars().last().map(|c| c.to_ascii_uppercase()) {
+        Some('K') => (&t[..t.len() - 1], 1u64 << 10),
+        Some('M') => (&t[..t.len() - 1], 1 << 20),
+        Some('G') => (&t[..t.len() - 1], 1 << 30),
+        Some('T') => (&t[..t.len() - 1], 1 << 40),
+        _ => (t, 1),
+    };
+    match digits.trim().parse::<f64>() {
+        Ok(n) if n.is_finite() && n >= 0.0 && n * (scale as f64) < u64::MAX as f64 => {
+            Ok((n * scale as f64) as u64)
+        }
+        _ => Err(format!(
+            "{s:?} is not a size: give bytes or a number with K, M, G or T (20G)"
+        )),
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]

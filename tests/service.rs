@@ -1420,3 +1420,145 @@ async fn health_and_readiness_are_open_and_metrics_as_configured() {
         server.stop().await;
     }
 }
+
+/// Reference: the contract of DELETE /v1/runs/{id} and retention (issue 20 item 5).
+/// Measure: statuses, problem types, the run file on disk. Tolerance: exact. An ended run
+/// deletes (204) with its file, then is gone (404, download 404, a second DELETE 404); a
+/// queued or running one is refused (409 run-active) until cancelled. `keep = 0` deletes
+/// ended runs at the next sweep; `max_disk` the earliest ended while the files are over it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn ended_runs_delete_by_request_and_by_retention() {
+    use reqwest::Method as M;
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let short = lumped_scene(0.01, 2000);
+    let id = server.submit(&short).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&id, Duration::from_secs(60), finished)
+        .await;
+    let file = dir.path().join("runs").join(format!("{id}.mcap"));
+    assert!(file.exists());
+    let r = server
+        .req(M::DELETE, &format!("/v1/runs/{id}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204, "{}", r.text().await.unwrap());
+    assert!(!file.exists(), "the run file stayed");
+    for (method, path) in [
+        (M::GET, format!("/v1/runs/{id}")),
+        (M::GET, format!("/v1/runs/{id}/result.mcap")),
+        (M::DELETE, format!("/v1/runs/{id}")),
+    ] {
+        let r = server.req(method.clone(), &path).send().await.unwrap();
+        assert_eq!(r.status(), 404, "{method} {path} after the delete");
+    }
+    let long = server.submit(&lumped_scene(30.0, 2000)).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let r = server
+        .req(M::DELETE, &format!("/v1/runs/{long}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 409);
+    let p: Value = r.json().await.unwrap();
+    println!("deleting an active run: {p}");
+    assert_eq!(p["type"], "urn:sphonic:problem:run-active");
+    server
+        .req(M::POST, &format!("/v1/runs/{long}/cancel"))
+        .send()
+        .await
+        .unwrap();
+    server
+        .wait_for(&long, Duration::from_secs(60), finished)
+        .await;
+    let r = server
+        .req(M::DELETE, &format!("/v1/runs/{long}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    // The size of one run file, for the disk limit below.
+    let kept = server.submit(&short).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&kept, Duration::from_secs(60), finished)
+        .await;
+    let size = std::fs::metadata(dir.path().join("runs").join(format!("{kept}.mcap")))
+        .unwrap()
+        .len();
+    server.stop().await;
+    // Over the disk limit the earliest ended run goes, the latest stays.
+    let server = Server::start(dir.path(), |c| {
+        c.max_disk = Some(size + size / 2);
+        c.retention_interval = Duration::from_millis(50);
+    })
+    .await;
+    let newer = server.submit(&short).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&newer, Duration::from_secs(60), finished)
+        .await;
+    let t0 = Instant::now();
+    while server
+        .req(M::GET, &format!("/v1/runs/{kept}"))
+        .send()
+        .await
+        .unwrap()
+        .status()
+        != 404
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "the disk limit deleted nothing"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert_eq!(
+        server
+            .req(M::GET, &format!("/v1/runs/{newer}"))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        200
+    );
+    println!(
+        "max_disk {} B: the earlier run ({size} B) deleted, the newer kept",
+        size + size / 2
+    );
+    server.stop().await;
+    // keep = 0: an ended run goes at the next sweep.
+    let server = Server::start(dir.path(), |c| {
+        c.keep = Some(Duration::ZERO);
+        c.retention_interval = Duration::from_millis(50);
+    })
+    .await;
+    let t0 = Instant::now();
+    while server
+        .req(M::GET, &format!("/v1/runs/{newer}"))
+        .send()
+        .await
+        .unwrap()
+        .status()
+        != 404
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "keep = 0 deleted nothing"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let left = std::fs::read_dir(dir.path().join("runs")).unwrap().count();
+    assert_eq!(left, 0, "run files left after retention");
+    server.stop().await;
+}

@@ -28,6 +28,10 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     };
     config.allowed_origins = origins(args.allow_origin);
     config.open_metrics = args.open_metrics;
+    config.keep = args
+        .keep_days
+        .map(|d| std::time::Duration::from_secs_f64(d * 86_400.0));
+    config.max_disk = args.max_disk;
     if let Some(read) = args.allow_read_origin {
         config.read_origins = origins(read);
     }

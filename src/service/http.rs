@@ -60,7 +60,11 @@ pub fn route_table() -> RouteTable {
         &["get", "post"],
         get(list_runs).post(create_run),
     )
-    .add("/v1/runs/{id}", &["get"], get(get_run))
+    .add(
+        "/v1/runs/{id}",
+        &["get", "delete"],
+        get(get_run).delete(delete_run),
+    )
     .add("/v1/runs/{id}/cancel", &["post"], post(cancel_run))
     .add(
         "/v1/runs/{id}/result.mcap",
@@ -108,7 +112,12 @@ pub fn router(shared: Arc<Shared>) -> Router {
                 origin_allowed(&for_cors.config, o, reads(&parts.method, &parts.headers))
             })
         }))
-        .allow_methods([HttpMethod::GET, HttpMethod::POST, HttpMethod::OPTIONS])
+        .allow_methods([
+            HttpMethod::GET,
+            HttpMethod::POST,
+            HttpMethod::DELETE,
+            HttpMethod::OPTIONS,
+        ])
         .allow_headers([
             header::AUTHORIZATION,
             header::CONTENT_TYPE,
@@ -628,6 +637,33 @@ async fn cancel_run(State(shared): Shr, Path(id): Path<String>) -> Result<Respon
             row.state.as_str()
         ),
     ))
+}
+
+/// Deletes a run that has ended (record, run file, kept probe log): 204; 409 while it is
+/// queued or running.
+async fn delete_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let row = find_run(&shared, &id)?;
+    let deleted = shared.delete_run(&row.id).map_err(|e| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "store",
+            "Store error",
+            format!("cannot delete run {}: {e:#}", row.id),
+        )
+    })?;
+    if !deleted {
+        let row = find_run(&shared, &id)?;
+        return Err(ApiError::conflict(
+            "run-active",
+            format!(
+                "run {} is {}: cancel it first (POST /v1/runs/{}/cancel), then delete it",
+                row.id,
+                row.state.as_str(),
+                row.id
+            ),
+        ));
+    }
+    Ok(StatusCode::NO_CONTENT.into_response())
 }
 
 /// The first comment paragraph of a bundled scene: what it shows.

@@ -112,6 +112,12 @@ pub struct Config {
     pub read_origins: Vec<String>,
     /// `/metrics` answers without the token (for a scraper on a trusted network).
     pub open_metrics: bool,
+    /// Retention: ended runs (record and file) are deleted this long after they ended.
+    pub keep: Option<Duration>,
+    /// Retention: the oldest ended runs are deleted while the run files hold more bytes.
+    pub max_disk: Option<u64>,
+    /// How often retention sweeps (and once at start-up).
+    pub retention_interval: Duration,
 }
 
 /// The host names a server on a loopback address answers to by default.
@@ -139,6 +145,9 @@ impl Config {
             allowed_origins: Vec::new(),
             read_origins: DEFAULT_READ_ORIGINS.map(String::from).to_vec(),
             open_metrics: false,
+            keep: None,
+            max_disk: None,
+            retention_interval: Duration::from_secs(600),
         }
     }
 }
@@ -183,6 +192,72 @@ impl Shared {
         {
             kept.pop_front();
         }
+    }
+
+    /// Deletes a run that has ended: its record, its run file and its kept probe log.
+    /// False when there is no such run, or it has not ended (a worker still holds it).
+    pub fn delete_run(&self, id: &str) -> anyhow::Result<bool> {
+        if self.active(id).is_some() || !self.store.delete_ended(id)? {
+            return Ok(false);
+        }
+        self.kept
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .retain(|(k, _)| k != id);
+        match std::fs::remove_file(worker::run_file(self, id)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                tracing::warn!(run = %id, error = %e, "deleted run's file not removed")
+            }
+            _ => {}
+        }
+        Ok(true)
+    }
+
+    /// The retention sweep (`Config::keep`, `Config::max_disk`): ended runs that ended
+    /// longer ago than `keep`, then the earliest ended while the run files hold more than
+    /// `max_disk` bytes. Returns the runs deleted.
+    pub fn sweep(&self) -> anyhow::Result<Vec<String>> {
+        let mut deleted = Vec::new();
+        let ended = self.store.ended()?;
+        let cutoff = self.config.keep.map(|keep| {
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_millis() as i64);
+            time::format_unix_ms(now - keep.as_millis() as i64)
+        });
+        let mut left = Vec::new();
+        for (id, at) in ended {
+            if cutoff.as_ref().is_some_and(|c| at.as_str() < c.as_str()) {
+                if self.delete_run(&id)? {
+                    deleted.push(id);
+                }
+            } else {
+                left.push(id);
+            }
+        }
+        if let Some(max) = self.config.max_disk {
+            let size =
+                |id: &str| std::fs::metadata(worker::run_file(self, id)).map_or(0, |m| m.len());
+            let mut total: u64 = std::fs::read_dir(&self.runs_dir)?
+                .filter_map(|e| e.ok()?.metadata().ok())
+                .filter(|m| m.is_file())
+                .map(|m| m.len())
+                .sum();
+            for id in left {
+                if total <= max {
+                    break;
+                }
+                let bytes = size(&id);
+                if self.delete_run(&id)? {
+                    total = total.saturating_sub(bytes);
+                    deleted.push(id);
+                }
+            }
+        }
+        if !deleted.is_empty() {
+            tracing::info!(runs = ?deleted, "retention deleted ended runs");
+        }
+        Ok(deleted)
     }
 
     fn lock_active(&self) -> std::sync::MutexGuard<'_, HashMap<String, Arc<ActiveRun>>> {
@@ -235,6 +310,23 @@ fn interrupted_run_metadata(row: &store::RunRow) -> std::collections::BTreeMap<S
         put("wall_time_s", format!("{elapsed:.6}"));
     }
     run
+}
+
+/// The retention thread: a sweep at start-up, then one every `retention_interval`, until
+/// the service stops.
+fn retention(shared: Arc<Shared>) {
+    loop {
+        if let Err(e) = shared.sweep() {
+            tracing::error!(error = %e, "retention sweep failed");
+        }
+        let next = std::time::Instant::now() + shared.config.retention_interval;
+        while std::time::Instant::now() < next {
+            if shared.stopping.load(Ordering::Acquire) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50).min(shared.config.retention_interval));
+        }
+    }
 }
 
 /// A started service: its shared state and worker threads.
@@ -309,6 +401,14 @@ impl Service {
                 std::thread::Builder::new()
                     .name(name)
                     .spawn(move || worker::work(s, queue))?,
+            );
+        }
+        if shared.config.keep.is_some() || shared.config.max_disk.is_some() {
+            let s = shared.clone();
+            workers.push(
+                std::thread::Builder::new()
+                    .name("retention".into())
+                    .spawn(move || retention(s))?,
             );
         }
         Ok(Service { shared, workers })

@@ -452,6 +452,27 @@ impl Store {
         Ok(())
     }
 
+    /// Deletes the record of a run that has ended; false when there is no such run or it
+    /// is still queued or running.
+    pub fn delete_ended(&self, id: &str) -> rusqlite::Result<bool> {
+        let n = self.conn().execute(
+            "DELETE FROM runs WHERE id = ?1 AND state NOT IN ('queued', 'running')",
+            params![id],
+        )?;
+        Ok(n == 1)
+    }
+
+    /// Runs that have ended, the earliest end first: (id, finished_at).
+    pub fn ended(&self) -> rusqlite::Result<Vec<(String, String)>> {
+        let conn = self.conn();
+        let mut stmt = conn.prepare(
+            "SELECT id, COALESCE(finished_at, created_at) AS t FROM runs \
+             WHERE state NOT IN ('queued', 'running') ORDER BY t, seq",
+        )?;
+        let rows = stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?;
+        rows.collect()
+    }
+
     /// Cancels a run that is still queued; false when it was not queued.
     pub fn cancel_queued(&self, id: &str) -> rusqlite::Result<bool> {
         let n = self.conn().execute(
