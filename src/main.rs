@@ -311,7 +311,7 @@ pub(crate) struct ServeArgs {
     open_metrics: bool,
     /// Retention: delete ended runs (record and run file) this many days after they ended
     /// (fractions allowed) [default: keep them].
-    #[arg(long, value_parser = positive_days)]
+    #[arg(long, value_parser = non_negative)]
     keep_days: Option<f64>,
     /// Retention: delete the earliest ended runs while the run files hold more than this
     /// (bytes, or with a K, M, G or T suffix: 20G) [default: no limit].
@@ -348,14 +348,24 @@ pub(crate) struct ServeArgs {
     /// Most open probe WebSockets.
     #[arg(long, default_value_t = 256)]
     max_websockets: usize,
+    /// Largest estimated solver memory of one run (bytes, or with K, M, G, T) [default:
+    /// 80 % of this machine's memory].
+    #[arg(long, value_parser = byte_size)]
+    max_run_memory: Option<u64>,
+    /// Longest estimated wall time of one run, hours.
+    #[arg(long, default_value_t = 24.0, value_parser = non_negative)]
+    max_run_hours: f64,
+    /// Most queued runs, all clients together.
+    #[arg(long, default_value_t = 1000)]
+    max_queued: i64,
 }
 
-/// `--keep-days`: a finite number of days ≥ 0.
-fn positive_days(s: &str) -> Result<f64, String> {
+/// `--keep-days`, `--max-run-hours`: a finite number ≥ 0 (fractions allowed).
+fn non_negative(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
         Ok(d) if d.is_finite() && d >= 0.0 => Ok(d),
         _ => Err(format!(
-            "{s:?} is not a number of days ≥ 0 (0.5 is twelve hours)"
+            "{s:?} is not a number ≥ 0 (fractions allowed: 0.5)"
         )),
     }
 }

@@ -1562,3 +1562,79 @@ async fn ended_runs_delete_by_request_and_by_retention() {
     assert_eq!(left, 0, "run files left after retention");
     server.stop().await;
 }
+
+/// Reference: the per-run caps and the global queue cap (issue 20 item 5). Measure: the
+/// check's `runnable` and limit errors, and the statuses of submissions. Tolerance: exact.
+/// A scene whose estimated memory or wall time passes the server's cap is refused, naming
+/// the field and the flag that sets the cap; past `max_queued` queued runs (all clients),
+/// a submission gets 503 queue-full with Retry-After.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
+    use reqwest::Method as M;
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| {
+        c.limits.max_run_memory = 1 << 20;
+        c.limits.max_run_seconds = 1.0;
+        c.limits.max_queued = 1;
+    })
+    .await;
+    let sph = std::fs::read_to_string(common::repo("scenes/sph-pulse-2d.toml")).unwrap();
+    let check: Value = server
+        .req(M::POST, "/v1/scenes/check")
+        .body(sph.clone())
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    println!("{}", check["limit_errors"]);
+    assert_eq!(check["runnable"], false, "{check}");
+    let errors = check["limit_errors"].to_string();
+    assert!(
+        errors.contains("sph.spacing") && errors.contains("--max-run-memory"),
+        "{errors}"
+    );
+    let long = lumped_scene(30.0, 2000);
+    let r = server
+        .req(M::POST, "/v1/runs")
+        .body(long.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 422);
+    let p: Value = r.json().await.unwrap();
+    assert!(p["errors"].to_string().contains("--max-run-hours"), "{p}");
+    server.stop().await;
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.limits.max_queued = 1).await;
+    let first = server.submit(&long).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    server
+        .wait_for(&first, Duration::from_secs(30), |r| r["state"] != "queued")
+        .await;
+    let second = server.submit(&long).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let r = server
+        .req(M::POST, "/v1/runs")
+        .body(long.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 503);
+    assert!(r.headers().get("retry-after").is_some());
+    let p: Value = r.json().await.unwrap();
+    println!("past the queue cap: {}", p["detail"]);
+    assert_eq!(p["type"], "urn:sphonic:problem:queue-full");
+    for id in [first, second] {
+        let _ = server
+            .req(M::POST, &format!("/v1/runs/{id}/cancel"))
+            .send()
+            .await;
+    }
+    server.stop().await;
+}

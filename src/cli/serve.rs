@@ -20,6 +20,11 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     config.limits.max_probe_samples = args.max_probe_samples;
     config.limits.max_queued_per_client = args.max_queued_per_client;
     config.limits.max_websockets = args.max_websockets;
+    if let Some(m) = args.max_run_memory {
+        config.limits.max_run_memory = m;
+    }
+    config.limits.max_run_seconds = args.max_run_hours * 3600.0;
+    config.limits.max_queued = args.max_queued;
     let origins = |list: Vec<String>| -> Vec<String> {
         list.into_iter()
             .map(|o| o.trim().trim_end_matches('/').to_string())

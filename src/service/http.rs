@@ -353,6 +353,33 @@ fn limit_errors(shared: &Shared, scene: &Scene, est: &sim::CostEstimate) -> Vec<
             ),
         ));
     }
+    if est.memory_bytes > l.max_run_memory {
+        errors.push(FieldError::new(
+            field,
+            format!(
+                "the solver needs about {}; this server runs at most {} per run (sphonic \
+                 serve --max-run-memory)",
+                bytes_text(est.memory_bytes),
+                bytes_text(l.max_run_memory)
+            ),
+        ));
+    }
+    if est.seconds > l.max_run_seconds {
+        errors.push(FieldError::new(
+            "duration",
+            format!(
+                "the run is estimated at {} ({} steps of {} {} at {:.1e} updates per \
+                 second); this server runs at most {} per run (sphonic serve \
+                 --max-run-hours)",
+                seconds_text(est.seconds),
+                est.steps,
+                est.elements,
+                est.element_name,
+                est.assumed_rate,
+                seconds_text(l.max_run_seconds)
+            ),
+        ));
+    }
     if est.probe_samples > l.max_probe_samples {
         errors.push(FieldError::new(
             "output.sample_rate",
@@ -363,6 +390,27 @@ fn limit_errors(shared: &Shared, scene: &Scene, est: &sim::CostEstimate) -> Vec<
         ));
     }
     errors
+}
+
+/// Bytes in the unit that reads best (kB to TB, powers of 1000).
+fn bytes_text(b: u64) -> String {
+    let units = [("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)];
+    let x = b as f64;
+    units
+        .iter()
+        .find(|(_, u)| x >= *u)
+        .map_or(format!("{b} B"), |(name, u)| format!("{:.3} {name}", x / u))
+}
+
+/// Seconds as s, min or h.
+fn seconds_text(s: f64) -> String {
+    if s >= 3600.0 {
+        format!("{:.2} h", s / 3600.0)
+    } else if s >= 60.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{s:.3} s")
+    }
 }
 
 fn parse_backend(pairs: &[(String, String)], method: Method) -> Result<Backend, ApiError> {
@@ -426,6 +474,23 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
             "the scene is valid but exceeds this server's limits; each is listed in `errors`",
         )
         .with_errors(too_big));
+    }
+    let all: i64 = [Queue::Gpu, Queue::Cpu]
+        .into_iter()
+        .map(|q| shared.store.queue_depth(q))
+        .sum::<rusqlite::Result<i64>>()?;
+    if all >= shared.config.limits.max_queued {
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "queue-full",
+            "The queue is full",
+            format!(
+                "{all} runs are queued; this server queues at most {} (sphonic serve \
+                 --max-queued): try again later",
+                shared.config.limits.max_queued
+            ),
+        )
+        .with_header(header::RETRY_AFTER, "60"));
     }
     let queued = shared.store.queued_by_client(&s.client)?;
     if queued >= shared.config.limits.max_queued_per_client {

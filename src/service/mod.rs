@@ -53,6 +53,20 @@ pub struct Limits {
     pub max_queued_per_client: i64,
     /// Open WebSockets, all clients together.
     pub max_websockets: usize,
+    /// Estimated solver memory of one run, bytes (default: 80 % of the machine's memory).
+    pub max_run_memory: u64,
+    /// Estimated wall time of one run, s.
+    pub max_run_seconds: f64,
+    /// Queued runs, all clients together.
+    pub max_queued: i64,
+}
+
+/// The machine's physical memory, bytes (Linux: /proc/meminfo), if known.
+pub fn physical_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 impl Default for Limits {
@@ -67,6 +81,9 @@ impl Default for Limits {
             max_probe_samples: 4_000_000,
             max_queued_per_client: 100,
             max_websockets: 256,
+            max_run_memory: physical_memory().map_or(16 << 30, |m| m / 5 * 4),
+            max_run_seconds: 24.0 * 3600.0,
+            max_queued: 1000,
         }
     }
 }
