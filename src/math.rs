@@ -30,6 +30,15 @@ pub fn seconds_to_ns(t: Real) -> u64 {
     }
 }
 
+/// Shock formation distance x̄ = 1 / (β ε k) of a plane wave of velocity amplitude u0 and
+/// frequency f in a gas with γ and sound speed c0: β = (γ+1)/2, ε = u0/c0, k = 2πf/c0.
+pub fn shock_distance(gamma: Real, sound_speed: Real, u0: Real, frequency: Real) -> Real {
+    let beta = 0.5 * (gamma + 1.0);
+    let eps = u0 / sound_speed;
+    let k = 2.0 * std::f64::consts::PI * frequency / sound_speed;
+    1.0 / (beta * eps * k)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

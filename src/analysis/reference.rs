@@ -24,14 +24,9 @@ pub fn fubini_harmonic(n: u32, sigma: f64) -> f64 {
     2.0 * bessel_j(n, arg) / arg
 }
 
-/// Shock formation distance x̄ = 1 / (β ε k) of a plane wave of velocity amplitude u0 and
-/// frequency f in a gas with γ and sound speed c0: β = (γ+1)/2, ε = u0/c0, k = 2πf/c0.
-pub fn shock_distance(gamma: f64, sound_speed: f64, u0: f64, frequency: f64) -> f64 {
-    let beta = 0.5 * (gamma + 1.0);
-    let eps = u0 / sound_speed;
-    let k = 2.0 * std::f64::consts::PI * frequency / sound_speed;
-    1.0 / (beta * eps * k)
-}
+/// Shock formation distance x̄ = 1/(β ε k) (`math::shock_distance`; validation uses it
+/// too, below this module).
+pub use crate::math::shock_distance;
 
 /// The σ = x/x̄ at which Fubini's second harmonic has amplitude `b2` (B2 rises monotonically
 /// over 0 < σ ≤ 1, to 0.353 at the shock), by bisection; `None` where no σ in (0, 1]

@@ -156,7 +156,7 @@ pub(super) fn resolve_integrator(mut file: SceneFile) -> SceneFile {
 /// A sine piston's (Mach number, σ = L/x̄ at the domain's far end along its axis) in an
 /// ideal gas: how loud it is and how far towards a shock it steepens within the domain.
 fn sine_piston_loudness(spec: &SphSpec, medium: &Medium) -> Option<(f64, f64)> {
-    use crate::analysis::reference::shock_distance;
+    use crate::math::shock_distance;
     use crate::scene::MotionSpec;
     let piston = spec.piston.as_ref()?;
     let MotionSpec::Sine {
