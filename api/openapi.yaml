@@ -70,6 +70,7 @@ paths:
         "422": {$ref: "#/components/responses/Problem"}
         "429": {$ref: "#/components/responses/Problem"}
         "503": {$ref: "#/components/responses/Problem"}
+        "507": {$ref: "#/components/responses/Problem"}
     get:
       operationId: listRuns
       summary: Runs, newest first, filtered, in pages.
@@ -385,6 +386,7 @@ components:
         steps: {type: integer}
         memory_bytes: {type: integer}
         probe_samples: {type: integer}
+        file_bytes: {type: integer, description: "The run file's size before compression, at most (the free-space check takes it)."}
         seconds: {type: number, description: Wall time at the assumed throughput.}
         assumed_rate: {type: number}
     Progress:

@@ -358,6 +358,10 @@ pub(crate) struct ServeArgs {
     /// Most queued runs, all clients together.
     #[arg(long, default_value_t = 1000)]
     max_queued: i64,
+    /// Disk space to keep free beyond a run's estimated file (bytes, or with K, M, G, T):
+    /// a run that would eat into it is refused (507) or, queued, not started.
+    #[arg(long, default_value = "256M", value_parser = byte_size)]
+    min_free_disk: u64,
 }
 
 /// `--keep-days`, `--max-run-hours`: a finite number ≥ 0 (fractions allowed).

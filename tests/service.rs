@@ -1563,11 +1563,13 @@ async fn ended_runs_delete_by_request_and_by_retention() {
     server.stop().await;
 }
 
-/// Reference: the per-run caps and the global queue cap (issue 20 item 5). Measure: the
-/// check's `runnable` and limit errors, and the statuses of submissions. Tolerance: exact.
-/// A scene whose estimated memory or wall time passes the server's cap is refused, naming
-/// the field and the flag that sets the cap; past `max_queued` queued runs (all clients),
-/// a submission gets 503 queue-full with Retry-After.
+/// Reference: the per-run caps, the global queue cap and the free-space check (issue 20
+/// item 5). Measure: the check's `runnable` and limit errors, and the statuses of
+/// submissions. Tolerance: exact. A scene whose estimated memory or wall time passes the
+/// server's cap is refused, naming the field and the flag that sets the cap; past
+/// `max_queued` queued runs (all clients), a submission gets 503 queue-full with
+/// Retry-After; where the disk cannot hold the run's estimated file and the reserve, 507
+/// insufficient-storage.
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
     use reqwest::Method as M;
@@ -1636,5 +1638,32 @@ async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
             .send()
             .await;
     }
+    server.stop().await;
+    // A disk that cannot keep the reserve beyond the run's file: 507, nothing queued.
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.limits.min_free_disk = u64::MAX / 4).await;
+    let r = server
+        .req(M::POST, "/v1/runs")
+        .body(long.clone())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 507);
+    let p: Value = r.json().await.unwrap();
+    println!("disk: {}", p["detail"]);
+    assert_eq!(p["type"], "urn:sphonic:problem:insufficient-storage");
+    assert!(
+        p["detail"].as_str().unwrap().contains("--min-free-disk"),
+        "{p}"
+    );
+    let listed: Value = server
+        .req(M::GET, "/v1/runs")
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(listed["runs"].as_array().map(Vec::len), Some(0), "{listed}");
     server.stop().await;
 }

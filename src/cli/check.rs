@@ -112,9 +112,10 @@ pub(crate) fn cmd_check(
             scene.duration()
         );
         println!(
-            "  solver memory ~{}, {} probe samples to record",
+            "  solver memory ~{}, {} probe samples to record, run file up to ~{}",
             human_bytes(est.memory_bytes),
-            est.probe_samples
+            est.probe_samples,
+            human_bytes(est.file_bytes)
         );
         println!(
             "  estimated wall time ~{:.3} s (at {:.1e} {}-updates/s)",

@@ -25,6 +25,7 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     }
     config.limits.max_run_seconds = args.max_run_hours * 3600.0;
     config.limits.max_queued = args.max_queued;
+    config.limits.min_free_disk = args.min_free_disk;
     let origins = |list: Vec<String>| -> Vec<String> {
         list.into_iter()
             .map(|o| o.trim().trim_end_matches('/').to_string())

@@ -475,6 +475,14 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
         )
         .with_errors(too_big));
     }
+    if let Some(why) = super::disk_shortfall(shared, est.file_bytes) {
+        return Err(ApiError::new(
+            StatusCode::INSUFFICIENT_STORAGE,
+            "insufficient-storage",
+            "Not enough disk space",
+            why,
+        ));
+    }
     let all: i64 = [Queue::Gpu, Queue::Cpu]
         .into_iter()
         .map(|q| shared.store.queue_depth(q))

@@ -59,6 +59,44 @@ pub struct Limits {
     pub max_run_seconds: f64,
     /// Queued runs, all clients together.
     pub max_queued: i64,
+    /// Bytes the data folder's disk keeps free beyond a run's estimated file.
+    pub min_free_disk: u64,
+}
+
+/// Free bytes for an unprivileged writer on the file system holding `path`, if known.
+pub fn free_disk(path: &std::path::Path) -> Option<u64> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        let c = std::ffi::CString::new(path.as_os_str().as_bytes()).ok()?;
+        let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
+        // SAFETY: `c` is a NUL-terminated path and `st` a writable statvfs.
+        if unsafe { libc::statvfs(c.as_ptr(), &mut st) } != 0 {
+            return None;
+        }
+        Some(st.f_bavail as u64 * st.f_frsize as u64)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = path;
+        None
+    }
+}
+
+/// Why a run's file may not fit: its estimated size against the free space of the run
+/// folder's disk less `min_free_disk`; `None` where it fits (or the space is unknown).
+pub fn disk_shortfall(shared: &Shared, file_bytes: u64) -> Option<String> {
+    let free = free_disk(&shared.runs_dir)?;
+    let keep = shared.config.limits.min_free_disk;
+    (free < file_bytes.saturating_add(keep)).then(|| {
+        format!(
+            "the run's file may take up to {:.1} MB and the run folder's disk has {:.1} MB \
+             free, of which this server keeps {:.1} MB (sphonic serve --min-free-disk)",
+            file_bytes as f64 / 1e6,
+            free as f64 / 1e6,
+            keep as f64 / 1e6
+        )
+    })
 }
 
 /// The machine's physical memory, bytes (Linux: /proc/meminfo), if known.
@@ -84,6 +122,7 @@ impl Default for Limits {
             max_run_memory: physical_memory().map_or(16 << 30, |m| m / 5 * 4),
             max_run_seconds: 24.0 * 3600.0,
             max_queued: 1000,
+            min_free_disk: 256 << 20,
         }
     }
 }

@@ -168,9 +168,13 @@ fn prepare(shared: &Shared, row: &RunRow) -> Result<Prepared, String> {
         .map_err(|e| format!("the stored scene no longer validates: {e}"))?;
     let backend = Backend::from_str(&row.backend, true)
         .map_err(|_| format!("unknown backend `{}`", row.backend))?;
-    let solver = sim::build(&scene, backend).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&shared.runs_dir)
         .map_err(|e| format!("cannot create {}: {e}", shared.runs_dir.display()))?;
+    // The disk may have filled since the run was queued.
+    if let Some(why) = super::disk_shortfall(shared, sim::estimate(&scene).file_bytes) {
+        return Err(format!("not started: {why}"));
+    }
+    let solver = sim::build(&scene, backend).map_err(|e| e.to_string())?;
     Ok((scene, solver))
 }
 

@@ -247,6 +247,10 @@ pub struct CostEstimate {
     pub memory_bytes: u64,
     /// Probe samples the run file will hold.
     pub probe_samples: u64,
+    /// Bytes the run file may take, before compression: probe samples, line frames,
+    /// field snapshots and diagnostics at their recorded sizes (an upper bound; zstd chunks
+    /// make it 3–5× smaller).
+    pub file_bytes: u64,
     /// Wall time at the throughput this estimate assumes, s.
     pub seconds: f64,
     /// Throughput assumed for `seconds`, element-updates per second.
@@ -257,6 +261,20 @@ pub struct CostEstimate {
 pub fn estimate(scene: &Scene) -> CostEstimate {
     let probe_samples = ((scene.duration() * scene.file.output.sample_rate).floor() as u64 + 1)
         * scene.file.probes.len() as u64;
+    let records = |rate: f64| (scene.duration() * rate).floor() + 1.0;
+    let out = &scene.file.output;
+    let line_points: f64 = scene.file.lines.iter().map(|l| l.points as f64).sum();
+    // A probe sample's JSON message and record (~160 B with three velocity components),
+    // a line point's position and pressure (~40 B), a snapshot point's 7 float32 (28 B),
+    // a diagnostics record (~400 B).
+    let file_bytes = |elements: usize| {
+        (probe_samples as f64 * 160.0
+            + records(out.line_rate) * line_points * 40.0
+            + out
+                .field_rate
+                .map_or(0.0, |r| records(r) * elements as f64 * 28.0)
+            + records(out.diagnostics_rate) * 400.0) as u64
+    };
     match scene.method() {
         Method::Lumped => {
             let p = scene.lumped.expect("validated lumped scene");
@@ -271,6 +289,7 @@ pub fn estimate(scene: &Scene) -> CostEstimate {
                 steps,
                 memory_bytes: (p.masses * lumped::BYTES_PER_MASS) as u64,
                 probe_samples,
+                file_bytes: file_bytes(p.masses),
                 seconds: steps as f64 * p.masses as f64 / rate,
                 assumed_rate: rate,
             }
@@ -289,6 +308,7 @@ pub fn estimate(scene: &Scene) -> CostEstimate {
                 steps,
                 memory_bytes: (cells * fdtd::bytes_per_cell(p.dims)) as u64,
                 probe_samples,
+                file_bytes: file_bytes(cells),
                 seconds: steps as f64 * cells as f64 / rate,
                 assumed_rate: rate,
             }
@@ -314,6 +334,7 @@ pub fn estimate(scene: &Scene) -> CostEstimate {
                 steps,
                 memory_bytes: (p.max_particles * sph::bytes_per_particle(p.dims)) as u64,
                 probe_samples,
+                file_bytes: file_bytes(p.max_particles),
                 seconds: steps as f64 * p.max_particles as f64 / rate,
                 assumed_rate: rate,
             }
