@@ -39,6 +39,20 @@ pub fn shock_distance(gamma: Real, sound_speed: Real, u0: Real, frequency: Real)
     1.0 / (beta * eps * k)
 }
 
+/// Bytes in kB, MB or GB (powers of 1000), two decimals.
+pub fn human_bytes(b: u64) -> String {
+    let b = b as f64;
+    if b >= 1e9 {
+        format!("{:.2} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.2} MB", b / 1e6)
+    } else if b >= 1e3 {
+        format!("{:.2} kB", b / 1e3)
+    } else {
+        format!("{b} B")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

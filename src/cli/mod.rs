@@ -9,6 +9,8 @@ pub(crate) mod run;
 pub(crate) mod serve;
 pub(crate) mod study;
 
+/// Bytes in kB, MB or GB (`check`, `bench`, `study`).
+pub(crate) use sphonic::math::human_bytes;
 use sphonic::scene::{Scene, SceneError};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -60,17 +62,4 @@ pub(crate) fn singular(plural: &str) -> &str {
         .filter(|s| s.ends_with("ss"))
         .or_else(|| plural.strip_suffix('s'))
         .unwrap_or(plural)
-}
-
-pub(crate) fn human_bytes(b: u64) -> String {
-    let b = b as f64;
-    if b >= 1e9 {
-        format!("{:.2} GB", b / 1e9)
-    } else if b >= 1e6 {
-        format!("{:.2} MB", b / 1e6)
-    } else if b >= 1e3 {
-        format!("{:.2} kB", b / 1e3)
-    } else {
-        format!("{b} B")
-    }
 }

@@ -359,8 +359,8 @@ fn limit_errors(shared: &Shared, scene: &Scene, est: &sim::CostEstimate) -> Vec<
             format!(
                 "the solver needs about {}; this server runs at most {} per run (sphonic \
                  serve --max-run-memory)",
-                bytes_text(est.memory_bytes),
-                bytes_text(l.max_run_memory)
+                crate::math::human_bytes(est.memory_bytes),
+                crate::math::human_bytes(l.max_run_memory)
             ),
         ));
     }
@@ -390,16 +390,6 @@ fn limit_errors(shared: &Shared, scene: &Scene, est: &sim::CostEstimate) -> Vec<
         ));
     }
     errors
-}
-
-/// Bytes in the unit that reads best (kB to TB, powers of 1000).
-fn bytes_text(b: u64) -> String {
-    let units = [("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)];
-    let x = b as f64;
-    units
-        .iter()
-        .find(|(_, u)| x >= *u)
-        .map_or(format!("{b} B"), |(name, u)| format!("{:.3} {name}", x / u))
 }
 
 /// Seconds as s, min or h.

@@ -89,12 +89,13 @@ pub fn disk_shortfall(shared: &Shared, file_bytes: u64) -> Option<String> {
     let free = free_disk(&shared.runs_dir)?;
     let keep = shared.config.limits.min_free_disk;
     (free < file_bytes.saturating_add(keep)).then(|| {
+        use crate::math::human_bytes;
         format!(
-            "the run's file may take up to {:.1} MB and the run folder's disk has {:.1} MB \
-             free, of which this server keeps {:.1} MB (sphonic serve --min-free-disk)",
-            file_bytes as f64 / 1e6,
-            free as f64 / 1e6,
-            keep as f64 / 1e6
+            "the run's file may take up to {} and the run folder's disk has {} free, of \
+             which this server keeps {} (sphonic serve --min-free-disk)",
+            human_bytes(file_bytes),
+            human_bytes(free),
+            human_bytes(keep)
         )
     })
 }
