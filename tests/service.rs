@@ -72,6 +72,14 @@ impl Server {
         body
     }
 
+    /// Submits a scene (202 asserted) and returns the run's id.
+    async fn submit_id(&self, scene: &str) -> String {
+        self.submit(scene).await["id"]
+            .as_str()
+            .expect("the run's id")
+            .to_string()
+    }
+
     async fn run(&self, id: &str) -> Value {
         self.req(reqwest::Method::GET, &format!("/v1/runs/{id}"))
             .send()
@@ -345,21 +353,12 @@ async fn one_gpu_worker_runs_sph_jobs_one_at_a_time_beside_cpu_jobs() {
         .unwrap()
         .replace("duration = 0.0045", "duration = 0.02");
     assert!(sph.contains("duration = 0.02"), "test scene edit failed");
-    let s1 = server.submit(&sph).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let s2 = server.submit(&sph).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let s1 = server.submit_id(&sph).await;
+    let s2 = server.submit_id(&sph).await;
     server
         .wait_for(&s1, Duration::from_secs(30), running_with_steps)
         .await;
-    let l = server.submit(&lumped_scene(0.05, 2000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let l = server.submit_id(&lumped_scene(0.05, 2000)).await;
     let mut lumped_ran_beside_sph = false;
     loop {
         let list: Value = server
@@ -519,14 +518,8 @@ async fn list_pages_with_a_cursor() {
 async fn shutdown_closes_streams_with_1001_and_a_restart_requeues() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), |_| {}).await;
-    let id = server.submit(&lumped_scene(30.0, 2000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let queued = server.submit(&lumped_scene(0.01, 2000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = server.submit_id(&lumped_scene(30.0, 2000)).await;
+    let queued = server.submit_id(&lumped_scene(0.01, 2000)).await;
     server
         .wait_for(&id, Duration::from_secs(30), running_with_steps)
         .await;
@@ -587,10 +580,7 @@ async fn bad_requests_get_the_right_problem() {
         c.limits.max_masses = 10_000;
     })
     .await;
-    let done = server.submit(&lumped_scene(0.001, 2000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let done = server.submit_id(&lumped_scene(0.001, 2000)).await;
     server
         .wait_for(&done, Duration::from_secs(30), finished)
         .await;
@@ -950,12 +940,7 @@ async fn bad_requests_get_the_right_problem() {
     let long = lumped_scene(30.0, 2000);
     let mut ids = Vec::new();
     for k in 0..4 {
-        ids.push(
-            server.submit(&long).await["id"]
-                .as_str()
-                .unwrap()
-                .to_string(),
-        );
+        ids.push(server.submit_id(&long).await);
         if k == 0 {
             server
                 .wait_for(&ids[0], Duration::from_secs(30), |r| r["state"] != "queued")
@@ -982,10 +967,7 @@ async fn bad_requests_get_the_right_problem() {
 async fn results_download_in_ranges_with_etag() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), |_| {}).await;
-    let id = server.submit(&lumped_scene(0.01, 2000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = server.submit_id(&lumped_scene(0.01, 2000)).await;
     let early = server
         .req(reqwest::Method::GET, &format!("/v1/runs/{id}/result.mcap"))
         .send()
@@ -1063,10 +1045,7 @@ async fn results_download_in_ranges_with_etag() {
 async fn slow_client_is_told_it_lagged_and_the_run_does_not_wait() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), |c| c.max_client_lag = 200).await;
-    let id = server.submit(&lumped_scene(2.0, 20000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = server.submit_id(&lumped_scene(2.0, 20000)).await;
     server
         .wait_for(&id, Duration::from_secs(30), running_with_steps)
         .await;
@@ -1152,10 +1131,7 @@ async fn openapi_document_and_router_agree() {
 async fn websocket_limit_refuses_with_a_problem() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), |c| c.limits.max_websockets = 1).await;
-    let id = server.submit(&lumped_scene(30.0, 2000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = server.submit_id(&lumped_scene(30.0, 2000)).await;
     let _first = server.ws(&id, "").await;
     let url = format!("ws://{}/v1/runs/{id}/probes", server.addr);
     match tokio_tungstenite::connect_async(url).await {
@@ -1432,10 +1408,7 @@ async fn ended_runs_delete_by_request_and_by_retention() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), |_| {}).await;
     let short = lumped_scene(0.01, 2000);
-    let id = server.submit(&short).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = server.submit_id(&short).await;
     server
         .wait_for(&id, Duration::from_secs(60), finished)
         .await;
@@ -1456,10 +1429,7 @@ async fn ended_runs_delete_by_request_and_by_retention() {
         let r = server.req(method.clone(), &path).send().await.unwrap();
         assert_eq!(r.status(), 404, "{method} {path} after the delete");
     }
-    let long = server.submit(&lumped_scene(30.0, 2000)).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let long = server.submit_id(&lumped_scene(30.0, 2000)).await;
     let r = server
         .req(M::DELETE, &format!("/v1/runs/{long}"))
         .send()
@@ -1484,10 +1454,7 @@ async fn ended_runs_delete_by_request_and_by_retention() {
         .unwrap();
     assert_eq!(r.status(), 204);
     // The size of one run file, for the disk limit below.
-    let kept = server.submit(&short).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let kept = server.submit_id(&short).await;
     server
         .wait_for(&kept, Duration::from_secs(60), finished)
         .await;
@@ -1501,10 +1468,7 @@ async fn ended_runs_delete_by_request_and_by_retention() {
         c.retention_interval = Duration::from_millis(50);
     })
     .await;
-    let newer = server.submit(&short).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let newer = server.submit_id(&short).await;
     server
         .wait_for(&newer, Duration::from_secs(60), finished)
         .await;
@@ -1610,17 +1574,11 @@ async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
     server.stop().await;
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), |c| c.limits.max_queued = 1).await;
-    let first = server.submit(&long).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let first = server.submit_id(&long).await;
     server
         .wait_for(&first, Duration::from_secs(30), |r| r["state"] != "queued")
         .await;
-    let second = server.submit(&long).await["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let second = server.submit_id(&long).await;
     let r = server
         .req(M::POST, "/v1/runs")
         .body(long.clone())

@@ -199,10 +199,9 @@ fn loud_sine_harmonics(
     extra: &str,
 ) -> ([f64; 3], f64, sphonic::scene::Scene) {
     let (f, mach) = (1000.0, 0.02);
-    let medium = parse("version = 1\nmethod = \"lumped\"\nduration = 1\n[tube]\nlength = 1\nleft = { kind = \"open\" }\nright = { kind = \"open\" }\n[lumped]\nmasses = 3\n").medium;
-    let c0 = medium.sound_speed;
+    let c0 = sphonic::analysis::dispersion::air_sound_speed();
     let u0 = mach * c0;
-    let x_shock = shock_distance(medium.gamma, c0, u0, f);
+    let x_shock = shock_distance(sphonic::math::air::GAMMA, c0, u0, f);
     let x = 0.5 * x_shock;
     let window_start = x / c0 + 3e-3;
     let duration = window_start + 8.0 / f + 2e-4;

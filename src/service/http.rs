@@ -706,14 +706,9 @@ async fn cancel_run(State(shared): Shr, Path(id): Path<String>) -> Result<Respon
 /// queued or running.
 async fn delete_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {
     let row = find_run(&shared, &id)?;
-    let deleted = shared.delete_run(&row.id).map_err(|e| {
-        ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "store",
-            "Store error",
-            format!("cannot delete run {}: {e:#}", row.id),
-        )
-    })?;
+    let deleted = shared
+        .delete_run(&row.id)
+        .map_err(|e| ApiError::internal(format!("cannot delete run {}: {e:#}", row.id)))?;
     if !deleted {
         let row = find_run(&shared, &id)?;
         return Err(ApiError::conflict(

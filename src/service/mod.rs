@@ -276,12 +276,10 @@ impl Shared {
     pub fn sweep(&self) -> anyhow::Result<Vec<String>> {
         let mut deleted = Vec::new();
         let ended = self.store.ended()?;
-        let cutoff = self.config.keep.map(|keep| {
-            let now = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_millis() as i64);
-            time::format_unix_ms(now - keep.as_millis() as i64)
-        });
+        let cutoff = self
+            .config
+            .keep
+            .map(|keep| time::format_unix_ms(time::now_ms() - keep.as_millis() as i64));
         let mut left = Vec::new();
         for (id, at) in ended {
             if cutoff.as_ref().is_some_and(|c| at.as_str() < c.as_str()) {

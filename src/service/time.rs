@@ -4,11 +4,14 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Now, as RFC 3339 UTC with milliseconds.
 pub fn now() -> String {
-    format_unix_ms(
-        SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| d.as_millis() as i64),
-    )
+    format_unix_ms(now_ms())
+}
+
+/// Now, as milliseconds since the Unix epoch.
+pub fn now_ms() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
 }
 
 /// Milliseconds since the Unix epoch as RFC 3339 UTC.

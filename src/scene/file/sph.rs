@@ -391,6 +391,14 @@ pub enum PressureMode {
     Absolute,
 }
 
+impl PressureMode {
+    /// Whether the momentum equation takes the absolute pressure (else p − p0). `Auto`
+    /// reaches the solvers only unresolved by validation, and counts as gauge.
+    pub fn is_absolute(self) -> bool {
+        self == PressureMode::Absolute
+    }
+}
+
 /// Monaghan's artificial viscosity parameters.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 #[schemars(deny_unknown_fields)]

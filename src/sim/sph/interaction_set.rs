@@ -50,10 +50,11 @@ impl<const D: usize> SphSolver<D> {
         self.values_fresh = false;
         let n = self.pos.len();
         if self.variable_h {
-            let inv_d = 1.0 / D as f64;
             self.all_h.clear();
-            self.all_h
-                .extend((0..n).map(|a| self.kappa * (self.mass[a] / self.rho_now[a]).powf(inv_d)));
+            self.all_h.extend((0..n).map(|a| {
+                self.kernel
+                    .variable_h(self.kappa, self.mass[a], self.rho_now[a])
+            }));
             self.h_max = self.all_h.iter().copied().fold(0.0, f64::max);
         }
         // The largest support any pair can have.

@@ -114,10 +114,10 @@ impl<const D: usize> SphSolver<D> {
         let eta2 = 0.01 * h * h;
         let (alpha, beta, xsph) = (self.alpha, self.beta, self.xsph);
         let mass = &self.all_mass;
-        let p_ref = match self.pressure_mode {
-            PressureMode::Absolute => 0.0,
-            // Validation resolves `auto` (to gauge where nothing asks for absolute).
-            PressureMode::Gauge | PressureMode::Auto => self.p0,
+        let p_ref = if self.pressure_mode.is_absolute() {
+            0.0
+        } else {
+            self.p0
         };
         let gravity = self.gravity;
         let n_fluid = self.n_fluid;

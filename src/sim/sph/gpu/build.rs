@@ -22,9 +22,8 @@ impl GpuSph {
         // With a variable h the cells are as wide as the support at `H_MARGIN` times the
         // largest h at the start (`flag::H_RANGE` stops a run that outgrows them).
         let h_limit = if s.variable_h {
-            let inv_d = 1.0 / s.dims as f64;
             let h_max = (0..n)
-                .map(|a| kappa * (s.mass[a] / s.rho[a]).powf(inv_d))
+                .map(|a| s.kernel.variable_h(kappa, s.mass[a], s.rho[a]))
                 .fold(h, f64::max);
             H_MARGIN * h_max
         } else {
@@ -73,9 +72,10 @@ impl GpuSph {
             beta: s.beta as f32,
             xsph: s.xsph as f32,
             p0: m.pressure as f32,
-            p_offset: match (naive, s.pressure_mode) {
-                (false, PressureMode::Gauge | PressureMode::Auto) => 0.0,
-                _ => m.pressure as f32,
+            p_offset: if naive || s.pressure_mode.is_absolute() {
+                m.pressure as f32
+            } else {
+                0.0
             },
             n_points: 0,
             gravity: v4(s.gravity),

@@ -35,7 +35,7 @@ use super::solver::{self, Bounds, COLLAPSED_DT_FRACTION, Checked, FluidSample, S
 use super::stages::{RATE_STAGES, StageOutputs};
 use super::{ParticleCounts, Setup, SphSolver, Stage, StagePlan, walls};
 use crate::scene::{
-    DeltaForm, DensityMode, EosKind, Face, Medium, PressureMode, Scene, Stabilisation, WallModel,
+    DeltaForm, DensityMode, EosKind, Face, Medium, Scene, Stabilisation, WallModel,
 };
 use crate::sim::motion::Motion;
 use crate::sim::probe::{FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};

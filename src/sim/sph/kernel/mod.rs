@@ -87,6 +87,12 @@ impl Kernel {
         self.sigma / h.powi(self.dims as i32) * self.shape(r / h)
     }
 
+    /// A particle's variable smoothing length h = κ (m/ρ)^(1/d) (Eq. 92).
+    #[inline(always)]
+    pub fn variable_h(&self, kappa: f64, mass: f64, rho: f64) -> f64 {
+        kappa * (mass / rho).powf(1.0 / self.dims as f64)
+    }
+
     /// The support radius for smoothing length h.
     #[inline(always)]
     pub fn support_at(&self, h: f64) -> f64 {
