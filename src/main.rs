@@ -279,6 +279,32 @@ pub(crate) enum Study {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Reflection of FDTD's absorbing layers against thickness, grading and incidence
+    /// (relative to a rigid wall), and of impedance walls against the plane-wave coefficient
+    /// (Z cos θ − ρ0c0)/(Z cos θ + ρ0c0): 2-D runs against a domain too large to reflect.
+    Absorbing {
+        /// Layer thicknesses in cells, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "2,5,10,20,40")]
+        cells: Vec<usize>,
+        /// Grading exponents of σ, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "2,3")]
+        orders: Vec<f64>,
+        /// Continuum round-trip reflections R0 the layer's σmax is set from, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1e-4,1e-6")]
+        reflections: Vec<f64>,
+        /// Incidence angles of the layer runs, degrees, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "0,45")]
+        angles: Vec<f64>,
+        /// Normalised impedances Z/(ρ0c0) of the wall runs, comma-separated (none: skip).
+        #[arg(long, value_delimiter = ',', default_value = "2,5,10")]
+        zetas: Vec<f64>,
+        /// Incidence angles of the wall runs, degrees, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "0,30,45,60")]
+        wall_angles: Vec<f64>,
+        /// Folder for absorbing.{csv,json} and the charts.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]

@@ -39,6 +39,50 @@ pub fn shock_distance(gamma: Real, sound_speed: Real, u0: Real, frequency: Real)
     1.0 / (beta * eps * k)
 }
 
+/// Random-incidence (Paris) absorption of a locally reacting wall of real normalised
+/// impedance ζ = Z / (ρ0 c0): α = ∫ α(θ) sin 2θ dθ over 0..π/2 with
+/// α(θ) = 4 ζ cos θ / (ζ cos θ + 1)², in closed form 8/ζ (1 + 1/(1+ζ) − 2 ln(1+ζ)/ζ).
+/// Its largest value is 0.9512 at ζ = 1.5672.
+pub fn paris_absorption(zeta: Real) -> Real {
+    if zeta <= 0.0 {
+        return 0.0;
+    }
+    if zeta < 1e-3 {
+        // The closed form cancels; its series: 8 ζ/3 − 4 ζ² + ….
+        return 8.0 * zeta / 3.0 - 4.0 * zeta * zeta;
+    }
+    8.0 / zeta * (1.0 + 1.0 / (1.0 + zeta) - 2.0 * (1.0 + zeta).ln() / zeta)
+}
+
+/// Normalised impedance ζ at which `paris_absorption` peaks.
+pub const PARIS_PEAK_ZETA: Real = 1.5672;
+
+/// The normalised impedance ζ ≥ `PARIS_PEAK_ZETA` (the stiffer root, as real walls are)
+/// whose random-incidence absorption is α; None unless 0 < α ≤ the peak 0.9512.
+pub fn zeta_for_absorption(alpha: Real) -> Option<Real> {
+    let peak = paris_absorption(PARIS_PEAK_ZETA);
+    if !(alpha > 0.0 && alpha <= peak) {
+        return None;
+    }
+    // α(ζ) falls monotonically past the peak: bisect on a bracket that holds α.
+    let (mut lo, mut hi) = (PARIS_PEAK_ZETA, PARIS_PEAK_ZETA);
+    while paris_absorption(hi) > alpha {
+        hi *= 2.0;
+        if hi > 1e12 {
+            return None;
+        }
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if paris_absorption(mid) > alpha {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(0.5 * (lo + hi))
+}
+
 /// Bytes in kB, MB or GB (powers of 1000), two decimals.
 pub fn human_bytes(b: u64) -> String {
     let b = b as f64;
@@ -56,6 +100,37 @@ pub fn human_bytes(b: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Reference: Paris' integral done numerically (Simpson, 2000 intervals) and Sabine's
+    /// tabulated peak 0.951 at ζ ≈ 1.567. Measure: the closed form against it at five ζ,
+    /// and the round trip α → ζ → α. Tolerance: 1e-9 and 1e-12.
+    #[test]
+    fn paris_absorption_matches_its_integral() {
+        for zeta in [0.0005, 0.3, 1.5672, 4.0, 40.0] {
+            let n = 2000;
+            let f = |t: f64| {
+                let c = t.cos();
+                4.0 * zeta * c / (zeta * c + 1.0).powi(2) * (2.0 * t).sin()
+            };
+            let h = std::f64::consts::FRAC_PI_2 / n as f64;
+            let mut sum = f(0.0) + f(std::f64::consts::FRAC_PI_2);
+            for i in 1..n {
+                sum += if i % 2 == 1 { 4.0 } else { 2.0 } * f(i as f64 * h);
+            }
+            let numeric = sum * h / 3.0;
+            let closed = paris_absorption(zeta);
+            println!("ζ = {zeta}: closed form {closed:.10}, integral {numeric:.10}");
+            assert!((closed - numeric).abs() < 1e-9);
+        }
+        assert!((paris_absorption(PARIS_PEAK_ZETA) - 0.9512).abs() < 1e-4);
+        for alpha in [0.05, 0.1, 0.3, 0.5, 0.9] {
+            let zeta = zeta_for_absorption(alpha).unwrap();
+            assert!(zeta >= PARIS_PEAK_ZETA);
+            assert!((paris_absorption(zeta) - alpha).abs() < 1e-12, "α {alpha}");
+        }
+        assert_eq!(zeta_for_absorption(0.96), None);
+        assert_eq!(zeta_for_absorption(0.0), None);
+    }
 
     #[test]
     fn air_sound_speed_is_343_2() {

@@ -82,6 +82,136 @@ fn bundled_2d_pulse_matches_its_analytic_solution() {
     assert!(e.relative_l2 < 5e-3, "{:.4e}", e.relative_l2);
 }
 
+/// Reference: the 2-D free-field solution (a Hankel transform), for 3 ms: 3.3 times as long
+/// as the front takes to leave the box. Measure: relative L2 of the bundled
+/// fdtd-free-field-2d's probes (a 0.6 m box with 10-cell absorbing layers on every face), and
+/// of the same box with rigid faces to show what the layers remove. Tolerance: 5e-3, as for
+/// fdtd-pulse-2d in its 1 m box before any reflection (which measures 1.1e-3); the rigid box
+/// must be above 0.5.
+#[test]
+fn absorbing_layers_hold_the_free_field_past_the_walls() {
+    let scene = bundled("fdtd-free-field-2d.toml");
+    let reference = Reference::analytic(&scene).unwrap();
+    let (sink, summary) = run_in_memory(&scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded);
+    let e = probe_error(&scene.file.probes, &sink.frames, &reference).unwrap();
+    let mut rigid = scene.file.clone();
+    rigid.fdtd.as_mut().unwrap().faces = Default::default();
+    let rigid = validate_variant(&rigid).unwrap();
+    let (rigid_sink, _) = run_in_memory(&rigid);
+    let r = probe_error(&rigid.file.probes, &rigid_sink.frames, &reference).unwrap();
+    println!(
+        "fdtd-free-field-2d over 3 ms: relative L2 {:.4e} {:?}; the same box rigid: {:.4e}",
+        e.relative_l2, e.probes, r.relative_l2
+    );
+    assert!(e.relative_l2 < 5e-3, "{:.4e}", e.relative_l2);
+    assert!(r.relative_l2 > 0.5, "{:.4e}", r.relative_l2);
+}
+
+/// Reference: the same grid in a cube large enough that nothing comes back in the window
+/// (0.64 m + 0.36 m on every side), for 2 ms: twice as long as the front takes to leave the
+/// 0.64 m cube of `small_cube`. Measure: relative L2 of the probes' difference from it at
+/// 2 cm, with 10-cell absorbing layers on all six faces (what the layers reflect, apart from
+/// the scheme's own error), and with the faces rigid to show the measure can tell.
+/// Tolerance: 1e-3 (−60 dB); the rigid cube's above 0.5.
+#[test]
+fn absorbing_layers_hold_the_free_field_in_3d() {
+    let cube = |faces: &str, lo: f64, hi: f64| {
+        parse(
+            &small_cube(0.02)
+                .replace("duration = 0.00055", "duration = 0.002")
+                .replace("courant = 0.5\n", &format!("courant = 0.5\n{faces}\n"))
+                .replace(
+                    "domain = { min = [0.0, 0.0, 0.0], max = [0.64, 0.64, 0.64] }",
+                    &format!("domain = {{ min = [{lo}, {lo}, {lo}], max = [{hi}, {hi}, {hi}] }}"),
+                ),
+        )
+    };
+    let open = cube(
+        "faces.default = { kind = \"absorbing\", thickness = 0.2 }",
+        0.0,
+        0.64,
+    );
+    let rigid = cube("", 0.0, 0.64);
+    let far = cube("", -0.36, 1.0);
+    let series = |scene: &sphonic::scene::Scene| {
+        let (sink, summary) = run_in_memory(scene);
+        assert_eq!(summary.outcome, Outcome::Succeeded);
+        Reference::from_memory(scene, &sink)
+    };
+    let reference = series(&far);
+    let measure = |scene: &sphonic::scene::Scene| {
+        let (sink, _) = run_in_memory(scene);
+        probe_error(&scene.file.probes, &sink.frames, &reference).unwrap()
+    };
+    let layered = measure(&open);
+    let r = measure(&rigid);
+    println!(
+        "3-D cube at 2 cm over 2 ms against a cube too large to reflect: with layers {:.4e} \
+         {:?}; rigid {:.4e}",
+        layered.relative_l2, layered.probes, r.relative_l2
+    );
+    assert!(layered.relative_l2 < 1e-3, "{:.4e}", layered.relative_l2);
+    assert!(r.relative_l2 > 0.5, "{:.4e}", r.relative_l2);
+}
+
+/// Reference: a rigid wall's reflection of the same pulse (0 dB) with a domain too large to
+/// reflect subtracted (`analysis::absorbing::layer_reflection`). Measure: a 10-cell layer on
+/// the defaults (order 3, R0 1e-6), 2-D broadband pulse, at normal incidence and at 45°.
+/// Tolerance: below −40 dB and −30 dB (issue 22's bar; `sphonic study absorbing` charts
+/// thickness, grading and angle).
+#[test]
+fn a_ten_cell_layer_reflects_below_40_db() {
+    use sphonic::analysis::absorbing::{LayerCase, layer_reflection};
+    for (angle, bar) in [(0.0, -40.0), (45.0, -30.0)] {
+        let p = layer_reflection(&LayerCase {
+            cells: 10,
+            order: 3.0,
+            reflection: 1e-6,
+            angle,
+        })
+        .unwrap();
+        println!(
+            "10-cell layer at {angle}°: {:.2} dB (asked below {bar} dB)",
+            p.reflection_db
+        );
+        assert!(p.reflection_db < bar, "{:.2} dB", p.reflection_db);
+    }
+    // The measure can tell: a layer too weak to absorb (R0 0.5) reflects about −8 dB.
+    let weak = layer_reflection(&LayerCase {
+        cells: 10,
+        order: 3.0,
+        reflection: 0.5,
+        angle: 0.0,
+    })
+    .unwrap();
+    println!("a weak layer (R0 0.5): {:.2} dB", weak.reflection_db);
+    assert!(weak.reflection_db > -12.0);
+}
+
+/// Reference: the locally reacting wall's plane-wave reflection
+/// R(θ) = (Z cos θ − ρ0 c0)/(Z cos θ + ρ0 c0). Measure: R from a plane pulse (8 cells wide)
+/// on an impedance face (`analysis::absorbing::impedance_reflection`), Z = 2, 5 and 10 ρ0 c0
+/// at 0°, 30° and 60°. Tolerance: |R − R(θ)| ≤ 0.02 (issue 22 asks 2 %).
+#[test]
+fn an_impedance_wall_reflects_as_the_plane_wave_coefficient() {
+    use sphonic::analysis::absorbing::{ImpedanceCase, impedance_reflection};
+    let mut worst: f64 = 0.0;
+    for zeta in [2.0, 5.0, 10.0] {
+        for angle in [0.0, 30.0, 60.0] {
+            let p = impedance_reflection(&ImpedanceCase { zeta, angle }).unwrap();
+            let d = p.measured - p.theory;
+            println!(
+                "Z = {zeta} ρ0c0 at {angle}°: R {:+.4}, plane wave {:+.4}, difference {d:+.4} \
+                 ({} passes)",
+                p.measured, p.theory, p.passes
+            );
+            worst = worst.max(d.abs());
+        }
+    }
+    assert!(worst <= 0.02, "worst difference {worst:.4}");
+}
+
 /// Reference: a piston's plane wave p′ = ρ0 c0 v(t − x/c0) (linear acoustics) before it
 /// reflects. Measure: relative L2 at a probe on the cell centre 0.305 m from a piston moving
 /// as a 1 kHz sine (34 cells per wavelength at 1 cm), from half a period after the front

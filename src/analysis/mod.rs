@@ -3,6 +3,7 @@
 //! Stage 5 of the data flow (after the sinks): everything here reads recorded signals, never
 //! a solver's state.
 
+pub mod absorbing;
 pub mod chart;
 pub mod choose;
 pub mod dispersion;

@@ -9,7 +9,7 @@
 use super::reference::FreeFieldPulse;
 use super::report::RunFile;
 use crate::run::{Outcome, RunOptions, RunSummary};
-use crate::scene::{FdtdSpec, Format, Method, ProbeSpec, Scene, SceneError, SceneFile};
+use crate::scene::{FacesSpec, FdtdSpec, Format, Method, ProbeSpec, Scene, SceneError, SceneFile};
 use crate::sim::probe::to3;
 use crate::sim::{self, Backend, ProbeFrame};
 use crate::sink::Sink;
@@ -66,6 +66,7 @@ pub fn fdtd_twin(file: &SceneFile, spacing: f64) -> Result<SceneFile, String> {
         dt: None,
         domain: sph.domain.clone(),
         piston: sph.piston.clone(),
+        faces: FacesSpec::default(),
     });
     Ok(out)
 }
@@ -128,7 +129,8 @@ pub enum Reference {
 }
 
 impl Reference {
-    /// The analytic reference of a scene, with its domain (for the wall reflections).
+    /// The analytic reference of a scene, with its domain (for the wall reflections; an
+    /// absorbing face counts as none).
     pub fn analytic(scene: &Scene) -> Result<Reference, String> {
         let pulse = FreeFieldPulse::from_scene(scene)?;
         let domain = match (&scene.file.sph, &scene.file.fdtd) {
@@ -136,11 +138,21 @@ impl Reference {
             (_, Some(f)) => &f.domain,
             _ => return Err("no domain".into()),
         };
-        Ok(Reference::Analytic(
-            pulse,
-            to3(&domain.min.coords()),
-            to3(&domain.max.coords()),
-        ))
+        let (mut lo, mut hi) = (to3(&domain.min.coords()), to3(&domain.max.coords()));
+        // An absorbing face sends nothing back: the free field holds past it.
+        if let Some(p) = &scene.fdtd {
+            for face in crate::scene::Face::ALL {
+                if matches!(p.faces[face as usize], crate::scene::FdtdFace::Layer { .. }) {
+                    let a = face.axis();
+                    if face.is_min() {
+                        lo[a] = f64::NEG_INFINITY;
+                    } else {
+                        hi[a] = f64::INFINITY;
+                    }
+                }
+            }
+        }
+        Ok(Reference::Analytic(pulse, lo, hi))
     }
 
     /// The probes of a recorded run.

@@ -123,6 +123,11 @@ pub(crate) fn cmd_check(
             est.assumed_rate,
             singular(est.element_name)
         );
+        if let Some(p) = &scene.fdtd {
+            for line in fdtd_face_lines(&scene, p) {
+                println!("  {line}");
+            }
+        }
         if let Some(params) = scene.sph.as_ref().filter(|p| !p.media.is_empty()) {
             let describe = |m: &sphonic::scene::Medium| {
                 format!(
@@ -175,4 +180,50 @@ pub(crate) fn body_line(scene: &sphonic::scene::Scene, b: &sphonic::scene::BodyS
         }
         Err(e) => format!("body {}: {e}", b.name),
     }
+}
+
+/// What an FDTD scene's open and impedance faces are, what the layers cost and what they
+/// save against a rigid box large enough to keep reflections out for the run.
+fn fdtd_face_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::FdtdParams) -> Vec<String> {
+    use sphonic::scene::{Face, FdtdFace};
+    let rho_c = scene.medium.density * scene.medium.sound_speed;
+    let mut lines = Vec::new();
+    for face in Face::ALL.iter().filter(|f| f.axis() < p.dims) {
+        match p.faces[*face as usize] {
+            FdtdFace::Rigid => {}
+            FdtdFace::Layer {
+                cells,
+                order,
+                sigma_max,
+            } => lines.push(format!(
+                "{}: absorbing layer of {cells} cells ({:.4} m), sigma_max {sigma_max:.4e} 1/s, order {order}",
+                face.name(),
+                cells as f64 * p.spacing
+            )),
+            FdtdFace::Impedance { impedance } => {
+                let zeta = impedance / rho_c;
+                lines.push(format!(
+                    "{}: impedance {impedance:.1} Pa s/m ({zeta:.3} rho0 c0): normal-incidence \
+                     reflection {:.3}, random-incidence absorption {:.3}",
+                    face.name(),
+                    (zeta - 1.0) / (zeta + 1.0),
+                    sphonic::math::paris_absorption(zeta)
+                ));
+            }
+        }
+    }
+    let total = p.cell_count() as f64;
+    let domain: f64 = p.cells.iter().map(|&n| n as f64).product();
+    if total > domain {
+        let rigid = p.rigid_equivalent_cells(scene.duration(), scene.medium.sound_speed);
+        lines.push(format!(
+            "the layers add {:.0} cells ({:.1} % of the grid, each about 2.2 times a domain \
+             cell's work); a rigid box keeping reflections out for the run would need {rigid:.3e} \
+             cells ({:.1} times this grid)",
+            total - domain,
+            100.0 * (total - domain) / total,
+            rigid / total
+        ));
+    }
+    lines
 }

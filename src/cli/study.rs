@@ -182,6 +182,76 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
                 }
             }
         }
+        Study::Absorbing {
+            cells,
+            orders,
+            reflections,
+            angles,
+            zetas,
+            wall_angles,
+            out,
+        } => {
+            use sphonic::analysis::absorbing::{
+                ImpedanceCase, LayerCase, impedance_reflection, layer_reflection, write,
+            };
+            let total = cells.len() * orders.len() * reflections.len() * angles.len()
+                + zetas.len() * wall_angles.len();
+            eprintln!("absorbing study: {total} measurements (FDTD, 2-D)");
+            let mut layers = Vec::new();
+            for &order in &orders {
+                for &reflection in &reflections {
+                    for &angle in &angles {
+                        for &c in &cells {
+                            let case = LayerCase {
+                                cells: c,
+                                order,
+                                reflection,
+                                angle,
+                            };
+                            match layer_reflection(&case) {
+                                Ok(p) => {
+                                    eprintln!(
+                                        "  layer {c:>3} cells, order {order}, R0 {reflection:e}, \
+                                         {angle:>4}°: {:+7.2} dB  ({:.3e} s/step, rigid face \
+                                         {:.3e})",
+                                        p.reflection_db,
+                                        p.seconds_per_step_with_layer,
+                                        p.seconds_per_step_without
+                                    );
+                                    layers.push(p);
+                                }
+                                Err(e) => {
+                                    eprintln!("error: {e}");
+                                    return ExitCode::from(EXIT_USAGE);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            let mut walls = Vec::new();
+            for &zeta in &zetas {
+                for &angle in &wall_angles {
+                    match impedance_reflection(&ImpedanceCase { zeta, angle }) {
+                        Ok(p) => {
+                            eprintln!(
+                                "  wall Z = {zeta} ρ0c0, {angle:>4}°: R = {:+.4} (plane wave \
+                                 {:+.4}, difference {:+.4})",
+                                p.measured,
+                                p.theory,
+                                p.measured - p.theory
+                            );
+                            walls.push(p);
+                        }
+                        Err(e) => {
+                            eprintln!("error: {e}");
+                            return ExitCode::from(EXIT_USAGE);
+                        }
+                    }
+                }
+            }
+            write_outputs(write(&out, &layers, &walls))
+        }
         Study::Dispersion {
             dims,
             ppw,

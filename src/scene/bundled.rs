@@ -33,6 +33,7 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "sph-speaker-room-2d",
     "fdtd-pulse-2d",
     "fdtd-pulse-3d",
+    "fdtd-free-field-2d",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).

@@ -124,11 +124,68 @@ pub struct FdtdParams {
     pub dt: f64,
     /// c0 dt / dx.
     pub courant: f64,
+    /// What each face does, in `Face::ALL` order, resolved from `fdtd.faces` (and the piston).
+    pub faces: [FdtdFace; 6],
+}
+
+/// A face of an FDTD grid as the solver runs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FdtdFace {
+    /// u·n = 0, or the piston's velocity on the piston's face.
+    Rigid,
+    /// A split-field PML of `cells` cells outside the domain, σ(ξ) = sigma_max (ξ/L)^order
+    /// (1/s) at depth ξ of its L = cells Δx, closed by a rigid wall.
+    Layer {
+        cells: usize,
+        order: f64,
+        sigma_max: f64,
+    },
+    /// p = Z u·n with Z in Pa·s/m.
+    Impedance { impedance: f64 },
 }
 
 impl FdtdParams {
+    /// Cells the solver updates: the domain's and its absorbing layers'.
     pub fn cell_count(&self) -> usize {
-        self.cells.iter().product()
+        self.grid().iter().product()
+    }
+
+    /// Cells of the domain's absorbing layers, per axis, at its min and max faces.
+    pub fn layer_cells(&self) -> [[usize; 2]; 3] {
+        std::array::from_fn(|a| {
+            [true, false].map(|min| match self.faces[Face::of(a, min) as usize] {
+                FdtdFace::Layer { cells, .. } if a < self.dims => cells,
+                _ => 0,
+            })
+        })
+    }
+
+    /// Cells a rigid box would need to keep every absorbing face's reflection out of the
+    /// domain for `duration`: each such face moved out by c0 duration / 2 (the domain's cells
+    /// plus the extensions; what the layers save is the difference from `cell_count`).
+    pub fn rigid_equivalent_cells(&self, duration: f64, sound_speed: f64) -> f64 {
+        let reach = (0.5 * sound_speed * duration / self.spacing).ceil();
+        (0..3)
+            .map(|a| {
+                let absorbing = [true, false]
+                    .iter()
+                    .filter(|&&min| {
+                        a < self.dims
+                            && matches!(
+                                self.faces[Face::of(a, min) as usize],
+                                FdtdFace::Layer { .. }
+                            )
+                    })
+                    .count();
+                self.cells[a] as f64 + absorbing as f64 * reach
+            })
+            .product()
+    }
+
+    /// Cells per axis of the whole grid: the domain's plus its layers'.
+    pub fn grid(&self) -> [usize; 3] {
+        let layers = self.layer_cells();
+        std::array::from_fn(|a| self.cells[a] + layers[a][0] + layers[a][1])
     }
 }
 

@@ -7,8 +7,16 @@
 //! the Courant number c0 Δt / Δx = 1/√d, and its phase speed in a direction along an axis
 //! follows sin(ω Δt / 2) = C sin(k Δx / 2) (`numerical_phase_speed`).
 //!
-//! Walls are rigid (u·n = 0); a piston face imposes u·n = v(t) without moving (the linearised
-//! piston). Each step is two memory-bound passes over the grid, rows split across rayon.
+//! Walls are rigid (u·n = 0) unless the scene says otherwise; a piston face imposes
+//! u·n = v(t) without moving (the linearised piston). An impedance face imposes p = Z u·n
+//! (Botteldooren 1995: the face's velocity sees the pressure of its cell half a cell away and
+//! the wall's p_b = Z (u^{n+½} + u^{n−½})/2, which is stable for every Z ≥ 0). An absorbing
+//! face adds a perfectly matched layer outside the domain (Berenger's split field, in the
+//! exponential form k-Wave uses): in the layer along axis a, ∂u_a/∂t + σ_a u_a = −∂_a p′/ρ0
+//! and p′ = Σ_a p′_a with ∂p′_a/∂t + σ_a p′_a = −ρ0 c0² ∂_a u_a, stepped as
+//! u ← e (e u − Δt ∂p′/ρ0), e = exp(−σ Δt/2). Only the layers' cells carry the split parts;
+//! the domain's cells update p′ whole, as without a layer. Each step is two memory-bound
+//! passes over the grid, rows split across rayon.
 
 use super::motion::{Motion, face_velocity};
 use super::probe::to3;
@@ -16,7 +24,7 @@ use super::{
     Divergence, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue, SimError, SimInfo,
     Simulation, StepStats,
 };
-use crate::scene::{ExcitationSpec, Face, Scene};
+use crate::scene::{ExcitationSpec, Face, FdtdFace, Scene};
 use rayon::prelude::*;
 
 /// Largest number of cells a `/field` snapshot holds; bigger grids are thinned evenly.
@@ -38,11 +46,36 @@ pub fn numerical_phase_speed(c: f64, dx: f64, dt: f64, k: f64) -> f64 {
     omega / k
 }
 
+/// How a face of the grid sets its normal velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Wall {
+    /// Rigid, or the piston's velocity (also the outer end of an absorbing layer).
+    Velocity,
+    /// p = Z u·n, Z in Pa·s/m.
+    Impedance(f64),
+}
+
 /// The FDTD solver.
 pub struct Fdtd {
     dims: usize,
-    /// Cells per axis (1 past `dims`).
+    /// Cells per axis of the whole grid, the layers' included (1 past `dims`).
     n: [usize; 3],
+    /// Cells of the absorbing layers per axis at the min and max end (0 where none).
+    layers: [[usize; 2]; 3],
+    /// Each face of the grid per axis, min then max.
+    walls: [[Wall; 2]; 3],
+    /// The layers' velocity factors per axis, indexed by face along that axis:
+    /// exp(−σ Δt/2) for a full step, and for the half step that starts the leapfrog (empty
+    /// where the axis has no layer).
+    decay_u: [Vec<f64>; 3],
+    decay_u_start: [Vec<f64>; 3],
+    /// The layers' pressure factors exp(−σ Δt/2) per axis, indexed by cell along it.
+    decay_p: [Vec<f64>; 3],
+    /// Split pressure p′_a of the layer cells, per row of the grid (rows along x, y fastest):
+    /// `dims` values per cell of `split_columns(row)` (empty where the row has none).
+    split: Vec<Vec<f64>>,
+    /// u^{n−½} on each impedance face per axis, min then max (one value per face cell).
+    u_before: [[Vec<f64>; 2]; 3],
     dx: f64,
     dt: f64,
     density: f64,
@@ -68,12 +101,71 @@ impl Fdtd {
         let params = scene.fdtd.as_ref().expect("validated FDTD scene");
         let spec = scene.file.fdtd.as_ref().expect("validated FDTD scene");
         let dims = params.dims;
-        let n = params.cells;
-        let origin = to3(&spec.domain.min.coords());
+        let n = params.grid();
+        let layers = params.layer_cells();
+        let mut origin = to3(&spec.domain.min.coords());
+        for (a, o) in origin.iter_mut().enumerate().take(dims) {
+            *o -= layers[a][0] as f64 * params.spacing;
+        }
         let medium = scene.medium;
+        let walls = std::array::from_fn(|a| {
+            [true, false].map(|min| match params.faces[Face::of(a, min) as usize] {
+                FdtdFace::Impedance { impedance } if a < dims => Wall::Impedance(impedance),
+                _ => Wall::Velocity,
+            })
+        });
+        let sigma = |a: usize, staggered: bool| -> Vec<f64> {
+            if layers[a] == [0, 0] || a >= dims {
+                return Vec::new();
+            }
+            let count = if staggered { n[a] + 1 } else { n[a] };
+            let shift = if staggered { 0.0 } else { 0.5 };
+            (0..count)
+                .map(|i| {
+                    let x = i as f64 + shift;
+                    let mut s = 0.0;
+                    for (side, min) in [(0, true), (1, false)] {
+                        if let FdtdFace::Layer {
+                            cells,
+                            order,
+                            sigma_max,
+                        } = params.faces[Face::of(a, min) as usize]
+                        {
+                            let depth = if min {
+                                layers[a][side] as f64 - x
+                            } else {
+                                x - (n[a] - layers[a][side]) as f64
+                            };
+                            if depth > 0.0 {
+                                s += sigma_max * (depth / cells as f64).powf(order);
+                            }
+                        }
+                    }
+                    s
+                })
+                .collect()
+        };
+        let decay = |sig: &[f64], tau: f64| -> Vec<f64> {
+            sig.iter().map(|s| (-0.5 * s * tau).exp()).collect()
+        };
+        let sigma_u: [Vec<f64>; 3] = std::array::from_fn(|a| sigma(a, true));
+        let sigma_p: [Vec<f64>; 3] = std::array::from_fn(|a| sigma(a, false));
+        let rows = n[1] * n[2];
         let mut solver = Fdtd {
             dims,
             n,
+            layers,
+            walls,
+            decay_u: std::array::from_fn(|a| decay(&sigma_u[a], params.dt)),
+            decay_u_start: std::array::from_fn(|a| decay(&sigma_u[a], 0.5 * params.dt)),
+            decay_p: std::array::from_fn(|a| decay(&sigma_p[a], params.dt)),
+            split: Vec::new(),
+            u_before: std::array::from_fn(|a| {
+                [0, 1].map(|side| match walls[a][side] {
+                    Wall::Impedance(_) => vec![0.0; boundary_cells(n, a)],
+                    Wall::Velocity => Vec::new(),
+                })
+            }),
             dx: params.spacing,
             dt: params.dt,
             density: medium.density,
@@ -106,9 +198,27 @@ impl Fdtd {
         for e in &scene.file.excitation {
             solver.excite(e);
         }
+        // The layers' cells start with p′ shared equally among its split parts.
+        solver.split = (0..rows)
+            .map(|r| {
+                let cols = solver.split_columns(r);
+                let row = &solver.p[r * n[0]..][..n[0]];
+                let mut parts = Vec::new();
+                for i in cols {
+                    parts.extend(std::iter::repeat_n(row[i] / dims as f64, dims));
+                }
+                parts
+            })
+            .collect();
         // Leapfrog start: u at t = Δt/2 from u(0) and p′(0), second order.
         solver.kick(0.5 * solver.dt, 0.5 * solver.dt);
         solver
+    }
+
+    /// The cells of grid row `r` (x fastest; r = k n1 + j) inside an absorbing layer: all of
+    /// them where j or k lies in a layer of y or z, else those in the layers of x.
+    fn split_columns(&self, r: usize) -> impl Iterator<Item = usize> + use<> {
+        split_columns(self.n, self.layers, r)
     }
 
     /// Adds an initial field: pressure at cell centres, velocity at face centres.
@@ -154,7 +264,47 @@ impl Fdtd {
                     }
                 }
             }
-            // Validation admits only the two pulses.
+            ExcitationSpec::PlanePulse {
+                center,
+                direction,
+                amplitude,
+                width,
+            } => {
+                let c = to3(&center.coords());
+                let norm = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let dir: [f64; 3] =
+                    std::array::from_fn(|d| direction.get(d).map_or(0.0, |v| v / norm));
+                let (a, w) = (*amplitude, *width);
+                let along =
+                    |x: [f64; 3]| (0..self.dims).map(|d| (x[d] - c[d]) * dir[d]).sum::<f64>();
+                let n = self.n;
+                for k in 0..n[2] {
+                    for j in 0..n[1] {
+                        for i in 0..n[0] {
+                            let x = self.cell_center([i, j, k]);
+                            self.p[(k * n[1] + j) * n[0] + i] +=
+                                a * (-(along(x) / w).powi(2)).exp();
+                        }
+                    }
+                }
+                // The velocity of the same wave at the faces (at t = 0; the start's half
+                // kick brings it to Δt/2).
+                let impedance = self.density * self.sound_speed;
+                for ax in 0..self.dims {
+                    let m = face_dims(self.n, ax);
+                    for k in 0..m[2] {
+                        for j in 0..m[1] {
+                            for i in 0..m[0] {
+                                let mut x = self.cell_center([i, j, k]);
+                                x[ax] -= 0.5 * self.dx;
+                                let p = a * (-(along(x) / w).powi(2)).exp();
+                                self.u[ax][(k * m[1] + j) * m[0] + i] += p * dir[ax] / impedance;
+                            }
+                        }
+                    }
+                }
+            }
+            // Validation admits only the three pulses.
             _ => {}
         }
     }
@@ -178,37 +328,60 @@ impl Fdtd {
         face_velocity(self.piston.as_ref(), Face::of(axis, min), t)
     }
 
-    /// u ← u − τ ∇p′ / ρ0 on interior faces; wall faces take their velocity at `t_wall`.
+    /// u ← u − τ ∇p′ / ρ0 on interior faces (u ← e (e u − τ ∇p′ / ρ0) in a layer); velocity
+    /// walls take their velocity at `t_wall`, impedance walls their update from p′.
     fn kick(&mut self, tau: f64, t_wall: f64) {
         let n = self.n;
         let f = tau / (self.density * self.dx);
         let p = &self.p;
         let rows_min = MIN_ROWS_PER_TASK;
+        let start = tau < self.dt;
+        let walls: [[Option<f64>; 2]; 3] = std::array::from_fn(|a| {
+            [0, 1].map(|side| match self.walls[a][side] {
+                Wall::Velocity => Some(self.wall_velocity(a, side == 0, t_wall)),
+                Wall::Impedance(_) => None,
+            })
+        });
+        let wall = |a: usize, side: usize| walls[a][side];
+        let decay = if start {
+            &self.decay_u_start
+        } else {
+            &self.decay_u
+        };
         // x faces: rows of n0 + 1 along x.
         if self.dims >= 1 {
-            let (lo, hi) = (
-                self.wall_velocity(0, true, t_wall),
-                self.wall_velocity(0, false, t_wall),
-            );
+            let (lo, hi) = (wall(0, 0), wall(0, 1));
+            let e = &decay[0];
+            let lx = self.layers[0];
             self.u[0]
                 .par_chunks_mut(n[0] + 1)
                 .with_min_len(rows_min)
                 .enumerate()
                 .for_each(|(r, ux)| {
                     let pr = &p[r * n[0]..(r + 1) * n[0]];
-                    for i in 1..n[0] {
+                    // Faces inside a layer (σ > 0) decay; the domain's between them do not.
+                    let (a, b) = (lx[0].max(1), n[0] - lx[1]);
+                    for i in 1..a {
+                        ux[i] = e[i] * (e[i] * ux[i] - f * (pr[i] - pr[i - 1]));
+                    }
+                    for i in a..=b.min(n[0] - 1) {
                         ux[i] -= f * (pr[i] - pr[i - 1]);
                     }
-                    ux[0] = lo;
-                    ux[n[0]] = hi;
+                    for i in b + 1..n[0] {
+                        ux[i] = e[i] * (e[i] * ux[i] - f * (pr[i] - pr[i - 1]));
+                    }
+                    if let Some(v) = lo {
+                        ux[0] = v;
+                    }
+                    if let Some(v) = hi {
+                        ux[n[0]] = v;
+                    }
                 });
         }
         // y faces: rows of n0 along x, n1 + 1 of them per z slab.
         if self.dims >= 2 {
-            let (lo, hi) = (
-                self.wall_velocity(1, true, t_wall),
-                self.wall_velocity(1, false, t_wall),
-            );
+            let (lo, hi) = (wall(1, 0), wall(1, 1));
+            let e = &decay[1];
             self.u[1]
                 .par_chunks_mut(n[0])
                 .with_min_len(rows_min)
@@ -216,22 +389,31 @@ impl Fdtd {
                 .for_each(|(r, uy)| {
                     let (k, j) = (r / (n[1] + 1), r % (n[1] + 1));
                     if j == 0 || j == n[1] {
-                        uy.fill(if j == 0 { lo } else { hi });
+                        if let Some(v) = if j == 0 { lo } else { hi } {
+                            uy.fill(v);
+                        }
                         return;
                     }
                     let a = &p[(k * n[1] + j) * n[0]..][..n[0]];
                     let b = &p[(k * n[1] + j - 1) * n[0]..][..n[0]];
-                    for i in 0..n[0] {
-                        uy[i] -= f * (a[i] - b[i]);
+                    match e.get(j).filter(|&&e| e != 1.0) {
+                        None => {
+                            for i in 0..n[0] {
+                                uy[i] -= f * (a[i] - b[i]);
+                            }
+                        }
+                        Some(&e) => {
+                            for i in 0..n[0] {
+                                uy[i] = e * (e * uy[i] - f * (a[i] - b[i]));
+                            }
+                        }
                     }
                 });
         }
         // z faces: rows of n0, n1 per slab, n2 + 1 slabs.
         if self.dims >= 3 {
-            let (lo, hi) = (
-                self.wall_velocity(2, true, t_wall),
-                self.wall_velocity(2, false, t_wall),
-            );
+            let (lo, hi) = (wall(2, 0), wall(2, 1));
+            let e = &decay[2];
             let slab = n[0] * n[1];
             self.u[2]
                 .par_chunks_mut(n[0])
@@ -240,47 +422,127 @@ impl Fdtd {
                 .for_each(|(r, uz)| {
                     let (k, j) = (r / n[1], r % n[1]);
                     if k == 0 || k == n[2] {
-                        uz.fill(if k == 0 { lo } else { hi });
+                        if let Some(v) = if k == 0 { lo } else { hi } {
+                            uz.fill(v);
+                        }
                         return;
                     }
                     let a = &p[k * slab + j * n[0]..][..n[0]];
                     let b = &p[(k - 1) * slab + j * n[0]..][..n[0]];
-                    for i in 0..n[0] {
-                        uz[i] -= f * (a[i] - b[i]);
+                    match e.get(k).filter(|&&e| e != 1.0) {
+                        None => {
+                            for i in 0..n[0] {
+                                uz[i] -= f * (a[i] - b[i]);
+                            }
+                        }
+                        Some(&e) => {
+                            for i in 0..n[0] {
+                                uz[i] = e * (e * uz[i] - f * (a[i] - b[i]));
+                            }
+                        }
                     }
                 });
         }
+        self.kick_impedance_walls(tau);
     }
 
-    /// p′ ← p′ − τ ρ0 c0² ∇·u; returns the largest |p′| after the update.
+    /// The impedance faces' velocities over τ: with ζ = Z τ / (ρ0 Δx) and the cell's p′ half a
+    /// cell inside, u⁺ (1 + ζ) = u⁻ (1 − ζ) ± 2 τ p′ / (ρ0 Δx) (+ on a max face, where u·n = u).
+    fn kick_impedance_walls(&mut self, tau: f64) {
+        let n = self.n;
+        for a in 0..self.dims {
+            for side in 0..2 {
+                let Wall::Impedance(z) = self.walls[a][side] else {
+                    continue;
+                };
+                let zeta = z * tau / (self.density * self.dx);
+                let g = 2.0 * tau / (self.density * self.dx);
+                let sign = if side == 0 { -1.0 } else { 1.0 };
+                let m = face_dims(n, a);
+                let (o1, o2) = other_axes(a);
+                let mut slot = 0;
+                for i2 in 0..n[o2] {
+                    for i1 in 0..n[o1] {
+                        let mut idx = [0usize; 3];
+                        idx[o1] = i1;
+                        idx[o2] = i2;
+                        idx[a] = if side == 0 { 0 } else { n[a] - 1 };
+                        let p_in = self.p_at(idx);
+                        idx[a] = if side == 0 { 0 } else { n[a] };
+                        let at = (idx[2] * m[1] + idx[1]) * m[0] + idx[0];
+                        let old = self.u[a][at];
+                        self.u_before[a][side][slot] = old;
+                        self.u[a][at] = ((1.0 - zeta) * old + sign * g * p_in) / (1.0 + zeta);
+                        slot += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// p′ ← p′ − τ ρ0 c0² ∇·u (split in the layers' cells); returns the largest |p′| after.
     fn compress(&mut self, tau: f64) -> f64 {
         let n = self.n;
         let dims = self.dims;
+        let layers = self.layers;
         let f = tau * self.density * self.sound_speed * self.sound_speed / self.dx;
         let [ux, uy, uz] = &self.u;
+        let decay = &self.decay_p;
         self.p
             .par_chunks_mut(n[0])
+            .zip(self.split.par_iter_mut())
             .with_min_len(MIN_ROWS_PER_TASK)
             .enumerate()
-            .map(|(r, pr)| {
+            .map(|(r, (pr, parts))| {
                 let (k, j) = (r / n[1], r % n[1]);
+                let slab = n[0] * n[1];
                 let x = &ux[r * (n[0] + 1)..][..n[0] + 1];
+                let y = (dims >= 2).then(|| {
+                    (
+                        &uy[(k * (n[1] + 1) + j) * n[0]..][..n[0]],
+                        &uy[(k * (n[1] + 1) + j + 1) * n[0]..][..n[0]],
+                    )
+                });
+                let z = (dims >= 3).then(|| {
+                    (
+                        &uz[k * slab + j * n[0]..][..n[0]],
+                        &uz[(k + 1) * slab + j * n[0]..][..n[0]],
+                    )
+                });
                 for i in 0..n[0] {
                     pr[i] -= f * (x[i + 1] - x[i]);
                 }
-                if dims >= 2 {
-                    let lo = &uy[(k * (n[1] + 1) + j) * n[0]..][..n[0]];
-                    let hi = &uy[(k * (n[1] + 1) + j + 1) * n[0]..][..n[0]];
+                if let Some((lo, hi)) = y {
                     for i in 0..n[0] {
                         pr[i] -= f * (hi[i] - lo[i]);
                     }
                 }
-                if dims >= 3 {
-                    let slab = n[0] * n[1];
-                    let lo = &uz[k * slab + j * n[0]..][..n[0]];
-                    let hi = &uz[(k + 1) * slab + j * n[0]..][..n[0]];
+                if let Some((lo, hi)) = z {
                     for i in 0..n[0] {
                         pr[i] -= f * (hi[i] - lo[i]);
+                    }
+                }
+                if !parts.is_empty() {
+                    // The layers' cells: each split part decays with its own axis' σ, and p′
+                    // is their sum.
+                    let cols = split_columns(n, layers, r);
+                    for (c, i) in cols.enumerate() {
+                        let part = &mut parts[c * dims..][..dims];
+                        let mut div = [x[i + 1] - x[i], 0.0, 0.0];
+                        if let Some((lo, hi)) = y {
+                            div[1] = hi[i] - lo[i];
+                        }
+                        if let Some((lo, hi)) = z {
+                            div[2] = hi[i] - lo[i];
+                        }
+                        let at = [i, j, k];
+                        let mut sum = 0.0;
+                        for a in 0..dims {
+                            let e = decay[a].get(at[a]).copied().unwrap_or(1.0);
+                            part[a] = e * (e * part[a] - f * div[a]);
+                            sum += part[a];
+                        }
+                        pr[i] = sum;
                     }
                 }
                 // NaN compares false: fold it in as infinity so it is never missed.
@@ -331,7 +593,17 @@ impl Fdtd {
         let m = face_dims(self.n, a);
         let i = idx[a];
         if i == 0 || i == self.n[a] {
-            return self.wall_velocity(a, i == 0, self.time);
+            let side = usize::from(i != 0);
+            return match self.walls[a][side] {
+                Wall::Velocity => self.wall_velocity(a, i == 0, self.time),
+                // The trapezoid the wall's update is built on: u^n = (u^{n+½} + u^{n−½})/2.
+                Wall::Impedance(_) => {
+                    let (o1, o2) = other_axes(a);
+                    let slot = idx[o2] * self.n[o1] + idx[o1];
+                    let now = self.u[a][(idx[2] * m[1] + idx[1]) * m[0] + idx[0]];
+                    0.5 * (now + self.u_before[a][side][slot])
+                }
+            };
         }
         let u = self.u[a][(idx[2] * m[1] + idx[1]) * m[0] + idx[0]];
         let mut below = idx;
@@ -409,6 +681,37 @@ impl Fdtd {
     fn cell_volume(&self) -> f64 {
         self.dx.powi(self.dims as i32)
     }
+}
+
+/// The two axes other than `a`, in order.
+fn other_axes(a: usize) -> (usize, usize) {
+    match a {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    }
+}
+
+/// Face cells of one boundary face normal to axis `a` of a grid of `n` cells.
+fn boundary_cells(n: [usize; 3], a: usize) -> usize {
+    let (o1, o2) = other_axes(a);
+    n[o1] * n[o2]
+}
+
+/// The cells of grid row `r` (r = k n1 + j) inside an absorbing layer (`layers` cells at the
+/// min and max end of each axis): all of them where j or k lies in a layer of y or z, else
+/// those in the layers of x.
+fn split_columns(
+    n: [usize; 3],
+    layers: [[usize; 2]; 3],
+    r: usize,
+) -> std::iter::Chain<std::ops::Range<usize>, std::ops::Range<usize>> {
+    let (k, j) = (r / n[1], r % n[1]);
+    let in_layer = |i: usize, a: usize| i < layers[a][0] || i >= n[a] - layers[a][1];
+    if in_layer(j, 1) || in_layer(k, 2) {
+        return (0..n[0]).chain(n[0]..n[0]);
+    }
+    (0..layers[0][0]).chain(n[0] - layers[0][1]..n[0])
 }
 
 /// Face counts per axis of the velocity component along axis `a`.
@@ -532,18 +835,20 @@ impl Simulation for Fdtd {
         frame.positions.clear();
         frame.pressure.clear();
         frame.velocity.clear();
-        let total = self.p.len();
+        // The domain's cells, not its absorbing layers'.
+        let range: [std::ops::Range<usize>; 3] =
+            std::array::from_fn(|a| self.layers[a][0]..self.n[a] - self.layers[a][1]);
+        let total: usize = range.iter().map(|r| r.len()).product();
         let stride = if total <= MAX_SNAPSHOT_CELLS {
             1
         } else {
             ((total as f64 / MAX_SNAPSHOT_CELLS as f64).powf(1.0 / self.dims as f64)).ceil()
                 as usize
         };
-        let n = self.n;
         let step_of = |d: usize| if d < self.dims { stride } else { 1 };
-        for k in (0..n[2]).step_by(step_of(2)) {
-            for j in (0..n[1]).step_by(step_of(1)) {
-                for i in (0..n[0]).step_by(step_of(0)) {
+        for k in range[2].clone().step_by(step_of(2)) {
+            for j in range[1].clone().step_by(step_of(1)) {
+                for i in range[0].clone().step_by(step_of(0)) {
                     let idx = [i, j, k];
                     let x = self.cell_center(idx);
                     frame.positions.push(x.map(|v| v as f32));
@@ -570,13 +875,16 @@ mod tests {
     use crate::scene::{Format, Scene};
 
     fn tube(cells: usize, courant: f64) -> Scene {
-        let text = format!(
+        Scene::parse(&tube_text(cells, courant), Format::Toml).unwrap()
+    }
+
+    fn tube_text(cells: usize, courant: f64) -> String {
+        format!(
             "version = 1\nmethod = \"fdtd\"\nduration = 0.01\n[fdtd]\ndims = 1\nspacing = {}\n\
              courant = {courant}\ndomain = {{ min = [0.0], max = [1.0] }}\n[[probes]]\n\
              name = \"a\"\nat = 0.3\n",
             1.0 / cells as f64
-        );
-        Scene::parse(&text, Format::Toml).unwrap()
+        )
     }
 
     /// Reference: the scheme's dispersion relation sin(ωΔt/2) = C sin(kΔx/2) (and, to show
@@ -640,6 +948,56 @@ mod tests {
         let drift = (s.health().total_energy() - e0).abs() / e0;
         println!("energy drift over 4000 steps: {drift:.3e}");
         assert!(drift < 1e-3, "drift {drift:.3e}");
+    }
+
+    /// Reference: an open tube keeps nothing (the continuum layer's round trip is R0 = 1e-6,
+    /// −120 dB in energy). Measure: the energy left, domain and layers, after a pulse has had
+    /// twice the time to leave a 1 m tube with 10-cell layers at both ends, against the energy
+    /// at the start; and the rigid tube's, which keeps it all. Tolerance: below 1e-8.
+    #[test]
+    fn an_open_tube_lets_its_pulse_out() {
+        let text = tube_text(200, 0.5);
+        let open = Scene::parse(
+            &text.replace(
+                "domain = { min = [0.0], max = [1.0] }",
+                "domain = { min = [0.0], max = [1.0] }\nfaces.default = { kind = \"absorbing\", \
+                 thickness = 0.05 }",
+            ),
+            Format::Toml,
+        )
+        .unwrap();
+        let mut s = Fdtd::new(&open);
+        assert_eq!(s.p.len(), 220);
+        let start = |s: &mut Fdtd| {
+            for i in 0..s.p.len() {
+                let x = s.cell_center([i, 0, 0])[0];
+                s.p[i] = (-((x - 0.4) / 0.05).powi(2)).exp();
+            }
+            let dims = s.dims;
+            for (r, parts) in s.split.iter_mut().enumerate() {
+                for (c, i) in split_columns(s.n, s.layers, r).enumerate() {
+                    parts[c * dims] = s.p[i];
+                }
+            }
+            s.u[0].fill(0.0);
+            s.kick(0.5 * s.dt, 0.5 * s.dt);
+            s.health().total_energy()
+        };
+        let e0 = start(&mut s);
+        let steps = (2.0 * 1.0 / s.sound_speed / s.dt) as usize;
+        for _ in 0..steps {
+            s.step().unwrap();
+        }
+        let left = s.health().total_energy() / e0;
+        let mut rigid = Fdtd::new(&tube(200, 0.5));
+        let r0 = start(&mut rigid);
+        for _ in 0..steps {
+            rigid.step().unwrap();
+        }
+        let kept = rigid.health().total_energy() / r0;
+        println!("energy left after {steps} steps: open {left:.3e}, rigid {kept:.6}");
+        assert!(left < 1e-8, "{left:.3e}");
+        assert!((kept - 1.0).abs() < 1e-3);
     }
 
     /// Reference: the stability limit C ≤ 1/√d. Measure: a 1-D run at C = 1.05 reports a

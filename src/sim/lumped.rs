@@ -204,8 +204,9 @@ impl LumpedModel {
                         *p += table_value(xs, ps, (j as f64 + 0.5) * dx);
                     }
                 }
-                // Validation keeps SPH excitations out of lumped scenes.
+                // Validation keeps SPH and FDTD excitations out of lumped scenes.
                 ExcitationSpec::RadialPulse { .. }
+                | ExcitationSpec::PlanePulse { .. }
                 | ExcitationSpec::PressurePulse { .. }
                 | ExcitationSpec::TemperatureGradient { .. }
                 | ExcitationSpec::Region { .. } => {}

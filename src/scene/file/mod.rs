@@ -360,12 +360,25 @@ pub enum ExcitationSpec {
         /// Width w, m.
         width: f64,
     },
+    /// FDTD: a plane pulse p' = A exp(−((x − c)·n)²/w²) travelling one way along the unit
+    /// vector n, its velocity u = p' n / (ρ0 c0) (the plane wave's impedance relation).
+    PlanePulse {
+        /// A point of the pulse's plane at t = 0 (it need not lie in the domain).
+        center: Point,
+        /// Direction of travel n, one component per dimension (normalised on use).
+        direction: Vec<f64>,
+        /// Peak acoustic pressure A, Pa.
+        amplitude: f64,
+        /// Width w, m.
+        width: f64,
+    },
 }
 
 /// Linear acoustics by finite differences in time and space (Yee's staggered grid): pressure
 /// at cell centres, each velocity component on the cell faces normal to it, leapfrog in time.
-/// The domain's faces are rigid walls; a piston face is a prescribed normal velocity (the
-/// linearised piston: the face does not move). Excitations: `radial-pulse`, `pressure-pulse`.
+/// The domain's faces are rigid walls unless `faces` says otherwise (an absorbing layer or an
+/// impedance); a piston face is a prescribed normal velocity (the linearised piston: the face
+/// does not move). Excitations: `radial-pulse`, `pressure-pulse`, `plane-pulse`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[schemars(deny_unknown_fields)]
 pub struct FdtdSpec {
@@ -384,10 +397,102 @@ pub struct FdtdSpec {
     /// A face of the domain with a prescribed normal velocity.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub piston: Option<PistonSpec>,
+    /// What each face does to sound reaching it: rigid (the default), absorbing (open space)
+    /// or an impedance (a real wall).
+    #[serde(default, skip_serializing_if = "FacesSpec::is_default")]
+    pub faces: FacesSpec,
 }
 
 fn default_fdtd_courant() -> f64 {
     0.5
+}
+
+/// The condition of each face of a domain; `default` for the faces not named.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+#[schemars(deny_unknown_fields)]
+pub struct FacesSpec {
+    #[serde(default)]
+    pub default: FaceSpec,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_min: Option<FaceSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_max: Option<FaceSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_min: Option<FaceSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_max: Option<FaceSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_min: Option<FaceSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub z_max: Option<FaceSpec>,
+}
+
+impl FacesSpec {
+    pub fn is_default(&self) -> bool {
+        *self == FacesSpec::default()
+    }
+
+    /// The condition of `face`, and whether the scene named it (else it is `default`'s).
+    pub fn of(&self, face: Face) -> (&FaceSpec, bool) {
+        let named = match face {
+            Face::XMin => &self.x_min,
+            Face::XMax => &self.x_max,
+            Face::YMin => &self.y_min,
+            Face::YMax => &self.y_max,
+            Face::ZMin => &self.z_min,
+            Face::ZMax => &self.z_max,
+        };
+        match named {
+            Some(f) => (f, true),
+            None => (&self.default, false),
+        }
+    }
+}
+
+/// What a face does to sound reaching it.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum FaceSpec {
+    /// u·n = 0: everything is reflected.
+    #[default]
+    Rigid,
+    /// Open space: a perfectly matched layer (Berenger's split field) outside the domain,
+    /// `thickness` deep, ending in a rigid wall. Its damping grows as σ(ξ) = σmax (ξ/L)^order
+    /// with the depth ξ, σmax = (order + 1) c0 ln(1/reflection) / (2 L), so that a wave
+    /// crossing the layer and back at normal incidence comes out `reflection` times as strong
+    /// (in the continuum; the grid adds its own, measured in `sphonic study absorbing`).
+    Absorbing {
+        /// Depth L of the layer, m, rounded up to whole cells. On the defaults, 10 cells
+        /// reflect −91 dB at normal incidence, −95 dB at 45° and −80 dB at 60°, 5 cells −65,
+        /// −70 and −61 dB (relative to a rigid wall: a 2-D broadband pulse, `sphonic study
+        /// absorbing`).
+        thickness: f64,
+        /// Grading exponent of σ, 1 to 4.
+        #[serde(default = "default_layer_order")]
+        order: f64,
+        /// The layer's round-trip reflection at normal incidence in the continuum, 0 < R0 < 1.
+        #[serde(default = "default_layer_reflection")]
+        reflection: f64,
+    },
+    /// A locally reacting wall: p = Z u·n, Z real. Give `impedance` (Z, Pa·s/m) or
+    /// `absorption` (the random-incidence absorption coefficient α of room acoustics, from
+    /// which Z is solved by Paris' formula, taking the root Z > 1.56 ρ0 c0); a plane wave at
+    /// incidence θ is reflected by R = (Z cos θ − ρ0 c0) / (Z cos θ + ρ0 c0).
+    Impedance {
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        impedance: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        absorption: Option<f64>,
+    },
+}
+
+fn default_layer_order() -> f64 {
+    3.0
+}
+
+fn default_layer_reflection() -> f64 {
+    1e-6
 }
 
 /// A solid box of boundary particles inside the domain.

@@ -90,6 +90,35 @@ pub(super) fn check_pulse(
             }
             c.positive(&format!("{path}.width"), *width, "m");
         }
+        ExcitationSpec::PlanePulse {
+            center,
+            direction,
+            amplitude,
+            width,
+        } => {
+            // Any point of the sheet: it need not lie in the domain.
+            let dims = region.min.len();
+            let coords = center.coords();
+            if coords.len() != dims || !coords.iter().all(|v| v.is_finite()) {
+                c.err(
+                    format!("{path}.center"),
+                    format!("give {dims} finite coordinates (a point of the pulse's plane)"),
+                );
+            }
+            let dpath = format!("{path}.direction");
+            if direction.len() != dims {
+                c.err(
+                    &dpath,
+                    format!("give {dims} components, got {}", direction.len()),
+                );
+            } else if !direction.iter().all(|v| v.is_finite())
+                || direction.iter().map(|v| v * v).sum::<f64>() == 0.0
+            {
+                c.err(&dpath, "must be a finite, non-zero vector");
+            }
+            c.finite(&format!("{path}.amplitude"), *amplitude);
+            c.positive(&format!("{path}.width"), *width, "m");
+        }
         _ => {}
     }
 }

@@ -37,23 +37,34 @@ pub(super) fn check_fdtd(
         for (i, e) in file.excitation.iter().enumerate() {
             let path = format!("excitation[{i}]");
             match e {
-                ExcitationSpec::RadialPulse { .. } | ExcitationSpec::PressurePulse { .. } => {
-                    check_pulse(c, &path, e, &region, medium)
-                }
+                ExcitationSpec::RadialPulse { .. }
+                | ExcitationSpec::PressurePulse { .. }
+                | ExcitationSpec::PlanePulse { .. } => check_pulse(c, &path, e, &region, medium),
                 _ => c.err(
                     format!("{path}.kind"),
-                    "FDTD (linear acoustics) takes radial-pulse and pressure-pulse excitations",
+                    "FDTD (linear acoustics) takes radial-pulse, pressure-pulse and plane-pulse \
+                     excitations",
                 ),
             }
         }
     }
+    let faces = check_faces(c, spec, medium);
     if c.errors.len() > before || cells.len() != dims {
         return None;
     }
     let medium = medium?;
+    let faces = faces?;
     let mut all = [1usize; 3];
     all[..dims].copy_from_slice(&cells);
-    let count: f64 = all.iter().map(|&n| n as f64).product();
+    let mut grid = all;
+    for (a, n) in grid.iter_mut().enumerate() {
+        for min in [true, false] {
+            if let FdtdFace::Layer { cells, .. } = faces[Face::of(a, min) as usize] {
+                *n += cells;
+            }
+        }
+    }
+    let count: f64 = grid.iter().map(|&n| n as f64).product();
     if count > MAX_CELLS {
         c.err(
             "fdtd.spacing",
@@ -90,5 +101,131 @@ pub(super) fn check_fdtd(
         cells: all,
         dt,
         courant,
+        faces,
     })
+}
+
+/// `fdtd.faces` resolved per face (faces past `dims` stay rigid). None where one is invalid
+/// or the medium is.
+fn check_faces(c: &mut Checker, spec: &FdtdSpec, medium: Option<&Medium>) -> Option<[FdtdFace; 6]> {
+    let dims = spec.dims;
+    let before = c.errors.len();
+    let mut faces = [FdtdFace::Rigid; 6];
+    for face in Face::ALL {
+        let (condition, named) = spec.faces.of(face);
+        let path = if named {
+            format!("fdtd.faces.{}", face.name())
+        } else {
+            "fdtd.faces.default".to_string()
+        };
+        if face.axis() >= dims {
+            if named {
+                c.err(
+                    &path,
+                    format!("a {dims}-D domain has no {} face", face.name()),
+                );
+            }
+            continue;
+        }
+        let piston = spec.piston.as_ref().is_some_and(|p| p.face == face);
+        if piston && *condition != FaceSpec::Rigid {
+            if named {
+                c.err(
+                    &path,
+                    format!(
+                        "{} is the piston's face: its velocity is prescribed",
+                        face.name()
+                    ),
+                );
+            }
+            // An unnamed face takes the default, but the piston's keeps its velocity.
+            continue;
+        }
+        faces[face as usize] = match condition {
+            FaceSpec::Rigid => FdtdFace::Rigid,
+            FaceSpec::Absorbing {
+                thickness,
+                order,
+                reflection,
+            } => {
+                let ok_thickness = c.positive(&format!("{path}.thickness"), *thickness, "m");
+                if !(order.is_finite() && (1.0..=4.0).contains(order)) {
+                    c.err(
+                        format!("{path}.order"),
+                        format!("must lie in [1, 4], got {order}"),
+                    );
+                }
+                if !(reflection.is_finite() && *reflection > 0.0 && *reflection < 1.0) {
+                    c.err(
+                        format!("{path}.reflection"),
+                        format!("must lie in (0, 1), got {reflection}"),
+                    );
+                }
+                if !(ok_thickness && spec.spacing.is_finite() && spec.spacing > 0.0) {
+                    continue;
+                }
+                let cells = (thickness / spec.spacing - 1e-9).ceil().max(1.0);
+                if cells > 1e4 {
+                    c.err(
+                        format!("{path}.thickness"),
+                        format!("{cells:.0} cells deep; a layer of 10 to 40 cells absorbs"),
+                    );
+                    continue;
+                }
+                let cells = cells as usize;
+                if cells < 4 {
+                    c.warnings.push(format!(
+                        "{path}: a layer of {cells} cell(s) reflects strongly on the grid \
+                         (`sphonic study absorbing` measures it); give at least 8 cells \
+                         ({} m)",
+                        8.0 * spec.spacing
+                    ));
+                }
+                let Some(m) = medium else { continue };
+                let depth = cells as f64 * spec.spacing;
+                FdtdFace::Layer {
+                    cells,
+                    order: *order,
+                    sigma_max: (order + 1.0) * m.sound_speed * (1.0 / reflection).ln()
+                        / (2.0 * depth),
+                }
+            }
+            FaceSpec::Impedance {
+                impedance,
+                absorption,
+            } => match (impedance, absorption) {
+                (Some(z), None) => {
+                    if !c.positive(&format!("{path}.impedance"), *z, "Pa·s/m") {
+                        continue;
+                    }
+                    FdtdFace::Impedance { impedance: *z }
+                }
+                (None, Some(alpha)) => {
+                    let Some(zeta) = crate::math::zeta_for_absorption(*alpha) else {
+                        c.err(
+                            format!("{path}.absorption"),
+                            format!(
+                                "must lie in (0, {:.4}] (the most a locally reacting wall of \
+                                 real impedance absorbs at random incidence), got {alpha}",
+                                crate::math::paris_absorption(crate::math::PARIS_PEAK_ZETA)
+                            ),
+                        );
+                        continue;
+                    };
+                    let Some(m) = medium else { continue };
+                    FdtdFace::Impedance {
+                        impedance: zeta * m.density * m.sound_speed,
+                    }
+                }
+                _ => {
+                    c.err(
+                        &path,
+                        "give one of impedance (Pa·s/m) or absorption (0 < α < 0.95)",
+                    );
+                    continue;
+                }
+            },
+        };
+    }
+    (c.errors.len() == before && medium.is_some()).then_some(faces)
 }

@@ -14,7 +14,7 @@ use sph::{check_sph, resolve_integrator, resolve_loud_defaults};
 
 use super::error::FieldError;
 use super::file::*;
-use super::{EosKind, FdtdParams, LumpedParams, Medium, Scene, SphParams};
+use super::{EosKind, FdtdFace, FdtdParams, LumpedParams, Medium, Scene, SphParams};
 use crate::geometry::Shape;
 use crate::math::ideal_gas_sound_speed;
 
@@ -554,6 +554,12 @@ fn check_excitations(c: &mut Checker, file: &SceneFile, tube: &TubeSpec, medium:
                 c.err(
                     format!("{path}.kind"),
                     "this excitation belongs to method \"sph\"",
+                );
+            }
+            ExcitationSpec::PlanePulse { .. } => {
+                c.err(
+                    format!("{path}.kind"),
+                    "this excitation belongs to method \"fdtd\"",
                 );
             }
             ExcitationSpec::Solitary {

@@ -645,6 +645,10 @@ pub(super) fn check_sph(
                     );
                 }
             }
+            ExcitationSpec::PlanePulse { .. } => c.err(
+                format!("{path}.kind"),
+                "this excitation belongs to method \"fdtd\"",
+            ),
             _ => c.err(
                 format!("{path}.kind"),
                 "this excitation belongs to method \"lumped\" (a tube)",

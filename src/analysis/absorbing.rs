@@ -1,0 +1,367 @@
+//! How much FDTD's open and impedance faces reflect (`sphonic study absorbing`).
+//!
+//! Two measurements, each against a reference with no face to reflect from in the window:
+//! - An absorbing layer (PML): a broadband pressure pulse 20 cells from the face, a probe 20
+//!   cells from it too, placed so that the face's reflection reaches the probe at incidence θ.
+//!   The reflection is max |p′_layer − p′_far| over max |p′_rigid − p′_far| in the window,
+//!   where p′_far comes from a domain whose face is beyond the window's reach and p′_rigid
+//!   from the same face rigid: 0 dB is a rigid wall's reflection, at every θ.
+//! - An impedance wall: a plane pulse at incidence θ (a one-way wave, smooth over 8 cells),
+//!   a probe 10 cells from the wall in a domain wide enough that its side walls are not heard
+//!   in the window. R = the extremum of p′_wall − p′_far over the peak of p′_far, signed,
+//!   against the plane-wave coefficient R(θ) = (Z cos θ − ρ0 c0) / (Z cos θ + ρ0 c0). The
+//!   start holds the part of the wave the wall has already reflected (see
+//!   `impedance_reflection`), at the R measured, found as a fixed point.
+//!
+//! Both are 2-D (the x-max face; θ in the x–y plane) on a 1 cm grid at Courant number 0.5.
+
+use super::chart::{Chart, Series};
+use super::peak;
+use super::study::run_in_memory;
+use crate::run::Outcome;
+use crate::scene::{Format, Scene};
+use crate::sim::Backend;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Grid spacing of both measurements, m.
+const DX: f64 = 0.01;
+
+/// One absorbing-layer measurement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LayerCase {
+    /// Layer depth in cells.
+    pub cells: usize,
+    /// Grading exponent of σ.
+    pub order: f64,
+    /// The continuum round-trip reflection R0 σmax is set from.
+    pub reflection: f64,
+    /// Incidence, degrees.
+    pub angle: f64,
+}
+
+/// Its result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LayerPoint {
+    #[serde(flatten)]
+    pub case: LayerCase,
+    /// The layer's reflection relative to a rigid wall's, dB.
+    pub reflection_db: f64,
+    /// Wall time of the layer's run against the rigid face's, same grid otherwise.
+    pub seconds_per_step_with_layer: f64,
+    pub seconds_per_step_without: f64,
+}
+
+/// One impedance-wall measurement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImpedanceCase {
+    /// Z / (ρ0 c0).
+    pub zeta: f64,
+    /// Incidence, degrees.
+    pub angle: f64,
+}
+
+/// Its result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImpedancePoint {
+    #[serde(flatten)]
+    pub case: ImpedanceCase,
+    pub measured: f64,
+    /// (ζ cos θ − 1) / (ζ cos θ + 1).
+    pub theory: f64,
+    /// Runs until the start's mirrored part agreed with the measured reflection.
+    pub passes: usize,
+}
+
+fn scene(text: &str) -> Result<Scene, String> {
+    Scene::parse(text, Format::Toml).map_err(|e| format!("{e}\n{text}"))
+}
+
+fn run_probe(scene: &Scene) -> Result<(Vec<f64>, f64), String> {
+    let (sink, summary) = run_in_memory(scene, Backend::Fdtd).map_err(|e| e.to_string())?;
+    if summary.outcome != Outcome::Succeeded {
+        return Err(format!("the run ended {}", summary.outcome.name()));
+    }
+    let steps = summary.steps.max(1) as f64;
+    Ok((sink.pressure(0), summary.wall_seconds / steps))
+}
+
+/// The absorbing layer's reflection (see the module's doc).
+pub fn layer_reflection(case: &LayerCase) -> Result<LayerPoint, String> {
+    let d = 20.0 * DX; // source and probe from the face
+    let w = 4.0 * DX; // pulse width: broadband up to about 8 cells per wavelength
+    let theta = case.angle.to_radians();
+    if !(0.0..80.0).contains(&case.angle) {
+        return Err(format!("angle {} outside [0, 80) degrees", case.angle));
+    }
+    // The probe beside the source along y (on a cell centre's row, so extents stay whole).
+    let offset = (2.0 * d * theta.tan() / DX).round() * DX;
+    let path = 2.0 * d / theta.cos();
+    // The window: until the pulse reflected by the layer's closing wall has passed the
+    // probe (the layer's depth there and back, at the incidence).
+    let depth = case.cells as f64 * DX;
+    let window = path + 2.0 * depth / theta.cos() + 5.0 * w;
+    let c0 = air_sound_speed();
+    let duration = window / c0;
+    // Other faces so far that nothing from them reaches the probe in the window.
+    let margin = ((0.5 * window + 4.0 * w) / DX).ceil() * DX;
+    let x_face = margin + d;
+    let (y0, y1) = (0.0, margin + offset + margin);
+    let ys = margin;
+    let source = [x_face - d, ys];
+    let probe = [x_face - d, ys + offset];
+    let make = |x_max: f64, face: &str| {
+        format!(
+            "version = 1\nmethod = \"fdtd\"\nduration = {duration}\n[fdtd]\ndims = 2\n\
+             spacing = {DX}\ncourant = 0.5\ndomain = {{ min = [0.0, {y0}], max = [{x_max}, {y1}] }}\n\
+             {face}\n[[excitation]]\nkind = \"pressure-pulse\"\ncenter = [{}, {}]\namplitude = 1.0\n\
+             width = {w}\n[[probes]]\nname = \"p\"\nat = [{}, {}]\n[output]\nsample_rate = {}\n\
+             diagnostics_rate = 100\nline_rate = 100\n",
+            source[0],
+            source[1],
+            probe[0],
+            probe[1],
+            2.0 * c0 / DX,
+        )
+    };
+    let far = x_face + ((0.5 * window + 2.0 * w) / DX).ceil() * DX;
+    let layer = format!(
+        "faces.x-max = {{ kind = \"absorbing\", thickness = {}, order = {}, reflection = {} }}",
+        case.cells as f64 * DX,
+        case.order,
+        case.reflection
+    );
+    let (p_far, _) = run_probe(&scene(&make(far, ""))?)?;
+    let (p_rigid, rigid_step) = run_probe(&scene(&make(x_face, ""))?)?;
+    let (p_layer, layer_step) = run_probe(&scene(&make(x_face, &layer))?)?;
+    let diff = |a: &[f64]| -> Vec<f64> { a.iter().zip(&p_far).map(|(x, y)| x - y).collect() };
+    let rigid = peak(&diff(&p_rigid));
+    let absorbed = peak(&diff(&p_layer));
+    Ok(LayerPoint {
+        case: case.clone(),
+        reflection_db: 20.0 * (absorbed / rigid).log10(),
+        seconds_per_step_with_layer: layer_step,
+        seconds_per_step_without: rigid_step,
+    })
+}
+
+/// The impedance wall's plane-wave reflection (see the module's doc).
+pub fn impedance_reflection(case: &ImpedanceCase) -> Result<ImpedancePoint, String> {
+    let d = 10.0 * DX; // probe from the wall
+    let w = 8.0 * DX;
+    let theta = case.angle.to_radians();
+    if !(0.0..75.0).contains(&case.angle) {
+        return Err(format!("angle {} outside [0, 75) degrees", case.angle));
+    }
+    let c0 = air_sound_speed();
+    let lead = 4.0 * w; // the pulse's centre ahead of the probe at t = 0, along n
+    let window = lead + 2.0 * d * theta.cos() + 4.0 * w;
+    let duration = window / c0;
+    // Side walls and the x-min face out of reach: a margin of the window (the scheme's
+    // influence travels a little faster than c0 off the axes).
+    let margin = (1.3 * window / DX).ceil() * DX;
+    let x_wall = margin + d;
+    let probe = [margin, margin];
+    let center = [probe[0] - lead * theta.cos(), probe[1] - lead * theta.sin()];
+    // A plane wave on an infinite wall has, at t = 0, already been reflected where its sheet
+    // lies beyond the wall: each run starts with that part too, the incident sheet mirrored
+    // in the wall with R(θ) (1 for the far run's rigid face). Without it, the sheet's cut at
+    // the wall sends an edge wave to the probe within the window. The reflection the probe
+    // records forms during the run (the sheet reaches the wall opposite the probe only after
+    // t = 0), so the mirrored start does not set what is measured.
+    let make = |x_max: f64, face: &str, image: f64| {
+        format!(
+            "version = 1\nmethod = \"fdtd\"\nduration = {duration}\n[fdtd]\ndims = 2\n\
+             spacing = {DX}\ncourant = 0.5\ndomain = {{ min = [0.0, 0.0], max = [{x_max}, {}] }}\n\
+             {face}\n[[excitation]]\nkind = \"plane-pulse\"\ncenter = [{}, {}]\n\
+             direction = [{}, {}]\namplitude = 1.0\nwidth = {w}\n\
+             [[excitation]]\nkind = \"plane-pulse\"\ncenter = [{}, {}]\n\
+             direction = [{}, {}]\namplitude = {image}\nwidth = {w}\n[[probes]]\nname = \"p\"\n\
+             at = [{}, {}]\n[output]\nsample_rate = {}\ndiagnostics_rate = 100\nline_rate = 100\n",
+            2.0 * margin,
+            center[0],
+            center[1],
+            theta.cos(),
+            theta.sin(),
+            2.0 * x_max - center[0],
+            center[1],
+            -theta.cos(),
+            theta.sin(),
+            probe[0],
+            probe[1],
+            2.0 * c0 / DX,
+        )
+    };
+    let zc = case.zeta * theta.cos();
+    let theory = (zc - 1.0) / (zc + 1.0);
+    let far = x_wall + (window / DX).ceil() * DX;
+    let rho_c = crate::math::air::DENSITY * c0;
+    let wall = format!(
+        "faces.x-max = {{ kind = \"impedance\", impedance = {} }}",
+        case.zeta * rho_c
+    );
+    let (p_far, _) = run_probe(&scene(&make(far, "", 1.0))?)?;
+    let incident = peak(&p_far);
+    let measure = |image: f64| -> Result<f64, String> {
+        let (p_wall, _) = run_probe(&scene(&make(x_wall, &wall, image))?)?;
+        let reflected = p_wall
+            .iter()
+            .zip(&p_far)
+            .map(|(a, b)| a - b)
+            .fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m });
+        Ok(reflected / incident)
+    };
+    // The start's mirrored part is set to the reflection measured with it, until the two
+    // agree: the fixed point is the scheme's own R, whatever the first guess (here the plane
+    // wave's; an edge wave of the start's error reaches the probe at a third of its size at
+    // 60°, so each pass divides the guess's error by three or more).
+    let mut image = theory;
+    let mut measured = measure(image)?;
+    let mut passes = 1;
+    while (measured - image).abs() > 2e-5 && passes < 12 {
+        image = measured;
+        measured = measure(image)?;
+        passes += 1;
+    }
+    Ok(ImpedancePoint {
+        case: case.clone(),
+        measured,
+        theory,
+        passes,
+    })
+}
+
+/// Air's sound speed as scenes default it (the medium these scenes leave out).
+fn air_sound_speed() -> f64 {
+    use crate::math::air;
+    crate::math::ideal_gas_sound_speed(air::GAMMA, air::PRESSURE, air::DENSITY)
+}
+
+/// Writes absorbing.{csv,json} and the charts into `dir`.
+pub fn write(
+    dir: &Path,
+    layers: &[LayerPoint],
+    walls: &[ImpedancePoint],
+) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut csv = String::from(
+        "measure,cells,order,reflection_r0,angle_deg,reflection_db,seconds_per_step_with_layer,\
+         seconds_per_step_without,zeta,measured,theory\n",
+    );
+    for p in layers {
+        csv.push_str(&format!(
+            "layer,{},{},{:e},{},{:.3},{:.4e},{:.4e},,,\n",
+            p.case.cells,
+            p.case.order,
+            p.case.reflection,
+            p.case.angle,
+            p.reflection_db,
+            p.seconds_per_step_with_layer,
+            p.seconds_per_step_without
+        ));
+    }
+    for p in walls {
+        csv.push_str(&format!(
+            "impedance,,,,{},,,,{},{:.5},{:.5}\n",
+            p.case.angle, p.case.zeta, p.measured, p.theory
+        ));
+    }
+    let csv_path = dir.join("absorbing.csv");
+    std::fs::write(&csv_path, csv).map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    let json_path = dir.join("absorbing.json");
+    let json = serde_json::to_string_pretty(&serde_json::json!({
+        "layers": layers,
+        "impedance": walls,
+    }))
+    .map_err(|e| e.to_string())?;
+    std::fs::write(&json_path, json).map_err(|e| format!("{}: {e}", json_path.display()))?;
+    let mut written = vec![csv_path, json_path];
+    let machine = crate::bench::Machine::detect();
+    if !layers.is_empty() {
+        let mut keys: Vec<(String, f64, f64)> = Vec::new();
+        for p in layers {
+            let key = (
+                format!(
+                    "order {}, R0 {:e}, {}°",
+                    p.case.order, p.case.reflection, p.case.angle
+                ),
+                p.case.order,
+                p.case.angle,
+            );
+            if !keys.iter().any(|k| k.0 == key.0) {
+                keys.push(key);
+            }
+        }
+        let series = keys
+            .iter()
+            .map(|(name, ..)| {
+                let mut pts: Vec<(f64, f64)> = layers
+                    .iter()
+                    .filter(|p| {
+                        format!(
+                            "order {}, R0 {:e}, {}°",
+                            p.case.order, p.case.reflection, p.case.angle
+                        ) == *name
+                    })
+                    .map(|p| (p.case.cells as f64, p.reflection_db))
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Series::measured(name.clone(), pts)
+            })
+            .collect();
+        let chart = Chart {
+            title: "FDTD absorbing layer: reflection against thickness".into(),
+            x_label: "layer thickness (cells)".into(),
+            y_label: "reflection relative to a rigid wall (dB)".into(),
+            x_log: false,
+            y_log: false,
+            series,
+            caption: format!(
+                "2-D, 1 cm grid, Courant 0.5, Gaussian pulse of width 4 cells; {} ({} threads)",
+                machine.cpu, machine.threads
+            ),
+            legend_left: false,
+        };
+        written.extend(chart.write(dir, "absorbing-layer")?);
+    }
+    if !walls.is_empty() {
+        let mut zetas: Vec<f64> = walls.iter().map(|p| p.case.zeta).collect();
+        zetas.sort_by(f64::total_cmp);
+        zetas.dedup();
+        let mut series = Vec::new();
+        for z in zetas {
+            let mut measured: Vec<(f64, f64)> = walls
+                .iter()
+                .filter(|p| p.case.zeta == z)
+                .map(|p| (p.case.angle, p.measured))
+                .collect();
+            measured.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let theory: Vec<(f64, f64)> = (0..=75)
+                .map(|a| {
+                    let zc = z * (a as f64).to_radians().cos();
+                    (a as f64, (zc - 1.0) / (zc + 1.0))
+                })
+                .collect();
+            series.push(Series::measured(format!("Z = {z} ρ0c0, FDTD"), measured));
+            series.push(Series::line(
+                format!("Z = {z} ρ0c0, (Z cos θ − ρ0c0)/(Z cos θ + ρ0c0)"),
+                theory,
+            ));
+        }
+        let chart = Chart {
+            title: "FDTD impedance wall: plane-wave reflection against incidence".into(),
+            x_label: "incidence θ (degrees)".into(),
+            y_label: "reflection coefficient R".into(),
+            x_log: false,
+            y_log: false,
+            series,
+            caption: format!(
+                "2-D, 1 cm grid, Courant 0.5, plane pulse of width 8 cells; {} ({} threads)",
+                machine.cpu, machine.threads
+            ),
+            legend_left: false,
+        };
+        written.extend(chart.write(dir, "impedance-wall")?);
+    }
+    Ok(written)
+}
