@@ -279,6 +279,22 @@ pub(crate) enum Study {
         #[arg(long)]
         out: PathBuf,
     },
+    /// A room's decay times from its receivers' impulse responses (Schroeder's backward
+    /// integration, T20 and T30) against Sabine's and Eyring's formulas (FDTD rooms).
+    Reverberation {
+        /// Scene file or bundled scene name (its probes are the receivers).
+        scene: PathBuf,
+        /// Run the room again with every impedance face at these random-incidence
+        /// absorptions, comma-separated (FDTD scenes).
+        #[arg(long, value_delimiter = ',')]
+        absorption: Vec<f64>,
+        /// fdtd, sph-cpu or sph-gpu (the scene's method by default).
+        #[arg(long, value_enum)]
+        backend: Option<Backend>,
+        /// Folder for reverberation.{csv,json} and the chart.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Reflection of FDTD's absorbing layers against thickness, grading and incidence
     /// (relative to a rigid wall), and of impedance walls against the plane-wave coefficient
     /// (Z cos θ − ρ0c0)/(Z cos θ + ρ0c0): 2-D runs against a domain too large to reflect.

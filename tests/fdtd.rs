@@ -212,6 +212,47 @@ fn an_impedance_wall_reflects_as_the_plane_wave_coefficient() {
     assert!(worst <= 0.02, "worst difference {worst:.4}");
 }
 
+/// Reference: the image-source decay of the same box, source and receivers, each reflection
+/// at its face's plane-wave coefficient (`analysis::reverberation::image_source_decay_db`,
+/// Allen & Berkley), and Eyring's and Sabine's diffuse-field formulas for comparison.
+/// Measure: T30 from Schroeder's integral of the bundled fdtd-room-3d's three receivers
+/// (a 2.0 × 1.6 × 1.2 m box, every wall of random-incidence absorption 0.3), their mean.
+/// Tolerance: within 5 % of the image sources' mean (a box is not diffuse, so Eyring's
+/// 0.115 s is a bound its late decay passes; the test prints it).
+#[test]
+fn a_room_with_absorbing_walls_decays_as_its_image_sources() {
+    use sphonic::analysis::reverberation::reverberation;
+    let scene = bundled("fdtd-room-3d.toml");
+    let r = reverberation(&scene, sphonic::sim::Backend::Fdtd).unwrap();
+    let theory = r.theory.clone().unwrap();
+    let mean = |f: fn(&sphonic::analysis::reverberation::ReceiverDecay) -> Option<f64>| {
+        r.receivers.iter().map(|x| f(x).unwrap()).sum::<f64>() / r.receivers.len() as f64
+    };
+    let fdtd = mean(|x| x.t30);
+    let images = mean(|x| x.image_source_t30);
+    for x in &r.receivers {
+        println!(
+            "{}: T20 {:.4} s, T30 {:.4} s, image sources {:.4} s",
+            x.probe,
+            x.t20.unwrap(),
+            x.t30.unwrap(),
+            x.image_source_t30.unwrap()
+        );
+    }
+    println!(
+        "mean T30 {fdtd:.4} s against image sources {images:.4} s ({:+.1} %), Eyring {:.4} s \
+         ({:+.1} %), Sabine {:.4} s ({:+.1} %); mean absorption {:.3}",
+        100.0 * (fdtd / images - 1.0),
+        theory.eyring,
+        100.0 * (fdtd / theory.eyring - 1.0),
+        theory.sabine,
+        100.0 * (fdtd / theory.sabine - 1.0),
+        theory.mean_absorption
+    );
+    assert!((theory.mean_absorption - 0.3).abs() < 1e-9);
+    assert!((fdtd / images - 1.0).abs() < 0.05);
+}
+
 /// Reference: a piston's plane wave p′ = ρ0 c0 v(t − x/c0) (linear acoustics) before it
 /// reflects. Measure: relative L2 at a probe on the cell centre 0.305 m from a piston moving
 /// as a 1 kHz sine (34 cells per wavelength at 1 cm), from half a period after the front

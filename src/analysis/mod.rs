@@ -10,6 +10,7 @@ pub mod dispersion;
 pub mod matrix;
 pub mod reference;
 pub mod report;
+pub mod reverberation;
 pub mod spectrum;
 pub mod stability;
 pub mod study;

@@ -182,6 +182,108 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
                 }
             }
         }
+        Study::Reverberation {
+            scene,
+            absorption,
+            backend,
+            out,
+        } => {
+            use sphonic::analysis::reverberation::{reverberation, write};
+            use sphonic::scene::FaceSpec;
+            let base = match load_scene(&scene) {
+                Ok(s) => s,
+                Err(code) => return code,
+            };
+            let backend = backend.unwrap_or(Backend::Auto);
+            let mut rooms = Vec::new();
+            if absorption.is_empty() {
+                rooms.push((base.name.clone(), base.clone()));
+            }
+            for &alpha in &absorption {
+                if base.file.fdtd.is_none() {
+                    eprintln!("error: --absorption takes an FDTD scene (its impedance faces)");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+                let mut file = base.file.clone();
+                let faces = &mut file.fdtd.as_mut().expect("an FDTD scene").faces;
+                let mut found = false;
+                let mut set = |f: &mut FaceSpec| {
+                    if matches!(f, FaceSpec::Impedance { .. }) {
+                        found = true;
+                        *f = FaceSpec::Impedance {
+                            impedance: None,
+                            absorption: Some(alpha),
+                        };
+                    }
+                };
+                set(&mut faces.default);
+                for f in [
+                    &mut faces.x_min,
+                    &mut faces.x_max,
+                    &mut faces.y_min,
+                    &mut faces.y_max,
+                    &mut faces.z_min,
+                    &mut faces.z_max,
+                ]
+                .into_iter()
+                .flatten()
+                {
+                    set(f);
+                }
+                if !found {
+                    eprintln!("error: --absorption: the scene has no impedance face to set");
+                    return ExitCode::from(EXIT_USAGE);
+                }
+                match study::validate_variant(&file) {
+                    Ok(s) => rooms.push((format!("alpha {alpha}"), s)),
+                    Err(e) => {
+                        eprintln!("error: --absorption {alpha}: {e}");
+                        return ExitCode::from(EXIT_USAGE);
+                    }
+                }
+            }
+            eprintln!("reverberation study: {} room(s)", rooms.len());
+            let mut results = Vec::new();
+            for (label, room) in &rooms {
+                match reverberation(room, backend) {
+                    Ok(r) => {
+                        let theory = r.theory.as_ref().map_or(String::new(), |t| {
+                            format!(
+                                "; mean absorption {:.3}: Eyring {:.4} s, Sabine {:.4} s",
+                                t.mean_absorption, t.eyring, t.sabine
+                            )
+                        });
+                        eprintln!("  {label}: {:.1} s{theory}", r.wall_seconds);
+                        for rec in &r.receivers {
+                            let f =
+                                |v: Option<f64>| v.map_or("n/a".into(), |x| format!("{x:.4} s"));
+                            let against = match (&r.theory, rec.t30.or(rec.t20)) {
+                                (Some(t), Some(v)) => {
+                                    format!(
+                                        " ({:+.1} % against Eyring)",
+                                        100.0 * (v / t.eyring - 1.0)
+                                    )
+                                }
+                                _ => String::new(),
+                            };
+                            eprintln!(
+                                "    {}: T20 {}, T30 {}{against}; image sources T30 {}",
+                                rec.probe,
+                                f(rec.t20),
+                                f(rec.t30),
+                                f(rec.image_source_t30)
+                            );
+                        }
+                        results.push((label.clone(), r));
+                    }
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(EXIT_FAILED);
+                    }
+                }
+            }
+            write_outputs(write(&out, &results))
+        }
         Study::Absorbing {
             cells,
             orders,

@@ -34,6 +34,7 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "fdtd-pulse-2d",
     "fdtd-pulse-3d",
     "fdtd-free-field-2d",
+    "fdtd-room-3d",
 ];
 
 /// The text of a bundled scene by name (with or without `.toml`).
