@@ -377,11 +377,13 @@ pub enum DeltaForm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PressureMode {
-    /// `absolute` for a 1-D gas driven by a sine piston at Mach 0.005 or more (gauge
-    /// pressure there has no background to hold the lattice where p' < 0: the fundamental
-    /// 59 % low at Mach 0.005, 32 % at 0.02, at half the shock distance; absolute 0.3 %),
-    /// `gauge` otherwise (absolute pressure diverges in closed 2-D and 3-D boxes, and in
-    /// float32 rounds a 1 Pa wave to p0's 8 mPa step). Validation resolves it: a scene's
+    /// `absolute` for a 1-D gas driven by a sine piston, at any amplitude (gauge pressure
+    /// has no background to hold the lattice where p' < 0: at Mach 0.02 the fundamental is
+    /// 32 % low at half the shock distance, absolute 0.3 %; over 135 ms in a closed 3 m tube
+    /// gauge's probes are 0.75 (1 Pa) to 23 (Mach 0.005) relative L2 from the linear twin,
+    /// absolute's 0.15 to 0.52, and on sph-gpu at 1 Pa 0.28, float32 rounding included),
+    /// `gauge` otherwise (absolute pressure diverges in closed 2-D and 3-D boxes, and a
+    /// narrow pulse in a closed tube loses more energy). Validation resolves it: a scene's
     /// recorded copy names the form that ran.
     #[default]
     Auto,

@@ -213,16 +213,16 @@ fn variable_h_conflict(spec: &SphSpec) -> Option<(String, String)> {
     None
 }
 
-/// Sine pistons at Mach 0.005 and above: where gauge pressure was measured to lose the
-/// wave in 1-D (`PressureMode::Auto`).
-const ABSOLUTE_FROM_MACH: f64 = 0.005;
 /// σ at the far end from which a sine piston's steepening wants a variable h (Fubini's
 /// second harmonic then reaches 5 % of the fundamental within the domain).
 const STEEPENING_SIGMA: f64 = 0.1;
 
 /// `sph.pressure = "auto"` and an unset `sph.variable_h` made concrete (their docs say
-/// the rules, `tests/stabilisation.rs` the measurements): absolute pressure for a 1-D gas
-/// driven by a sine piston at Mach ≥ 0.005, and a variable h where a sine piston steepens
+/// the rules, `tests/stabilisation.rs` and docs/studies.md the measurements): absolute
+/// pressure for a 1-D gas driven by a sine piston at any amplitude (over 135 ms in a 3 m
+/// closed tube at 1 kHz, gauge pressure's probes are 0.75 to 23 relative L2 from the linear
+/// FDTD twin between Mach 7e-6 and 0.005, absolute pressure's 0.15 to 0.52; on sph-gpu at
+/// 1 Pa 0.28 against 0.75), and a variable h where a sine piston steepens
 /// within the domain (σ ≥ 0.1) and the walls take one. A scene whose medium is invalid
 /// resolves to gauge pressure and a fixed h (its errors are reported anyway).
 pub(super) fn resolve_loud_defaults(file: &mut SceneFile, medium: Option<&Medium>) {
@@ -231,9 +231,8 @@ pub(super) fn resolve_loud_defaults(file: &mut SceneFile, medium: Option<&Medium
     };
     let loudness = medium.and_then(|m| sine_piston_loudness(spec, m));
     if spec.pressure == PressureMode::Auto {
-        let loud_1d =
-            spec.dims == 1 && loudness.is_some_and(|(mach, _)| mach >= ABSOLUTE_FROM_MACH);
-        spec.pressure = if loud_1d {
+        let driven_1d = spec.dims == 1 && loudness.is_some();
+        spec.pressure = if driven_1d {
             PressureMode::Absolute
         } else {
             PressureMode::Gauge
