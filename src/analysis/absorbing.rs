@@ -94,7 +94,8 @@ pub fn layer_reflection(case: &LayerCase) -> Result<LayerPoint, String> {
     if !(0.0..80.0).contains(&case.angle) {
         return Err(format!("angle {} outside [0, 80) degrees", case.angle));
     }
-    // The probe beside the source along y (on a cell centre's row, so extents stay whole).
+    // The probe beside the source along y, on a cell centre's row so extents stay whole
+    // (the incidence then differs by under 0.1°: 60° is 59.9°).
     let offset = (2.0 * d * theta.tan() / DX).round() * DX;
     let path = 2.0 * d / theta.cos();
     // The window: until the pulse reflected by the layer's closing wall has passed the
