@@ -54,6 +54,17 @@ pub fn paris_absorption(zeta: Real) -> Real {
     8.0 / zeta * (1.0 + 1.0 / (1.0 + zeta) - 2.0 * (1.0 + zeta).ln() / zeta)
 }
 
+/// Plane-wave reflection coefficient of a locally reacting wall of real normalised impedance
+/// ζ = Z / (ρ0 c0) at incidence cos θ: (ζ cos θ − 1) / (ζ cos θ + 1); 1 for a rigid wall
+/// (ζ = ∞).
+pub fn plane_wave_reflection(zeta: Real, cos_theta: Real) -> Real {
+    if zeta.is_infinite() {
+        return 1.0;
+    }
+    let z = zeta * cos_theta;
+    (z - 1.0) / (z + 1.0)
+}
+
 /// Normalised impedance ζ at which `paris_absorption` peaks.
 pub const PARIS_PEAK_ZETA: Real = 1.5672;
 

@@ -66,15 +66,22 @@ fn fdtd_converges_at_second_order_on_the_3d_pulse() {
     assert!(points[2].1 < 0.01, "finest error {:.3e}", points[2].1);
 }
 
+/// Runs `scene` to the end (it must succeed) and measures its probes against `reference`.
+fn error_against(
+    scene: &sphonic::scene::Scene,
+    reference: &Reference,
+) -> sphonic::analysis::study::ErrorMeasure {
+    let (sink, summary) = run_in_memory(scene);
+    assert_eq!(summary.outcome, Outcome::Succeeded);
+    probe_error(&scene.file.probes, &sink.frames, reference).unwrap()
+}
+
 /// Reference: the 2-D free-field solution (a Hankel transform). Measure: relative L2 of the
 /// bundled fdtd-pulse-2d's probes (2.5 mm, 32 cells per pulse width). Tolerance: 5e-3.
 #[test]
 fn bundled_2d_pulse_matches_its_analytic_solution() {
     let scene = bundled("fdtd-pulse-2d.toml");
-    let reference = Reference::analytic(&scene).unwrap();
-    let (sink, summary) = run_in_memory(&scene);
-    assert_eq!(summary.outcome, Outcome::Succeeded);
-    let e = probe_error(&scene.file.probes, &sink.frames, &reference).unwrap();
+    let e = error_against(&scene, &Reference::analytic(&scene).unwrap());
     println!(
         "fdtd-pulse-2d: relative L2 {:.4e} {:?}",
         e.relative_l2, e.probes
@@ -92,14 +99,10 @@ fn bundled_2d_pulse_matches_its_analytic_solution() {
 fn absorbing_layers_hold_the_free_field_past_the_walls() {
     let scene = bundled("fdtd-free-field-2d.toml");
     let reference = Reference::analytic(&scene).unwrap();
-    let (sink, summary) = run_in_memory(&scene);
-    assert_eq!(summary.outcome, Outcome::Succeeded);
-    let e = probe_error(&scene.file.probes, &sink.frames, &reference).unwrap();
+    let e = error_against(&scene, &reference);
     let mut rigid = scene.file.clone();
     rigid.fdtd.as_mut().unwrap().faces = Default::default();
-    let rigid = validate_variant(&rigid).unwrap();
-    let (rigid_sink, _) = run_in_memory(&rigid);
-    let r = probe_error(&rigid.file.probes, &rigid_sink.frames, &reference).unwrap();
+    let r = error_against(&validate_variant(&rigid).unwrap(), &reference);
     println!(
         "fdtd-free-field-2d over 3 ms: relative L2 {:.4e} {:?}; the same box rigid: {:.4e}",
         e.relative_l2, e.probes, r.relative_l2
@@ -140,12 +143,8 @@ fn absorbing_layers_hold_the_free_field_in_3d() {
         Reference::from_memory(scene, &sink)
     };
     let reference = series(&far);
-    let measure = |scene: &sphonic::scene::Scene| {
-        let (sink, _) = run_in_memory(scene);
-        probe_error(&scene.file.probes, &sink.frames, &reference).unwrap()
-    };
-    let layered = measure(&open);
-    let r = measure(&rigid);
+    let layered = error_against(&open, &reference);
+    let r = error_against(&rigid, &reference);
     println!(
         "3-D cube at 2 cm over 2 ms against a cube too large to reflect: with layers {:.4e} \
          {:?}; rigid {:.4e}",

@@ -16,6 +16,7 @@
 //! Both are 2-D (the x-max face; θ in the x–y plane) on a 1 cm grid at Courant number 0.5.
 
 use super::chart::{Chart, Series};
+use super::dispersion::air_sound_speed;
 use super::peak;
 use super::study::run_in_memory;
 use crate::run::Outcome;
@@ -193,8 +194,7 @@ pub fn impedance_reflection(case: &ImpedanceCase) -> Result<ImpedancePoint, Stri
             2.0 * c0 / DX,
         )
     };
-    let zc = case.zeta * theta.cos();
-    let theory = (zc - 1.0) / (zc + 1.0);
+    let theory = crate::math::plane_wave_reflection(case.zeta, theta.cos());
     let far = x_wall + (window / DX).ceil() * DX;
     let rho_c = crate::math::air::DENSITY * c0;
     let wall = format!(
@@ -230,12 +230,6 @@ pub fn impedance_reflection(case: &ImpedanceCase) -> Result<ImpedancePoint, Stri
         theory,
         passes,
     })
-}
-
-/// Air's sound speed as scenes default it (the medium these scenes leave out).
-fn air_sound_speed() -> f64 {
-    use crate::math::air;
-    crate::math::ideal_gas_sound_speed(air::GAMMA, air::PRESSURE, air::DENSITY)
 }
 
 /// Writes absorbing.{csv,json} and the charts into `dir`.
@@ -279,35 +273,28 @@ pub fn write(
     let mut written = vec![csv_path, json_path];
     let machine = crate::bench::Machine::detect();
     if !layers.is_empty() {
-        let mut keys: Vec<(String, f64, f64)> = Vec::new();
+        let key = |p: &LayerPoint| {
+            format!(
+                "order {}, R0 {:e}, {}°",
+                p.case.order, p.case.reflection, p.case.angle
+            )
+        };
+        let mut keys: Vec<String> = Vec::new();
         for p in layers {
-            let key = (
-                format!(
-                    "order {}, R0 {:e}, {}°",
-                    p.case.order, p.case.reflection, p.case.angle
-                ),
-                p.case.order,
-                p.case.angle,
-            );
-            if !keys.iter().any(|k| k.0 == key.0) {
-                keys.push(key);
+            if !keys.contains(&key(p)) {
+                keys.push(key(p));
             }
         }
         let series = keys
-            .iter()
-            .map(|(name, ..)| {
+            .into_iter()
+            .map(|name| {
                 let mut pts: Vec<(f64, f64)> = layers
                     .iter()
-                    .filter(|p| {
-                        format!(
-                            "order {}, R0 {:e}, {}°",
-                            p.case.order, p.case.reflection, p.case.angle
-                        ) == *name
-                    })
+                    .filter(|p| key(p) == name)
                     .map(|p| (p.case.cells as f64, p.reflection_db))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                Series::measured(name.clone(), pts)
+                Series::measured(name, pts)
             })
             .collect();
         let chart = Chart {
@@ -339,8 +326,8 @@ pub fn write(
             measured.sort_by(|a, b| a.0.total_cmp(&b.0));
             let theory: Vec<(f64, f64)> = (0..=75)
                 .map(|a| {
-                    let zc = z * (a as f64).to_radians().cos();
-                    (a as f64, (zc - 1.0) / (zc + 1.0))
+                    let cos = (a as f64).to_radians().cos();
+                    (a as f64, crate::math::plane_wave_reflection(z, cos))
                 })
                 .collect();
             series.push(Series::measured(format!("Z = {z} ρ0c0, FDTD"), measured));

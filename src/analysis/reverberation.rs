@@ -45,12 +45,7 @@ pub fn decay_time(times: &[f64], edc_db: &[f64], from: f64, to: f64) -> Option<f
     if pts.len() < 4 || !reached {
         return None;
     }
-    let n = pts.len() as f64;
-    let mt = pts.iter().map(|p| p.0).sum::<f64>() / n;
-    let me = pts.iter().map(|p| p.1).sum::<f64>() / n;
-    let stt: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
-    let ste: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - me)).sum();
-    let slope = ste / stt;
+    let (slope, _) = super::study::fit_line(&pts)?;
     (slope < 0.0).then(|| -60.0 / slope)
 }
 
@@ -131,13 +126,6 @@ pub fn image_source_decay_db(
 ) -> Vec<f64> {
     let t_max = times.last().copied().unwrap_or(0.0);
     let reach = sound_speed * t_max;
-    let r_of = |z: f64, cos: f64| {
-        if z.is_infinite() {
-            1.0
-        } else {
-            (z * cos - 1.0) / (z * cos + 1.0)
-        }
-    };
     // Per axis: image coordinate offsets and the reflections on its min and max faces.
     let axis_images = |a: usize| -> Vec<(f64, u32, u32)> {
         if extent[a] == 0.0 {
@@ -176,7 +164,7 @@ pub fn image_source_decay_db(
                         continue;
                     }
                     let cos = delta.abs() / d;
-                    let r2 = |z: f64| r_of(z, cos).powi(2);
+                    let r2 = |z: f64| crate::math::plane_wave_reflection(z, cos).powi(2);
                     gain *= r2(zeta[2 * a]).powi(lo as i32) * r2(zeta[2 * a + 1]).powi(hi as i32);
                 }
                 let spread = if extent[2] == 0.0 { d } else { d2 };
@@ -237,6 +225,30 @@ impl Reverberation {
         };
         pick(|r| r.t30).or_else(|| pick(|r| r.t20))
     }
+}
+
+/// `file` (an FDTD scene) with every impedance face at random-incidence absorption `alpha`,
+/// validated; an error for other scenes, a scene without impedance faces, or a bad α.
+pub fn with_absorption(file: &crate::scene::SceneFile, alpha: f64) -> Result<Scene, String> {
+    use crate::scene::FaceSpec;
+    let mut file = file.clone();
+    let Some(fdtd) = file.fdtd.as_mut() else {
+        return Err("takes an FDTD scene (its impedance faces)".into());
+    };
+    let mut found = false;
+    for f in fdtd.faces.conditions_mut() {
+        if matches!(f, FaceSpec::Impedance { .. }) {
+            found = true;
+            *f = FaceSpec::Impedance {
+                impedance: None,
+                absorption: Some(alpha),
+            };
+        }
+    }
+    if !found {
+        return Err("the scene has no impedance face to set".into());
+    }
+    super::study::validate_variant(&file).map_err(|e| e.to_string())
 }
 
 /// Runs `scene` and measures each probe's decay.

@@ -141,14 +141,12 @@ impl Reference {
         let (mut lo, mut hi) = (to3(&domain.min.coords()), to3(&domain.max.coords()));
         // An absorbing face sends nothing back: the free field holds past it.
         if let Some(p) = &scene.fdtd {
-            for face in crate::scene::Face::ALL {
-                if matches!(p.faces[face as usize], crate::scene::FdtdFace::Layer { .. }) {
-                    let a = face.axis();
-                    if face.is_min() {
-                        lo[a] = f64::NEG_INFINITY;
-                    } else {
-                        hi[a] = f64::INFINITY;
-                    }
+            for (a, [min, max]) in p.layer_cells().into_iter().enumerate() {
+                if min > 0 {
+                    lo[a] = f64::NEG_INFINITY;
+                }
+                if max > 0 {
+                    hi[a] = f64::INFINITY;
                 }
             }
         }
@@ -291,6 +289,12 @@ pub fn fit_power(points: &[(f64, f64)]) -> Option<(f64, f64)> {
         .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
         .map(|(x, y)| (x.ln(), y.ln()))
         .collect();
+    let (b, a) = fit_line(&pts)?;
+    Some((b, a.exp()))
+}
+
+/// Least-squares line y = a + b x: (b, a). None with fewer than two points or no spread in x.
+pub fn fit_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     if pts.len() < 2 {
         return None;
     }
@@ -303,7 +307,7 @@ pub fn fit_power(points: &[(f64, f64)]) -> Option<(f64, f64)> {
     }
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     let b = sxy / sxx;
-    Some((b, (my - b * mx).exp()))
+    Some((b, my - b * mx))
 }
 
 /// One run of a work–precision study.

@@ -206,7 +206,7 @@ fn fdtd_face_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::FdtdParams
                     "{}: impedance {impedance:.1} Pa s/m ({zeta:.3} rho0 c0): normal-incidence \
                      reflection {:.3}, random-incidence absorption {:.3}",
                     face.name(),
-                    (zeta - 1.0) / (zeta + 1.0),
+                    sphonic::math::plane_wave_reflection(zeta, 1.0),
                     sphonic::math::paris_absorption(zeta)
                 ));
             }

@@ -189,7 +189,6 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
             out,
         } => {
             use sphonic::analysis::reverberation::{reverberation, write};
-            use sphonic::scene::FaceSpec;
             let base = match load_scene(&scene) {
                 Ok(s) => s,
                 Err(code) => return code,
@@ -200,41 +199,7 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
                 rooms.push((base.name.clone(), base.clone()));
             }
             for &alpha in &absorption {
-                if base.file.fdtd.is_none() {
-                    eprintln!("error: --absorption takes an FDTD scene (its impedance faces)");
-                    return ExitCode::from(EXIT_USAGE);
-                }
-                let mut file = base.file.clone();
-                let faces = &mut file.fdtd.as_mut().expect("an FDTD scene").faces;
-                let mut found = false;
-                let mut set = |f: &mut FaceSpec| {
-                    if matches!(f, FaceSpec::Impedance { .. }) {
-                        found = true;
-                        *f = FaceSpec::Impedance {
-                            impedance: None,
-                            absorption: Some(alpha),
-                        };
-                    }
-                };
-                set(&mut faces.default);
-                for f in [
-                    &mut faces.x_min,
-                    &mut faces.x_max,
-                    &mut faces.y_min,
-                    &mut faces.y_max,
-                    &mut faces.z_min,
-                    &mut faces.z_max,
-                ]
-                .into_iter()
-                .flatten()
-                {
-                    set(f);
-                }
-                if !found {
-                    eprintln!("error: --absorption: the scene has no impedance face to set");
-                    return ExitCode::from(EXIT_USAGE);
-                }
-                match study::validate_variant(&file) {
+                match sphonic::analysis::reverberation::with_absorption(&base.file, alpha) {
                     Ok(s) => rooms.push((format!("alpha {alpha}"), s)),
                     Err(e) => {
                         eprintln!("error: --absorption {alpha}: {e}");

@@ -152,12 +152,23 @@ impl FdtdParams {
 
     /// Cells of the domain's absorbing layers, per axis, at its min and max faces.
     pub fn layer_cells(&self) -> [[usize; 2]; 3] {
+        Self::layers_of(self.dims, &self.faces)
+    }
+
+    fn layers_of(dims: usize, faces: &[FdtdFace; 6]) -> [[usize; 2]; 3] {
         std::array::from_fn(|a| {
-            [true, false].map(|min| match self.faces[Face::of(a, min) as usize] {
-                FdtdFace::Layer { cells, .. } if a < self.dims => cells,
+            [true, false].map(|min| match faces[Face::of(a, min) as usize] {
+                FdtdFace::Layer { cells, .. } if a < dims => cells,
                 _ => 0,
             })
         })
+    }
+
+    /// Cells per axis of the whole grid of a domain of `cells` with `faces`: the domain's
+    /// plus its layers' (validation sizes a grid with it before the parameters exist).
+    pub fn grid_of(dims: usize, cells: [usize; 3], faces: &[FdtdFace; 6]) -> [usize; 3] {
+        let layers = Self::layers_of(dims, faces);
+        std::array::from_fn(|a| cells[a] + layers[a][0] + layers[a][1])
     }
 
     /// Cells a rigid box would need to keep every absorbing face's reflection out of the
@@ -165,18 +176,10 @@ impl FdtdParams {
     /// plus the extensions; what the layers save is the difference from `cell_count`).
     pub fn rigid_equivalent_cells(&self, duration: f64, sound_speed: f64) -> f64 {
         let reach = (0.5 * sound_speed * duration / self.spacing).ceil();
+        let layers = self.layer_cells();
         (0..3)
             .map(|a| {
-                let absorbing = [true, false]
-                    .iter()
-                    .filter(|&&min| {
-                        a < self.dims
-                            && matches!(
-                                self.faces[Face::of(a, min) as usize],
-                                FdtdFace::Layer { .. }
-                            )
-                    })
-                    .count();
+                let absorbing = layers[a].iter().filter(|&&n| n > 0).count();
                 self.cells[a] as f64 + absorbing as f64 * reach
             })
             .product()
@@ -184,8 +187,7 @@ impl FdtdParams {
 
     /// Cells per axis of the whole grid: the domain's plus its layers'.
     pub fn grid(&self) -> [usize; 3] {
-        let layers = self.layer_cells();
-        std::array::from_fn(|a| self.cells[a] + layers[a][0] + layers[a][1])
+        Self::grid_of(self.dims, self.cells, &self.faces)
     }
 }
 

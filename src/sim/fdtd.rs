@@ -396,18 +396,7 @@ impl Fdtd {
                     }
                     let a = &p[(k * n[1] + j) * n[0]..][..n[0]];
                     let b = &p[(k * n[1] + j - 1) * n[0]..][..n[0]];
-                    match e.get(j).filter(|&&e| e != 1.0) {
-                        None => {
-                            for i in 0..n[0] {
-                                uy[i] -= f * (a[i] - b[i]);
-                            }
-                        }
-                        Some(&e) => {
-                            for i in 0..n[0] {
-                                uy[i] = e * (e * uy[i] - f * (a[i] - b[i]));
-                            }
-                        }
-                    }
+                    kick_row(uy, a, b, f, e.get(j).copied());
                 });
         }
         // z faces: rows of n0, n1 per slab, n2 + 1 slabs.
@@ -429,18 +418,7 @@ impl Fdtd {
                     }
                     let a = &p[k * slab + j * n[0]..][..n[0]];
                     let b = &p[(k - 1) * slab + j * n[0]..][..n[0]];
-                    match e.get(k).filter(|&&e| e != 1.0) {
-                        None => {
-                            for i in 0..n[0] {
-                                uz[i] -= f * (a[i] - b[i]);
-                            }
-                        }
-                        Some(&e) => {
-                            for i in 0..n[0] {
-                                uz[i] = e * (e * uz[i] - f * (a[i] - b[i]));
-                            }
-                        }
-                    }
+                    kick_row(uz, a, b, f, e.get(k).copied());
                 });
         }
         self.kick_impedance_walls(tau);
@@ -680,6 +658,23 @@ impl Fdtd {
 
     fn cell_volume(&self) -> f64 {
         self.dx.powi(self.dims as i32)
+    }
+}
+
+/// One row of face velocities normal to y or z: u ← u − f (a − b), or in a layer with the
+/// row's factor e < 1, u ← e (e u − f (a − b)).
+fn kick_row(u: &mut [f64], a: &[f64], b: &[f64], f: f64, e: Option<f64>) {
+    match e.filter(|&e| e != 1.0) {
+        None => {
+            for i in 0..u.len() {
+                u[i] -= f * (a[i] - b[i]);
+            }
+        }
+        Some(e) => {
+            for i in 0..u.len() {
+                u[i] = e * (e * u[i] - f * (a[i] - b[i]));
+            }
+        }
     }
 }
 

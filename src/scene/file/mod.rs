@@ -433,6 +433,22 @@ impl FacesSpec {
         *self == FacesSpec::default()
     }
 
+    /// Every condition the scene holds: `default`'s and each named face's.
+    pub fn conditions_mut(&mut self) -> impl Iterator<Item = &mut FaceSpec> {
+        std::iter::once(&mut self.default).chain(
+            [
+                &mut self.x_min,
+                &mut self.x_max,
+                &mut self.y_min,
+                &mut self.y_max,
+                &mut self.z_min,
+                &mut self.z_max,
+            ]
+            .into_iter()
+            .flatten(),
+        )
+    }
+
     /// The condition of `face`, and whether the scene named it (else it is `default`'s).
     pub fn of(&self, face: Face) -> (&FaceSpec, bool) {
         let named = match face {

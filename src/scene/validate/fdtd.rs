@@ -56,15 +56,10 @@ pub(super) fn check_fdtd(
     let faces = faces?;
     let mut all = [1usize; 3];
     all[..dims].copy_from_slice(&cells);
-    let mut grid = all;
-    for (a, n) in grid.iter_mut().enumerate() {
-        for min in [true, false] {
-            if let FdtdFace::Layer { cells, .. } = faces[Face::of(a, min) as usize] {
-                *n += cells;
-            }
-        }
-    }
-    let count: f64 = grid.iter().map(|&n| n as f64).product();
+    let count: f64 = FdtdParams::grid_of(dims, all, &faces)
+        .iter()
+        .map(|&n| n as f64)
+        .product();
     if count > MAX_CELLS {
         c.err(
             "fdtd.spacing",
