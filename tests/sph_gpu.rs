@@ -939,7 +939,12 @@ fn face_force_walls_match_the_cpu_at_1_pa() {
 /// mirror walls), a 2 kHz sine on the x-max face (Adami walls, whose free-slip velocity
 /// takes the moving face's), and a velocity table (x-min, dynamic walls). Tolerance 1e-3;
 /// and the steps run in batches (the moving wall's motion is evaluated on the device):
-/// at most one submission per 16 steps, where each step took its own before.
+/// at most one submission per 16 steps, where each step took its own before. Every case
+/// sets gauge pressure: `pressure = "auto"` takes absolute pressure under a sine piston,
+/// and at 1 Pa float32 rounds p0 + p' to its step at p0 (8 mPa), which moves the GPU from
+/// the CPU by 0.17 relative L2 over these 2060 steps; the bound here is on the moving wall
+/// and the batches, as the other 1 Pa comparisons (docs/studies.md gives absolute
+/// pressure's figures on sph-gpu against the FDTD twin).
 #[test]
 fn moving_walls_run_in_batches_and_match_the_cpu() {
     let Some(_) = gpu() else { return };
@@ -962,6 +967,9 @@ fn moving_walls_run_in_batches_and_match_the_cpu() {
         );
     assert_ne!(sine, base);
     assert_ne!(table, base);
+    let gauge = |text: String| text.replace("[sph]\n", "[sph]\npressure = \"gauge\"\n");
+    let (base, sine, table) = (gauge(base), gauge(sine), gauge(table));
+    assert!(sine.contains("pressure = \"gauge\""));
     for (what, text) in [
         ("constant, x-min, mirror", base.clone()),
         ("sine, x-max, adami", sine),
