@@ -663,7 +663,15 @@ pub(super) fn check_sph(
         KernelKind::Gaussian => 3.0 * h,
         _ => 2.0 * h,
     };
-    let layers = (support / spec.spacing - 1e-9).ceil() as usize;
+    // Wall layers as deep as the kernel reaches past a face from the fluid: layer k stands
+    // (k − ½) s beyond it, within the support of a fluid particle on the face while
+    // (k − ½) s < support. A variable h can grow past its rest value: its walls keep the
+    // support's whole depth (one layer more where the two differ).
+    let layers = if spec.variable_h() {
+        (support / spec.spacing - 1e-9).ceil() as usize
+    } else {
+        ((support / spec.spacing + 0.5 - 1e-9).ceil() as usize - 1).max(1)
+    };
     let whole: f64 = cells.iter().map(|&n| n as f64).product();
     // Boundary particles stand beyond the dynamic and Adami faces: a slab of `layers` per
     // such face, over the face's extent grown by the layers (corners counted twice).

@@ -122,14 +122,22 @@ impl<const D: usize> SphSolver<D> {
                         max: o.max.clone(),
                     })
                 }) {
-                    let adami = o.model == WallModel::Adami;
-                    boundary.push((
-                        x,
-                        Role::Boundary {
-                            piston: false,
-                            adami,
-                        },
-                    ));
+                    // A shell as deep as the kernel reaches in from the fluid outside; the
+                    // core stays empty.
+                    let (lo_o, hi_o) = (o.min.coords(), o.max.coords());
+                    let depth = (0..D)
+                        .map(|d| (x[d] - lo_o[d]).min(hi_o[d] - x[d]))
+                        .fold(f64::INFINITY, f64::min);
+                    if depth < params.support.max(layers as f64 * s) {
+                        let adami = o.model == WallModel::Adami;
+                        boundary.push((
+                            x,
+                            Role::Boundary {
+                                piston: false,
+                                adami,
+                            },
+                        ));
+                    }
                 } else if let Some((k, sd, n)) = (0..shapes.len()).find_map(|k| {
                     let x3 = v3_of(&x);
                     let (lo, hi) = boxes[k];

@@ -1,13 +1,16 @@
-//! Neighbour search on a uniform cell grid of side = kernel support, rebuilt every step by a
-//! counting sort (PHYSICS.md §2 "Neighbour search"): cost linear in the particle count.
+//! Neighbour search on a uniform cell grid of side = kernel support / `CELLS_PER_RADIUS`,
+//! rebuilt every step by a counting sort (PHYSICS.md §2 "Neighbour search"): cost linear in
+//! the particle count.
 
 use nalgebra::SVector;
 
 /// Cells per search radius: 1 gives cells of the full support and 3^D cells visited (16 % of
-/// 3-D candidates are neighbours); 2 gives half cells and 5^D visited (27 %). One noisy
-/// run each on the 2-core machine showed no gain from 2 (186 against 170 ms per step at
-/// 1e5 particles, within the machine's run-to-run spread), so 1 stays until measured better.
-pub const CELLS_PER_RADIUS: usize = 1;
+/// 3-D candidates are neighbours); 2 gives half cells and 5^D visited (27 %); 3, 7^D (33 %).
+/// The search reads the candidates from a cell-ordered copy of the positions, a row of
+/// cells at a time. Measured on the 2-core machine, the 3-D dam break (317 617 particles),
+/// alternating runs, interactions ms per step: 2 gives 641 (median of 4) against 1's 661;
+/// 3 gives 643 against 2's 625 (of 3).
+pub const CELLS_PER_RADIUS: usize = 2;
 
 /// Particles binned into cubic cells of side `cell`, each cell's members contiguous.
 #[derive(Debug, Clone)]
@@ -19,6 +22,11 @@ pub struct CellGrid<const D: usize> {
     start: Vec<u32>,
     order: Vec<u32>,
     cell_of: Vec<u32>,
+    /// The positions `build` binned, in cell order (`sorted[k]` is particle `order[k]`'s):
+    /// the search reads candidates from here, contiguously, a row of cells at a time.
+    sorted: Vec<SVector<f64, D>>,
+    /// `rank[j]`: particle j's place in `order`.
+    rank: Vec<u32>,
     /// Cells holding at least one marked particle (see `mark`).
     marked: Vec<bool>,
 }
@@ -32,6 +40,8 @@ impl<const D: usize> Default for CellGrid<D> {
             start: vec![0, 0],
             order: Vec::new(),
             cell_of: Vec::new(),
+            sorted: Vec::new(),
+            rank: Vec::new(),
             marked: vec![false],
         }
     }
@@ -66,6 +76,14 @@ impl<const D: usize> CellGrid<D> {
             let slot = &mut fill[c as usize];
             self.order[*slot as usize] = i as u32;
             *slot += 1;
+        }
+        self.sorted.clear();
+        self.sorted
+            .extend(self.order.iter().map(|&i| positions[i as usize]));
+        self.rank.clear();
+        self.rank.resize(positions.len(), 0);
+        for (k, &i) in self.order.iter().enumerate() {
+            self.rank[i as usize] = k as u32;
         }
     }
 
@@ -155,7 +173,8 @@ impl<const D: usize> CellGrid<D> {
 
     /// Calls `f(j, r_ij, |r_ij|)` for every particle j with 0 < |x − r_j| < radius, where
     /// r_ij = x − r_j (so a particle is not its own neighbour). `radius` must not exceed
-    /// `CELLS_PER_RADIUS` cell sides.
+    /// `CELLS_PER_RADIUS` cell sides. `positions` are those the grid was built from: the
+    /// search reads its cell-ordered copy of them.
     #[inline]
     pub fn for_each_neighbor(
         &self,
@@ -177,19 +196,88 @@ impl<const D: usize> CellGrid<D> {
         coincident: bool,
         mut f: impl FnMut(usize, SVector<f64, D>, f64),
     ) {
+        debug_assert_eq!(
+            positions.len(),
+            self.sorted.len(),
+            "a grid of other positions"
+        );
+        self.for_each_ranked(x, radius, coincident, |_, j, rij, r| f(j, rij, r))
+    }
+
+    /// Each particle's place in cell order: `order()[rank(j)] == j`.
+    pub fn rank(&self, j: usize) -> usize {
+        self.rank[j] as usize
+    }
+
+    /// The furthest ahead in cell order that a particle's search block reaches: for a
+    /// particle of rank k, every particle `for_each_ranked` finds has a rank below
+    /// k + `forward_reach()`.
+    pub fn forward_reach(&self) -> usize {
+        let total = self.start.len() - 1;
+        let mut stride = 1;
+        let mut off = 0;
+        for d in 0..D {
+            off += CELLS_PER_RADIUS * stride;
+            stride *= self.shape[d];
+        }
+        (0..total)
+            .map(|c| (self.start[(c + off).min(total - 1) + 1] - self.start[c]) as usize)
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// As `for_each_within` over the grid's own positions, calling `f(rank, j, r_ij,
+    /// |r_ij|)` with each particle's rank in cell order too.
+    #[inline]
+    pub fn for_each_ranked(
+        &self,
+        x: &SVector<f64, D>,
+        radius: f64,
+        coincident: bool,
+        mut f: impl FnMut(usize, usize, SVector<f64, D>, f64),
+    ) {
         let r2max = radius * radius;
-        self.visit_cells(x, |idx| {
-            let (a, b) = (self.start[idx] as usize, self.start[idx + 1] as usize);
-            for &j in &self.order[a..b] {
-                let j = j as usize;
-                let rij = x - positions[j];
+        // The block's cells along axis 0 are adjacent in cell order: one contiguous run of
+        // particles per row, visited in the order `visit_cells` takes the cells.
+        let c = self.coords(x);
+        let mut lo = [0usize; D];
+        let mut hi = [0usize; D];
+        for d in 0..D {
+            lo[d] = c[d].saturating_sub(CELLS_PER_RADIUS);
+            hi[d] = (c[d] + CELLS_PER_RADIUS).min(self.shape[d] - 1);
+        }
+        let mut cur = lo;
+        loop {
+            let mut row = 0;
+            for d in (1..D).rev() {
+                row = row * self.shape[d] + cur[d];
+            }
+            row *= self.shape[0];
+            let (a, b) = (
+                self.start[row + lo[0]] as usize,
+                self.start[row + hi[0] + 1] as usize,
+            );
+            for (k, xj) in self.sorted[a..b].iter().enumerate() {
+                let rij = x - xj;
                 let r2 = rij.norm_squared();
                 if r2 < r2max && (r2 > 0.0 || coincident) {
-                    f(j, rij, r2.sqrt());
+                    f(a + k, self.order[a + k] as usize, rij, r2.sqrt());
                 }
             }
-            true
-        });
+            // Next row of the block.
+            let mut d = 1;
+            loop {
+                if d >= D {
+                    return;
+                }
+                if cur[d] < hi[d] {
+                    cur[d] += 1;
+                    break;
+                }
+                cur[d] = lo[d];
+                d += 1;
+            }
+        }
     }
 }
 

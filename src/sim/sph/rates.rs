@@ -156,21 +156,19 @@ impl<const D: usize> SphSolver<D> {
         let grad_rho = &self.all_grad_rho;
         // The fluid and its images: what density diffusion couples (a wall has no flux).
         let fluid_like = |b: usize| fluid_or_image(b, n_fluid, n_real, ghost_src);
-        rates.par_iter_mut().enumerate().for_each(|(a, out)| {
+        let one = |a: usize| -> Rates<D> {
             let mut r = Rates::<D>::default();
             // Adami wall particles take their state from the fluid each step: no rates (a
             // body's still sum the fluid's force on them).
             if matches!(roles[a], Role::Boundary { adami: true, .. }) && body_of[a] == NO_BODY {
-                *out = r;
-                return;
+                return r;
             }
             let (xa, va, rhoa, pa, ca) = (pos[a], vel[a], rho[a], p[a], c[a]);
             let pa_m = (pa - p_ref) / (rhoa * rhoa);
             let pa_e = pa / (rhoa * rhoa);
             let boundary = a >= n_fluid;
             if boundary && !grid.marked_near(&xa) {
-                *out = r;
-                return;
+                return r;
             }
             let reach = if variable_h {
                 kernel.support_at(0.5 * (all_h[a] + h_max))
@@ -303,8 +301,21 @@ impl<const D: usize> SphSolver<D> {
                 r.xsph = Vector::<D>::zeros();
                 debug_assert!(matches!(roles[a], Role::Boundary { .. }));
             }
-            *out = r;
-        });
+            r
+        };
+        // Particles in cell order: consecutive ones search the same cells, whose members
+        // then stay in cache (the rates, and their sums' order, are those of index order).
+        let real: Vec<u32> = grid
+            .order()
+            .iter()
+            .copied()
+            .filter(|&j| (j as usize) < n_real)
+            .collect();
+        debug_assert_eq!(real.len(), rates.len());
+        let computed: Vec<Rates<D>> = real.par_iter().map(|&a| one(a as usize)).collect();
+        for (&a, r) in real.iter().zip(computed) {
+            rates[a as usize] = r;
+        }
         self.rates = rates;
     }
 
