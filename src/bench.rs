@@ -137,6 +137,11 @@ pub struct SphBench {
     pub interactions_per_second: f64,
     pub giga_interactions_per_second: f64,
     pub neighbours_per_particle: f64,
+    /// Fluid particles times steps per second (the figure DualSPHysics' step rate gives).
+    pub fluid_particle_steps_per_second: f64,
+    /// Neighbour pairs within the kernel's support per step per fluid particle, summed over
+    /// the fluid only, as DualSPHysics counts them (sph-cpu; sph-gpu counts all pairs).
+    pub fluid_pairs_per_fluid_particle: Option<f64>,
     /// Solver state per particle (sph-cpu), or device memory per particle (sph-gpu: every
     /// buffer of the run, grid and image buffers included, over all particles).
     pub bytes_per_particle: usize,
@@ -218,6 +223,7 @@ fn bench_sph_dims<const D: usize>(
     let counts = solver.particle_counts();
     let (particles, fluid) = (counts.all, counts.fluid);
     let interactions = (after.interactions_count - before.interactions_count) as f64;
+    let fluid_pairs = (after.fluid_pairs_count - before.fluid_pairs_count) as f64;
     let stage_ms_per_step = after
         .ms_per_step_since(&before, steps)
         .into_iter()
@@ -237,6 +243,8 @@ fn bench_sph_dims<const D: usize>(
         interactions_per_second: interactions / seconds,
         giga_interactions_per_second: interactions / seconds / 1e9,
         neighbours_per_particle: interactions / (steps as f64 * particles as f64),
+        fluid_particle_steps_per_second: fluid as f64 * steps as f64 / seconds,
+        fluid_pairs_per_fluid_particle: Some(fluid_pairs / (steps as f64 * fluid.max(1) as f64)),
         bytes_per_particle: bytes_per_particle(D),
         stage_ms_per_step,
     })
@@ -299,6 +307,8 @@ pub fn bench_sph_gpu(scene: &Scene, min_steps: u64, min_seconds: f64) -> Result<
         interactions_per_second: interactions / seconds,
         giga_interactions_per_second: interactions / seconds / 1e9,
         neighbours_per_particle: interactions / (steps as f64 * particles as f64),
+        fluid_particle_steps_per_second: fluid as f64 * steps as f64 / seconds,
+        fluid_pairs_per_fluid_particle: None,
         bytes_per_particle: per_particle.round() as usize,
         stage_ms_per_step,
     })

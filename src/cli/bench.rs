@@ -88,6 +88,14 @@ pub(crate) fn cmd_bench_sph(
             r.neighbours_per_particle,
             r.bytes_per_particle
         );
+        println!(
+            "  fluid only: {:.3e} fluid particle-steps/s{}",
+            r.fluid_particle_steps_per_second,
+            r.fluid_pairs_per_fluid_particle
+                .map_or(String::new(), |n| format!(
+                    ", {n:.1} neighbour pairs within the support per fluid particle per step"
+                ))
+        );
         let stages: Vec<String> = r
             .stage_ms_per_step
             .iter()

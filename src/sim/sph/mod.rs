@@ -694,6 +694,10 @@ impl<const D: usize> Simulation for SphSolver<D> {
         }
         self.stage_times.interactions_count +=
             self.rates.iter().map(|r| r.neighbours as u64).sum::<u64>();
+        self.stage_times.fluid_pairs_count += self.rates[..self.n_fluid]
+            .iter()
+            .map(|r| r.neighbours as u64)
+            .sum::<u64>();
         Ok(StepStats { dt })
     }
 

@@ -110,6 +110,9 @@ pub struct StageTimes {
     /// Whether a stage has run at all (a stage the scene never runs is no key).
     ran: [bool; Stage::ALL.len()],
     pub interactions_count: u64,
+    /// Neighbour pairs within the support summed over the fluid particles only (a
+    /// fluid–fluid pair twice, a fluid–wall pair once): the count DualSPHysics reports.
+    pub fluid_pairs_count: u64,
 }
 
 impl StageTimes {
