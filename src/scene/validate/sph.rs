@@ -32,8 +32,9 @@ pub fn inviscid_growth(dims: usize, alpha: f64, courant: f64, steps: f64) -> Opt
 /// A sine-driven mirror-type piston face (mirror images, also under the mirrored
 /// first-principle walls: 0.747 dB measured there) in 1-D at κ ≤ 1.15 on the staggered integrator
 /// without a density diffusion, for more than 20 periods: measured to grow grid noise next
-/// to the piston (docs/studies.md: the bundled tube at 2 kHz, 1 cm/s for 25 ms, 14.4 Pa
-/// where the standing wave is 8.6; `sphonic study matrix`: 1 kHz at 100 particles per
+/// to the piston (docs/studies.md: the bundled tube at 2 kHz, 1 cm/s for 25 ms, 7.94 Pa
+/// with absolute pressure, `auto`'s choice there, and 14.4 Pa with gauge, where the standing
+/// wave is 8.6; `sphonic study matrix`: 1 kHz at 100 particles per
 /// wavelength, 0.75 dB per 10 wavelengths lost to it over 50 periods), which Antuono's
 /// δ-SPH removes (8.61 Pa; 0.001 dB).
 pub(super) fn driven_mirror_warning(
@@ -67,8 +68,10 @@ pub(super) fn driven_mirror_warning(
         c.warnings.push(format!(
             "a sine piston on a mirror wall in 1-D at kappa {} for {periods:.0} periods: \
              measured to grow grid noise next to the piston on the staggered integrator (the \
-             bundled tube at 2 kHz, 1 cm/s for 25 ms: 14.4 Pa where 8.6 Pa is right; 1 kHz at \
-             100 particles per wavelength: 0.75 dB per 10 wavelengths lost over 50 periods); \
+             bundled tube at 2 kHz, 1 cm/s for 25 ms: 7.9 Pa with absolute pressure, the \
+             default under a sine piston, 14.4 Pa with gauge pressure, where 8.6 Pa is right; \
+             1 kHz at 100 particles per wavelength, gauge: 0.75 dB per 10 wavelengths lost \
+             over 50 periods); \
              sph.stabilisation = {{ kind = \"delta-sph\", delta = 0.1, form = \"antuono\" }} \
              holds both (8.61 Pa, 0.001 dB), or use adami walls",
             spec.kappa

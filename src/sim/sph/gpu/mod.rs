@@ -56,7 +56,7 @@ const COMMON: &str = include_str!("shaders/common.wgsl");
 pub const H_MARGIN: f64 = 1.25;
 
 /// Every kernel: (file stem, entry point, source without the common header).
-pub const KERNELS: [(&str, &str, &str); 15] = [
+pub const KERNELS: [(&str, &str, &str); 16] = [
     (
         "images",
         "images_build",
@@ -96,6 +96,11 @@ pub const KERNELS: [(&str, &str, &str); 15] = [
         "staggered",
         include_str!("shaders/leapfrog.wgsl"),
     ),
+    (
+        "scatter",
+        "order_cells",
+        include_str!("shaders/scatter.wgsl"),
+    ),
 ];
 
 /// Indices into `KERNELS` of the kernels a step dispatches by name.
@@ -109,6 +114,7 @@ mod entry {
     pub const CLOCK: usize = 12;
     pub const RECORD: usize = 13;
     pub const STAGGERED: usize = 14;
+    pub const ORDER_CELLS: usize = 15;
 }
 
 /// The indirect dispatch sizes in the `args` buffer (three workgroup counts each), which

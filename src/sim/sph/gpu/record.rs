@@ -74,7 +74,8 @@ impl GpuSph {
         args
     }
 
-    /// Records stage `neighbours` (images, cells, prefix sum, counting sort) and the probe
+    /// Records stage `neighbours` (images, cells, prefix sum, counting sort, each cell put in
+    /// particle order) and the probe
     /// samples of the new state, all with the "next" parameters.
     pub(super) fn record_neighbours_and_probes(&self, pass: &mut wgpu::ComputePass) {
         self.record_neighbours(pass);
@@ -90,6 +91,7 @@ impl GpuSph {
             self.launch(pass, 3, size::ONE_GROUP, true);
             self.launch(pass, 4, size::CELLS, true);
             self.launch(pass, 5, size::ITEMS, true);
+            self.launch(pass, entry::ORDER_CELLS, size::CELLS, true);
         });
     }
 
