@@ -7,7 +7,7 @@ use nalgebra::SVector;
 /// Cells per search radius: 1 gives cells of the full support and 3^D cells visited (16 % of
 /// 3-D candidates are neighbours); 2 gives half cells and 5^D visited (27 %); 3, 7^D (33 %).
 /// The search reads the candidates from a cell-ordered copy of the positions, a row of
-/// cells at a time. Measured on the 2-core machine, the 3-D dam break (317 617 particles),
+/// cells at a time. Measured on the 2-core machine, the 3-D dam break (312 797 particles),
 /// alternating runs, interactions ms per step: 2 gives 641 (median of 4) against 1's 661;
 /// 3 gives 643 against 2's 625 (of 3).
 pub const CELLS_PER_RADIUS: usize = 2;
@@ -25,8 +25,6 @@ pub struct CellGrid<const D: usize> {
     /// The positions `build` binned, in cell order (`sorted[k]` is particle `order[k]`'s):
     /// the search reads candidates from here, contiguously, a row of cells at a time.
     sorted: Vec<SVector<f64, D>>,
-    /// `rank[j]`: particle j's place in `order`.
-    rank: Vec<u32>,
     /// Cells holding at least one marked particle (see `mark`).
     marked: Vec<bool>,
 }
@@ -41,7 +39,6 @@ impl<const D: usize> Default for CellGrid<D> {
             order: Vec::new(),
             cell_of: Vec::new(),
             sorted: Vec::new(),
-            rank: Vec::new(),
             marked: vec![false],
         }
     }
@@ -80,11 +77,6 @@ impl<const D: usize> CellGrid<D> {
         self.sorted.clear();
         self.sorted
             .extend(self.order.iter().map(|&i| positions[i as usize]));
-        self.rank.clear();
-        self.rank.resize(positions.len(), 0);
-        for (k, &i) in self.order.iter().enumerate() {
-            self.rank[i as usize] = k as u32;
-        }
     }
 
     /// Marks the cells that hold a particle for which `pred` is true.
@@ -201,41 +193,6 @@ impl<const D: usize> CellGrid<D> {
             self.sorted.len(),
             "a grid of other positions"
         );
-        self.for_each_ranked(x, radius, coincident, |_, j, rij, r| f(j, rij, r))
-    }
-
-    /// Each particle's place in cell order: `order()[rank(j)] == j`.
-    pub fn rank(&self, j: usize) -> usize {
-        self.rank[j] as usize
-    }
-
-    /// The furthest ahead in cell order that a particle's search block reaches: for a
-    /// particle of rank k, every particle `for_each_ranked` finds has a rank below
-    /// k + `forward_reach()`.
-    pub fn forward_reach(&self) -> usize {
-        let total = self.start.len() - 1;
-        let mut stride = 1;
-        let mut off = 0;
-        for d in 0..D {
-            off += CELLS_PER_RADIUS * stride;
-            stride *= self.shape[d];
-        }
-        (0..total)
-            .map(|c| (self.start[(c + off).min(total - 1) + 1] - self.start[c]) as usize)
-            .max()
-            .unwrap_or(0)
-    }
-
-    /// As `for_each_within` over the grid's own positions, calling `f(rank, j, r_ij,
-    /// |r_ij|)` with each particle's rank in cell order too.
-    #[inline]
-    pub fn for_each_ranked(
-        &self,
-        x: &SVector<f64, D>,
-        radius: f64,
-        coincident: bool,
-        mut f: impl FnMut(usize, usize, SVector<f64, D>, f64),
-    ) {
         let r2max = radius * radius;
         // The block's cells along axis 0 are adjacent in cell order: one contiguous run of
         // particles per row, visited in the order `visit_cells` takes the cells.
@@ -261,7 +218,7 @@ impl<const D: usize> CellGrid<D> {
                 let rij = x - xj;
                 let r2 = rij.norm_squared();
                 if r2 < r2max && (r2 > 0.0 || coincident) {
-                    f(a + k, self.order[a + k] as usize, rij, r2.sqrt());
+                    f(self.order[a + k] as usize, rij, r2.sqrt());
                 }
             }
             // Next row of the block.
