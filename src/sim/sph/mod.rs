@@ -692,12 +692,11 @@ impl<const D: usize> Simulation for SphSolver<D> {
             self.stage_times.add(stage, (now - clock).as_secs_f64());
             clock = now;
         }
-        self.stage_times.interactions_count +=
-            self.rates.iter().map(|r| r.neighbours as u64).sum::<u64>();
-        self.stage_times.fluid_pairs_count += self.rates[..self.n_fluid]
-            .iter()
-            .map(|r| r.neighbours as u64)
-            .sum::<u64>();
+        let pairs = |rates: &[Rates<D>]| rates.iter().map(|r| r.neighbours as u64).sum::<u64>();
+        let (fluid, walls) = self.rates.split_at(self.n_fluid);
+        let fluid_pairs = pairs(fluid);
+        self.stage_times.fluid_pairs_count += fluid_pairs;
+        self.stage_times.interactions_count += fluid_pairs + pairs(walls);
         Ok(StepStats { dt })
     }
 

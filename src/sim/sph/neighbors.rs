@@ -93,17 +93,21 @@ impl<const D: usize> CellGrid<D> {
     /// Whether any cell searched around x holds a marked particle.
     pub fn marked_near(&self, x: &SVector<f64, D>) -> bool {
         let mut found = false;
-        self.visit_cells(x, |idx| {
-            found = self.marked.get(idx).copied().unwrap_or(false);
+        self.visit_rows(x, |first, last| {
+            found = self
+                .marked
+                .get(first..=last)
+                .is_some_and(|m| m.contains(&true));
             !found
         });
         found
     }
 
-    /// Calls `f(cell index)` for each cell of the block searched around x, until it returns
-    /// false.
+    /// Calls `f(first cell, last cell)` for each row (along axis 0) of the block of cells
+    /// searched around x, in cell order, until it returns false: a row's cells are adjacent
+    /// in cell order, so its particles are one contiguous run of `order`.
     #[inline]
-    fn visit_cells(&self, x: &SVector<f64, D>, mut f: impl FnMut(usize) -> bool) {
+    fn visit_rows(&self, x: &SVector<f64, D>, mut f: impl FnMut(usize, usize) -> bool) {
         let c = self.coords(x);
         let mut lo = [0usize; D];
         let mut hi = [0usize; D];
@@ -113,17 +117,18 @@ impl<const D: usize> CellGrid<D> {
         }
         let mut cur = lo;
         loop {
-            let mut idx = 0;
-            for d in (0..D).rev() {
-                idx = idx * self.shape[d] + cur[d];
+            let mut row = 0;
+            for d in (1..D).rev() {
+                row = row * self.shape[d] + cur[d];
             }
-            if !f(idx) {
+            row *= self.shape[0];
+            if !f(row + lo[0], row + hi[0]) {
                 return;
             }
-            // Next cell of the block.
-            let mut d = 0;
+            // Next row of the block.
+            let mut d = 1;
             loop {
-                if d == D {
+                if d >= D {
                     return;
                 }
                 if cur[d] < hi[d] {
@@ -194,26 +199,8 @@ impl<const D: usize> CellGrid<D> {
             "a grid of other positions"
         );
         let r2max = radius * radius;
-        // The block's cells along axis 0 are adjacent in cell order: one contiguous run of
-        // particles per row, visited in the order `visit_cells` takes the cells.
-        let c = self.coords(x);
-        let mut lo = [0usize; D];
-        let mut hi = [0usize; D];
-        for d in 0..D {
-            lo[d] = c[d].saturating_sub(CELLS_PER_RADIUS);
-            hi[d] = (c[d] + CELLS_PER_RADIUS).min(self.shape[d] - 1);
-        }
-        let mut cur = lo;
-        loop {
-            let mut row = 0;
-            for d in (1..D).rev() {
-                row = row * self.shape[d] + cur[d];
-            }
-            row *= self.shape[0];
-            let (a, b) = (
-                self.start[row + lo[0]] as usize,
-                self.start[row + hi[0] + 1] as usize,
-            );
+        self.visit_rows(x, |first, last| {
+            let (a, b) = (self.start[first] as usize, self.start[last + 1] as usize);
             for (k, xj) in self.sorted[a..b].iter().enumerate() {
                 let rij = x - xj;
                 let r2 = rij.norm_squared();
@@ -221,20 +208,8 @@ impl<const D: usize> CellGrid<D> {
                     f(self.order[a + k] as usize, rij, r2.sqrt());
                 }
             }
-            // Next row of the block.
-            let mut d = 1;
-            loop {
-                if d >= D {
-                    return;
-                }
-                if cur[d] < hi[d] {
-                    cur[d] += 1;
-                    break;
-                }
-                cur[d] = lo[d];
-                d += 1;
-            }
-        }
+            true
+        });
     }
 }
 
