@@ -15,8 +15,11 @@ info:
     Every error is an RFC 9457 problem (`application/problem+json`) whose `type` is
     `urn:sphonic:problem:<slug>`; scene errors list every problem in `errors`, each naming
     its field. When the server has a token, every request but `/healthz` and `/readyz`
-    (and `/metrics` under `--open-metrics`) needs
-    `Authorization: Bearer <token>` (the scheme in any case; 401 otherwise). A request whose
+    (and `/metrics` under `--open-metrics`), the web page (`/`, `/assets/*`, `/docs/api`) and
+    this document (`/v1/openapi.yaml`, `/v1/openapi.json`) needs
+    `Authorization: Bearer <token>` (the scheme in any case; 401 otherwise). A browser's
+    WebSocket, which cannot set that header, may instead offer the subprotocols `sphonic`
+    and `bearer.<the token, base64url>`; the server answers `sphonic`. A request whose
     `Host` is not one the server answers to (on loopback: localhost, 127.0.0.1, ::1) gets 403
     `host-not-allowed`; one from a web page whose `Origin` is neither the server's own nor
     allowed (`--allow-origin`; `--allow-read-origin` to read only, by default
@@ -47,12 +50,39 @@ paths:
           schema: {type: string, minLength: 1, maxLength: 255}
       requestBody:
         required: true
-        description: A scene; the format follows Content-Type, or is sniffed without one.
+        description: |
+          A scene; the format follows Content-Type. Without one, or as `text/plain`,
+          `application/octet-stream` or `application/x-www-form-urlencoded` (what
+          `curl --data-binary @scene.toml` sends), it is sniffed: JSON if it starts with `{`.
         content:
           application/toml:
             schema: {type: string}
+            example: |
+              version = 1
+              name = "my-tube"
+              method = "lumped"
+              duration = 0.05
+
+              [tube]
+              length = 1.0
+              area = 1e-4
+              left = { kind = "open" }
+              right = { kind = "open" }
+
+              [lumped]
+              masses = 300
+
+              [[excitation]]
+              kind = "impulse"
+              at = 0.2372
+              pressure = 1000.0
+
+              [[probes]]
+              name = "near-end"
+              at = 0.95
           application/json:
             schema: {$ref: "scene.schema.json"}
+            example: {version: 1, name: my-tube, method: lumped, duration: 0.05, tube: {length: 1.0, area: 1.0e-4, left: {kind: open}, right: {kind: open}}, lumped: {masses: 300}, excitation: [{kind: impulse, at: 0.2372, pressure: 1000.0}], probes: [{name: near-end, at: 0.95}]}
       responses:
         "202":
           description: Queued (or, with a reused Idempotency-Key, the earlier run).
@@ -62,6 +92,23 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Run"}
+          links:
+            GetRun:
+              operationId: getRun
+              parameters: {id: "$response.body#/id"}
+              description: The run's state and progress.
+            StreamProbes:
+              operationId: streamProbes
+              parameters: {id: "$response.body#/id"}
+              description: Its probes, live.
+            GetResult:
+              operationId: getResult
+              parameters: {id: "$response.body#/id"}
+              description: Its run file, once it has ended.
+            CancelRun:
+              operationId: cancelRun
+              parameters: {id: "$response.body#/id"}
+              description: Stop it.
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
         "403": {$ref: "#/components/responses/Problem"}
@@ -106,6 +153,18 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Run"}
+          links:
+            StreamProbes:
+              operationId: streamProbes
+              parameters: {id: "$response.body#/id"}
+            GetResult:
+              operationId: getResult
+              parameters: {id: "$response.body#/id"}
+              description: Once `state` is final (`links.result` is then present).
+            GetProbeWav:
+              operationId: getProbeWav
+              parameters: {id: "$response.body#/id"}
+              description: One probe as WAV, once the run has ended.
         "400": {$ref: "#/components/responses/Problem"}
         "401": {$ref: "#/components/responses/Problem"}
         "403": {$ref: "#/components/responses/Problem"}
@@ -217,6 +276,55 @@ paths:
         "404": {$ref: "#/components/responses/Problem"}
         "426": {$ref: "#/components/responses/Problem"}
         "503": {$ref: "#/components/responses/Problem"}
+  /v1/runs/{id}/wav/{probe}:
+    parameters:
+      - $ref: "#/components/parameters/RunId"
+      - {name: probe, in: path, required: true, description: "A probe's name (the scene's `probes[].name`).", schema: {type: string}}
+    get:
+      operationId: getProbeWav
+      summary: One probe of an ended run as a WAV file, to listen to.
+      description: |
+        Mono, 32-bit float, at the probe's sample rate (a whole number of hertz, else 422
+        `no-wav`), the samples the pressures p − p0 in Pa as the run file holds them; the
+        same file as `sphonic report --wav`. A cancelled or failed run gives what it recorded.
+      parameters:
+        - {name: normalize, in: query, description: "Scale to a peak of 0.99 for listening (the scale, per pascal, in `X-Sphonic-Scale`).", schema: {type: boolean, default: false}}
+      responses:
+        "200":
+          description: The WAV file.
+          headers:
+            X-Sphonic-Scale: {description: Sample value per pascal (1 unless normalized)., schema: {type: number}}
+          content:
+            audio/wav:
+              schema: {type: string, format: binary}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
+        "409": {$ref: "#/components/responses/Problem"}
+        "422": {$ref: "#/components/responses/Problem"}
+  /v1/openapi.yaml:
+    get:
+      operationId: openapiYaml
+      summary: This document (open on a server with a token). `/docs/api` renders it.
+      responses:
+        "200":
+          description: The OpenAPI 3.1 document the router is tested against.
+          content:
+            application/yaml:
+              schema: {type: string}
+        "403": {$ref: "#/components/responses/Problem"}
+  /v1/openapi.json:
+    get:
+      operationId: openapiJson
+      summary: This document as JSON.
+      responses:
+        "200":
+          description: The same document, converted to JSON.
+          content:
+            application/json:
+              schema: {type: object}
+        "403": {$ref: "#/components/responses/Problem"}
   /v1/scenes:
     get:
       operationId: listScenes
@@ -254,11 +362,36 @@ paths:
           schema: {type: string, enum: [auto, lumped, sph-cpu, sph-gpu, fdtd], default: auto}
       requestBody:
         required: true
+        description: A scene, as for createRun (the same format rules).
         content:
           application/toml:
             schema: {type: string}
+            example: |
+              version = 1
+              name = "my-tube"
+              method = "lumped"
+              duration = 0.05
+
+              [tube]
+              length = 1.0
+              area = 1e-4
+              left = { kind = "open" }
+              right = { kind = "open" }
+
+              [lumped]
+              masses = 300
+
+              [[excitation]]
+              kind = "impulse"
+              at = 0.2372
+              pressure = 1000.0
+
+              [[probes]]
+              name = "near-end"
+              at = 0.95
           application/json:
             schema: {$ref: "scene.schema.json"}
+            example: {version: 1, name: my-tube, method: lumped, duration: 0.05, tube: {length: 1.0, area: 1.0e-4, left: {kind: open}, right: {kind: open}}, lumped: {masses: 300}, excitation: [{kind: impulse, at: 0.2372, pressure: 1000.0}], probes: [{name: near-end, at: 0.95}]}
       responses:
         "200":
           description: Valid. `runnable` is false when it exceeds this server's limits.
@@ -415,6 +548,11 @@ components:
         cancel_requested: {type: boolean}
         progress:
           oneOf: [{$ref: "#/components/schemas/Progress"}, {type: "null"}]
+        diagnostics:
+          description: |
+            The last `/diagnostics` record of a running run (step, dt, energies, mass,
+            `max_abs_pressure`, `steps_per_second` and the method's figures); null otherwise.
+          type: [object, "null"]
         estimate: {$ref: "#/components/schemas/Estimate"}
         created_at: {type: string, format: date-time}
         started_at: {type: [string, "null"], format: date-time}

@@ -1091,8 +1091,34 @@ async fn slow_client_is_told_it_lagged_and_the_run_does_not_wait() {
 
 #[tokio::test]
 async fn openapi_document_and_router_agree() {
-    let text = std::fs::read_to_string(common::repo("api/openapi.yaml")).unwrap();
+    // The document the server serves is the one checked here, and the repository's file.
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.token = Some("s3cret".into())).await;
+    let r = server
+        .http
+        .get(server.url("/v1/openapi.yaml"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200, "GET /v1/openapi.yaml without the token");
+    let text = r.text().await.unwrap();
+    let file = std::fs::read_to_string(common::repo("api/openapi.yaml")).unwrap();
+    assert!(text == file, "the served document is not api/openapi.yaml");
     let doc: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).unwrap();
+    let json: Value = server
+        .http
+        .get(server.url("/v1/openapi.json"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(
+        json,
+        serde_json::to_value(&doc).unwrap(),
+        "/v1/openapi.json is not the YAML document"
+    );
     let mut documented = Vec::new();
     for (path, item) in doc["paths"].as_mapping().expect("paths") {
         for (method, _) in item.as_mapping().unwrap() {
@@ -1110,9 +1136,45 @@ async fn openapi_document_and_router_agree() {
     documented.sort();
     served.sort();
     assert_eq!(documented, served, "api/openapi.yaml and the router differ");
+    // Every request example is a scene the server takes, in its own media type.
+    let mut examples = 0;
+    for (path, item) in doc["paths"].as_mapping().unwrap() {
+        for (method, op) in item.as_mapping().unwrap() {
+            let Some(content) = op["requestBody"]["content"].as_mapping() else {
+                continue;
+            };
+            for (media, body) in content {
+                let media = media.as_str().unwrap();
+                let example = &body["example"];
+                let text = match example {
+                    serde_yaml_ng::Value::Null => panic!("{method:?} {path:?} {media}: no example"),
+                    serde_yaml_ng::Value::String(t) => t.clone(),
+                    other => serde_json::to_string(other).unwrap(),
+                };
+                let r = server
+                    .req(reqwest::Method::POST, "/v1/scenes/check")
+                    .header("content-type", media)
+                    .body(text)
+                    .send()
+                    .await
+                    .unwrap();
+                let status = r.status();
+                let answer: Value = r.json().await.unwrap();
+                println!(
+                    "{path:?} {media} example: {status} runnable {}",
+                    answer["runnable"]
+                );
+                assert_eq!(status, 200, "{path:?} {media} example: {answer}");
+                assert_eq!(
+                    answer["runnable"], true,
+                    "{path:?} {media} example: {answer}"
+                );
+                examples += 1;
+            }
+        }
+    }
+    assert!(examples >= 4, "{examples} request examples");
     // Every documented route is answered by the router (not 404/405).
-    let dir = tempfile::tempdir().unwrap();
-    let server = Server::start(dir.path(), |_| {}).await;
     let id = uuid::Uuid::new_v4();
     for (m, p) in &documented {
         let path = p.replace("{id}", &id.to_string());
@@ -1623,5 +1685,161 @@ async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
         .await
         .unwrap();
     assert_eq!(listed["runs"].as_array().map(Vec::len), Some(0), "{listed}");
+    server.stop().await;
+}
+
+/// Reference: issue 19's contract for the web page and what it needs of the API. Measure:
+/// statuses, headers, bytes. Tolerance: exact. On a server with a token: the page's files
+/// (and every `/assets/` file index.html names) load without it, under a CSP that allows
+/// only this origin; the API still needs it (401). A browser's WebSocket, which cannot set
+/// `Authorization`, sends the token as the subprotocol `bearer.<base64url>` beside
+/// `sphonic`, gets `sphonic` back and the same samples as the run file; a wrong one is 401.
+/// A scene posted as `curl --data-binary` sends it (application/x-www-form-urlencoded) is
+/// sniffed and queued. Each probe downloads as WAV: the run file's pressures as float32, at
+/// the scene's sample rate.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn the_web_page_loads_and_a_browser_can_stream_and_download_with_a_token() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.token = Some("s3cret/to+ken=".into())).await;
+    let open = |path: String| {
+        let r = server.http.get(server.url(&path)).send();
+        async move { r.await.unwrap() }
+    };
+    let index = open("/".into()).await;
+    assert_eq!(index.status(), 200);
+    let csp = index.headers()["content-security-policy"].to_str().unwrap();
+    assert!(csp.contains("default-src 'self'"), "{csp}");
+    let html = index.text().await.unwrap();
+    let mut assets: Vec<String> = html
+        .split(['"', '\''])
+        .filter(|s| s.starts_with("/assets/") || s.starts_with("/docs/"))
+        .map(String::from)
+        .collect();
+    assets.push("/assets/api.js".into());
+    for path in &assets {
+        let r = open(path.clone()).await;
+        let kind = r.headers()["content-type"].to_str().unwrap().to_string();
+        println!("{path}: {} {kind}", r.status());
+        assert_eq!(r.status(), 200, "{path}");
+        assert!(!r.bytes().await.unwrap().is_empty(), "{path} is empty");
+    }
+    assert!(assets.len() >= 5, "index.html names {assets:?}");
+    assert_eq!(open("/v1/runs".into()).await.status(), 401);
+
+    // Submitted as curl --data-binary does it, with no content type of its own.
+    let scene = lumped_scene(0.02, 20000);
+    let r = server
+        .req(reqwest::Method::POST, "/v1/runs")
+        .header("content-type", "application/x-www-form-urlencoded")
+        .body(scene.clone())
+        .send()
+        .await
+        .unwrap();
+    let status = r.status();
+    let run: Value = r.json().await.unwrap();
+    assert_eq!(status, 202, "{run}");
+    assert!(run.get("diagnostics").is_some(), "{run}");
+    let id = run["id"].as_str().unwrap().to_string();
+
+    let ws = |token: &str| {
+        let url = format!("ws://{}/v1/runs/{id}/probes", server.addr);
+        let mut request = url.into_client_request().unwrap();
+        let b64 = base64::Engine::encode(
+            &base64::engine::general_purpose::URL_SAFE_NO_PAD,
+            token.as_bytes(),
+        );
+        request.headers_mut().insert(
+            "sec-websocket-protocol",
+            format!("sphonic, bearer.{b64}").parse().unwrap(),
+        );
+        tokio_tungstenite::connect_async(request)
+    };
+    match ws("wrong").await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => {
+            assert_eq!(r.status(), 401)
+        }
+        other => panic!("a wrong token: {:?}", other.map(|(_, r)| r.status())),
+    }
+    let (mut socket, response) = ws("s3cret/to+ken=").await.expect("the subprotocol token");
+    assert_eq!(response.headers()["sec-websocket-protocol"], "sphonic");
+    let got = read_stream(&mut socket, None).await;
+    let done = server
+        .wait_for(&id, Duration::from_secs(60), finished)
+        .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let recorded = recorded_probes(&server.download(&id).await);
+    let streamed: Vec<&Value> = got
+        .samples
+        .iter()
+        .map(|s| &s["probes"]["near-end"])
+        .collect();
+    let want: Vec<&Value> = recorded["near-end"].iter().collect();
+    println!(
+        "subprotocol token: {} samples streamed, {} recorded",
+        streamed.len(),
+        want.len()
+    );
+    assert_eq!(streamed, want);
+
+    // Each probe as WAV.
+    let r = server
+        .req(reqwest::Method::GET, &format!("/v1/runs/{id}/wav/near-end"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "audio/wav");
+    assert_eq!(r.headers()["x-sphonic-scale"], "1e0");
+    let wav = r.bytes().await.unwrap();
+    let mut reader = hound::WavReader::new(std::io::Cursor::new(wav.to_vec())).unwrap();
+    assert_eq!(reader.spec().sample_rate, 20000);
+    let samples: Vec<f32> = reader.samples::<f32>().map(Result::unwrap).collect();
+    let pressures: Vec<f32> = want
+        .iter()
+        .map(|m| m["pressure"].as_f64().unwrap() as f32)
+        .collect();
+    println!("WAV: {} samples at 20 kHz", samples.len());
+    assert_eq!(samples, pressures, "the WAV is not the run file's probe");
+    let r = server
+        .req(
+            reqwest::Method::GET,
+            &format!("/v1/runs/{id}/wav/near-end?normalize=true"),
+        )
+        .send()
+        .await
+        .unwrap();
+    let scale: f64 = r.headers()["x-sphonic-scale"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let peak = pressures.iter().fold(0f32, |m, p| m.max(p.abs())) as f64;
+    assert!(
+        (scale * peak - 0.99).abs() < 1e-6,
+        "scale {scale}, peak {peak}"
+    );
+    for (path, want_status, needle) in [
+        (format!("/v1/runs/{id}/wav/nowhere"), 404, "near-end"),
+        (
+            format!("/v1/runs/{id}/wav/near-end?normalize=maybe"),
+            400,
+            "normalize",
+        ),
+        (format!("/v1/runs/{id}/wav/near-end?rate=1"), 400, "rate"),
+    ] {
+        let r = server
+            .req(reqwest::Method::GET, &path)
+            .send()
+            .await
+            .unwrap();
+        let status = r.status().as_u16();
+        let p: Value = r.json().await.unwrap();
+        println!("{path}: {status} {}", p["detail"]);
+        assert_eq!(status, want_status, "{path}: {p}");
+        assert!(
+            p["detail"].as_str().unwrap().contains(needle),
+            "{path}: {p}"
+        );
+    }
     server.stop().await;
 }

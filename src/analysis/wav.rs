@@ -36,6 +36,36 @@ fn whole_rate(t: &[f64], probe: &str) -> Result<u32, String> {
     Ok(whole as u32)
 }
 
+/// One probe's samples as a WAV file in memory: (bytes, sample rate, scale). What
+/// [`write_probe_wavs`] writes, and what the service's `GET /v1/runs/{id}/wav/{probe}` sends.
+pub fn probe_wav(
+    name: &str,
+    series: &super::report::ProbeSeries,
+    normalize: bool,
+) -> Result<(Vec<u8>, u32, f64), String> {
+    let sample_rate = whole_rate(&series.t, name)?;
+    let peak = series.pressure.iter().fold(0.0f64, |m, p| m.max(p.abs()));
+    let scale = if normalize && peak > 0.0 {
+        0.99 / peak
+    } else {
+        1.0
+    };
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate,
+        bits_per_sample: 32,
+        sample_format: hound::SampleFormat::Float,
+    };
+    let fail = |e: hound::Error| format!("probe {name:?}: {e}");
+    let mut bytes = std::io::Cursor::new(Vec::with_capacity(44 + 4 * series.pressure.len()));
+    let mut w = hound::WavWriter::new(&mut bytes, spec).map_err(fail)?;
+    for p in &series.pressure {
+        w.write_sample((p * scale) as f32).map_err(fail)?;
+    }
+    w.finalize().map_err(fail)?;
+    Ok((bytes.into_inner(), sample_rate, scale))
+}
+
 /// Writes `dir/<probe>.wav` for every probe of the run.
 pub fn write_probe_wavs(
     file: &RunFile,
@@ -45,26 +75,9 @@ pub fn write_probe_wavs(
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut out = Vec::new();
     for (name, series) in &file.probes {
-        let sample_rate = whole_rate(&series.t, name)?;
-        let peak = series.pressure.iter().fold(0.0f64, |m, p| m.max(p.abs()));
-        let scale = if normalize && peak > 0.0 {
-            0.99 / peak
-        } else {
-            1.0
-        };
+        let (bytes, sample_rate, scale) = probe_wav(name, series, normalize)?;
         let path = dir.join(format!("{}.wav", super::file_name_part(name)));
-        let spec = hound::WavSpec {
-            channels: 1,
-            sample_rate,
-            bits_per_sample: 32,
-            sample_format: hound::SampleFormat::Float,
-        };
-        let fail = |e: hound::Error| format!("{}: {e}", path.display());
-        let mut w = hound::WavWriter::create(&path, spec).map_err(fail)?;
-        for p in &series.pressure {
-            w.write_sample((p * scale) as f32).map_err(fail)?;
-        }
-        w.finalize().map_err(fail)?;
+        std::fs::write(&path, bytes).map_err(|e| format!("{}: {e}", path.display()))?;
         out.push(WavFile {
             probe: name.clone(),
             path,

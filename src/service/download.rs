@@ -1,6 +1,6 @@
 //! `GET /v1/runs/{id}/result.mcap`: the run file, with single byte ranges (206), a strong
 //! ETag, `If-None-Match` (304) and `If-Range`, so Foxglove can open the URL directly and a
-//! broken download can resume.
+//! broken download can resume; `GET /v1/runs/{id}/wav/{probe}`: one probe as a WAV file.
 
 use super::Shared;
 use super::error::ApiError;
@@ -151,6 +151,86 @@ pub async fn result_mcap(
             format!("bytes {}-{}/{len}", span.start, span.end - 1),
         );
     }
+    Ok(response)
+}
+
+/// `GET /v1/runs/{id}/wav/{probe}`: one probe of a finished run as a mono 32-bit float WAV
+/// at the probe's sample rate, the pressures in Pa (`normalize=true`: scaled to a peak of
+/// 0.99 for listening, the scale in `X-Sphonic-Scale`). The same file as `sphonic report
+/// --wav`.
+pub async fn probe_wav(
+    State(shared): State<Arc<Shared>>,
+    Path((id, probe)): Path<(String, String)>,
+    RawQuery(raw): RawQuery,
+) -> Result<Response, ApiError> {
+    let pairs = query_pairs(raw.as_deref(), &["normalize"])?;
+    let normalize = match super::query::param(&pairs, "normalize") {
+        None | Some("false") => false,
+        Some("true") => true,
+        Some(other) => {
+            return Err(ApiError::bad_request(
+                "bad-query",
+                format!("query parameter `normalize`: `{other}` is not true or false"),
+            ));
+        }
+    };
+    let row = find_run(&shared, &id)?;
+    if !row.state.is_final() {
+        return Err(ApiError::conflict(
+            "run-not-finished",
+            format!(
+                "run {} is {}; its probes are complete when the run ends",
+                row.id,
+                row.state.as_str()
+            ),
+        ));
+    }
+    let path = super::worker::run_file(&shared, &row.id);
+    if !path.exists() {
+        return Err(ApiError::not_found(format!(
+            "run {} ended {} before recording anything",
+            row.id,
+            row.state.as_str()
+        )));
+    }
+    let file = tokio::task::spawn_blocking(move || crate::analysis::report::RunFile::read(&path))
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(ApiError::internal)?;
+    let Some(series) = file.probes.get(&probe) else {
+        let names: Vec<&str> = file.probes.keys().map(String::as_str).collect();
+        return Err(ApiError::not_found(format!(
+            "run {} has no probe `{probe}` (it has {})",
+            row.id,
+            if names.is_empty() {
+                "none".to_string()
+            } else {
+                names.join(", ")
+            }
+        )));
+    };
+    let (bytes, _, scale) =
+        crate::analysis::wav::probe_wav(&probe, series, normalize).map_err(|e| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "no-wav",
+                "The probe cannot be written as WAV",
+                e,
+            )
+        })?;
+    let name = crate::analysis::file_name_part(&probe);
+    let disposition = format!("attachment; filename=\"{name}-{}.wav\"", &row.id[..8]);
+    let mut response = (StatusCode::OK, bytes).into_response();
+    let h = response.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static("audio/wav"));
+    h.insert(
+        header::CONTENT_DISPOSITION,
+        HeaderValue::from_str(&disposition).expect("ascii header"),
+    );
+    h.insert(
+        header::HeaderName::from_static("x-sphonic-scale"),
+        HeaderValue::from_str(&format!("{scale:e}")).expect("ascii header"),
+    );
     Ok(response)
 }
 

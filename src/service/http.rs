@@ -72,8 +72,15 @@ pub fn route_table() -> RouteTable {
         get(download::result_mcap),
     )
     .add("/v1/runs/{id}/probes", &["get"], get(ws::probes))
+    .add(
+        "/v1/runs/{id}/wav/{probe}",
+        &["get"],
+        get(download::probe_wav),
+    )
     .add("/v1/scenes", &["get"], get(list_scenes))
     .add("/v1/scenes/check", &["post"], post(check_scene))
+    .add("/v1/openapi.yaml", &["get"], get(super::web::openapi_yaml))
+    .add("/v1/openapi.json", &["get"], get(super::web::openapi_json))
     .add("/healthz", &["get"], get(healthz))
     .add("/readyz", &["get"], get(readyz))
     .add("/metrics", &["get"], get(metrics))
@@ -135,6 +142,7 @@ pub fn router(shared: Arc<Shared>) -> Router {
         ]);
     route_table()
         .router
+        .merge(super::web::router())
         .fallback(|| async { ApiError::not_found("no such route; see api/openapi.yaml") })
         .method_not_allowed_fallback(|| async {
             ApiError::new(
@@ -157,7 +165,14 @@ pub fn router(shared: Arc<Shared>) -> Router {
 
 /// Routes a server with a token answers without one: liveness and readiness probes cannot
 /// send it (and `/metrics` too with `Config::open_metrics`).
-const OPEN_ROUTES: [&str; 2] = ["/healthz", "/readyz"];
+/// The web page and the API document are open as well: they hold no run's data, and the
+/// page's login form must load before it has a token.
+const OPEN_ROUTES: [&str; 4] = [
+    "/healthz",
+    "/readyz",
+    "/v1/openapi.yaml",
+    "/v1/openapi.json",
+];
 
 /// The credentials of an `Authorization: Bearer <token>` header (the scheme is
 /// case-insensitive, RFC 9110 §11.1).
@@ -241,26 +256,43 @@ async fn host_and_origin(State(shared): Shr, request: Request, next: Next) -> Re
 
 async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Response {
     let path = request.uri().path();
-    let open = OPEN_ROUTES.contains(&path) || (path == "/metrics" && shared.config.open_metrics);
+    let open = OPEN_ROUTES.contains(&path)
+        || super::web::is_asset(path)
+        || (path == "/metrics" && shared.config.open_metrics);
     if let Some(token) = shared.config.token.as_ref().filter(|_| !open) {
-        let given = request
-            .headers()
+        let headers = request.headers();
+        let given = headers
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(bearer);
-        if !given.is_some_and(|g| constant_time_eq(g.as_bytes(), token.as_bytes())) {
+            .and_then(bearer)
+            .map(|g| g.as_bytes().to_vec())
+            .or_else(|| subprotocol_token(headers));
+        if !given.is_some_and(|g| constant_time_eq(&g, token.as_bytes())) {
             return ApiError::new(
                 StatusCode::UNAUTHORIZED,
                 "unauthorized",
                 "Unauthorized",
-                "this server needs `Authorization: Bearer <token>` on every request but /healthz \
-                 and /readyz",
+                "this server needs `Authorization: Bearer <token>` on every request but /healthz, \
+                 /readyz, the web page and the API document (a browser's WebSocket may send \
+                 the token as the subprotocol `bearer.<base64url token>`)",
             )
             .with_header(header::WWW_AUTHENTICATE, "Bearer realm=\"sphonic\"")
             .into_response();
         }
     }
     next.run(request).await
+}
+
+/// The token a browser's WebSocket offers as the subprotocol `bearer.<base64url token>`
+/// (browsers cannot set `Authorization` there; see the ws module).
+fn subprotocol_token(headers: &HeaderMap) -> Option<Vec<u8>> {
+    headers
+        .get_all(header::SEC_WEBSOCKET_PROTOCOL)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .find_map(|p| p.trim().strip_prefix("bearer."))
+        .and_then(|t| URL_SAFE_NO_PAD.decode(t.trim_end_matches('=')).ok())
 }
 
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
@@ -303,7 +335,13 @@ fn scene_from_body(
         Format::Toml
     };
     let format = match media.as_deref() {
-        None | Some("") | Some("text/plain") => sniffed,
+        // What `curl --data-binary @scene.toml` sends without `-H Content-Type`, and what
+        // an upload without a type gets: the body says which it is.
+        None
+        | Some("")
+        | Some("text/plain")
+        | Some("application/x-www-form-urlencoded")
+        | Some("application/octet-stream") => sniffed,
         Some("application/json") => Format::Json,
         Some(m) if m.ends_with("+json") => Format::Json,
         Some("application/toml" | "text/toml" | "application/x-toml") => Format::Toml,

@@ -15,6 +15,7 @@ pub mod query;
 pub mod resource;
 pub mod store;
 pub mod time;
+pub mod web;
 pub mod worker;
 pub mod ws;
 

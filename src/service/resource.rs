@@ -29,6 +29,17 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         Some((b, a)) => (Some(b), Some(a)),
         None => (row.backend_used.clone(), row.adapter.clone()),
     };
+    let diagnostics = active
+        .as_ref()
+        .and_then(|a| {
+            a.diagnostics
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .clone()
+        })
+        .map_or(Value::Null, |d| {
+            serde_json::to_value(d).expect("diagnostics serialise")
+        });
     let cancel_requested = active
         .as_ref()
         .is_some_and(|a| a.cancel.load(Ordering::Relaxed));
@@ -61,6 +72,7 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         "queue_position": shared.store.queue_position(row)?,
         "cancel_requested": cancel_requested,
         "progress": progress,
+        "diagnostics": diagnostics,
         "estimate": parse_json(Some(&row.estimate)),
         "created_at": row.created_at,
         "started_at": row.started_at,

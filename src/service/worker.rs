@@ -4,7 +4,7 @@
 
 use super::Shared;
 use super::store::{Finish, Queue, RunRow, RunState};
-use crate::run::{Outcome, Progress, RunOptions, RunSummary};
+use crate::run::{Diagnostics, Outcome, Progress, RunOptions, RunSummary};
 use crate::scene::Scene;
 use crate::sim::{self, Backend};
 use crate::sink::Sink;
@@ -61,6 +61,8 @@ pub struct ActiveRun {
     pub reason: Mutex<Option<StopReason>>,
     pub live: Arc<LiveLog>,
     pub progress: Mutex<Option<Progress>>,
+    /// The last `/diagnostics` record, for the run resource while it runs.
+    pub diagnostics: Mutex<Option<Diagnostics>>,
     /// Backend and device, once the solver is built.
     pub backend: Mutex<Option<(String, String)>>,
 }
@@ -115,6 +117,7 @@ fn execute(shared: &Arc<Shared>, row: RunRow) {
         reason: Mutex::new(None),
         live: Arc::new(LiveLog::new()),
         progress: Mutex::new(None),
+        diagnostics: Mutex::new(None),
         backend: Mutex::new(None),
     });
     shared.activate(active.clone());
@@ -261,6 +264,15 @@ struct JobSink {
 }
 
 impl Sink for JobSink {
+    fn diagnostics(&mut self, d: &Diagnostics) -> Result<(), String> {
+        *self
+            .active
+            .diagnostics
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = Some(d.clone());
+        Ok(())
+    }
+
     fn progress(&mut self, p: &Progress) {
         *self
             .active

@@ -14,6 +14,10 @@
 //!
 //! Query: `probes=a,b` (default all), `every=n` (frames with seq % n == 0), `from_seq=n`
 //! (resume: frames with seq ≥ n). A server shutdown closes with 1001.
+//!
+//! A server with a token takes it as `Authorization: Bearer`, or, from a browser (which
+//! cannot set that header on a WebSocket), as the subprotocol `bearer.<base64url token>`
+//! offered beside `sphonic`; the server then answers with `sphonic`.
 
 use super::Shared;
 use super::error::ApiError;
@@ -35,6 +39,8 @@ use std::time::Duration;
 
 /// A client whose socket takes longer than this to accept one message is dropped.
 const WRITE_TIMEOUT: Duration = Duration::from_secs(30);
+/// The subprotocol a client may offer (browsers do, to send their token beside it).
+pub const SUBPROTOCOL: &str = "sphonic";
 /// Frames read from the log per batch.
 const BATCH: usize = 512;
 
@@ -104,13 +110,17 @@ pub async fn probes(
         .with_header(axum::http::header::RETRY_AFTER, "10"));
     }
     let guard = ClientGuard(shared.clone());
-    Ok(upgrade.on_upgrade(move |socket| async move {
-        let _guard = guard;
-        let id = row.id.clone();
-        if let Err(e) = stream(shared, row, selection, socket).await {
-            tracing::debug!(run = %id, "probe stream ended: {e}");
-        }
-    }))
+    // A browser, which cannot set `Authorization` on a WebSocket, offers the subprotocols
+    // `sphonic` and `bearer.<token>` (see http::authenticate); the answer names `sphonic`.
+    Ok(upgrade
+        .protocols([SUBPROTOCOL])
+        .on_upgrade(move |socket| async move {
+            let _guard = guard;
+            let id = row.id.clone();
+            if let Err(e) = stream(shared, row, selection, socket).await {
+                tracing::debug!(run = %id, "probe stream ended: {e}");
+            }
+        }))
 }
 
 struct ClientGuard(Arc<Shared>);
