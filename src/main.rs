@@ -37,6 +37,20 @@ pub(crate) enum Command {
         /// No progress bar, even on a terminal.
         #[arg(long, short)]
         quiet: bool,
+        /// Serve the run live to Foxglove (its WebSocket protocol) at this address, e.g.
+        /// 127.0.0.1:8765: the run file's topics while the run goes.
+        #[arg(long, value_name = "ADDR")]
+        foxglove: Option<std::net::SocketAddr>,
+        /// With --foxglove: wait up to this many seconds (in all) for a Foxglove client to
+        /// connect before the run starts, and to subscribe to each channel before its first
+        /// message, so that it sees the whole run (0: start at once).
+        #[arg(
+            long,
+            value_name = "SECONDS",
+            default_value_t = 0.0,
+            requires = "foxglove"
+        )]
+        foxglove_wait: f64,
     },
     /// Validate a scene and estimate what running it costs.
     Check {
@@ -328,6 +342,11 @@ pub(crate) struct ServeArgs {
     /// Address to listen on; loopback unless told otherwise. Port 0 picks a free port.
     #[arg(long, default_value = "127.0.0.1:8080")]
     bind: std::net::SocketAddr,
+    /// Also serve every running run live to Foxglove (its WebSocket protocol) at this
+    /// address, e.g. 127.0.0.1:8765: the run files' topics, channels tagged with the run id.
+    /// The protocol has no authentication; keep it on loopback or a trusted network.
+    #[arg(long, value_name = "ADDR")]
+    foxglove: Option<std::net::SocketAddr>,
     /// Directory of the store (sphonic.db) and the run files (runs/).
     #[arg(long, default_value = "sphonic-data")]
     data: PathBuf,
@@ -502,7 +521,9 @@ fn main() -> ExitCode {
             output,
             backend,
             quiet,
-        } => cli::run::cmd_run(&scene, output, backend, quiet),
+            foxglove,
+            foxglove_wait,
+        } => cli::run::cmd_run(&scene, output, backend, quiet, foxglove, foxglove_wait),
         Command::Check {
             scene,
             json,

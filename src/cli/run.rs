@@ -5,6 +5,7 @@ use sphonic::run::{Outcome, RunOptions, RunSummary};
 use sphonic::scene::Scene;
 use sphonic::sim::{self, Backend};
 use sphonic::sink::Sink;
+use sphonic::sink::foxglove::FoxgloveLive;
 use sphonic::sink::mcap::McapRecorder;
 use sphonic::sink::progress::ProgressBarSink;
 use std::io::IsTerminal;
@@ -17,6 +18,8 @@ pub(crate) fn cmd_run(
     output: Option<PathBuf>,
     backend: Backend,
     quiet: bool,
+    foxglove: Option<std::net::SocketAddr>,
+    foxglove_wait: f64,
 ) -> ExitCode {
     let scene = match load_scene(path) {
         Ok(s) => s,
@@ -37,6 +40,34 @@ pub(crate) fn cmd_run(
             return ExitCode::from(EXIT_FAILED);
         }
     };
+    let live = match foxglove.map(FoxgloveLive::start_blocking).transpose() {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let mut live_sink = None;
+    if let Some(live) = &live {
+        // Flushed: a script waiting for the address reads it at once.
+        println!(
+            "Foxglove live view: {} (Open connection → Foxglove WebSocket)",
+            live.url()
+        );
+        let _ = std::io::Write::flush(&mut std::io::stdout());
+        if !(foxglove_wait >= 0.0 && foxglove_wait.is_finite()) {
+            eprintln!(
+                "error: --foxglove-wait must be a number of seconds ≥ 0, not {foxglove_wait}"
+            );
+            return ExitCode::from(EXIT_USAGE);
+        }
+        let t0 = std::time::Instant::now();
+        while live.clients() == 0 && t0.elapsed().as_secs_f64() < foxglove_wait {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        let until = t0 + std::time::Duration::from_secs_f64(foxglove_wait);
+        live_sink = Some(live.sink(&scene.name, (foxglove_wait > 0.0).then_some(until)));
+    }
     let options = RunOptions::default();
     let cancel = options.cancel.clone();
     // Ctrl-C stops at the next step and still finishes the run file.
@@ -44,11 +75,18 @@ pub(crate) fn cmd_run(
     let show_bar = !quiet && std::io::stderr().is_terminal();
     let mut bar = ProgressBarSink::new(&scene.name);
     let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder];
+    if let Some(s) = live_sink.as_mut() {
+        sinks.push(s);
+    }
     if show_bar {
         sinks.push(&mut bar);
     }
     let summary = sphonic::run::run(&scene, solver.as_mut(), &mut sinks, &options);
     print_summary(&scene, &summary, &out);
+    drop(live_sink);
+    if let Some(live) = live {
+        live.stop_blocking();
+    }
     match summary.outcome {
         Outcome::Succeeded => ExitCode::SUCCESS,
         Outcome::Diverged(_) => ExitCode::from(EXIT_DIVERGED),

@@ -80,6 +80,20 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
                 "warning: listening on {addr} without --token: anyone who can reach it can run jobs"
             );
         }
+        if let Some(at) = args.foxglove {
+            let live = sphonic::sink::foxglove::FoxgloveLive::start(at)
+                .await
+                .map_err(|e| anyhow::anyhow!(e))?;
+            if !live.addr().ip().is_loopback() {
+                eprintln!(
+                    "warning: the Foxglove live view on {} has no authentication: anyone who \
+                     can reach it sees every running run",
+                    live.addr()
+                );
+            }
+            println!("sphonic serve: Foxglove live view on {}", live.url());
+            config.foxglove = Some(std::sync::Arc::new(live));
+        }
         println!(
             "sphonic serve: listening on http://{addr} (data in {})",
             args.data.display()

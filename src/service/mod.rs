@@ -176,6 +176,9 @@ pub struct Config {
     pub max_disk: Option<u64>,
     /// How often retention sweeps (and once at start-up).
     pub retention_interval: Duration,
+    /// A Foxglove WebSocket server each running run's topics are published on
+    /// (`sphonic serve --foxglove`).
+    pub foxglove: Option<Arc<crate::sink::foxglove::FoxgloveLive>>,
 }
 
 /// The host names a server on a loopback address answers to by default.
@@ -206,6 +209,7 @@ impl Config {
             keep: None,
             max_disk: None,
             retention_interval: Duration::from_secs(600),
+            foxglove: None,
         }
     }
 }

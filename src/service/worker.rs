@@ -209,7 +209,15 @@ fn drive(
         cancel: active.cancel.clone(),
         progress_interval: Duration::from_millis(200),
     };
+    let mut foxglove = shared
+        .config
+        .foxglove
+        .as_ref()
+        .map(|f| f.sink(&row.id, None));
     let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder, &mut live, &mut job];
+    if let Some(f) = foxglove.as_mut() {
+        sinks.push(f);
+    }
     let summary = crate::run::run(scene, solver, &mut sinks, &options);
     let reason = *active.reason.lock().unwrap_or_else(|p| p.into_inner());
     ending(&summary, reason, active)

@@ -173,6 +173,72 @@ struct LineMessage<'a> {
     velocity: Vec<&'a [f64]>,
 }
 
+/// Where a run's encoded topics go: the run file ([`McapFile`]), or a live view (the
+/// Foxglove server, `super::foxglove`). [`TopicSink`] encodes each record once, the same
+/// bytes for every writer.
+pub trait TopicWriter {
+    /// Writes what precedes the channels (the run file's `scene` metadata, attachment).
+    fn begin(&mut self, _start: &RunStart) -> Result<(), String> {
+        Ok(())
+    }
+    /// A channel of JSON messages with a JSON Schema; returns its index for `write`.
+    fn add_channel(
+        &mut self,
+        schema_name: &str,
+        schema: &'static str,
+        topic: &str,
+    ) -> Result<usize, String>;
+    /// One message, logged at simulated time `t` (its log time in ns).
+    fn write(&mut self, channel: usize, t: f64, data: &[u8]) -> Result<(), String>;
+    fn finish(&mut self, _summary: &RunSummary) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// The run's topics (the module docs), encoded for a [`TopicWriter`].
+pub struct TopicSink<W> {
+    writer: W,
+    probes: Vec<usize>,
+    lines: Vec<usize>,
+    diagnostics: Option<usize>,
+    field: Option<usize>,
+    /// Pose and wrench channels of each body.
+    bodies: Vec<(usize, usize)>,
+    dims: usize,
+    buf: Vec<u8>,
+}
+
+impl<W: TopicWriter> TopicSink<W> {
+    pub fn new(writer: W) -> TopicSink<W> {
+        TopicSink {
+            writer,
+            probes: Vec::new(),
+            lines: Vec::new(),
+            diagnostics: None,
+            field: None,
+            bodies: Vec::new(),
+            dims: 1,
+            buf: Vec::with_capacity(256),
+        }
+    }
+
+    pub fn writer(&self) -> &W {
+        &self.writer
+    }
+
+    fn write(&mut self, which: Which, t: f64) -> Result<(), String> {
+        let channel = match which {
+            Which::Probe(i) => self.probes[i],
+            Which::Line(i) => self.lines[i],
+            Which::Diagnostics => self.diagnostics.expect("begin() added it"),
+            Which::BodyPose(i) => self.bodies[i].0,
+            Which::BodyWrench(i) => self.bodies[i].1,
+            Which::Field => self.field.ok_or("no /field channel: field_rate unset")?,
+        };
+        self.writer.write(channel, t, &self.buf)
+    }
+}
+
 struct Channel {
     id: u16,
     sequence: u32,
@@ -191,21 +257,17 @@ impl Channel {
     }
 }
 
-/// Records a run into an MCAP file.
-pub struct McapRecorder {
+/// The run file.
+pub struct McapFile {
     path: PathBuf,
     writer: Option<Writer<BufWriter<File>>>,
-    probes: Vec<Channel>,
-    lines: Vec<Channel>,
-    diagnostics: Option<Channel>,
-    field: Option<Channel>,
-    /// Pose and wrench channels of each body.
-    bodies: Vec<(Channel, Channel)>,
-    dims: usize,
+    channels: Vec<Channel>,
     last_flush: Instant,
-    buf: Vec<u8>,
     warnings: Vec<String>,
 }
+
+/// Records a run into an MCAP file.
+pub type McapRecorder = TopicSink<McapFile>;
 
 fn mcap_err(context: &str, e: impl std::fmt::Display) -> String {
     format!("MCAP {context}: {e}")
@@ -223,85 +285,30 @@ impl McapRecorder {
             .chunk_size(Some(1 << 20))
             .create(BufWriter::new(file))
             .map_err(|e| mcap_err("create", e))?;
-        Ok(McapRecorder {
+        Ok(TopicSink::new(McapFile {
             path: path.to_path_buf(),
             writer: Some(writer),
-            probes: Vec::new(),
-            lines: Vec::new(),
-            diagnostics: None,
-            field: None,
-            bodies: Vec::new(),
-            dims: 1,
+            channels: Vec::new(),
             last_flush: Instant::now(),
-            buf: Vec::with_capacity(256),
             warnings: Vec::new(),
-        })
+        }))
     }
 
     pub fn path(&self) -> &Path {
-        &self.path
+        &self.writer.path
     }
+}
 
+impl McapFile {
     fn writer(&mut self) -> Result<&mut Writer<BufWriter<File>>, String> {
         self.writer
             .as_mut()
             .ok_or_else(|| "MCAP file already finished".to_string())
     }
-
-    fn add_channel(
-        &mut self,
-        schema_name: &str,
-        schema: &str,
-        topic: &str,
-    ) -> Result<Channel, String> {
-        let w = self.writer()?;
-        let schema_id = w
-            .add_schema(schema_name, "jsonschema", schema.as_bytes())
-            .map_err(|e| mcap_err("schema", e))?;
-        let id = w
-            .add_channel(schema_id, topic, "json", &BTreeMap::new())
-            .map_err(|e| mcap_err("channel", e))?;
-        Ok(Channel { id, sequence: 0 })
-    }
-
-    fn write(&mut self, which: Which, t: f64) -> Result<(), String> {
-        let channel = match which {
-            Which::Probe(i) => &mut self.probes[i],
-            Which::Line(i) => &mut self.lines[i],
-            Which::Diagnostics => self.diagnostics.as_mut().expect("begin() added it"),
-            Which::BodyPose(i) => &mut self.bodies[i].0,
-            Which::BodyWrench(i) => &mut self.bodies[i].1,
-            Which::Field => self
-                .field
-                .as_mut()
-                .ok_or("no /field channel: field_rate unset")?,
-        };
-        let header = channel.header(t);
-        let writer = self.writer.as_mut().ok_or("MCAP file already finished")?;
-        writer
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|e| mcap_err("write", e))?;
-        if self.last_flush.elapsed() >= FLUSH_INTERVAL {
-            writer.flush().map_err(|e| mcap_err("flush", e))?;
-            self.last_flush = Instant::now();
-        }
-        Ok(())
-    }
 }
 
-#[derive(Clone, Copy)]
-enum Which {
-    Probe(usize),
-    Line(usize),
-    Diagnostics,
-    Field,
-    BodyPose(usize),
-    BodyWrench(usize),
-}
-
-impl Sink for McapRecorder {
+impl TopicWriter for McapFile {
     fn begin(&mut self, start: &RunStart) -> Result<(), String> {
-        self.dims = start.info.dims;
         self.warnings = start.scene.warnings.clone();
         let scene = start.scene;
         let mut meta = BTreeMap::new();
@@ -325,8 +332,107 @@ impl Sink for McapRecorder {
                 })
                 .map_err(|e| mcap_err("attachment", e))?;
         }
+        Ok(())
+    }
+
+    fn add_channel(
+        &mut self,
+        schema_name: &str,
+        schema: &'static str,
+        topic: &str,
+    ) -> Result<usize, String> {
+        let w = self.writer()?;
+        let schema_id = w
+            .add_schema(schema_name, "jsonschema", schema.as_bytes())
+            .map_err(|e| mcap_err("schema", e))?;
+        let id = w
+            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .map_err(|e| mcap_err("channel", e))?;
+        self.channels.push(Channel { id, sequence: 0 });
+        Ok(self.channels.len() - 1)
+    }
+
+    fn write(&mut self, channel: usize, t: f64, data: &[u8]) -> Result<(), String> {
+        let header = self.channels[channel].header(t);
+        let writer = self.writer.as_mut().ok_or("MCAP file already finished")?;
+        writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| mcap_err("write", e))?;
+        if self.last_flush.elapsed() >= FLUSH_INTERVAL {
+            writer.flush().map_err(|e| mcap_err("flush", e))?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, summary: &RunSummary) -> Result<(), String> {
+        let mut meta = BTreeMap::new();
+        let mut put = |k: &str, v: String| {
+            meta.insert(k.to_string(), v);
+        };
+        put("sphonic_version", env!("CARGO_PKG_VERSION").to_string());
+        put("method", summary.info.method.to_string());
+        put("backend", summary.info.backend.to_string());
+        put("adapter", summary.info.adapter.clone());
+        put("dims", summary.info.dims.to_string());
+        put(
+            "elements",
+            format!("{} {}", summary.info.elements, summary.info.element_name),
+        );
+        put("dt", format!("{:e}", summary.info.dt));
+        if let Some(s) = summary.info.set_up_seconds {
+            put("set_up_s", format!("{s:.6}"));
+        }
+        if let Some(reused) = summary.info.kernels_reused {
+            put(
+                "kernels",
+                if reused { "reused" } else { "compiled" }.to_string(),
+            );
+        }
+        put("outcome", summary.outcome.name().to_string());
+        put(
+            "outcome_detail",
+            serde_json::to_string(&summary.outcome).unwrap_or_default(),
+        );
+        put("wall_time_s", format!("{:.6}", summary.wall_seconds));
+        put("steps", summary.steps.to_string());
+        put("sim_time_s", format!("{:e}", summary.sim_time));
+        put("probe_samples", summary.probe_samples.to_string());
+        put("field_frames", summary.field_frames.to_string());
+        if !self.warnings.is_empty() {
+            put("warnings", self.warnings.join("\n"));
+        }
+        let mut writer = self.writer.take().ok_or("MCAP file already finished")?;
+        writer
+            .write_metadata(&Metadata {
+                name: "run".into(),
+                metadata: meta,
+            })
+            .map_err(|e| mcap_err("metadata", e))?;
+        writer.finish().map_err(|e| mcap_err("finish", e))?;
+        let mut inner = writer.into_inner();
+        std::io::Write::flush(&mut inner).map_err(|e| mcap_err("flush", e))?;
+        Ok(())
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Which {
+    Probe(usize),
+    Line(usize),
+    Diagnostics,
+    Field,
+    BodyPose(usize),
+    BodyWrench(usize),
+}
+
+impl<W: TopicWriter> Sink for TopicSink<W> {
+    fn begin(&mut self, start: &RunStart) -> Result<(), String> {
+        self.dims = start.info.dims;
+        self.writer.begin(start)?;
+        let scene = start.scene;
         for p in &scene.file.probes {
-            let ch = self.add_channel(
+            let ch = self.writer.add_channel(
                 "sphonic.ProbeSample",
                 PROBE_SCHEMA,
                 &format!("/probes/{}", p.name),
@@ -334,7 +440,7 @@ impl Sink for McapRecorder {
             self.probes.push(ch);
         }
         for l in &scene.file.lines {
-            let ch = self.add_channel(
+            let ch = self.writer.add_channel(
                 "sphonic.LineSample",
                 LINE_SCHEMA,
                 &format!("/lines/{}", l.name),
@@ -342,18 +448,24 @@ impl Sink for McapRecorder {
             self.lines.push(ch);
         }
         if scene.file.output.field_rate.is_some() {
-            self.field =
-                Some(self.add_channel("foxglove.PointCloud", POINT_CLOUD_SCHEMA, "/field")?);
+            self.field = Some(self.writer.add_channel(
+                "foxglove.PointCloud",
+                POINT_CLOUD_SCHEMA,
+                "/field",
+            )?);
         }
-        self.diagnostics =
-            Some(self.add_channel("sphonic.Diagnostics", DIAGNOSTICS_SCHEMA, "/diagnostics")?);
+        self.diagnostics = Some(self.writer.add_channel(
+            "sphonic.Diagnostics",
+            DIAGNOSTICS_SCHEMA,
+            "/diagnostics",
+        )?);
         for b in scene.file.sph.iter().flat_map(|s| &s.bodies) {
-            let pose = self.add_channel(
+            let pose = self.writer.add_channel(
                 "foxglove.FrameTransform",
                 FRAME_TRANSFORM_SCHEMA,
                 &format!("/bodies/{}", b.name),
             )?;
-            let wrench = self.add_channel(
+            let wrench = self.writer.add_channel(
                 "sphonic.BodyWrench",
                 WRENCH_SCHEMA,
                 &format!("/bodies/{}/wrench", b.name),
@@ -459,52 +571,6 @@ impl Sink for McapRecorder {
     }
 
     fn finish(&mut self, summary: &RunSummary) -> Result<(), String> {
-        let mut meta = BTreeMap::new();
-        let mut put = |k: &str, v: String| {
-            meta.insert(k.to_string(), v);
-        };
-        put("sphonic_version", env!("CARGO_PKG_VERSION").to_string());
-        put("method", summary.info.method.to_string());
-        put("backend", summary.info.backend.to_string());
-        put("adapter", summary.info.adapter.clone());
-        put("dims", summary.info.dims.to_string());
-        put(
-            "elements",
-            format!("{} {}", summary.info.elements, summary.info.element_name),
-        );
-        put("dt", format!("{:e}", summary.info.dt));
-        if let Some(s) = summary.info.set_up_seconds {
-            put("set_up_s", format!("{s:.6}"));
-        }
-        if let Some(reused) = summary.info.kernels_reused {
-            put(
-                "kernels",
-                if reused { "reused" } else { "compiled" }.to_string(),
-            );
-        }
-        put("outcome", summary.outcome.name().to_string());
-        put(
-            "outcome_detail",
-            serde_json::to_string(&summary.outcome).unwrap_or_default(),
-        );
-        put("wall_time_s", format!("{:.6}", summary.wall_seconds));
-        put("steps", summary.steps.to_string());
-        put("sim_time_s", format!("{:e}", summary.sim_time));
-        put("probe_samples", summary.probe_samples.to_string());
-        put("field_frames", summary.field_frames.to_string());
-        if !self.warnings.is_empty() {
-            put("warnings", self.warnings.join("\n"));
-        }
-        let mut writer = self.writer.take().ok_or("MCAP file already finished")?;
-        writer
-            .write_metadata(&Metadata {
-                name: "run".into(),
-                metadata: meta,
-            })
-            .map_err(|e| mcap_err("metadata", e))?;
-        writer.finish().map_err(|e| mcap_err("finish", e))?;
-        let mut inner = writer.into_inner();
-        std::io::Write::flush(&mut inner).map_err(|e| mcap_err("flush", e))?;
-        Ok(())
+        self.writer.finish(summary)
     }
 }

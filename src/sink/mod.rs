@@ -3,6 +3,7 @@
 //! Stage 4 of the data flow. The Runner calls every sink the same way; a sink that fails
 //! returns a message, and the run ends as failed with what was recorded kept.
 
+pub mod foxglove;
 pub mod live;
 pub mod mcap;
 pub mod memory;

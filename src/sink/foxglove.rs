@@ -1,0 +1,180 @@
+//! The live view for Foxglove: a run's topics served over the Foxglove WebSocket protocol
+//! (`foxglove.websocket.v1`) by the `foxglove` crate's server, while the run goes.
+//!
+//! The channels are the run file's: the same topics, schema names, JSON Schemas, message
+//! bytes and log times (simulated ns), encoded once by [`TopicSink`] for both. Foxglove
+//! (Open connection → Foxglove WebSocket, `ws://host:port`) then draws `/field` as a point
+//! cloud coloured by pressure, plots `/probes/*` and moves `/bodies/*`. A run's channels are
+//! advertised when it begins, with the metadata `run` = its id, and closed when it ends;
+//! runs that go at the same time (`sphonic serve`'s workers) are served side by side.
+//! The protocol has no authentication: the server binds where it is told (loopback by
+//! default) and serves whatever runs there.
+
+use super::mcap::{TopicSink, TopicWriter};
+use super::record::RunSummary;
+use foxglove::{
+    Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
+};
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+/// A Foxglove WebSocket server that runs' channels are published on.
+pub struct FoxgloveLive {
+    ctx: Arc<Context>,
+    handle: Option<WebSocketServerHandle>,
+    addr: SocketAddr,
+}
+
+fn server(ctx: &Arc<Context>, addr: SocketAddr) -> WebSocketServer {
+    WebSocketServer::new()
+        .name(concat!("sphonic ", env!("CARGO_PKG_VERSION")))
+        .context(ctx)
+        .bind(addr.ip().to_string(), addr.port())
+}
+
+impl std::fmt::Debug for FoxgloveLive {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "FoxgloveLive({})", self.addr)
+    }
+}
+
+impl FoxgloveLive {
+    /// Starts the server from synchronous code (`sphonic run`; the crate runs its own
+    /// tokio runtime).
+    pub fn start_blocking(addr: SocketAddr) -> Result<FoxgloveLive, String> {
+        let ctx = Context::new();
+        let handle = server(&ctx, addr)
+            .start_blocking()
+            .map_err(|e| format!("cannot start the Foxglove server on {addr}: {e}"))?;
+        Ok(FoxgloveLive::from(ctx, handle, addr))
+    }
+
+    /// Starts the server on the caller's tokio runtime (`sphonic serve`).
+    pub async fn start(addr: SocketAddr) -> Result<FoxgloveLive, String> {
+        let ctx = Context::new();
+        let handle = server(&ctx, addr)
+            .tokio_runtime(&tokio::runtime::Handle::current())
+            .start()
+            .await
+            .map_err(|e| format!("cannot start the Foxglove server on {addr}: {e}"))?;
+        Ok(FoxgloveLive::from(ctx, handle, addr))
+    }
+
+    fn from(ctx: Arc<Context>, handle: WebSocketServerHandle, addr: SocketAddr) -> FoxgloveLive {
+        let addr = SocketAddr::new(addr.ip(), handle.port());
+        FoxgloveLive {
+            ctx,
+            handle: Some(handle),
+            addr,
+        }
+    }
+
+    /// Where it listens (the port chosen, when asked for port 0).
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The URL to give Foxglove.
+    pub fn url(&self) -> String {
+        format!("ws://{}", self.addr)
+    }
+
+    /// Connected Foxglove clients.
+    pub fn clients(&self) -> usize {
+        self.handle.as_ref().map_or(0, |h| h.client_count())
+    }
+
+    /// A sink that publishes one run's topics here. With `wait_until`, a channel's first
+    /// message waits (until then at the latest) for a client to subscribe to it, so that a
+    /// client connected before the run sees every message (`sphonic run --foxglove-wait`).
+    pub fn sink(
+        &self,
+        run: &str,
+        wait_until: Option<std::time::Instant>,
+    ) -> TopicSink<FoxgloveChannels> {
+        TopicSink::new(FoxgloveChannels {
+            ctx: self.ctx.clone(),
+            run: run.to_string(),
+            channels: Vec::new(),
+            wait_until,
+        })
+    }
+
+    /// Stops the server from synchronous code: clients get what was queued for them (the
+    /// run's last messages, its channels' unadvertise), then a close.
+    pub fn stop_blocking(mut self) {
+        if let Some(h) = self.handle.take() {
+            // Stopping drops what the clients' send queues still hold: give them a moment.
+            if h.client_count() > 0 {
+                std::thread::sleep(std::time::Duration::from_millis(300));
+            }
+            h.stop().wait_blocking();
+        }
+    }
+}
+
+/// One run's channels on a [`FoxgloveLive`] server.
+pub struct FoxgloveChannels {
+    ctx: Arc<Context>,
+    run: String,
+    channels: Vec<Arc<RawChannel>>,
+    wait_until: Option<std::time::Instant>,
+}
+
+impl FoxgloveChannels {
+    fn close(&mut self) {
+        for c in self.channels.drain(..) {
+            c.close();
+        }
+    }
+}
+
+impl TopicWriter for FoxgloveChannels {
+    fn add_channel(
+        &mut self,
+        schema_name: &str,
+        schema: &'static str,
+        topic: &str,
+    ) -> Result<usize, String> {
+        let channel = self
+            .ctx
+            .channel_builder(topic)
+            .message_encoding("json")
+            .schema(Schema::new(schema_name, "jsonschema", schema.as_bytes()))
+            .add_metadata("run", &self.run)
+            .build_raw()
+            .map_err(|e| format!("Foxglove channel {topic}: {e}"))?;
+        self.channels.push(channel);
+        Ok(self.channels.len() - 1)
+    }
+
+    fn write(&mut self, channel: usize, t: f64, data: &[u8]) -> Result<(), String> {
+        let c = &self.channels[channel];
+        if let Some(until) = self.wait_until {
+            while !c.has_sinks() && std::time::Instant::now() < until {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+        }
+        // Nobody subscribed: nothing to send (the crate would drop it anyway).
+        if c.has_sinks() {
+            c.log_with_meta(
+                data,
+                PartialMetadata {
+                    log_time: Some(crate::math::seconds_to_ns(t)),
+                },
+            );
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, _summary: &RunSummary) -> Result<(), String> {
+        self.close();
+        Ok(())
+    }
+}
+
+impl Drop for FoxgloveChannels {
+    fn drop(&mut self) {
+        self.close();
+    }
+}
