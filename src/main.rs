@@ -501,6 +501,19 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    // Commands that only print end quietly when their reader goes away (`sphonic check |
+    // head`), as Unix tools do, instead of panicking in println!. Not those that serve
+    // sockets: a client's reset must not kill them.
+    #[cfg(unix)]
+    if matches!(
+        cli.command,
+        Command::Check { .. } | Command::Report { .. } | Command::Schema
+    ) {
+        // SAFETY: before any thread starts; resets one signal's disposition.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
     // The service logs what it does; one-shot commands only warnings.
     let default_log = if matches!(cli.command, Command::Serve(_)) {
         "info"
