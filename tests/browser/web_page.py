@@ -13,8 +13,8 @@ file and opens in the Python `mcap` reader; the API reference page renders every
 
     python3 tests/browser/web_page.py [--sphonic target/release/sphonic] [--out DIR]
 
-Screenshots (a broken scene, the checked scene, the live run, the finished run, the runs
-list, the API page) are
+Screenshots (a broken scene, the checked scene, the live run, the finished run and its
+spectrum, the runs list, the API page) are
 written to DIR (default: a temp folder), and listed at the end.
 """
 
@@ -252,6 +252,10 @@ def run_page(cdp, url, out, downloads):
         cdp.wait("!document.getElementById('run-download').hidden", "the download button")
         cdp.pump(0.5)
         cdp.screenshot(out / "4-run-finished.png")
+        cdp.js("document.querySelector('input[name=plot][value=spectrum]').click(); true")
+        cdp.pump(0.5)
+        cdp.screenshot(out / "4b-run-spectrum.png")
+        cdp.js("document.querySelector('input[name=plot][value=time]').click(); true")
         print(f"  run ended {state}; {frames} frames streamed")
         assert state == "succeeded", state
 

@@ -477,7 +477,9 @@ function spectrum(s) {
   return { t: f, p: db };
 }
 
-function drawChart(canvas, series, mode) {
+// `every` > 1: the stream is decimated without a low-pass filter, so the spectrum above the
+// decimated Nyquist frequency folds back; the caption says so.
+function drawChart(canvas, series, mode, every = 1) {
   const dpr = window.devicePixelRatio || 1;
   const w = canvas.clientWidth || 900, h = Math.round(w * 0.4);
   if (canvas.width !== Math.round(w * dpr)) { canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr); }
@@ -496,12 +498,20 @@ function drawChart(canvas, series, mode) {
   g.font = "11px system-ui, sans-serif";
   g.fillStyle = "#687385";
   if (!isFinite(x0)) { g.fillText(mode === "spectrum" ? "waiting for 16 samples…" : "waiting for samples…", left, top + 20); return; }
-  if (mode === "spectrum") y0 = Math.max(y0, y1 - 100);
+  const nyquist = x1;
+  if (mode === "spectrum") {
+    // 80 dB under the peak, and the band up to where any probe last reaches it.
+    y0 = Math.max(y0, y1 - 80);
+    let reach = x0;
+    for (const d of data) if (d) d.p.forEach((v, i) => { if (v >= y0 && d.t[i] > reach) reach = d.t[i]; });
+    x1 = Math.min(x1, Math.max(reach * 1.25, x0 + (x1 - x0) / 50));
+  }
   if (y1 === y0) { y0 -= 1; y1 += 1; }
   const pad = (y1 - y0) * 0.05; y0 -= pad; y1 += pad;
   if (x1 === x0) x1 = x0 + 1e-9;
   // Time in s, ms or µs, whichever gives plain tick labels.
-  const [unit, scale] = mode === "spectrum" ? ["Hz", 1] : x1 >= 1 ? ["s", 1] : x1 >= 1e-3 ? ["ms", 1e3] : ["µs", 1e6];
+  const [unit, scale] = mode === "spectrum" ? (x1 >= 1e4 ? ["kHz", 1e-3] : ["Hz", 1])
+    : x1 >= 1 ? ["s", 1] : x1 >= 1e-3 ? ["ms", 1e3] : ["µs", 1e6];
   const X = (x) => left + (x - x0) / (x1 - x0) * (w - left - right);
   const Y = (y) => top + (1 - (y - y0) / (y1 - y0)) * (h - top - bottom);
   g.strokeStyle = "#e4e8ee"; g.lineWidth = 1;
@@ -515,9 +525,15 @@ function drawChart(canvas, series, mode) {
     g.fillText(num(u, 4), x, h - bottom + 4);
   }
   g.textAlign = "center";
-  g.fillText(mode === "spectrum" ? "frequency, Hz" : `time, ${unit}`, (left + w - right) / 2, h - 14);
+  g.fillText(mode === "spectrum" ? `frequency, ${unit}` : `time, ${unit}`, (left + w - right) / 2, h - 14);
+  if (mode === "spectrum" && every > 1) {
+    g.textAlign = "right";
+    g.fillText(`every ${every}th frame streamed: content above ${num(nyquist, 3)} Hz folds back (download for the full spectrum)`, w - right, top + 4);
+  }
   g.save(); g.translate(12, (top + h - bottom) / 2); g.rotate(-Math.PI / 2);
   g.fillText(mode === "spectrum" ? "level, dB re 20 µPa" : "pressure p − p0, Pa", 0, 0); g.restore();
+  g.save();
+  g.beginPath(); g.rect(left, top, w - left - right, h - top - bottom); g.clip();
   data.forEach((d, k) => {
     if (!d) return;
     g.strokeStyle = COLOURS[k % COLOURS.length]; g.lineWidth = 1.2;
@@ -537,6 +553,7 @@ function drawChart(canvas, series, mode) {
     flush();
     g.stroke();
   });
+  g.restore();
 }
 
 function showRun(id) {
@@ -558,7 +575,7 @@ function showRun(id) {
   let frame = null;
   const mode = () => document.querySelector("input[name=plot]:checked").value;
   const redraw = () => {
-    if (frame === null) frame = requestAnimationFrame(() => { frame = null; if (view.series) drawChart($("chart"), view.series, mode()); });
+    if (frame === null) frame = requestAnimationFrame(() => { frame = null; if (view.series) drawChart($("chart"), view.series, mode(), view.every); });
   };
   for (const r of document.querySelectorAll("input[name=plot]")) r.onchange = redraw;
   window.addEventListener("resize", redraw);
