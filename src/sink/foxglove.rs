@@ -117,13 +117,15 @@ impl FoxgloveLive {
 pub struct FoxgloveChannels {
     ctx: Arc<Context>,
     run: String,
-    channels: Vec<Arc<RawChannel>>,
+    /// None: a channel the crate refused (logged); the view goes without it, and the run
+    /// and its file are not affected.
+    channels: Vec<Option<Arc<RawChannel>>>,
     wait_until: Option<std::time::Instant>,
 }
 
 impl FoxgloveChannels {
     fn close(&mut self) {
-        for c in self.channels.drain(..) {
+        for c in self.channels.drain(..).flatten() {
             c.close();
         }
     }
@@ -143,13 +145,16 @@ impl TopicWriter for FoxgloveChannels {
             .schema(Schema::new(schema_name, "jsonschema", schema.as_bytes()))
             .add_metadata("run", &self.run)
             .build_raw()
-            .map_err(|e| format!("Foxglove channel {topic}: {e}"))?;
+            .map_err(|e| tracing::warn!(run = %self.run, "Foxglove channel {topic}: {e}"))
+            .ok();
         self.channels.push(channel);
         Ok(self.channels.len() - 1)
     }
 
     fn write(&mut self, channel: usize, t: f64, data: &[u8]) -> Result<(), String> {
-        let c = &self.channels[channel];
+        let Some(c) = self.channels.get(channel).and_then(Option::as_ref) else {
+            return Ok(());
+        };
         if let Some(until) = self.wait_until {
             while !c.has_sinks() && std::time::Instant::now() < until {
                 std::thread::sleep(std::time::Duration::from_millis(5));
