@@ -33,7 +33,7 @@ pub(crate) fn cmd_run(
         }
     };
     let out = output.unwrap_or_else(|| PathBuf::from(format!("{}.mcap", scene.name)));
-    let mut recorder = match McapRecorder::create(&out) {
+    let recorder = match McapRecorder::create(&out) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e}");
@@ -47,7 +47,7 @@ pub(crate) fn cmd_run(
             return ExitCode::from(EXIT_FAILED);
         }
     };
-    let mut live_sink = None;
+    let mut live_channels = None;
     if let Some(live) = &live {
         // Flushed: a script waiting for the address reads it at once.
         println!(
@@ -66,8 +66,9 @@ pub(crate) fn cmd_run(
             std::thread::sleep(std::time::Duration::from_millis(50));
         }
         let until = t0 + std::time::Duration::from_secs_f64(foxglove_wait);
-        live_sink = Some(live.sink(&scene.name, (foxglove_wait > 0.0).then_some(until)));
+        live_channels = Some(live.channels(&scene.name, (foxglove_wait > 0.0).then_some(until)));
     }
+    let mut recorder = recorder.with_live(live_channels);
     let options = RunOptions::default();
     let cancel = options.cancel.clone();
     // Ctrl-C stops at the next step and still finishes the run file.
@@ -75,15 +76,12 @@ pub(crate) fn cmd_run(
     let show_bar = !quiet && std::io::stderr().is_terminal();
     let mut bar = ProgressBarSink::new(&scene.name);
     let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder];
-    if let Some(s) = live_sink.as_mut() {
-        sinks.push(s);
-    }
     if show_bar {
         sinks.push(&mut bar);
     }
     let summary = sphonic::run::run(&scene, solver.as_mut(), &mut sinks, &options);
     print_summary(&scene, &summary, &out);
-    drop(live_sink);
+    drop(recorder);
     if let Some(live) = live {
         live.stop_blocking();
     }

@@ -189,8 +189,13 @@ fn drive(
     solver: &mut dyn sim::Simulation,
 ) -> (RunState, Finish) {
     let path = run_file(shared, &row.id);
+    let live_view = shared
+        .config
+        .foxglove
+        .as_ref()
+        .map(|f| f.channels(&row.id, None));
     let mut recorder = match McapRecorder::create(&path) {
-        Ok(r) => r,
+        Ok(r) => r.with_live(live_view),
         Err(e) => {
             let finish = Finish {
                 error: Some(e),
@@ -209,15 +214,7 @@ fn drive(
         cancel: active.cancel.clone(),
         progress_interval: Duration::from_millis(200),
     };
-    let mut foxglove = shared
-        .config
-        .foxglove
-        .as_ref()
-        .map(|f| f.sink(&row.id, None));
     let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder, &mut live, &mut job];
-    if let Some(f) = foxglove.as_mut() {
-        sinks.push(f);
-    }
     let summary = crate::run::run(scene, solver, &mut sinks, &options);
     let reason = *active.reason.lock().unwrap_or_else(|p| p.into_inner());
     ending(&summary, reason, active)

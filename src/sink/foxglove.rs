@@ -2,7 +2,7 @@
 //! (`foxglove.websocket.v1`) by the `foxglove` crate's server, while the run goes.
 //!
 //! The channels are the run file's: the same topics, schema names, JSON Schemas, message
-//! bytes and log times (simulated ns), encoded once by [`TopicSink`] for both. Foxglove
+//! bytes and log times (simulated ns), encoded once for both (`mcap::Tee`). Foxglove
 //! (Open connection → Foxglove WebSocket, `ws://host:port`) then draws `/field` as a point
 //! cloud coloured by pressure, plots `/probes/*` and moves `/bodies/*`. A run's channels are
 //! advertised when it begins, with the metadata `run` = its id, and closed when it ends;
@@ -10,7 +10,7 @@
 //! The protocol has no authentication: the server binds where it is told (loopback by
 //! default) and serves whatever runs there.
 
-use super::mcap::{TopicSink, TopicWriter};
+use super::mcap::TopicWriter;
 use super::record::RunSummary;
 use foxglove::{
     Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
@@ -84,20 +84,17 @@ impl FoxgloveLive {
         self.handle.as_ref().map_or(0, |h| h.client_count())
     }
 
-    /// A sink that publishes one run's topics here. With `wait_until`, a channel's first
-    /// message waits (until then at the latest) for a client to subscribe to it, so that a
-    /// client connected before the run sees every message (`sphonic run --foxglove-wait`).
-    pub fn sink(
-        &self,
-        run: &str,
-        wait_until: Option<std::time::Instant>,
-    ) -> TopicSink<FoxgloveChannels> {
-        TopicSink::new(FoxgloveChannels {
+    /// A writer that publishes one run's topics here, beside its run file
+    /// (`McapRecorder::with_live`). With `wait_until`, a channel's first message waits
+    /// (until then at the latest) for a client to subscribe to it, so that a client
+    /// connected before the run sees every message (`sphonic run --foxglove-wait`).
+    pub fn channels(&self, run: &str, wait_until: Option<std::time::Instant>) -> FoxgloveChannels {
+        FoxgloveChannels {
             ctx: self.ctx.clone(),
             run: run.to_string(),
             channels: Vec::new(),
             wait_until,
-        })
+        }
     }
 
     /// Stops the server from synchronous code: clients get what was queued for them (the

@@ -173,9 +173,9 @@ struct LineMessage<'a> {
     velocity: Vec<&'a [f64]>,
 }
 
-/// Where a run's encoded topics go: the run file ([`McapFile`]), or a live view (the
-/// Foxglove server, `super::foxglove`). [`TopicSink`] encodes each record once, the same
-/// bytes for every writer.
+/// Where a run's encoded topics go: the run file ([`McapFile`]), a live view (the
+/// Foxglove server, `super::foxglove`), or both ([`Tee`], so that [`TopicSink`] encodes
+/// each record once and both get the same bytes).
 pub trait TopicWriter {
     /// Writes what precedes the channels (the run file's `scene` metadata, attachment).
     fn begin(&mut self, _start: &RunStart) -> Result<(), String> {
@@ -222,8 +222,18 @@ impl<W: TopicWriter> TopicSink<W> {
         }
     }
 
-    pub fn writer(&self) -> &W {
-        &self.writer
+    /// Also sends every message to `live` (when there is one), encoded once for both.
+    /// Before the run begins.
+    pub fn with_live<L: TopicWriter>(self, live: Option<L>) -> TopicSink<Tee<W, L>> {
+        assert!(
+            self.probes.is_empty() && self.diagnostics.is_none(),
+            "before begin()"
+        );
+        TopicSink::new(Tee {
+            first: self.writer,
+            second: live,
+            second_channels: Vec::new(),
+        })
     }
 
     fn write(&mut self, which: Which, t: f64) -> Result<(), String> {
@@ -236,6 +246,54 @@ impl<W: TopicWriter> TopicSink<W> {
             Which::Field => self.field.ok_or("no /field channel: field_rate unset")?,
         };
         self.writer.write(channel, t, &self.buf)
+    }
+}
+
+/// Two writers fed the same messages. The first's errors end the run (the run file);
+/// the second (a live view) only adds to it.
+pub struct Tee<A, B> {
+    first: A,
+    second: Option<B>,
+    /// The second's channel for each of the first's.
+    second_channels: Vec<usize>,
+}
+
+impl<A: TopicWriter, B: TopicWriter> TopicWriter for Tee<A, B> {
+    fn begin(&mut self, start: &RunStart) -> Result<(), String> {
+        self.first.begin(start)?;
+        match &mut self.second {
+            Some(b) => b.begin(start),
+            None => Ok(()),
+        }
+    }
+
+    fn add_channel(
+        &mut self,
+        schema_name: &str,
+        schema: &'static str,
+        topic: &str,
+    ) -> Result<usize, String> {
+        let i = self.first.add_channel(schema_name, schema, topic)?;
+        if let Some(b) = &mut self.second {
+            let j = b.add_channel(schema_name, schema, topic)?;
+            self.second_channels.resize(i + 1, usize::MAX);
+            self.second_channels[i] = j;
+        }
+        Ok(i)
+    }
+
+    fn write(&mut self, channel: usize, t: f64, data: &[u8]) -> Result<(), String> {
+        self.first.write(channel, t, data)?;
+        match &mut self.second {
+            Some(b) => b.write(self.second_channels[channel], t, data),
+            None => Ok(()),
+        }
+    }
+
+    fn finish(&mut self, summary: &RunSummary) -> Result<(), String> {
+        let first = self.first.finish(summary);
+        let second = self.second.as_mut().map_or(Ok(()), |b| b.finish(summary));
+        first.and(second)
     }
 }
 
