@@ -16,7 +16,7 @@ use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use std::collections::{BTreeMap, HashMap};
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
@@ -190,7 +190,7 @@ fn compare(got: &Received, file: &Recorded) -> ((usize, usize), (usize, usize)) 
 }
 
 fn spawn(args: &[&str]) -> (Child, BufReader<std::process::ChildStdout>) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sphonic"))
+    let mut child = common::sphonic()
         .args(args)
         .env("SPHONIC_LOG", "warn")
         .stdout(Stdio::piped())

@@ -59,9 +59,14 @@ impl Server {
     }
 
     async fn submit(&self, scene: &str) -> Value {
+        self.submit_as(scene, "application/toml").await
+    }
+
+    /// Submits a scene sent as `content_type` (202 asserted); returns the run.
+    async fn submit_as(&self, scene: &str, content_type: &str) -> Value {
         let r = self
             .req(reqwest::Method::POST, "/v1/runs")
-            .header("content-type", "application/toml")
+            .header("content-type", content_type)
             .body(scene.to_string())
             .send()
             .await
@@ -1728,16 +1733,9 @@ async fn the_web_page_loads_and_a_browser_can_stream_and_download_with_a_token()
 
     // Submitted as curl --data-binary does it, with no content type of its own.
     let scene = lumped_scene(0.02, 20000);
-    let r = server
-        .req(reqwest::Method::POST, "/v1/runs")
-        .header("content-type", "application/x-www-form-urlencoded")
-        .body(scene.clone())
-        .send()
-        .await
-        .unwrap();
-    let status = r.status();
-    let run: Value = r.json().await.unwrap();
-    assert_eq!(status, 202, "{run}");
+    let run = server
+        .submit_as(&scene, "application/x-www-form-urlencoded")
+        .await;
     assert!(run.get("diagnostics").is_some(), "{run}");
     let id = run["id"].as_str().unwrap().to_string();
 

@@ -58,6 +58,31 @@ pub fn parse_range(value: &str, len: u64) -> RangeRequest {
     }
 }
 
+/// An ended run and its file: 409 `run-not-finished` while it is queued or running (`what`
+/// says when what is asked for is complete), 404 when it ended before recording anything.
+fn ended_run_file(
+    shared: &Shared,
+    id: &str,
+    what: impl Fn(&super::store::RunRow) -> String,
+) -> Result<(super::store::RunRow, std::path::PathBuf), ApiError> {
+    let row = find_run(shared, id)?;
+    if !row.state.is_final() {
+        return Err(ApiError::conflict(
+            "run-not-finished",
+            format!("run {} is {}; {}", row.id, row.state.as_str(), what(&row)),
+        ));
+    }
+    let path = super::worker::run_file(shared, &row.id);
+    if !path.exists() {
+        return Err(ApiError::not_found(format!(
+            "run {} ended {} before recording anything",
+            row.id,
+            row.state.as_str()
+        )));
+    }
+    Ok((row, path))
+}
+
 pub async fn result_mcap(
     State(shared): State<Arc<Shared>>,
     Path(id): Path<String>,
@@ -65,27 +90,19 @@ pub async fn result_mcap(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     query_pairs(raw.as_deref(), &[])?;
-    let row = find_run(&shared, &id)?;
-    if !row.state.is_final() {
-        return Err(ApiError::conflict(
-            "run-not-finished",
-            format!(
-                "run {} is {}; its file is complete when the run ends (stream /v1/runs/{}/probes meanwhile)",
-                row.id,
-                row.state.as_str(),
-                row.id
-            ),
-        ));
-    }
-    let path = super::worker::run_file(&shared, &row.id);
-    let missing = || {
+    let (row, path) = ended_run_file(&shared, &id, |row| {
+        format!(
+            "its file is complete when the run ends (stream /v1/runs/{}/probes meanwhile)",
+            row.id
+        )
+    })?;
+    let mut file = tokio::fs::File::open(&path).await.map_err(|_| {
         ApiError::not_found(format!(
             "run {} ended {} before recording anything",
             row.id,
             row.state.as_str()
         ))
-    };
-    let mut file = tokio::fs::File::open(&path).await.map_err(|_| missing())?;
+    })?;
     let meta = file.metadata().await.map_err(ApiError::internal)?;
     let len = meta.len();
     let mtime = meta
@@ -174,25 +191,9 @@ pub async fn probe_wav(
             ));
         }
     };
-    let row = find_run(&shared, &id)?;
-    if !row.state.is_final() {
-        return Err(ApiError::conflict(
-            "run-not-finished",
-            format!(
-                "run {} is {}; its probes are complete when the run ends",
-                row.id,
-                row.state.as_str()
-            ),
-        ));
-    }
-    let path = super::worker::run_file(&shared, &row.id);
-    if !path.exists() {
-        return Err(ApiError::not_found(format!(
-            "run {} ended {} before recording anything",
-            row.id,
-            row.state.as_str()
-        )));
-    }
+    let (row, path) = ended_run_file(&shared, &id, |_| {
+        "its probes are complete when the run ends".into()
+    })?;
     let file = tokio::task::spawn_blocking(move || crate::analysis::report::RunFile::read(&path))
         .await
         .map_err(ApiError::internal)?
