@@ -352,8 +352,19 @@ async function showSubmit() {
 
 // ---------- runs ----------
 
+// How far a run got, 0..1 (a run that succeeded without a progress record: all the way).
+function fraction(run) {
+  return run.progress ? run.progress.fraction : run.state === "succeeded" ? 1 : 0;
+}
+
+// Asks the server to cancel a run; `button` stays disabled once pressed.
+async function cancelRun(run, button) {
+  button.disabled = true;
+  try { await api(run.links.cancel, { method: "POST" }); } catch (e) { alert(e.message); }
+}
+
 function progressCell(run) {
-  const f = run.progress ? run.progress.fraction : FINAL.has(run.state) && run.state === "succeeded" ? 1 : 0;
+  const f = fraction(run);
   const bar = el("div", { class: "progress", title: `${(100 * f).toFixed(0)} %` }, el("div"));
   bar.firstChild.style.width = `${(100 * f).toFixed(1)}%`;
   return bar;
@@ -361,7 +372,7 @@ function progressCell(run) {
 
 function runRow(run) {
   const cancel = run.links.cancel
-    ? el("button", { onclick: async (ev) => { ev.target.disabled = true; try { await api(run.links.cancel, { method: "POST" }); } catch (e) { alert(e.message); } } }, "Cancel")
+    ? el("button", { onclick: (ev) => cancelRun(run, ev.target) }, "Cancel")
     : null;
   const attempt = [`${run.attempt}/${run.max_attempts}`];
   if (run.links.retry) attempt.push(" → ", el("a", { href: `#/runs/${run.links.retry.split("/").pop()}` }, "retry"));
@@ -657,10 +668,10 @@ function showRun(id) {
     $("run-id").textContent = `run ${run.id}${run.attempt > 1 ? `, attempt ${run.attempt} of ${run.max_attempts}` : ""}`;
     $("run-backend").textContent = run.backend_used
       ? `${run.backend_used}${run.adapter ? ` on ${run.adapter}` : ""}` : `${run.backend} (not started)`;
-    const f = run.progress ? run.progress.fraction : run.state === "succeeded" ? 1 : 0;
+    const f = fraction(run);
     $("run-bar").style.width = `${(100 * f).toFixed(1)}%`;
     $("run-cancel").hidden = !run.links.cancel;
-    $("run-cancel").onclick = async () => { $("run-cancel").disabled = true; try { await api(run.links.cancel, { method: "POST" }); } catch (e) { alert(e.message); } };
+    $("run-cancel").onclick = () => cancelRun(run, $("run-cancel"));
     const retry = run.links.retry || run.links.retry_of;
     $("run-retry").hidden = !retry;
     if (retry) {

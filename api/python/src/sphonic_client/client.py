@@ -33,15 +33,20 @@ class Frame:
         return self.probes[probe]["pressure"]
 
 
-def _problem(e, method, path):
-    body = e.read().decode("utf-8", "replace")
+def _problem(status, body, reason, method, path):
+    """A `ProblemError` from an error answer's body (problem+json, or any text)."""
+    text = body.decode("utf-8", "replace")
     try:
-        problem = json.loads(body)
+        problem = json.loads(text)
         if not isinstance(problem, dict):
             raise ValueError
     except ValueError:
-        problem = {"title": e.reason or "", "detail": body.strip()}
-    return ProblemError(e.code, problem, method, path)
+        problem = {"title": reason or "", "detail": text.strip()}
+    return ProblemError(status, problem, method, path)
+
+
+def _http_problem(e, method, path):
+    return _problem(e.code, e.read(), e.reason, method, path)
 
 
 class Client:
@@ -80,7 +85,7 @@ class Client:
             with urllib.request.urlopen(req, timeout=self.timeout) as r:
                 return r.status, r.headers, r.read()
         except urllib.error.HTTPError as e:
-            raise _problem(e, method, path) from None
+            raise _http_problem(e, method, path) from None
         except (urllib.error.URLError, OSError) as e:
             raise ServerUnreachable(self.url, getattr(e, "reason", e)) from None
 
@@ -249,16 +254,12 @@ class Run:
                 raise ConnectionError(f"closed with {code}")
             except InvalidStatus as e:
                 status = e.response.status_code
-                body = e.response.body or b""
-                try:
-                    problem = json.loads(body)
-                except ValueError:
-                    problem = {"title": "WebSocket refused", "detail": body.decode("utf-8", "replace")}
-                if status != 503:
-                    raise ProblemError(status, problem, "GET", f"/v1/runs/{self.id}/probes") from None
+                problem = _problem(status, e.response.body or b"", "WebSocket refused", "GET",
+                                   f"/v1/runs/{self.id}/probes")
                 failures += 1
-                if failures > retries:
-                    raise ProblemError(status, problem, "GET", f"/v1/runs/{self.id}/probes") from None
+                # 503: too many streams open, for now; anything else is final.
+                if status != 503 or failures > retries:
+                    raise problem from None
             except (ConnectionClosed, ConnectionError, OSError, TimeoutError) as e:
                 failures += 1
                 if failures > retries:
@@ -296,7 +297,7 @@ class Run:
                 part.replace(path)
                 return path
             except urllib.error.HTTPError as e:
-                raise _problem(e, "GET", route) from None
+                raise _http_problem(e, "GET", route) from None
             except (urllib.error.URLError, OSError) as e:
                 if attempt == 4:
                     raise ServerUnreachable(self.client.url, getattr(e, "reason", e)) from None
