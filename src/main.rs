@@ -309,11 +309,18 @@ pub(crate) enum Study {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Reflection of FDTD's absorbing layers against thickness, grading and incidence
-    /// (relative to a rigid wall), and of impedance walls against the plane-wave coefficient
-    /// (Z cos θ − ρ0c0)/(Z cos θ + ρ0c0): 2-D runs against a domain too large to reflect.
+    /// Reflection of absorbing faces against thickness, grading and incidence (relative to
+    /// the bare wall's), against a domain too large to reflect: FDTD's layers (2-D) and
+    /// impedance walls (against the plane-wave coefficient (Z cos θ − ρ0c0)/(Z cos θ +
+    /// ρ0c0)), or with --method sph SPH's damping zones (1-D and 2-D).
     Absorbing {
-        /// Layer thicknesses in cells, comma-separated.
+        /// fdtd (layers and impedance walls) or sph (damping zones).
+        #[arg(long, value_enum, default_value = "fdtd")]
+        method: AbsorbingMethod,
+        /// Dimensions of the SPH runs, comma-separated (sph only).
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        dims: Vec<usize>,
+        /// Layer thicknesses in cells (FDTD) or lattice spacings (SPH), comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "2,5,10,20,40")]
         cells: Vec<usize>,
         /// Grading exponents of σ, comma-separated.
@@ -335,6 +342,13 @@ pub(crate) enum Study {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// What `sphonic study absorbing` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum AbsorbingMethod {
+    Fdtd,
+    Sph,
 }
 
 #[derive(clap::Args)]

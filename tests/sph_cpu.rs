@@ -1074,3 +1074,151 @@ fn sod_shock_tube_with_the_staggered_integrator_matches_the_riemann_solution() {
         l1 * 100.0
     );
 }
+
+/// Reference: the bare wall's reflection of the same pulse (0 dB), with a domain too deep
+/// to reflect in the window subtracted (`analysis::absorbing::zone_reflection`: a 1 Pa
+/// Gaussian pulse 8 spacings wide, 30 spacings from the face, scene defaults). Measure: a
+/// damping zone 10 spacings deep on the defaults (order 3, R0 1e-6) at normal incidence in
+/// 1-D and 2-D; and a 1-D zone set to send back R0 = 0.1 (−20 dB in the continuum).
+/// Tolerance: below −20 dB (issue 22's bar); the partial zone within 1.5 dB of −20 dB
+/// (`sphonic study absorbing --method sph` charts depth and angle).
+#[test]
+fn a_damping_zone_reflects_below_20_db_in_1d_and_2d() {
+    use sphonic::analysis::absorbing::{ZoneCase, zone_reflection};
+    let case = |dims: usize, reflection: f64| ZoneCase {
+        dims,
+        spacings: 10,
+        order: 3.0,
+        reflection,
+        angle: 0.0,
+    };
+    for dims in [1, 2] {
+        let p = zone_reflection(&case(dims, 1e-6)).unwrap();
+        println!(
+            "{dims}-D damping zone, 10 spacings, normal incidence: {:.2} dB (asked below −20 dB)",
+            p.reflection_db
+        );
+        assert!(
+            p.reflection_db < -20.0,
+            "{dims}-D: {:.2} dB",
+            p.reflection_db
+        );
+    }
+    let partial = zone_reflection(&case(1, 0.1)).unwrap();
+    println!(
+        "1-D zone with R0 0.1: {:.2} dB (continuum −20 dB)",
+        partial.reflection_db
+    );
+    assert!(
+        (partial.reflection_db + 20.0).abs() < 1.5,
+        "{:.2} dB",
+        partial.reflection_db
+    );
+}
+
+/// A closed box on a 1 mm lattice (1-D: 0.4 m; 2-D: 4 cm square) whose every face is
+/// absorbing (a zone `zone` deep), a 1 Pa pulse at its centre, run for `steps` fixed
+/// steps of 0.3 s / c0.
+fn absorbing_box(dims: usize, side: f64, zone: f64, steps: usize) -> sphonic::scene::Scene {
+    let c0 = sphonic::analysis::dispersion::air_sound_speed();
+    let dt = 0.3 * 0.001 / c0;
+    let (domain, center) = if dims == 1 {
+        (
+            format!("{{ min = [0.0], max = [{side}] }}"),
+            format!("[{}]", side / 2.0),
+        )
+    } else {
+        (
+            format!("{{ min = [0.0, 0.0], max = [{side}, {side}] }}"),
+            format!("[{}, {}]", side / 2.0, side / 2.0),
+        )
+    };
+    parse(&format!(
+        "version = 1\nmethod = \"sph\"\nduration = {}\n[sph]\ndims = {dims}\nspacing = 0.001\n\
+         dt = {dt}\ndomain = {domain}\nfaces.default = {{ kind = \"absorbing\", thickness = {zone} }}\n\
+         [[excitation]]\nkind = \"pressure-pulse\"\ncenter = {center}\namplitude = 1.0\n\
+         width = 0.004\n[output]\nsample_rate = 1000\n",
+        steps as f64 * dt
+    ))
+}
+
+/// Reference: rest, the state the zones relax to. Measure: a closed 1-D tube and a 2-D box
+/// (`absorbing_box`, zones 20 and 10 spacings deep) with a 1 Pa pulse, over 20 000 steps
+/// (about 20 transits of the tube): the acoustic energy left against the start's, the
+/// fluid's centroid and mean p′ (its mean density) against the start's. Tolerance: the
+/// energy below 1e-4 of the start (−40 dB); the centroid within 1e-3 spacing; mean |p′|
+/// below 1e-4 Pa, and the largest |p′| below 1e-3 Pa (no drift, no growth).
+#[test]
+fn absorbing_faces_hold_the_rest_state_over_20000_steps() {
+    use sphonic::sim::{self, Backend, probe::FieldFrame};
+    for (dims, side, zone) in [(1, 0.4, 0.02), (2, 0.04, 0.01)] {
+        let steps = 20_000;
+        let scene = absorbing_box(dims, side, zone, steps);
+        let mut solver = sim::build(&scene, Backend::SphCpu).unwrap();
+        let mut frame = FieldFrame::default();
+        let centroid = |f: &FieldFrame| -> [f64; 2] {
+            let n = f.positions.len() as f64;
+            std::array::from_fn(|d| f.positions.iter().map(|x| x[d] as f64).sum::<f64>() / n)
+        };
+        assert!(solver.snapshot(&mut frame));
+        let start = centroid(&frame);
+        let e0 = solver.health().total_energy();
+        for _ in 0..steps {
+            solver.step().unwrap();
+        }
+        assert!(solver.snapshot(&mut frame));
+        let end = centroid(&frame);
+        let e1 = solver.health().total_energy();
+        let n = frame.pressure.len() as f64;
+        let mean_p = frame.pressure.iter().map(|p| *p as f64).sum::<f64>() / n;
+        let max_p = frame
+            .pressure
+            .iter()
+            .fold(0.0f64, |m, p| m.max(p.abs() as f64));
+        let shift = (0..dims)
+            .map(|d| (end[d] - start[d]).abs())
+            .fold(0.0, f64::max)
+            / 0.001;
+        println!(
+            "{dims}-D absorbing box, {steps} steps: energy {e1:.3e} of {e0:.3e} J ({:.1} dB), \
+             centroid moved {shift:.2e} spacings, mean p′ {mean_p:.2e} Pa, max |p′| {max_p:.2e} Pa",
+            10.0 * (e1 / e0).log10()
+        );
+        assert!(e1 < 1e-4 * e0, "{dims}-D: energy {e1:.3e} of {e0:.3e}");
+        assert!(
+            shift < 1e-3,
+            "{dims}-D: centroid moved {shift:.2e} spacings"
+        );
+        assert!(mean_p.abs() < 1e-4, "{dims}-D: mean p′ {mean_p:.2e} Pa");
+        assert!(max_p < 1e-3, "{dims}-D: max |p′| {max_p:.2e} Pa");
+    }
+}
+
+/// Reference: the 2-D free-field solution (a Hankel transform), for 3 ms. Measure: relative
+/// L2 of the bundled sph-free-field-2d's probes (sph-pulse-2d's 1 m box whose faces are
+/// absorbing, zones 0.2 m deep; the front reaches the zones at 0.6 ms, and bare walls would
+/// send it back past the probes three times by the end), and of the same box with bare walls
+/// to show what the zones remove. Tolerance: 5e-2, the bar sph-pulse-2d's line meets before
+/// any wall is heard (its probes at r 0.1 and 0.2 m measure 2.2e-2 over its 0.9 ms); the
+/// bare box above 0.5.
+#[test]
+fn damping_zones_hold_the_free_field_past_the_walls_in_2d() {
+    use sphonic::analysis::study::{Reference, probe_error, validate_variant};
+    let scene = bundled("sph-free-field-2d.toml");
+    let analytic = Reference::analytic(&scene).unwrap();
+    let error_of = |scene: &sphonic::scene::Scene| {
+        let (sink, summary) = run_in_memory(scene);
+        assert_eq!(summary.outcome, Outcome::Succeeded);
+        probe_error(&scene.file.probes, &sink.frames, &analytic).unwrap()
+    };
+    let open = error_of(&scene);
+    let mut bare = scene.file.clone();
+    bare.sph.as_mut().unwrap().faces = Default::default();
+    let bare = error_of(&validate_variant(&bare).unwrap());
+    println!(
+        "sph-free-field-2d over 3 ms: relative L2 {:.4e} {:?}; bare walls {:.4e}",
+        open.relative_l2, open.probes, bare.relative_l2
+    );
+    assert!(open.relative_l2 < 5e-2, "{:.4e}", open.relative_l2);
+    assert!(bare.relative_l2 > 0.5, "{:.4e}", bare.relative_l2);
+}

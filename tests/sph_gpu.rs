@@ -1494,3 +1494,33 @@ fn a_gpu_run_without_a_runtime_dir_prints_no_loader_noise() {
     assert!(out.status.success(), "{err}");
     assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
 }
+
+/// Reference: sph-cpu. Measure: worst relative L2 of the probes of the 2-D pulse box
+/// (dynamic walls) whose every face is absorbing (damping zones 6 spacings deep, stage
+/// `sponge`) over 300 steps, in which the pulse reaches the zones and dies out in them; the
+/// energy the zones take out is printed. Tolerance: 1e-3, as without zones.
+#[test]
+fn damping_zones_match_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let text = common::pulse_box_text(2, "dynamic", 300).replace(
+        "walls = { default = \"dynamic\" }",
+        "walls = { default = \"dynamic\" }\nfaces.default = { kind = \"absorbing\", thickness = 0.03 }",
+    );
+    let scene = parse(&text);
+    assert_eq!(scene.sph.as_ref().unwrap().sponges.len(), 4);
+    let (steps, l2, _, peak) = compare(&scene, g, false);
+    println!(
+        "2-D pulse box with damping zones, {steps} steps, peak {peak:.3} Pa: GPU/CPU relative \
+         L2 {l2:.3e}"
+    );
+    assert!(l2 < 1e-3, "relative L2 {l2:.3e} ≥ 1e-3");
+    // The zones act within the window: the box without them sounds otherwise.
+    let bare = parse(&common::pulse_box_text(2, "dynamic", 300));
+    let mut with = sim::build(&scene, Backend::SphCpu).unwrap();
+    let mut without = sim::build(&bare, Backend::SphCpu).unwrap();
+    let (a, _) = run(&scene, with.as_mut());
+    let (b, _) = run(&bare, without.as_mut());
+    let differs = worst_l2(&b, &a, scene.file.probes.len());
+    println!("the same box without zones differs by relative L2 {differs:.3e}");
+    assert!(differs > 0.1, "{differs:.3e}");
+}

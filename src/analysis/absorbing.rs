@@ -147,6 +147,128 @@ pub fn layer_reflection(case: &LayerCase) -> Result<LayerPoint, String> {
     })
 }
 
+/// One measurement of an SPH damping zone (`sph.faces`, absorbing).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ZoneCase {
+    /// 1 or 2.
+    pub dims: usize,
+    /// Zone depth in lattice spacings.
+    pub spacings: usize,
+    /// Grading exponent of σ.
+    pub order: f64,
+    /// The continuum round-trip reflection R0 σmax is set from.
+    pub reflection: f64,
+    /// Incidence, degrees (2-D only).
+    pub angle: f64,
+}
+
+/// Its result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ZonePoint {
+    #[serde(flatten)]
+    pub case: ZoneCase,
+    /// The zone's reflection relative to the bare wall's, dB.
+    pub reflection_db: f64,
+    /// Wall time per step of the zone's run and of the bare wall's (the zone's domain is
+    /// deeper by the zone), one after the other.
+    pub seconds_per_step_with_zone: f64,
+    pub seconds_per_step_without: f64,
+}
+
+/// Lattice spacing of the SPH measurements, m.
+pub const SPH_SPACING: f64 = 0.001;
+
+fn run_sph_probe(scene: &Scene) -> Result<(Vec<f64>, f64), String> {
+    let (sink, summary) = run_in_memory(scene, Backend::SphCpu).map_err(|e| e.to_string())?;
+    if summary.outcome != Outcome::Succeeded {
+        return Err(format!("the run ended {:?}", summary.outcome));
+    }
+    let steps = summary.steps.max(1) as f64;
+    Ok((sink.pressure(0), summary.wall_seconds / steps))
+}
+
+/// An SPH damping zone's reflection, as `layer_reflection` measures FDTD's layer: a 1 Pa
+/// Gaussian pulse 8 spacings wide, 30 spacings from the face, heard by a probe beside it
+/// (1-D: at the source; 2-D: offset along y so that the face's echo arrives at incidence
+/// θ). The zone's scene has the domain deeper by the zone, so the zone starts where the
+/// bare scene's wall stands; both end in the scene's default wall (dynamic particles). The
+/// reflection is max |p′_zone − p′_far| over max |p′_wall − p′_far| in the window, p′_far
+/// from a domain too deep for its face to be heard. Scene defaults otherwise (staggered
+/// integrator, κ 1.3 cubic spline, no viscosity), at a fixed dt of 0.3 s / c0.
+pub fn zone_reflection(case: &ZoneCase) -> Result<ZonePoint, String> {
+    let s = SPH_SPACING;
+    if !(1..=2).contains(&case.dims) {
+        return Err(format!("dims {} is not 1 or 2", case.dims));
+    }
+    if case.dims == 1 && case.angle != 0.0 {
+        return Err("a 1-D tube has normal incidence only".into());
+    }
+    if !(0.0..70.0).contains(&case.angle) {
+        return Err(format!("angle {} outside [0, 70) degrees", case.angle));
+    }
+    let c0 = air_sound_speed();
+    let d = 30.0 * s;
+    let w = 8.0 * s;
+    let theta = case.angle.to_radians();
+    let offset = (2.0 * d * theta.tan() / s).round() * s;
+    let path = 2.0 * d / theta.cos();
+    let depth = case.spacings as f64 * s;
+    let window = path + 2.0 * depth / theta.cos() + 5.0 * w;
+    let dt = 0.3 * s / c0;
+    let steps = (window / c0 / dt).ceil();
+    let duration = steps * dt;
+    // The other faces out of reach in the window (SPH's signals travel at c0; a kernel's
+    // reach more).
+    let margin = ((0.5 * window + 4.0 * w) / s).ceil() * s;
+    let x_face = margin + d;
+    let source_x = x_face - d;
+    let (y_hi, source_y, probe) = if case.dims == 2 {
+        let y_hi = margin + offset + margin;
+        (y_hi, margin, format!("[{source_x}, {}]", margin + offset))
+    } else {
+        (0.0, 0.0, format!("{source_x}"))
+    };
+    let make = |x_max: f64, faces: &str| {
+        let (domain, center) = if case.dims == 2 {
+            (
+                format!("{{ min = [0.0, 0.0], max = [{x_max}, {y_hi}] }}"),
+                format!("[{source_x}, {source_y}]"),
+            )
+        } else {
+            (
+                format!("{{ min = [0.0], max = [{x_max}] }}"),
+                format!("[{source_x}]"),
+            )
+        };
+        format!(
+            "version = 1\nmethod = \"sph\"\nduration = {duration}\n[sph]\ndims = {}\n\
+             spacing = {s}\ndt = {dt}\ndomain = {domain}\n{faces}\n[[excitation]]\n\
+             kind = \"pressure-pulse\"\ncenter = {center}\namplitude = 1.0\nwidth = {w}\n\
+             [[probes]]\nname = \"p\"\nat = {probe}\n[output]\nsample_rate = {}\n\
+             diagnostics_rate = 100\nline_rate = 100\n",
+            case.dims,
+            1.0 / dt,
+        )
+    };
+    let far = x_face + ((0.5 * window + 2.0 * w) / s).ceil() * s;
+    let zone = format!(
+        "faces.x-max = {{ kind = \"absorbing\", thickness = {depth}, order = {}, reflection = {} }}",
+        case.order, case.reflection
+    );
+    let (p_far, _) = run_sph_probe(&scene(&make(far, ""))?)?;
+    let (p_wall, wall_step) = run_sph_probe(&scene(&make(x_face, ""))?)?;
+    let (p_zone, zone_step) = run_sph_probe(&scene(&make(x_face + depth, &zone))?)?;
+    let diff = |a: &[f64]| -> Vec<f64> { a.iter().zip(&p_far).map(|(x, y)| x - y).collect() };
+    let bare = peak(&diff(&p_wall));
+    let absorbed = peak(&diff(&p_zone));
+    Ok(ZonePoint {
+        case: case.clone(),
+        reflection_db: 20.0 * (absorbed / bare).log10(),
+        seconds_per_step_with_zone: zone_step,
+        seconds_per_step_without: wall_step,
+    })
+}
+
 /// The impedance wall's plane-wave reflection (see the module's doc).
 pub fn impedance_reflection(case: &ImpedanceCase) -> Result<ImpedancePoint, String> {
     let d = 10.0 * DX; // probe from the wall
@@ -351,5 +473,78 @@ pub fn write(
         };
         written.extend(chart.write(dir, "impedance-wall")?);
     }
+    Ok(written)
+}
+
+/// Writes absorbing-sph.{csv,json} and the chart of SPH's damping zones into `dir`.
+pub fn write_zones(dir: &Path, zones: &[ZonePoint]) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut csv = String::from(
+        "dims,spacings,order,reflection_r0,angle_deg,reflection_db,seconds_per_step_with_zone,\
+         seconds_per_step_without\n",
+    );
+    for p in zones {
+        csv.push_str(&format!(
+            "{},{},{},{:e},{},{:.3},{:.4e},{:.4e}\n",
+            p.case.dims,
+            p.case.spacings,
+            p.case.order,
+            p.case.reflection,
+            p.case.angle,
+            p.reflection_db,
+            p.seconds_per_step_with_zone,
+            p.seconds_per_step_without
+        ));
+    }
+    let csv_path = dir.join("absorbing-sph.csv");
+    std::fs::write(&csv_path, csv).map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    let json_path = dir.join("absorbing-sph.json");
+    let json = serde_json::to_string_pretty(&serde_json::json!({ "zones": zones }))
+        .map_err(|e| e.to_string())?;
+    std::fs::write(&json_path, json).map_err(|e| format!("{}: {e}", json_path.display()))?;
+    let mut written = vec![csv_path, json_path];
+    if zones.is_empty() {
+        return Ok(written);
+    }
+    let key = |p: &ZonePoint| {
+        format!(
+            "{}-D, order {}, R0 {:e}, {}°",
+            p.case.dims, p.case.order, p.case.reflection, p.case.angle
+        )
+    };
+    let mut keys: Vec<String> = Vec::new();
+    for p in zones {
+        if !keys.contains(&key(p)) {
+            keys.push(key(p));
+        }
+    }
+    let series = keys
+        .into_iter()
+        .map(|name| {
+            let mut pts: Vec<(f64, f64)> = zones
+                .iter()
+                .filter(|p| key(p) == name)
+                .map(|p| (p.case.spacings as f64, p.reflection_db))
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series::measured(name, pts)
+        })
+        .collect();
+    let machine = crate::bench::Machine::detect();
+    let chart = Chart {
+        title: "SPH damping zone: reflection against depth".into(),
+        x_label: "zone depth (lattice spacings)".into(),
+        y_label: "reflection relative to the bare wall (dB)".into(),
+        x_log: false,
+        y_log: false,
+        series,
+        caption: format!(
+            "sph-cpu, 1 mm lattice, scene defaults, Gaussian pulse of width 8 spacings; {} ({} \
+             threads)",
+            machine.cpu, machine.threads
+        ),
+        legend_left: false,
+    };
+    written.extend(chart.write(dir, "absorbing-sph")?);
     Ok(written)
 }

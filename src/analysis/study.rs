@@ -150,6 +150,17 @@ impl Reference {
                 }
             }
         }
+        // SPH's damping zones lie inside the domain: the free field holds up to them.
+        if let Some(p) = &scene.sph {
+            for z in &p.sponges {
+                let a = z.face.axis();
+                if z.face.is_min() {
+                    lo[a] = f64::NEG_INFINITY;
+                } else {
+                    hi[a] = f64::INFINITY;
+                }
+            }
+        }
         Ok(Reference::Analytic(pulse, lo, hi))
     }
 

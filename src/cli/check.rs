@@ -128,6 +128,11 @@ pub(crate) fn cmd_check(
                 println!("  {line}");
             }
         }
+        if let Some(p) = &scene.sph {
+            for line in sph_zone_lines(&scene, p) {
+                println!("  {line}");
+            }
+        }
         if let Some(params) = scene.sph.as_ref().filter(|p| !p.media.is_empty()) {
             let describe = |m: &sphonic::scene::Medium| {
                 format!(
@@ -225,5 +230,52 @@ fn fdtd_face_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::FdtdParams
             rigid / total
         ));
     }
+    lines
+}
+
+/// What an SPH scene's damping zones are, and the bare box that would keep reflections out
+/// for the run instead: the zones' particles are the domain's own, and the zones' work is one
+/// pass over the fluid per step (stage `sponge`).
+fn sph_zone_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::SphParams) -> Vec<String> {
+    let Some(spec) = scene.file.sph.as_ref() else {
+        return Vec::new();
+    };
+    let s = spec.spacing;
+    let mut lines: Vec<String> = p
+        .sponges
+        .iter()
+        .map(|z| {
+            format!(
+                "{}: damping zone {:.4} m deep ({:.0} spacings) from {} = {:.4} m, sigma_max \
+                 {:.4e} 1/s, order {}",
+                z.face.name(),
+                z.depth,
+                z.depth / s,
+                ["x", "y", "z"][z.face.axis()],
+                z.start,
+                z.sigma_max,
+                z.order
+            )
+        })
+        .collect();
+    if p.sponges.is_empty() {
+        return lines;
+    }
+    // A bare box: each zone replaced by the reach of sound there and back within the run.
+    let reach = 0.5 * scene.medium.sound_speed * scene.duration() / s;
+    let bare: f64 = (0..p.dims)
+        .map(|a| {
+            p.sponges
+                .iter()
+                .filter(|z| z.face.axis() == a)
+                .fold(p.cells[a] as f64, |n, z| n - z.depth / s + reach)
+        })
+        .product();
+    let domain: f64 = p.cells.iter().map(|&n| n as f64).product();
+    lines.push(format!(
+        "the zones hold the domain's own particles (no extra); a bare box keeping reflections \
+         out for the run would need about {bare:.3e} fluid particles ({:.1} times this domain)",
+        bare / domain
+    ));
     lines
 }

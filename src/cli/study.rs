@@ -250,6 +250,60 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
             write_outputs(write(&out, &results))
         }
         Study::Absorbing {
+            method: crate::AbsorbingMethod::Sph,
+            dims,
+            cells,
+            orders,
+            reflections,
+            angles,
+            out,
+            ..
+        } => {
+            use sphonic::analysis::absorbing::{ZoneCase, write_zones, zone_reflection};
+            let angles_of = |d: usize| if d == 1 { vec![0.0] } else { angles.clone() };
+            let total: usize = dims
+                .iter()
+                .map(|&d| cells.len() * orders.len() * reflections.len() * angles_of(d).len())
+                .sum();
+            eprintln!("absorbing study: {total} measurements (SPH damping zones)");
+            let mut zones = Vec::new();
+            for &d in &dims {
+                for &order in &orders {
+                    for &reflection in &reflections {
+                        for angle in angles_of(d) {
+                            for &c in &cells {
+                                let case = ZoneCase {
+                                    dims: d,
+                                    spacings: c,
+                                    order,
+                                    reflection,
+                                    angle,
+                                };
+                                match zone_reflection(&case) {
+                                    Ok(p) => {
+                                        eprintln!(
+                                            "  {d}-D zone {c:>3} spacings, order {order}, R0 \
+                                             {reflection:e}, {angle:>4}°: {:+7.2} dB  ({:.3e} \
+                                             s/step, bare wall {:.3e})",
+                                            p.reflection_db,
+                                            p.seconds_per_step_with_zone,
+                                            p.seconds_per_step_without
+                                        );
+                                        zones.push(p);
+                                    }
+                                    Err(e) => {
+                                        eprintln!("error: {e}");
+                                        return ExitCode::from(EXIT_USAGE);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            write_outputs(write_zones(&out, &zones))
+        }
+        Study::Absorbing {
             cells,
             orders,
             reflections,
@@ -257,6 +311,7 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
             zetas,
             wall_angles,
             out,
+            ..
         } => {
             use sphonic::analysis::absorbing::{
                 ImpedanceCase, LayerCase, impedance_reflection, layer_reflection, write,

@@ -18,6 +18,7 @@ pub const BUNDLED: &[(&str, &str)] = bundle![
     "sph-piston-1d",
     "sph-pulse-1d",
     "sph-pulse-2d",
+    "sph-free-field-2d",
     "sph-sod-1d",
     "sph-helium-1d",
     "sph-tube-3d-dynamic",

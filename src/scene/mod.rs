@@ -110,6 +110,40 @@ pub struct SphParams {
     pub dt: f64,
     /// The media of `sph.media`, in order.
     pub media: Vec<Medium>,
+    /// The damping zones of `sph.faces`' absorbing faces.
+    pub sponges: Vec<SpongeZone>,
+}
+
+/// A damping zone of SPH's fluid next to an absorbing face (`sph.faces`): the last `depth`
+/// of the domain before `face`. A fluid particle at depth ξ into it relaxes its velocity,
+/// density and energy towards its medium's rest state at the rate
+/// σ(ξ) = sigma_max (ξ / depth)^order, 1/s: each step multiplies their departures from rest
+/// by exp(−σ dt).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpongeZone {
+    pub face: crate::scene::Face,
+    /// Where the zone starts along the face's axis (σ = 0 there), m.
+    pub start: f64,
+    /// Its depth L, m: the face's plane lies at `start ± depth`.
+    pub depth: f64,
+    pub order: f64,
+    pub sigma_max: f64,
+}
+
+impl SpongeZone {
+    /// σ at coordinate `x` along the zone's axis, 1/s (0 outside the zone on the fluid's
+    /// side; past the face it keeps the face's value).
+    pub fn sigma(&self, x: f64) -> f64 {
+        let into = if self.face.is_min() {
+            self.start - x
+        } else {
+            x - self.start
+        };
+        if into <= 0.0 {
+            return 0.0;
+        }
+        self.sigma_max * (into / self.depth).min(1.0).powf(self.order)
+    }
 }
 
 /// FDTD parameters derived from the scene.

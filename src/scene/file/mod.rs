@@ -473,16 +473,21 @@ pub enum FaceSpec {
     /// u·n = 0: everything is reflected.
     #[default]
     Rigid,
-    /// Open space: a perfectly matched layer (Berenger's split field) outside the domain,
-    /// `thickness` deep, ending in a rigid wall. Its damping grows as σ(ξ) = σmax (ξ/L)^order
-    /// with the depth ξ, σmax = (order + 1) c0 ln(1/reflection) / (2 L), so that a wave
-    /// crossing the layer and back at normal incidence comes out `reflection` times as strong
-    /// (in the continuum; the grid adds its own, measured in `sphonic study absorbing`).
+    /// Open space. Its damping grows as σ(ξ) = σmax (ξ/L)^order with the depth ξ into a
+    /// layer L deep, σmax = (order + 1) c0 ln(1/reflection) / (2 L), so that a wave crossing
+    /// the layer and back at normal incidence comes out `reflection` times as strong (in the
+    /// continuum; the discretisation adds its own, measured in `sphonic study absorbing`).
+    /// FDTD: a perfectly matched layer (Berenger's split field) outside the domain, ending
+    /// in a rigid wall. SPH: a damping zone inside the domain, the last L of it before the
+    /// face's wall: each fluid particle there relaxes its velocity, density and energy
+    /// towards its medium's rest state at the rate σ (damping both the pressure and the
+    /// velocity at one rate is matched at normal incidence, as a PML is); the particles
+    /// keep their mass and the wall its model.
     Absorbing {
-        /// Depth L of the layer, m, rounded up to whole cells. On the defaults, 10 cells
-        /// reflect −91 dB at normal incidence, −95 dB at 45° and −80 dB at 60°, 5 cells −65,
-        /// −70 and −61 dB (relative to a rigid wall: a 2-D broadband pulse, `sphonic study
-        /// absorbing`).
+        /// Depth L of the layer, m (FDTD: rounded up to whole cells). FDTD on the
+        /// defaults: 10 cells reflect −91 dB at normal incidence, −95 dB at 45° and −80 dB
+        /// at 60°, 5 cells −65, −70 and −61 dB (relative to a rigid wall: a 2-D broadband
+        /// pulse, `sphonic study absorbing`). SPH: see `sphonic study absorbing --method sph`.
         thickness: f64,
         /// Grading exponent of σ, 1 to 4.
         #[serde(default = "default_layer_order")]

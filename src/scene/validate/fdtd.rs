@@ -100,6 +100,37 @@ pub(super) fn check_fdtd(
     })
 }
 
+/// An absorbing face's thickness (the bool: whether it is usable), grading order and
+/// round-trip reflection, checked for either method (`path`: the face's).
+pub(super) fn check_layer_profile(
+    c: &mut Checker,
+    path: &str,
+    thickness: f64,
+    order: f64,
+    reflection: f64,
+) -> bool {
+    let ok_thickness = c.positive(&format!("{path}.thickness"), thickness, "m");
+    if !(order.is_finite() && (1.0..=4.0).contains(&order)) {
+        c.err(
+            format!("{path}.order"),
+            format!("must lie in [1, 4], got {order}"),
+        );
+    }
+    if !(reflection.is_finite() && reflection > 0.0 && reflection < 1.0) {
+        c.err(
+            format!("{path}.reflection"),
+            format!("must lie in (0, 1), got {reflection}"),
+        );
+    }
+    ok_thickness
+}
+
+/// σmax of a layer `depth` deep graded with `order`: a wave at speed `c0` crossing it and
+/// back at normal incidence comes out `reflection` times as strong (in the continuum).
+pub(super) fn layer_sigma_max(order: f64, reflection: f64, c0: f64, depth: f64) -> f64 {
+    (order + 1.0) * c0 * (1.0 / reflection).ln() / (2.0 * depth)
+}
+
 /// `fdtd.faces` resolved per face (faces past `dims` stay rigid). None where one is invalid
 /// or the medium is.
 fn check_faces(c: &mut Checker, spec: &FdtdSpec, medium: Option<&Medium>) -> Option<[FdtdFace; 6]> {
@@ -143,19 +174,7 @@ fn check_faces(c: &mut Checker, spec: &FdtdSpec, medium: Option<&Medium>) -> Opt
                 order,
                 reflection,
             } => {
-                let ok_thickness = c.positive(&format!("{path}.thickness"), *thickness, "m");
-                if !(order.is_finite() && (1.0..=4.0).contains(order)) {
-                    c.err(
-                        format!("{path}.order"),
-                        format!("must lie in [1, 4], got {order}"),
-                    );
-                }
-                if !(reflection.is_finite() && *reflection > 0.0 && *reflection < 1.0) {
-                    c.err(
-                        format!("{path}.reflection"),
-                        format!("must lie in (0, 1), got {reflection}"),
-                    );
-                }
+                let ok_thickness = check_layer_profile(c, &path, *thickness, *order, *reflection);
                 if !(ok_thickness && spec.spacing.is_finite() && spec.spacing > 0.0) {
                     continue;
                 }
@@ -181,8 +200,7 @@ fn check_faces(c: &mut Checker, spec: &FdtdSpec, medium: Option<&Medium>) -> Opt
                 FdtdFace::Layer {
                     cells,
                     order: *order,
-                    sigma_max: (order + 1.0) * m.sound_speed * (1.0 / reflection).ln()
-                        / (2.0 * depth),
+                    sigma_max: layer_sigma_max(*order, *reflection, m.sound_speed, depth),
                 }
             }
             FaceSpec::Impedance {

@@ -446,6 +446,7 @@ pub(super) fn check_sph(
     if let Some(piston) = &spec.piston {
         check_piston(c, "sph", dims, piston);
     }
+    let sponges = check_sph_faces(c, spec, file, medium, &min, &max);
     if spec.variable_h()
         && let Some((path, why)) = variable_h_conflict(spec)
     {
@@ -806,5 +807,191 @@ pub(super) fn check_sph(
         max_particles: particles as usize,
         dt,
         media,
+        sponges,
     })
+}
+
+/// `sph.faces` resolved into damping zones (`SpongeZone`): an absorbing face's zone is the
+/// last `thickness` of the domain before it. Refused where the zone cannot relax to one rest
+/// state: summation density (ρ follows the positions), gravity and a temperature gradient
+/// (the rest state varies in space). `min`/`max`: the domain's corners.
+pub(super) fn check_sph_faces(
+    c: &mut Checker,
+    spec: &SphSpec,
+    file: &SceneFile,
+    medium: Option<&Medium>,
+    min: &[f64],
+    max: &[f64],
+) -> Vec<crate::scene::SpongeZone> {
+    let dims = spec.dims;
+    let mut zones = Vec::new();
+    let (mut default_checked, mut default_ok) = (false, false);
+    for face in Face::ALL {
+        let errors_before = c.errors.len();
+        let (condition, named) = spec.faces.of(face);
+        let path = if named {
+            format!("sph.faces.{}", face.name())
+        } else {
+            "sph.faces.default".to_string()
+        };
+        if face.axis() >= dims {
+            if named {
+                c.err(
+                    &path,
+                    format!("a {dims}-D domain has no {} face", face.name()),
+                );
+            }
+            continue;
+        }
+        let (thickness, order, reflection) = match condition {
+            FaceSpec::Rigid => continue,
+            FaceSpec::Impedance { .. } => {
+                if named || !std::mem::replace(&mut default_checked, true) {
+                    c.err(
+                        format!("{path}.kind"),
+                        "impedance faces are FDTD's: SPH's particle walls have no \
+                         locally reacting form; an absorbing face with `reflection` R0 sends \
+                         back R0 at normal incidence",
+                    );
+                }
+                continue;
+            }
+            FaceSpec::Absorbing {
+                thickness,
+                order,
+                reflection,
+            } => (*thickness, *order, *reflection),
+        };
+        if spec.piston.as_ref().is_some_and(|p| p.face == face) {
+            if named {
+                c.err(
+                    &path,
+                    format!(
+                        "{} is the piston's face: its velocity is prescribed",
+                        face.name()
+                    ),
+                );
+            }
+            continue;
+        }
+        // The default's profile is one condition however many faces take it.
+        let checked_before = !named && std::mem::replace(&mut default_checked, true);
+        if checked_before {
+            if !default_ok {
+                continue;
+            }
+        } else {
+            let ok = super::fdtd::check_layer_profile(c, &path, thickness, order, reflection)
+                && c.errors.len() == errors_before;
+            if !named {
+                default_ok = ok;
+            }
+            if !ok {
+                continue;
+            }
+        }
+        let axis = face.axis();
+        let (Some(&lo), Some(&hi)) = (min.get(axis), max.get(axis)) else {
+            continue;
+        };
+        if thickness >= hi - lo {
+            c.err(
+                format!("{path}.thickness"),
+                format!(
+                    "{thickness} m is the domain's whole extent along axis {axis} ({} m) or \
+                     more: the damping zone lies inside the domain",
+                    hi - lo
+                ),
+            );
+            continue;
+        }
+        if spec.spacing.is_finite() && spec.spacing > 0.0 && thickness < 8.0 * spec.spacing {
+            c.warnings.push(format!(
+                "{path}: a damping zone {:.1} spacings deep reflects strongly (`sphonic study \
+                 absorbing --method sph` measures it); give at least 8 spacings ({} m)",
+                thickness / spec.spacing,
+                8.0 * spec.spacing
+            ));
+        }
+        let Some(m) = medium else { continue };
+        let start = if face.is_min() {
+            lo + thickness
+        } else {
+            hi - thickness
+        };
+        zones.push(crate::scene::SpongeZone {
+            face,
+            start,
+            depth: thickness,
+            order,
+            sigma_max: super::fdtd::layer_sigma_max(order, reflection, m.sound_speed, thickness),
+        });
+    }
+    for axis in 0..dims {
+        let both: Vec<&crate::scene::SpongeZone> =
+            zones.iter().filter(|z| z.face.axis() == axis).collect();
+        if let [a, b] = both[..] {
+            let (lo_face, hi_face) = if a.face.is_min() { (a, b) } else { (b, a) };
+            if lo_face.start > hi_face.start {
+                c.err(
+                    format!("sph.faces.{}.thickness", hi_face.face.name()),
+                    format!(
+                        "the damping zones of {} and {} overlap: together they are deeper \
+                         than the domain along axis {axis}",
+                        lo_face.face.name(),
+                        hi_face.face.name()
+                    ),
+                );
+            }
+        }
+    }
+    if zones.is_empty() {
+        return zones;
+    }
+    let first = zones[0].face.name();
+    if spec.density == DensityMode::Summation {
+        c.err(
+            "sph.density",
+            format!(
+                "sph.faces.{first} is absorbing: its damping zone relaxes each particle's \
+                 density, which summation density recomputes from the positions; use \
+                 density = \"continuity\""
+            ),
+        );
+    }
+    if spec.gravity.iter().any(|g| *g != 0.0) {
+        c.err(
+            "sph.gravity",
+            format!(
+                "sph.faces.{first} is absorbing: its damping zone relaxes towards the \
+                 medium's uniform rest state, which gravity's hydrostatic column is not"
+            ),
+        );
+    }
+    for (i, e) in file.excitation.iter().enumerate() {
+        if matches!(e, ExcitationSpec::TemperatureGradient { .. }) {
+            c.err(
+                format!("excitation[{i}].kind"),
+                format!(
+                    "sph.faces.{first} is absorbing: its damping zone relaxes towards the \
+                     medium's uniform rest state, which a temperature gradient is not"
+                ),
+            );
+        }
+    }
+    for (i, p) in file.probes.iter().enumerate() {
+        let x = p.at.coords();
+        if let Some(z) = zones
+            .iter()
+            .find(|z| x.get(z.face.axis()).is_some_and(|&x| z.sigma(x) > 0.0))
+        {
+            c.warnings.push(format!(
+                "probes[{i}] ({}) lies in the damping zone of {}: it reads sound being \
+                 damped",
+                p.name,
+                z.face.name()
+            ));
+        }
+    }
+    zones
 }

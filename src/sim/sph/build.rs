@@ -418,6 +418,7 @@ impl<const D: usize> SphSolver<D> {
             beta: spec.viscosity.beta,
             xsph: spec.xsph,
             stabilisation: spec.stabilisation,
+            sponges: params.sponges.clone(),
             all_grad_rho: Vec::new(),
             gravity,
             mass,
@@ -452,6 +453,7 @@ impl<const D: usize> SphSolver<D> {
                     spec.density == DensityMode::Summation,
                     spec.dt.is_none(),
                     spec.integrator == crate::scene::Integrator::Staggered,
+                    !params.sponges.is_empty(),
                 ),
                 spec.dt,
                 spec.cfl,
@@ -587,6 +589,7 @@ impl<const D: usize> SphSolver<D> {
             bodies: self.bodies.len(),
             staggered: self.staggered,
             stabilisation: self.stabilisation,
+            sponges: self.sponges.clone(),
         }
     }
 }

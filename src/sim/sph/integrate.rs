@@ -1,5 +1,5 @@
-//! sph-cpu's integrator stages: `time_step` (CFL, Eq. 88–89), `leapfrog` (Eq. 85–87) and
-//! the staggered integrator's second pass.
+//! sph-cpu's integrator stages: `time_step` (CFL, Eq. 88–89), `leapfrog` (Eq. 85–87),
+//! the staggered integrator's second pass and the absorbing faces' damping zones.
 
 use super::*;
 
@@ -122,6 +122,36 @@ impl<const D: usize> SphSolver<D> {
             // step with the density and drove the particles next to a mirror wall through
             // it (a closed 1-D tube at rest, κ 1.3: penetrated at step 1066).
             self.build_images_and_grid();
+        }
+        self.values_fresh = false;
+    }
+
+    /// Stage `sponge`: each fluid particle in an absorbing face's damping zone relaxes its
+    /// velocity, density and energy towards its medium's rest state, their departures from
+    /// it multiplied by exp(−σ dt) (σ the largest of the zones it is in; sph-gpu's
+    /// `sponge` kernel does the same).
+    pub(super) fn sponge(&mut self, dt: f64) {
+        for a in 0..self.n_fluid {
+            let x = self.pos[a];
+            let sigma = self
+                .sponges
+                .iter()
+                .map(|z| z.sigma(x[z.face.axis()]))
+                .fold(0.0, f64::max);
+            if sigma <= 0.0 {
+                continue;
+            }
+            let f = (-sigma * dt).exp();
+            let k = self.medium_of[a] as usize;
+            let (rho0, e0) = (self.media[k].density, self.e0_of[k]);
+            self.v_now[a] *= f;
+            self.v_half[a] *= f;
+            self.rho_now[a] = rho0 + (self.rho_now[a] - rho0) * f;
+            self.rho_half[a] = rho0 + (self.rho_half[a] - rho0) * f;
+            if self.media[k].eos != EosKind::Tait {
+                self.e_now[a] = e0 + (self.e_now[a] - e0) * f;
+                self.e_half[a] = e0 + (self.e_half[a] - e0) * f;
+            }
         }
         self.values_fresh = false;
     }

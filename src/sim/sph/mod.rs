@@ -49,7 +49,7 @@ use super::motion::{self, Motion};
 use super::probe::{BodyState, FieldFrame, Health, LineFrame, ProbeFrame, ProbeValue};
 use super::{Divergence, SimError, SimInfo, Simulation, StepStats};
 use crate::scene::{
-    DeltaForm, DensityMode, EosKind, ExcitationSpec, Face, Medium, PressureMode, Scene,
+    DeltaForm, DensityMode, EosKind, ExcitationSpec, Face, Medium, PressureMode, Scene, SpongeZone,
     Stabilisation, WallModel,
 };
 use kernel::{EdgeIntegrals, FaceIntegrals, Kernel};
@@ -162,6 +162,8 @@ pub struct SphSolver<const D: usize> {
     xsph: f64,
     /// δ-SPH or the Riemann pair terms (PHYSICS.md §6), or neither.
     stabilisation: Stabilisation,
+    /// The damping zones of absorbing faces (stage `sponge`).
+    sponges: Vec<SpongeZone>,
     /// Renormalised density gradients ⟨∇ρ⟩ of the interaction set (δ-SPH in Antuono's
     /// form only), found at the start of each `interactions`.
     all_grad_rho: Vec<Vector<D>>,
@@ -301,6 +303,8 @@ pub(crate) struct Setup {
     pub staggered: bool,
     /// δ-SPH or the Riemann pair terms.
     pub stabilisation: Stabilisation,
+    /// The absorbing faces' damping zones (stage `sponge`).
+    pub sponges: Vec<SpongeZone>,
 }
 
 fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
@@ -485,6 +489,7 @@ impl<const D: usize> SphSolver<D> {
             Stage::Health => self.check().map_err(SimError::Diverged)?,
             Stage::Neighbours => self.neighbours(),
             Stage::Staggered => self.staggered_density(*dt),
+            Stage::Sponge => self.sponge(*dt),
             Stage::Probes => return Ok(false),
         }
         Ok(true)

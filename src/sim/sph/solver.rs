@@ -361,7 +361,7 @@ mod tests {
 
     #[test]
     fn the_hint_appears_only_past_the_stable_courant_number() {
-        let plan = StagePlan::of(false, false, true);
+        let plan = StagePlan::of(false, false, true, false);
         let stable = SolverCore::new(plan, Some(1e-6), 0.2, 1e-6, 343.0, 0.0065);
         let d = stable.diverged("here".into(), "cause".into());
         assert_eq!(d.cause, "cause");

@@ -5,7 +5,8 @@
 //! order both backends run them: `Density` (summation density only), `Walls`,
 //! `Interactions`, `TimeStep` (a CFL time step only), `Leapfrog`, `Health`, `Neighbours`,
 //! `Staggered` (the staggered integrator's second pass: walls, interactions at the
-//! half-step velocity, ρ and e to t + dt) and `Probes`. Each backend records every stage of
+//! half-step velocity, ρ and e to t + dt), `Sponge` (absorbing faces' damping zones only)
+//! and `Probes`. Each backend records every stage of
 //! the plan; a stage a backend folds into another does nothing of its own: sph-gpu checks
 //! the state inside `Leapfrog` (so its `Health` is empty) and refreshes the walls only where
 //! there are Adami wall particles (mirror images read their sources directly), and sph-cpu
@@ -23,12 +24,13 @@ pub enum Stage {
     Health,
     Neighbours,
     Staggered,
+    Sponge,
     Probes,
 }
 
 impl Stage {
     /// Every stage, in the order a step runs them and `stage_ms_per_step` lists them.
-    pub const ALL: [Stage; 9] = [
+    pub const ALL: [Stage; 10] = [
         Stage::Density,
         Stage::Walls,
         Stage::Interactions,
@@ -37,6 +39,7 @@ impl Stage {
         Stage::Health,
         Stage::Neighbours,
         Stage::Staggered,
+        Stage::Sponge,
         Stage::Probes,
     ];
 
@@ -52,6 +55,7 @@ impl Stage {
             Stage::Neighbours => "neighbours",
             Stage::Probes => "probes",
             Stage::Staggered => "staggered",
+            Stage::Sponge => "sponge",
         }
     }
 
@@ -70,8 +74,9 @@ pub struct StagePlan {
 
 impl StagePlan {
     /// The plan of a scene with summation density (else continuity), a CFL time step (else
-    /// a fixed one) and the staggered integrator (else the thesis' predictor).
-    pub fn of(summation: bool, cfl_dt: bool, staggered: bool) -> StagePlan {
+    /// a fixed one), the staggered integrator (else the thesis' predictor) and damping zones
+    /// (absorbing faces).
+    pub fn of(summation: bool, cfl_dt: bool, staggered: bool, sponge: bool) -> StagePlan {
         let mut plan = StagePlan {
             stages: Stage::ALL,
             len: 0,
@@ -81,6 +86,7 @@ impl StagePlan {
                 Stage::Density => summation,
                 Stage::TimeStep => cfl_dt,
                 Stage::Staggered => staggered,
+                Stage::Sponge => sponge,
                 _ => true,
             };
             if runs {
@@ -190,15 +196,16 @@ mod tests {
     #[test]
     fn a_plan_runs_what_the_model_needs_in_one_order() {
         use Stage::*;
-        let full = StagePlan::of(true, true, true);
+        let full = StagePlan::of(true, true, true, true);
         assert_eq!(full.stages(), &Stage::ALL);
-        let plain = StagePlan::of(false, false, false);
+        let plain = StagePlan::of(false, false, false, false);
         assert_eq!(
             plain.stages(),
             &[Walls, Interactions, Leapfrog, Health, Neighbours, Probes]
         );
         assert!(!plain.has(Density) && !plain.has(TimeStep) && !plain.has(Staggered));
-        let staggered = StagePlan::of(false, true, true);
+        assert!(!plain.has(Sponge));
+        let staggered = StagePlan::of(false, true, true, false);
         assert_eq!(
             staggered.stages(),
             &[

@@ -120,10 +120,26 @@ impl GpuSph {
             kappa: kappa as f32,
             h_limit: h_limit as f32,
             reach: reach as f32,
+            n_sponges: s.sponges.len() as u32,
+            sponge_a: std::array::from_fn(|i| {
+                s.sponges.get(i).map_or([0.0; 4], |z| {
+                    [
+                        z.face.axis() as f32,
+                        z.start as f32,
+                        if z.face.is_min() { -1.0 } else { 1.0 },
+                        (1.0 / z.depth) as f32,
+                    ]
+                })
+            }),
+            sponge_b: std::array::from_fn(|i| {
+                s.sponges
+                    .get(i)
+                    .map_or([0.0; 4], |z| [z.sigma_max as f32, z.order as f32, 0.0, 0.0])
+            }),
             ..Params::default()
         };
-        if s.mirrors.len() > 6 || s.face_walls.len() > 6 {
-            return Err("more than 6 mirror or face-force walls".into());
+        if s.mirrors.len() > 6 || s.face_walls.len() > 6 || s.sponges.len() > 6 {
+            return Err("more than 6 mirror, face-force or absorbing walls".into());
         }
         // The flat-wall integrals, only where a first-principle face reads them, then the
         // moving wall's velocity table, if it follows one, then the edge tables.
@@ -357,6 +373,7 @@ impl GpuSph {
                     s.density_mode == DensityMode::Summation,
                     s.fixed_dt.is_none(),
                     s.staggered,
+                    !s.sponges.is_empty(),
                 ),
                 s.fixed_dt,
                 s.cfl,

@@ -56,7 +56,7 @@ const COMMON: &str = include_str!("shaders/common.wgsl");
 pub const H_MARGIN: f64 = 1.25;
 
 /// Every kernel: (file stem, entry point, source without the common header).
-pub const KERNELS: [(&str, &str, &str); 16] = [
+pub const KERNELS: [(&str, &str, &str); 17] = [
     (
         "images",
         "images_build",
@@ -101,6 +101,7 @@ pub const KERNELS: [(&str, &str, &str); 16] = [
         "order_cells",
         include_str!("shaders/scatter.wgsl"),
     ),
+    ("leapfrog", "sponge", include_str!("shaders/leapfrog.wgsl")),
 ];
 
 /// Indices into `KERNELS` of the kernels a step dispatches by name.
@@ -115,6 +116,7 @@ mod entry {
     pub const RECORD: usize = 13;
     pub const STAGGERED: usize = 14;
     pub const ORDER_CELLS: usize = 15;
+    pub const SPONGE: usize = 16;
 }
 
 /// The indirect dispatch sizes in the `args` buffer (three workgroup counts each), which
@@ -141,7 +143,7 @@ pub fn shader_source(kernel: &str) -> String {
 
 /// The stages this backend times with timestamp queries (`Stage::Health` runs inside
 /// `Stage::Leapfrog` here), in the order of `Stage::ALL`.
-pub const TIMED_STAGES: [Stage; 8] = [
+pub const TIMED_STAGES: [Stage; 9] = [
     Stage::Density,
     Stage::Walls,
     Stage::Interactions,
@@ -149,6 +151,7 @@ pub const TIMED_STAGES: [Stage; 8] = [
     Stage::Leapfrog,
     Stage::Neighbours,
     Stage::Staggered,
+    Stage::Sponge,
     Stage::Probes,
 ];
 

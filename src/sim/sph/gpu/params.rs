@@ -88,6 +88,14 @@ pub struct Params {
     /// The cell grid's width and the mirror images' reach from their face: the kernel's
     /// support, or with a variable h the support at `h_limit`.
     pub reach: f32,
+    /// Damping zones of absorbing faces (stage `sponge`) in `sponge_a`/`sponge_b`.
+    pub n_sponges: u32,
+    pub sponge_pad: [u32; 3],
+    /// (axis, where the zone starts along it, +1 on a max face / −1 on a min face (the
+    /// direction of depth), 1 / depth) per zone.
+    pub sponge_a: [[f32; 4]; 6],
+    /// (σmax, grading order, 0, 0) per zone.
+    pub sponge_b: [[f32; 4]; 6],
 }
 
 /// Threads per workgroup of every kernel (`WG` in the kernels; the scans and the dt

@@ -122,6 +122,8 @@ impl GpuSph {
             }
             Stage::Neighbours => return self.record_neighbours(pass),
             Stage::Staggered => return self.record_staggered(pass),
+            // After `staggered`: ρ and e are final for the step (the leapfrog's dt).
+            Stage::Sponge => (entry::SPONGE, size::FLUID, true),
             Stage::Probes => return self.record_probes(pass),
             Stage::Health => return,
         };

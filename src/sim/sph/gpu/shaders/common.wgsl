@@ -70,6 +70,14 @@ struct Params {
     kappa: f32,
     h_limit: f32,        // the largest h the cell grid covers (`reach` is its support)
     reach: f32,          // the cell grid's width, and how far from a mirror face images go
+    n_sponges: u32,      // damping zones of absorbing faces (stage `sponge`)
+    sponge_pad0: u32,
+    sponge_pad1: u32,
+    sponge_pad2: u32,
+    // Per zone: (axis, where it starts along the axis, +1 max face / -1 min face, 1 / depth)
+    // and (sigma_max, grading order, 0, 0); see `fn sponge_sigma`.
+    sponge_a: array<vec4<f32>, 6>,
+    sponge_b: array<vec4<f32>, 6>,
 };
 
 @group(0) @binding(0) var<uniform> P: Params;

@@ -101,3 +101,45 @@ fn staggered(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
     thermo[a] = t;
     check_h(a, m.rho_ref + t.z);
 }
+
+// sigma of the damping zones at an absolute position: the largest of the zones it is in,
+// sigma_max (depth / L)^order (as SpongeZone::sigma on the CPU).
+fn sponge_sigma(x: vec3<f32>) -> f32 {
+    var sigma = 0.0;
+    for (var i = 0u; i < P.n_sponges; i++) {
+        let a = P.sponge_a[i];
+        let b = P.sponge_b[i];
+        let into = (x[u32(a.x)] - a.y) * a.z;
+        if (into > 0.0) {
+            sigma = max(sigma, b.x * pow(min(into * a.w, 1.0), b.y));
+        }
+    }
+    return sigma;
+}
+
+// Stage `sponge` (absorbing faces): each fluid particle in a damping zone relaxes its
+// velocity, density and energy towards its medium's rest state, their departures from it
+// multiplied by exp(-sigma dt), as SphSolver::sponge on the CPU.
+@compute @workgroup_size(WG)
+fn sponge(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+          @builtin(local_invocation_id) lid: vec3<u32>) {
+    let a = flat_index(wg, nwg, lid);
+    if (a >= P.n_fluid) { return; }
+    let sigma = sponge_sigma(absolute(origin[a].xyz, disp[a].xyz));
+    if (sigma <= 0.0) { return; }
+    let f = exp(-sigma * C.dt);
+    let m = medium(medium_of(a));
+    // The rest state as stored deviations from rho_ref and e_ref.
+    let rho_rest = m.rho0 - m.rho_ref;
+    var e_rest = m.e0 - m.e_ref;
+    var fe = f;
+    if (m.liquid) { fe = 1.0; }
+    var t = thermo[a];
+    t.x = rho_rest + (t.x - rho_rest) * f;
+    t.z = rho_rest + (t.z - rho_rest) * f;
+    t.y = e_rest + (t.y - e_rest) * fe;
+    t.w = e_rest + (t.w - e_rest) * fe;
+    thermo[a] = t;
+    vel_half[a] = vec4<f32>(vel_half[a].xyz * f, vel_half[a].w);
+    vel_now[a] = vec4<f32>(vel_now[a].xyz * f, vel_now[a].w);
+}
