@@ -1146,7 +1146,7 @@ fn absorbing_box(dims: usize, side: f64, zone: f64, steps: usize) -> sphonic::sc
 /// (`absorbing_box`, zones 20 and 10 spacings deep) with a 1 Pa pulse, over 20 000 steps
 /// (about 20 transits of the tube): the acoustic energy left against the start's, the
 /// fluid's centroid and mean p′ (its mean density) against the start's. Tolerance: the
-/// energy below 1e-4 of the start (−40 dB); the centroid within 1e-3 spacing; mean |p′|
+/// energy's size below 1e-4 of the start (−40 dB); the centroid within 1e-3 spacing; mean |p′|
 /// below 1e-4 Pa, and the largest |p′| below 1e-3 Pa (no drift, no growth).
 #[test]
 fn absorbing_faces_hold_the_rest_state_over_20000_steps() {
@@ -1180,11 +1180,16 @@ fn absorbing_faces_hold_the_rest_state_over_20000_steps() {
             .fold(0.0, f64::max)
             / 0.001;
         println!(
-            "{dims}-D absorbing box, {steps} steps: energy {e1:.3e} of {e0:.3e} J ({:.1} dB), \
+            "{dims}-D absorbing box, {steps} steps: energy {e1:.3e} of {e0:.3e} J (|.| {:.1} dB), \
              centroid moved {shift:.2e} spacings, mean p′ {mean_p:.2e} Pa, max |p′| {max_p:.2e} Pa",
-            10.0 * (e1 / e0).log10()
+            10.0 * (e1.abs() / e0).log10()
         );
-        assert!(e1 < 1e-4 * e0, "{dims}-D: energy {e1:.3e} of {e0:.3e}");
+        // The energy relative to rest can end a little below it (the zones take the
+        // internal energy along the adiabat): its size is what counts.
+        assert!(
+            e1.abs() < 1e-4 * e0,
+            "{dims}-D: energy {e1:.3e} of {e0:.3e}"
+        );
         assert!(
             shift < 1e-3,
             "{dims}-D: centroid moved {shift:.2e} spacings"
@@ -1221,4 +1226,86 @@ fn damping_zones_hold_the_free_field_past_the_walls_in_2d() {
     );
     assert!(open.relative_l2 < 5e-2, "{:.4e}", open.relative_l2);
     assert!(bare.relative_l2 > 0.5, "{:.4e}", bare.relative_l2);
+}
+
+/// Reference: the background the zones must keep, which the old relaxation to ρ0 would have
+/// wiped: (a) a temperature gradient along x (280 to 320 K, uniform pressure) carrying a 1 Pa
+/// pulse, in a 2-D box whose every face is absorbing (zones 8 spacings deep); after 4000
+/// steps (the pulse has crossed the box 30 times) the gradient alone should remain, p′ = 0
+/// and v = 0; (b) a gas column under gravity, hydrostatic at the start, whose discrete
+/// set-up rings a little with bare walls. Measure: the largest |v| and |p′| (a), the largest
+/// |v| and |p′ − p′(0)| with zones against bare walls (b). Tolerance: (a) |p′| below 1e-3
+/// Pa (−60 dB of the pulse) and |v| below 1e-5 m/s; (b) no more than with bare walls.
+#[test]
+fn damping_zones_keep_the_background() {
+    use sphonic::sim::{self, Backend, probe::FieldFrame};
+    let c0 = sphonic::analysis::dispersion::air_sound_speed();
+    let dt = 0.3 * 0.001 / c0;
+    let zones = "faces.default = { kind = \"absorbing\", thickness = 0.008 }";
+    let base = |extra_sph: &str, excitation: &str| {
+        format!(
+            "version = 1\nmethod = \"sph\"\nduration = {}\n[sph]\ndims = 2\nspacing = 0.001\n\
+             dt = {dt}\ndomain = {{ min = [0.0, 0.0], max = [0.04, 0.04] }}\n{extra_sph}\n\
+             {excitation}[output]\nsample_rate = 1000\n",
+            4000.0 * dt
+        )
+    };
+    // Largest |v| and |p′ − p′_start| after 4000 steps (`start`: p′ at t = 0, else 0).
+    let settle = |text: &str, from_start: bool| -> (f64, f64) {
+        let scene = parse(text);
+        let mut solver = sim::build(&scene, Backend::SphCpu).unwrap();
+        let mut start = FieldFrame::default();
+        assert!(solver.snapshot(&mut start));
+        for _ in 0..4000 {
+            solver.step().unwrap();
+        }
+        let mut end = FieldFrame::default();
+        assert!(solver.snapshot(&mut end));
+        // Fluid particles are re-sorted: match them by position (they barely move).
+        let key = |x: &[f32; 3]| ((x[0] * 1e4).round() as i64, (x[1] * 1e4).round() as i64);
+        let p0: std::collections::HashMap<_, _> = start
+            .positions
+            .iter()
+            .zip(&start.pressure)
+            .map(|(x, p)| (key(x), *p as f64))
+            .collect();
+        let dp = end
+            .positions
+            .iter()
+            .zip(&end.pressure)
+            .map(|(x, p)| {
+                let before = if from_start { p0[&key(x)] } else { 0.0 };
+                (*p as f64 - before).abs()
+            })
+            .fold(0.0f64, f64::max);
+        let v = end
+            .velocity
+            .iter()
+            .map(|v| (v[0] * v[0] + v[1] * v[1]).sqrt() as f64)
+            .fold(0.0f64, f64::max);
+        (v, dp)
+    };
+    let gradient = base(
+        zones,
+        "[[excitation]]\nkind = \"temperature-gradient\"\naxis = 0\nfrom = 280\nto = 320\n\
+         [[excitation]]\nkind = \"pressure-pulse\"\ncenter = [0.02, 0.02]\namplitude = 1.0\n\
+         width = 0.004\n",
+    );
+    let (v, p) = settle(&gradient, false);
+    println!(
+        "a 1 Pa pulse on a temperature gradient, absorbing faces, 4000 steps: max |v| {v:.2e} \
+         m/s, max |p′| {p:.2e} Pa"
+    );
+    assert!(v < 1e-5, "gradient: |v| {v:.2e}");
+    assert!(p < 1e-3, "gradient: |p′| {p:.2e}");
+    let (vz, pz) = settle(&base(&format!("gravity = [0.0, -9.81]\n{zones}"), ""), true);
+    let (vb, pb) = settle(&base("gravity = [0.0, -9.81]", ""), true);
+    println!(
+        "a gas column under gravity, 4000 steps: max |v| {vz:.2e} m/s, max |Δp′| {pz:.2e} Pa \
+         with absorbing faces; {vb:.2e} m/s, {pb:.2e} Pa with bare walls"
+    );
+    assert!(
+        vz <= vb && pz <= pb,
+        "gravity: zones {vz:.2e}, {pz:.2e}; bare {vb:.2e}, {pb:.2e}"
+    );
 }

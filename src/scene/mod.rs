@@ -115,10 +115,10 @@ pub struct SphParams {
 }
 
 /// A damping zone of SPH's fluid next to an absorbing face (`sph.faces`): the last `depth`
-/// of the domain before `face`. A fluid particle at depth ξ into it relaxes its velocity,
-/// density and energy towards its medium's rest state at the rate
-/// σ(ξ) = sigma_max (ξ / depth)^order, 1/s: each step multiplies their departures from rest
-/// by exp(−σ dt).
+/// of the domain before `face`, a split-field PML. A fluid particle at depth ξ into it damps
+/// at the rate σ(ξ) = sigma_max (ξ / depth)^order, 1/s, its velocity's component along the
+/// face's axis and the part of ρ − ρ0 that this component's divergence made: each step
+/// multiplies them by exp(−σ dt) (stage `sponge`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpongeZone {
     pub face: crate::scene::Face,

@@ -479,10 +479,11 @@ pub enum FaceSpec {
     /// continuum; the discretisation adds its own, measured in `sphonic study absorbing`).
     /// FDTD: a perfectly matched layer (Berenger's split field) outside the domain, ending
     /// in a rigid wall. SPH: a damping zone inside the domain, the last L of it before the
-    /// face's wall: each fluid particle there relaxes its velocity, density and energy
-    /// towards its medium's rest state at the rate σ (damping both the pressure and the
-    /// velocity at one rate is matched at normal incidence, as a PML is); the particles
-    /// keep their mass and the wall its model.
+    /// face's wall, as a split-field PML: a fluid particle there damps at the rate σ its
+    /// velocity's component normal to the face and the part of its density deviation that
+    /// this component's divergence made (its energy following along the adiabat), so that
+    /// the zone is matched at oblique incidence too; the particles keep their mass and the
+    /// wall its model.
     Absorbing {
         /// Depth L of the layer, m (FDTD: rounded up to whole cells). FDTD on the
         /// defaults: 10 cells reflect −91 dB at normal incidence, −95 dB at 45° and −80 dB

@@ -64,9 +64,9 @@ pub struct SphSpec {
     #[serde(default)]
     pub walls: WallsSpec,
     /// What each face does to sound reaching it beyond its wall model: rigid (the default)
-    /// or absorbing, a damping zone of the domain's own particles next to the face that
-    /// takes the sound out before the wall reflects it (open space). Impedance faces are
-    /// FDTD's only.
+    /// or absorbing, a damping zone of the domain's own particles next to the face (a
+    /// split-field PML) that takes the sound out before the wall reflects it (open space).
+    /// Impedance faces are FDTD's only.
     #[serde(default, skip_serializing_if = "FacesSpec::is_default")]
     pub faces: FacesSpec,
     /// A face of the domain that moves as prescribed (a piston).

@@ -812,9 +812,10 @@ pub(super) fn check_sph(
 }
 
 /// `sph.faces` resolved into damping zones (`SpongeZone`): an absorbing face's zone is the
-/// last `thickness` of the domain before it. Refused where the zone cannot relax to one rest
-/// state: summation density (ρ follows the positions), gravity and a temperature gradient
-/// (the rest state varies in space). `min`/`max`: the domain's corners.
+/// last `thickness` of the domain before it. Refused with summation density (ρ follows the
+/// positions, so no part of it can be damped); a background (gravity's column, a
+/// temperature gradient) stays, as the zones damp only what the flow made since the start.
+/// `min`/`max`: the domain's corners.
 pub(super) fn check_sph_faces(
     c: &mut Checker,
     spec: &SphSpec,
@@ -953,31 +954,11 @@ pub(super) fn check_sph_faces(
         c.err(
             "sph.density",
             format!(
-                "sph.faces.{first} is absorbing: its damping zone relaxes each particle's \
-                 density, which summation density recomputes from the positions; use \
-                 density = \"continuity\""
+                "sph.faces.{first} is absorbing: its damping zone damps part of each \
+                 particle's density, which summation density recomputes from the positions; \
+                 use density = \"continuity\""
             ),
         );
-    }
-    if spec.gravity.iter().any(|g| *g != 0.0) {
-        c.err(
-            "sph.gravity",
-            format!(
-                "sph.faces.{first} is absorbing: its damping zone relaxes towards the \
-                 medium's uniform rest state, which gravity's hydrostatic column is not"
-            ),
-        );
-    }
-    for (i, e) in file.excitation.iter().enumerate() {
-        if matches!(e, ExcitationSpec::TemperatureGradient { .. }) {
-            c.err(
-                format!("excitation[{i}].kind"),
-                format!(
-                    "sph.faces.{first} is absorbing: its damping zone relaxes towards the \
-                     medium's uniform rest state, which a temperature gradient is not"
-                ),
-            );
-        }
     }
     for (i, p) in file.probes.iter().enumerate() {
         let x = p.at.coords();

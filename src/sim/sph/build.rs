@@ -437,6 +437,11 @@ impl<const D: usize> SphSolver<D> {
             rho_now: rho,
             e_now: e,
             rates: vec![Rates::default(); n],
+            rho_split: if params.sponges.is_empty() {
+                Vec::new()
+            } else {
+                vec![Vector::<D>::zeros(); n]
+            },
             all_pos: Vec::new(),
             all_vel: Vec::new(),
             all_rho: Vec::new(),

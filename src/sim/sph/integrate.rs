@@ -126,32 +126,73 @@ impl<const D: usize> SphSolver<D> {
         self.values_fresh = false;
     }
 
-    /// Stage `sponge`: each fluid particle in an absorbing face's damping zone relaxes its
-    /// velocity, density and energy towards its medium's rest state, their departures from
-    /// it multiplied by exp(−σ dt) (σ the largest of the zones it is in; sph-gpu's
-    /// `sponge` kernel does the same).
+    /// Stage `sponge`: the damping zones of absorbing faces as a split-field perfectly
+    /// matched layer (Berenger 1994). In a zone normal to axis n, σ damps the velocity's
+    /// n component and the part of ρ − ρ0 that the n component of the velocity divergence
+    /// made (`rho_split`, accumulated from the step's `drho_axis`), each multiplied by
+    /// exp(−σ dt); e loses what that density takes along the adiabat, (p/ρ²) Δρ. Where
+    /// zones of two or three axes meet, each damps its own part. sph-gpu's `sponge` kernel
+    /// does the same.
     pub(super) fn sponge(&mut self, dt: f64) {
-        for a in 0..self.n_fluid {
-            let x = self.pos[a];
-            let sigma = self
-                .sponges
-                .iter()
-                .map(|z| z.sigma(x[z.face.axis()]))
-                .fold(0.0, f64::max);
-            if sigma <= 0.0 {
-                continue;
+        /// One particle's damping: per axis the factor exp(−σ dt) (1 outside a zone) and
+        /// the density taken out, and the energy taken out with it.
+        struct Damping<const D: usize> {
+            factor: [f64; D],
+            removed: [f64; D],
+            energy: f64,
+        }
+        let this = &*self;
+        let damping: Vec<Option<Damping<D>>> = (0..this.n_fluid)
+            .into_par_iter()
+            .map(|a| {
+                let x = &this.pos[a];
+                let mut sigma = [0.0; D];
+                for z in &this.sponges {
+                    let d = z.face.axis();
+                    sigma[d] = f64::max(sigma[d], z.sigma(x[d]));
+                }
+                if sigma.iter().all(|s| *s <= 0.0) {
+                    return None;
+                }
+                let k = this.medium_of[a];
+                let gas = this.media[k as usize].eos != EosKind::Tait;
+                let rho = this.rho_now[a];
+                let p_over_rho2 = if gas {
+                    this.eos_pressure(k, rho, this.e_now[a]) / (rho * rho)
+                } else {
+                    0.0
+                };
+                let mut out = Damping {
+                    factor: [1.0; D],
+                    removed: [0.0; D],
+                    energy: 0.0,
+                };
+                for (d, &s) in sigma.iter().enumerate() {
+                    if s > 0.0 {
+                        let f = (-s * dt).exp();
+                        let part = this.rho_split[a][d] + dt * this.rates[a].drho_axis[d];
+                        out.factor[d] = f;
+                        out.removed[d] = part * (1.0 - f);
+                        out.energy += p_over_rho2 * out.removed[d];
+                    }
+                }
+                Some(out)
+            })
+            .collect();
+        for (a, damp) in damping.into_iter().enumerate() {
+            let Some(damp) = damp else { continue };
+            for d in 0..D {
+                if damp.factor[d] < 1.0 {
+                    let part = self.rho_split[a][d] + dt * self.rates[a].drho_axis[d];
+                    self.rho_split[a][d] = part - damp.removed[d];
+                    self.rho_now[a] -= damp.removed[d];
+                    self.rho_half[a] -= damp.removed[d];
+                    self.v_now[a][d] *= damp.factor[d];
+                    self.v_half[a][d] *= damp.factor[d];
+                }
             }
-            let f = (-sigma * dt).exp();
-            let k = self.medium_of[a] as usize;
-            let (rho0, e0) = (self.media[k].density, self.e0_of[k]);
-            self.v_now[a] *= f;
-            self.v_half[a] *= f;
-            self.rho_now[a] = rho0 + (self.rho_now[a] - rho0) * f;
-            self.rho_half[a] = rho0 + (self.rho_half[a] - rho0) * f;
-            if self.media[k].eos != EosKind::Tait {
-                self.e_now[a] = e0 + (self.e_now[a] - e0) * f;
-                self.e_half[a] = e0 + (self.e_half[a] - e0) * f;
-            }
+            self.e_now[a] -= damp.energy;
+            self.e_half[a] -= damp.energy;
         }
         self.values_fresh = false;
     }

@@ -44,6 +44,9 @@ impl<const D: usize> SphSolver<D> {
         apply(&mut self.mass, &perm);
         apply(&mut self.medium_of, &perm);
         apply(&mut self.rates, &perm);
+        if !self.rho_split.is_empty() {
+            apply(&mut self.rho_split, &perm);
+        }
     }
 
     pub(super) fn build_images_and_grid(&mut self) {

@@ -121,6 +121,9 @@ struct Rates<const D: usize> {
     max_mu: f64,
     /// Neighbours visited.
     neighbours: u32,
+    /// `drho` split by axis (each pair's v_ab · ∇W term into its components), for the
+    /// damping zones' split density (stage `sponge`); zero where a scene has no zones.
+    drho_axis: Vector<D>,
 }
 
 impl<const D: usize> Default for Rates<D> {
@@ -132,6 +135,7 @@ impl<const D: usize> Default for Rates<D> {
             xsph: Vector::<D>::zeros(),
             max_mu: 0.0,
             neighbours: 0,
+            drho_axis: Vector::<D>::zeros(),
         }
     }
 }
@@ -190,6 +194,9 @@ pub struct SphSolver<const D: usize> {
     rho_now: Vec<f64>,
     e_now: Vec<f64>,
     rates: Vec<Rates<D>>,
+    /// Per fluid particle in a damping zone: the part of ρ − ρ0 that each axis' velocity
+    /// divergence made (Berenger's split field; stage `sponge` damps the normal axis' part).
+    rho_split: Vec<Vector<D>>,
     /// Interaction set: real particles, then mirror images.
     all_pos: Vec<Vector<D>>,
     all_vel: Vec<Vector<D>>,

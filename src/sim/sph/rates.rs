@@ -154,6 +154,8 @@ impl<const D: usize> SphSolver<D> {
             _ => None,
         };
         let grad_rho = &self.all_grad_rho;
+        // Damping zones split the density rate by axis (stage `sponge`).
+        let split = !self.sponges.is_empty();
         // The fluid and its images: what density diffusion couples (a wall has no flux).
         let fluid_like = |b: usize| fluid_or_image(b, n_fluid, n_real, ghost_src);
         let one = |a: usize| -> Rates<D> {
@@ -228,6 +230,9 @@ impl<const D: usize> SphSolver<D> {
                     let div = vb * vab.dot(&grad);
                     r.acc -= grad * (vb / rhoa * (pa - p_ref + p[b] - p_ref) + mb * pi);
                     r.drho += rhoa * div;
+                    if split {
+                        r.drho_axis += vab.component_mul(&grad) * (rhoa * vb);
+                    }
                     r.de += pa / rhoa * div + 0.5 * mb * pi * vab.dot(&grad);
                 } else if let Some((eta, limit_density)) = riemann {
                     // Zhang, Hu & Adams 2017 along e_ab (a towards b): left state a, right b.
@@ -246,6 +251,10 @@ impl<const D: usize> SphSolver<D> {
                     let p_star_e = 0.5 * (pa + p[b]) + p_diss;
                     r.acc -= grad * (k * p_star_m + mb * pi);
                     r.drho += 2.0 * rhoa * (mb / rhob) * rel_grad;
+                    if split {
+                        r.drho_axis += (vab * 0.5 - e * u_diss).component_mul(&grad)
+                            * (2.0 * rhoa * (mb / rhob));
+                    }
                     // Energy with the same pair work as momentum: conservative.
                     r.de += k * p_star_e * rel_grad + 0.5 * mb * pi * vab.dot(&grad);
                 } else {
@@ -253,6 +262,9 @@ impl<const D: usize> SphSolver<D> {
                     let (pb_m, pb_e) = ((p[b] - p_ref) * inv_rhob2, p[b] * inv_rhob2);
                     r.acc += equations::momentum(&grad, mb, pa_m, pb_m, pi);
                     r.drho += equations::continuity(&grad, mb, &vab);
+                    if split {
+                        r.drho_axis += vab.component_mul(&grad) * mb;
+                    }
                     r.de += equations::energy(&grad, mb, pa_e, pb_e, pi, &vab);
                 }
                 if delta_coef > 0.0 && !boundary && fluid_like(b) {
@@ -265,6 +277,10 @@ impl<const D: usize> SphSolver<D> {
                     let dd =
                         delta_coef * diff * rab.dot(&grad) / (dist * dist + eta2) * (mb / rhob);
                     r.drho += dd;
+                    if split {
+                        let k = delta_coef * diff / (dist * dist + eta2) * (mb / rhob);
+                        r.drho_axis += rab.component_mul(&grad) * k;
+                    }
                     r.de += pa_e * dd;
                 }
                 if xsph > 0.0 {

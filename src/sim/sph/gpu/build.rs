@@ -244,7 +244,8 @@ impl GpuSph {
             .max(4 * cells[3] as u64 + 4)
             .max(8 * image_capacity as u64)
             .max(4 * items as u64);
-        let total_estimate = 7 * vec_bytes
+        let zone_rows = if s.sponges.is_empty() { 0 } else { 2 };
+        let total_estimate = (7 + zone_rows) * vec_bytes
             + 8 * image_capacity as u64
             + 8 * items as u64
             + 8 * cells[3] as u64
@@ -296,6 +297,12 @@ impl GpuSph {
             zeroed("samples", 32 * sample_slots as u64),
             init("rest", bytemuck::cast_slice(&rest)),
             init("face_table", bytemuck::cast_slice(&face_table)),
+            // Damping zones only: a row per real particle (one where there are none).
+            zeroed(
+                "split_rates",
+                if s.sponges.is_empty() { 16 } else { vec_bytes },
+            ),
+            zeroed("split", if s.sponges.is_empty() { 16 } else { vec_bytes }),
         ];
         let bytes = buffers.iter().map(|b| b.size()).sum::<u64>() + params_buf.size();
         let (pipelines, pipelines_cached) = gpu.pipelines();

@@ -14,9 +14,9 @@
 use super::{KERNELS, shader_source};
 use std::time::Instant;
 
-/// Storage bindings 1..=18 of group 0 (binding 0 is the uniform `Params`): the buffers
+/// Storage bindings 1..=20 of group 0 (binding 0 is the uniform `Params`): the buffers
 /// common.wgsl declares.
-pub const STORAGE_BINDINGS: u32 = 18;
+pub const STORAGE_BINDINGS: u32 = 20;
 
 /// Bind groups a kernel file's pipelines have: group 0 (parameters and buffers) for all,
 /// and group 1 (binding 0: the indirect dispatch sizes, storage) for stage `control`,

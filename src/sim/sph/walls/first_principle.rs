@@ -128,6 +128,8 @@ pub(in crate::sim::sph) fn add_rates<const D: usize>(
         let closing = factor * (f.velocity - va[d]);
         r.acc[d] += 2.0 * (pa - p_ref) / rhoa * g;
         r.drho += rhoa * closing * g;
+        // The wall's divergence is along its normal (a damping zone's split density).
+        r.drho_axis[d] += rhoa * closing * g;
         r.de += pa / rhoa * closing * g;
     }
 }

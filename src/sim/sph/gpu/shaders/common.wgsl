@@ -151,6 +151,11 @@ struct Control {
 // faces meet, the edge rows from tables.x ((E, E lattice, Q, Q lattice) at (i, j)) and the
 // corner rows from tables.y ((F, F lattice, octant, octant lattice) at (i, j, k)).
 @group(0) @binding(18) var<storage, read_write> face_table: array<vec4<f32>>;
+// Damping zones (stage `sponge`; one row where a scene has none), per real particle: the
+// density rate split by axis (each pair's v_ab . grad W by component), from `interactions`,
+// and the part of the stored density deviation each axis' divergence made (x, y, z).
+@group(0) @binding(19) var<storage, read_write> split_rates: array<vec4<f32>>;
+@group(0) @binding(20) var<storage, read_write> split: array<vec4<f32>>;
 
 // A flat invocation index over a 2-D dispatch (past 65 535 workgroups in x).
 fn flat_index(wg: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {

@@ -34,6 +34,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     var acc = vec3<f32>(0.0);
     var xs = vec3<f32>(0.0);
     var drho = 0.0;
+    var drho_axis = vec3<f32>(0.0);
     var de = 0.0;
     var mu_max = 0.0;
     var visited = 0u;
@@ -89,6 +90,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             let div = vb * vg;
             acc -= grad * (vb / rhoa * (pa_g + pb_g + 2.0 * P.p_offset) + mb * pi);
             drho += rhoa * div;
+            drho_axis += (rhoa * vb) * vab * grad;
             de += pa / rhoa * div + 0.5 * mb * pi * vg;
         } else if (P.stabilisation == STAB_RIEMANN) {
             // Zhang, Hu & Adams 2017 along e_ab (a towards b), as on the CPU; the
@@ -106,11 +108,13 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             let p_star_g = 0.5 * (pa_g + pb_g) + p_diss;
             acc -= grad * (k * (p_star_g + P.p_offset) + mb * pi);
             drho += 2.0 * rhoa * (mb / rhob) * rel_grad;
+            drho_axis += (2.0 * rhoa * (mb / rhob)) * (0.5 * vab - e_ab * u_diss) * grad;
             de += k * (P.p0 + p_star_g) * rel_grad + 0.5 * mb * pi * vg;
         } else {
             let inv_rhob2 = 1.0 / (rhob * rhob);
             acc -= grad * (mb * (pa_m + (pb_g + P.p_offset) * inv_rhob2 + pi));
             drho += mb * vg;
+            drho_axis += mb * vab * grad;
             de += 0.5 * mb * (pa_e + pb * inv_rhob2 + pi) * vg;
         }
         // delta-SPH (Molteni & Colagrossi 2009) between the fluid and its images only:
@@ -120,6 +124,7 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             let diff = A.rho_s - B.rho_s;
             let dd = P.stab_a * diff * dot(rab, grad) / (dist * dist + eta2) * (mb / rhob);
             drho += dd;
+            drho_axis += (P.stab_a * diff / (dist * dist + eta2) * (mb / rhob)) * rab * grad;
             de += pa_e * dd;
         }
         if (P.xsph > 0.0) {
@@ -203,11 +208,13 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             let closing = P.faces_b[k].w * (face_velocity(k) - A.vel[d]);
             acc[d] += 2.0 * (pa_g + P.p_offset) / rhoa * g;
             drho += rhoa * closing * g;
+            drho_axis[d] += rhoa * closing * g;
             de += pa / rhoa * closing * g;
         }
     }
     rates_a[a] = vec4<f32>(acc, drho);
     rates_b[a] = vec4<f32>(xs, de);
+    if (P.n_sponges > 0u) { split_rates[a] = vec4<f32>(drho_axis, 0.0); }
     vel_half[a].w = mu_max;
     // The staggered second pass visits the same pairs again: counted once.
     if (P.state != STATE_HALF) { atomicAdd(&C.counters[COUNTER_PAIRS], visited); }

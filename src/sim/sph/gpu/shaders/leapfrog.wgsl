@@ -102,14 +102,15 @@ fn staggered(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
     check_h(a, m.rho_ref + t.z);
 }
 
-// sigma of the damping zones at an absolute position: the largest of the zones it is in,
-// sigma_max (depth / L)^order (as SpongeZone::sigma on the CPU).
-fn sponge_sigma(x: vec3<f32>) -> f32 {
+// sigma of the damping zones on `axis` at an absolute position: the largest of that axis'
+// zones it is in, sigma_max (depth / L)^order (as SpongeZone::sigma on the CPU).
+fn sponge_sigma(x: vec3<f32>, axis: u32) -> f32 {
     var sigma = 0.0;
     for (var i = 0u; i < P.n_sponges; i++) {
         let a = P.sponge_a[i];
+        if (u32(a.x) != axis) { continue; }
         let b = P.sponge_b[i];
-        let into = (x[u32(a.x)] - a.y) * a.z;
+        let into = (x[axis] - a.y) * a.z;
         if (into > 0.0) {
             sigma = max(sigma, b.x * pow(min(into * a.w, 1.0), b.y));
         }
@@ -117,29 +118,48 @@ fn sponge_sigma(x: vec3<f32>) -> f32 {
     return sigma;
 }
 
-// Stage `sponge` (absorbing faces): each fluid particle in a damping zone relaxes its
-// velocity, density and energy towards its medium's rest state, their departures from it
-// multiplied by exp(-sigma dt), as SphSolver::sponge on the CPU.
+// Stage `sponge` (absorbing faces), a split-field perfectly matched layer as
+// SphSolver::sponge on the CPU: in a zone normal to an axis, sigma damps the velocity's
+// component along it and the part of the density deviation that this component's
+// divergence made (`split`, accumulated from `split_rates`), each times exp(-sigma dt); e
+// loses what that density takes along the adiabat, (p / rho^2) d rho.
 @compute @workgroup_size(WG)
 fn sponge(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
           @builtin(local_invocation_id) lid: vec3<u32>) {
     let a = flat_index(wg, nwg, lid);
     if (a >= P.n_fluid) { return; }
-    let sigma = sponge_sigma(absolute(origin[a].xyz, disp[a].xyz));
-    if (sigma <= 0.0) { return; }
-    let f = exp(-sigma * C.dt);
+    let x = absolute(origin[a].xyz, disp[a].xyz);
     let m = medium(medium_of(a));
-    // The rest state as stored deviations from rho_ref and e_ref.
-    let rho_rest = m.rho0 - m.rho_ref;
-    var e_rest = m.e0 - m.e_ref;
-    var fe = f;
-    if (m.liquid) { fe = 1.0; }
     var t = thermo[a];
-    t.x = rho_rest + (t.x - rho_rest) * f;
-    t.z = rho_rest + (t.z - rho_rest) * f;
-    t.y = e_rest + (t.y - e_rest) * fe;
-    t.w = e_rest + (t.w - e_rest) * fe;
+    var parts = split[a];
+    let rates = split_rates[a];
+    var vh = vel_half[a];
+    var vn = vel_now[a];
+    // The adiabat's slope p / rho^2 of the state before any axis takes its part.
+    var p_over_rho2 = 0.0;
+    if (!m.liquid) {
+        let rho = m.rho_ref + t.z;
+        p_over_rho2 = (P.p0 + gauge_pressure(m, t.z, t.w)) / (rho * rho);
+    }
+    var damped = false;
+    for (var d = 0u; d < P.dims; d++) {
+        let sigma = sponge_sigma(x, d);
+        if (sigma <= 0.0) { continue; }
+        damped = true;
+        let f = exp(-sigma * C.dt);
+        let part = parts[d] + C.dt * rates[d];
+        let removed = part * (1.0 - f);
+        parts[d] = part * f;
+        t.y = t.y - p_over_rho2 * removed;
+        t.w = t.w - p_over_rho2 * removed;
+        t.x = t.x - removed;
+        t.z = t.z - removed;
+        vh[d] = vh[d] * f;
+        vn[d] = vn[d] * f;
+    }
+    if (!damped) { return; }
     thermo[a] = t;
-    vel_half[a] = vec4<f32>(vel_half[a].xyz * f, vel_half[a].w);
-    vel_now[a] = vec4<f32>(vel_now[a].xyz * f, vel_now[a].w);
+    split[a] = parts;
+    vel_half[a] = vh;
+    vel_now[a] = vn;
 }
