@@ -332,7 +332,8 @@ pub(crate) enum Study {
         /// Incidence angles of the layer runs, degrees, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "0,45")]
         angles: Vec<f64>,
-        /// Normalised impedances Z/(ρ0c0) of the wall runs, comma-separated (none: skip).
+        /// Normalised impedances Z/(ρ0c0) of the wall runs, comma-separated (none: skip);
+        /// with --method sph, 1-D impedance faces on first-principle-lattice-mirrored walls.
         #[arg(long, value_delimiter = ',', default_value = "2,5,10")]
         zetas: Vec<f64>,
         /// Incidence angles of the wall runs, degrees, comma-separated.

@@ -1309,3 +1309,25 @@ fn damping_zones_keep_the_background() {
         "gravity: zones {vz:.2e}, {pz:.2e}; bare {vb:.2e}, {pb:.2e}"
     );
 }
+
+/// Reference: the plane-wave reflection of a locally reacting wall at normal incidence,
+/// R = (ζ − 1)/(ζ + 1), ζ = Z/(ρ0 c0). Measure: the echo of a 1 Pa pulse from an impedance
+/// face on a first-principle-lattice-mirrored wall (1-D, 1 mm lattice,
+/// `analysis::absorbing::sph_impedance_reflection`) relative to the same wall rigid, for
+/// ζ = 2, 5 and 10. Tolerance: within 0.02 of R (issue 22's 2 %, as FDTD's impedance test).
+#[test]
+fn an_sph_impedance_face_reflects_as_the_plane_wave_coefficient() {
+    use sphonic::analysis::absorbing::sph_impedance_reflection;
+    let mut worst: f64 = 0.0;
+    for zeta in [2.0, 5.0, 10.0] {
+        let p = sph_impedance_reflection(zeta, "first-principle-lattice-mirrored").unwrap();
+        println!(
+            "impedance face, Z = {zeta} ρ0c0: R = {:+.4} against {:+.4} (the rigid wall's own \
+             echo {:.4} of the incident half)",
+            p.measured, p.theory, p.rigid
+        );
+        worst = worst.max((p.measured - p.theory).abs());
+    }
+    println!("worst |R − (ζ − 1)/(ζ + 1)|: {worst:.4}");
+    assert!(worst < 0.02, "{worst:.4}");
+}

@@ -1524,3 +1524,43 @@ fn damping_zones_match_the_cpu() {
     println!("the same box without zones differs by relative L2 {differs:.3e}");
     assert!(differs > 0.1, "{differs:.3e}");
 }
+
+/// Reference: sph-cpu. Measure: relative L2 of the probe of a 1-D tube whose x-max face is
+/// an impedance (Z = 2 ρ0 c0) on a first-principle-lattice-mirrored wall, a 1 Pa pulse
+/// echoing from it over 400 steps; and how far that echo is from the rigid wall's (the
+/// impedance acts). Tolerance: 1e-3, as the face-force walls.
+#[test]
+fn an_impedance_face_matches_the_cpu() {
+    let Some(g) = gpu() else { return };
+    let c0 = 343.25;
+    let dt = 0.3 * 0.001 / c0;
+    let text = |face: &str| {
+        format!(
+            "version = 1\nmethod = \"sph\"\nduration = {}\n[sph]\ndims = 1\nspacing = 0.001\n\
+             dt = {dt}\ndomain = {{ min = [0.0], max = [0.1] }}\n\
+             walls = {{ default = \"first-principle-lattice-mirrored\" }}\n{face}\n\
+             [[excitation]]\nkind = \"pressure-pulse\"\ncenter = [0.07]\namplitude = 1.0\n\
+             width = 0.008\n[[probes]]\nname = \"p\"\nat = 0.05\n[output]\nsample_rate = 400000\n",
+            400.0 * dt
+        )
+    };
+    let scene = parse(&text(&format!(
+        "faces.x-max = {{ kind = \"impedance\", impedance = {} }}",
+        2.0 * 1.204 * c0
+    )));
+    assert_eq!(scene.sph.as_ref().unwrap().impedances.len(), 1);
+    let (steps, l2, _, peak) = compare(&scene, g, false);
+    println!(
+        "1-D tube with an impedance face (2 ρ0c0), {steps} steps, peak {peak:.3} Pa: GPU/CPU \
+         relative L2 {l2:.3e}"
+    );
+    assert!(l2 < 1e-3, "relative L2 {l2:.3e} ≥ 1e-3");
+    let rigid = parse(&text(""));
+    let mut a = sim::build(&scene, Backend::SphCpu).unwrap();
+    let mut b = sim::build(&rigid, Backend::SphCpu).unwrap();
+    let (ra, _) = run(&scene, a.as_mut());
+    let (rb, _) = run(&rigid, b.as_mut());
+    let differs = worst_l2(&rb, &ra, 1);
+    println!("the same tube with the face rigid differs by relative L2 {differs:.3e}");
+    assert!(differs > 0.1, "{differs:.3e}");
+}

@@ -269,6 +269,71 @@ pub fn zone_reflection(case: &ZoneCase) -> Result<ZonePoint, String> {
     })
 }
 
+/// One SPH impedance-face measurement (1-D, normal incidence).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SphImpedancePoint {
+    /// Z / (ρ0 c0).
+    pub zeta: f64,
+    /// The first-principle wall model the face has.
+    pub wall: String,
+    /// The reflection relative to the same wall rigid, signed.
+    pub measured: f64,
+    /// (ζ − 1) / (ζ + 1).
+    pub theory: f64,
+    /// The rigid wall's own reflection: its echo over the incident half-pulse.
+    pub rigid: f64,
+}
+
+/// An SPH impedance face's reflection at normal incidence: a 1 Pa Gaussian pulse 8 spacings
+/// wide, 30 spacings from the x-max face (of model `wall`, first-principle), heard at the
+/// source (1 mm lattice, scene defaults, fixed dt 0.3 s / c0). The echo is the signed
+/// extremum of p′_wall − p′_far, p′_far from a domain too long for its face to be heard,
+/// over the same with the face rigid; against (ζ − 1)/(ζ + 1).
+pub fn sph_impedance_reflection(zeta: f64, wall: &str) -> Result<SphImpedancePoint, String> {
+    let s = SPH_SPACING;
+    let c0 = air_sound_speed();
+    let (d, w) = (30.0 * s, 8.0 * s);
+    let window = 2.0 * d + 5.0 * w;
+    let dt = 0.3 * s / c0;
+    let duration = (window / c0 / dt).ceil() * dt;
+    let margin = ((0.5 * window + 4.0 * w) / s).ceil() * s;
+    let source = margin;
+    let x_face = source + d;
+    let make = |x_max: f64, face: &str| {
+        format!(
+            "version = 1\nmethod = \"sph\"\nduration = {duration}\n[sph]\ndims = 1\n\
+             spacing = {s}\ndt = {dt}\ndomain = {{ min = [0.0], max = [{x_max}] }}\n\
+             walls.x-max = \"{wall}\"\n{face}\n[[excitation]]\nkind = \"pressure-pulse\"\n\
+             center = [{source}]\namplitude = 1.0\nwidth = {w}\n[[probes]]\nname = \"p\"\n\
+             at = {source}\n[output]\nsample_rate = {}\ndiagnostics_rate = 100\nline_rate = 100\n",
+            1.0 / dt,
+        )
+    };
+    let far = x_face + ((0.5 * window + 2.0 * w) / s).ceil() * s;
+    let rho_c = crate::math::air::DENSITY * c0;
+    let face = format!(
+        "faces.x-max = {{ kind = \"impedance\", impedance = {} }}",
+        zeta * rho_c
+    );
+    let (p_far, _) = run_sph_probe(&scene(&make(far, ""))?)?;
+    let (p_rigid, _) = run_sph_probe(&scene(&make(x_face, ""))?)?;
+    let (p_wall, _) = run_sph_probe(&scene(&make(x_face, &face))?)?;
+    let echo = |a: &[f64]| {
+        a.iter()
+            .zip(&p_far)
+            .map(|(x, y)| x - y)
+            .fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m })
+    };
+    let rigid = echo(&p_rigid);
+    Ok(SphImpedancePoint {
+        zeta,
+        wall: wall.into(),
+        measured: echo(&p_wall) / rigid,
+        theory: crate::math::plane_wave_reflection(zeta, 1.0),
+        rigid: rigid / 0.5,
+    })
+}
+
 /// The impedance wall's plane-wave reflection (see the module's doc).
 pub fn impedance_reflection(case: &ImpedanceCase) -> Result<ImpedancePoint, String> {
     let d = 10.0 * DX; // probe from the wall
@@ -477,7 +542,11 @@ pub fn write(
 }
 
 /// Writes absorbing-sph.{csv,json} and the chart of SPH's damping zones into `dir`.
-pub fn write_zones(dir: &Path, zones: &[ZonePoint]) -> Result<Vec<PathBuf>, String> {
+pub fn write_zones(
+    dir: &Path,
+    zones: &[ZonePoint],
+    walls: &[SphImpedancePoint],
+) -> Result<Vec<PathBuf>, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut csv = String::from(
         "dims,spacings,order,reflection_r0,angle_deg,reflection_db,seconds_per_step_with_zone,\
@@ -498,11 +567,25 @@ pub fn write_zones(dir: &Path, zones: &[ZonePoint]) -> Result<Vec<PathBuf>, Stri
     }
     let csv_path = dir.join("absorbing-sph.csv");
     std::fs::write(&csv_path, csv).map_err(|e| format!("{}: {e}", csv_path.display()))?;
+    let mut written = vec![csv_path];
+    if !walls.is_empty() {
+        let mut csv = String::from("zeta,wall,measured,theory,rigid_echo\n");
+        for p in walls {
+            csv.push_str(&format!(
+                "{},{},{:.5},{:.5},{:.5}\n",
+                p.zeta, p.wall, p.measured, p.theory, p.rigid
+            ));
+        }
+        let path = dir.join("absorbing-sph-impedance.csv");
+        std::fs::write(&path, csv).map_err(|e| format!("{}: {e}", path.display()))?;
+        written.push(path);
+    }
     let json_path = dir.join("absorbing-sph.json");
-    let json = serde_json::to_string_pretty(&serde_json::json!({ "zones": zones }))
-        .map_err(|e| e.to_string())?;
+    let json =
+        serde_json::to_string_pretty(&serde_json::json!({ "zones": zones, "impedance": walls }))
+            .map_err(|e| e.to_string())?;
     std::fs::write(&json_path, json).map_err(|e| format!("{}: {e}", json_path.display()))?;
-    let mut written = vec![csv_path, json_path];
+    written.push(json_path);
     if zones.is_empty() {
         return Ok(written);
     }

@@ -233,7 +233,7 @@ fn fdtd_face_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::FdtdParams
     lines
 }
 
-/// What an SPH scene's damping zones are, and the bare box that would keep reflections out
+/// What an SPH scene's damping zones and impedance faces are, and the bare box that would keep reflections out
 /// for the run instead: the zones' particles are the domain's own, and the zones' work is one
 /// pass over the fluid per step (stage `sponge`).
 fn sph_zone_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::SphParams) -> Vec<String> {
@@ -258,6 +258,17 @@ fn sph_zone_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::SphParams) 
             )
         })
         .collect();
+    let rho_c = scene.medium.density * scene.medium.sound_speed;
+    for (face, z) in &p.impedances {
+        let zeta = z / rho_c;
+        lines.push(format!(
+            "{}: impedance {z:.1} Pa s/m ({zeta:.3} rho0 c0) on its first-principle wall: \
+             normal-incidence reflection {:.3}, random-incidence absorption {:.3}",
+            face.name(),
+            sphonic::math::plane_wave_reflection(zeta, 1.0),
+            sphonic::math::paris_absorption(zeta)
+        ));
+    }
     if p.sponges.is_empty() {
         return lines;
     }

@@ -256,10 +256,13 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
             orders,
             reflections,
             angles,
+            zetas,
             out,
             ..
         } => {
-            use sphonic::analysis::absorbing::{ZoneCase, write_zones, zone_reflection};
+            use sphonic::analysis::absorbing::{
+                ZoneCase, sph_impedance_reflection, write_zones, zone_reflection,
+            };
             let angles_of = |d: usize| if d == 1 { vec![0.0] } else { angles.clone() };
             let total: usize = dims
                 .iter()
@@ -301,7 +304,26 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
                     }
                 }
             }
-            write_outputs(write_zones(&out, &zones))
+            let mut walls = Vec::new();
+            for &zeta in &zetas {
+                match sph_impedance_reflection(zeta, "first-principle-lattice-mirrored") {
+                    Ok(p) => {
+                        eprintln!(
+                            "  1-D impedance face Z = {zeta} ρ0c0 (first-principle-lattice-mirrored): \
+                             R = {:+.4} (plane wave {:+.4}, difference {:+.4})",
+                            p.measured,
+                            p.theory,
+                            p.measured - p.theory
+                        );
+                        walls.push(p);
+                    }
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        return ExitCode::from(EXIT_USAGE);
+                    }
+                }
+            }
+            write_outputs(write_zones(&out, &zones, &walls))
         }
         Study::Absorbing {
             cells,

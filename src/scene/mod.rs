@@ -112,6 +112,8 @@ pub struct SphParams {
     pub media: Vec<Medium>,
     /// The damping zones of `sph.faces`' absorbing faces.
     pub sponges: Vec<SpongeZone>,
+    /// `sph.faces`' impedance faces (first-principle walls): (face, Z in Pa·s/m).
+    pub impedances: Vec<(crate::scene::Face, f64)>,
 }
 
 /// A damping zone of SPH's fluid next to an absorbing face (`sph.faces`): the last `depth`

@@ -500,7 +500,9 @@ pub enum FaceSpec {
     /// A locally reacting wall: p = Z u·n, Z real. Give `impedance` (Z, Pa·s/m) or
     /// `absorption` (the random-incidence absorption coefficient α of room acoustics, from
     /// which Z is solved by Paris' formula, taking the root Z > 1.56 ρ0 c0); a plane wave at
-    /// incidence θ is reflected by R = (Z cos θ − ρ0 c0) / (Z cos θ + ρ0 c0).
+    /// incidence θ is reflected by R = (Z cos θ − ρ0 c0) / (Z cos θ + ρ0 c0). SPH: on a
+    /// first-principle wall only, whose continuity and energy terms then take the wall's
+    /// normal velocity u·n = p′/Z from each particle's own pressure (the plane stays put).
     Impedance {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         impedance: Option<f64>,

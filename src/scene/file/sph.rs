@@ -63,10 +63,10 @@ pub struct SphSpec {
     /// Wall model of each face of the domain.
     #[serde(default)]
     pub walls: WallsSpec,
-    /// What each face does to sound reaching it beyond its wall model: rigid (the default)
-    /// or absorbing, a damping zone of the domain's own particles next to the face (a
-    /// split-field PML) that takes the sound out before the wall reflects it (open space).
-    /// Impedance faces are FDTD's only.
+    /// What each face does to sound reaching it beyond its wall model: rigid (the default),
+    /// absorbing (a damping zone of the domain's own particles next to the face, a
+    /// split-field PML that takes the sound out before the wall reflects it: open space), or
+    /// an impedance (a first-principle wall whose normal velocity follows the pressure).
     #[serde(default, skip_serializing_if = "FacesSpec::is_default")]
     pub faces: FacesSpec,
     /// A face of the domain that moves as prescribed (a piston).

@@ -131,6 +131,44 @@ pub(super) fn layer_sigma_max(order: f64, reflection: f64, c0: f64, depth: f64) 
     (order + 1.0) * c0 * (1.0 / reflection).ln() / (2.0 * depth)
 }
 
+/// An impedance face's Z, Pa·s/m, from `impedance` or from the random-incidence
+/// `absorption` (Paris' formula, the root Z > 1.56 ρ0 c0), for either method; None where
+/// it is invalid (the error names the field) or the medium is.
+pub(super) fn resolve_impedance(
+    c: &mut Checker,
+    path: &str,
+    impedance: Option<f64>,
+    absorption: Option<f64>,
+    medium: Option<&Medium>,
+) -> Option<f64> {
+    match (impedance, absorption) {
+        (Some(z), None) => c
+            .positive(&format!("{path}.impedance"), z, "Pa·s/m")
+            .then_some(z),
+        (None, Some(alpha)) => {
+            let Some(zeta) = crate::math::zeta_for_absorption(alpha) else {
+                c.err(
+                    format!("{path}.absorption"),
+                    format!(
+                        "must lie in (0, {:.4}] (the most a locally reacting wall of real \
+                         impedance absorbs at random incidence), got {alpha}",
+                        crate::math::paris_absorption(crate::math::PARIS_PEAK_ZETA)
+                    ),
+                );
+                return None;
+            };
+            medium.map(|m| zeta * m.density * m.sound_speed)
+        }
+        _ => {
+            c.err(
+                path,
+                "give one of impedance (Pa·s/m) or absorption (0 < α < 0.95)",
+            );
+            None
+        }
+    }
+}
+
 /// `fdtd.faces` resolved per face (faces past `dims` stay rigid). None where one is invalid
 /// or the medium is.
 fn check_faces(c: &mut Checker, spec: &FdtdSpec, medium: Option<&Medium>) -> Option<[FdtdFace; 6]> {
@@ -206,37 +244,9 @@ fn check_faces(c: &mut Checker, spec: &FdtdSpec, medium: Option<&Medium>) -> Opt
             FaceSpec::Impedance {
                 impedance,
                 absorption,
-            } => match (impedance, absorption) {
-                (Some(z), None) => {
-                    if !c.positive(&format!("{path}.impedance"), *z, "Pa·s/m") {
-                        continue;
-                    }
-                    FdtdFace::Impedance { impedance: *z }
-                }
-                (None, Some(alpha)) => {
-                    let Some(zeta) = crate::math::zeta_for_absorption(*alpha) else {
-                        c.err(
-                            format!("{path}.absorption"),
-                            format!(
-                                "must lie in (0, {:.4}] (the most a locally reacting wall of \
-                                 real impedance absorbs at random incidence), got {alpha}",
-                                crate::math::paris_absorption(crate::math::PARIS_PEAK_ZETA)
-                            ),
-                        );
-                        continue;
-                    };
-                    let Some(m) = medium else { continue };
-                    FdtdFace::Impedance {
-                        impedance: zeta * m.density * m.sound_speed,
-                    }
-                }
-                _ => {
-                    c.err(
-                        &path,
-                        "give one of impedance (Pa·s/m) or absorption (0 < α < 0.95)",
-                    );
-                    continue;
-                }
+            } => match resolve_impedance(c, &path, *impedance, *absorption, medium) {
+                Some(z) => FdtdFace::Impedance { impedance: z },
+                None => continue,
             },
         };
     }

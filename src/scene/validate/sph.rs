@@ -446,7 +446,7 @@ pub(super) fn check_sph(
     if let Some(piston) = &spec.piston {
         check_piston(c, "sph", dims, piston);
     }
-    let sponges = check_sph_faces(c, spec, file, medium, &min, &max);
+    let (sponges, impedances) = check_sph_faces(c, spec, file, medium, &min, &max);
     if spec.variable_h()
         && let Some((path, why)) = variable_h_conflict(spec)
     {
@@ -808,11 +808,13 @@ pub(super) fn check_sph(
         dt,
         media,
         sponges,
+        impedances,
     })
 }
 
-/// `sph.faces` resolved into damping zones (`SpongeZone`): an absorbing face's zone is the
-/// last `thickness` of the domain before it. Refused with summation density (ρ follows the
+/// `sph.faces` resolved into damping zones (`SpongeZone`) and impedance faces (face, Z):
+/// an absorbing face's zone is the last `thickness` of the domain before it; an impedance
+/// face needs a first-principle wall. Refused with summation density (ρ follows the
 /// positions, so no part of it can be damped); a background (gravity's column, a
 /// temperature gradient) stays, as the zones damp only what the flow made since the start.
 /// `min`/`max`: the domain's corners.
@@ -823,9 +825,10 @@ pub(super) fn check_sph_faces(
     medium: Option<&Medium>,
     min: &[f64],
     max: &[f64],
-) -> Vec<crate::scene::SpongeZone> {
+) -> (Vec<crate::scene::SpongeZone>, Vec<(Face, f64)>) {
     let dims = spec.dims;
     let mut zones = Vec::new();
+    let mut impedances = Vec::new();
     let (mut default_checked, mut default_ok) = (false, false);
     for face in Face::ALL {
         let errors_before = c.errors.len();
@@ -846,14 +849,46 @@ pub(super) fn check_sph_faces(
         }
         let (thickness, order, reflection) = match condition {
             FaceSpec::Rigid => continue,
-            FaceSpec::Impedance { .. } => {
-                if named || !std::mem::replace(&mut default_checked, true) {
-                    c.err(
-                        format!("{path}.kind"),
-                        "impedance faces are FDTD's: SPH's particle walls have no \
-                         locally reacting form; an absorbing face with `reflection` R0 sends \
-                         back R0 at normal incidence",
-                    );
+            FaceSpec::Impedance {
+                impedance,
+                absorption,
+            } => {
+                let model = spec.walls.model(face);
+                if model.first_principle().is_none() {
+                    if named || !std::mem::replace(&mut default_checked, true) {
+                        c.err(
+                            format!("{path}.kind"),
+                            format!(
+                                "an SPH impedance face needs a first-principle wall (its \
+                                 continuity takes the wall's velocity, which then follows \
+                                 the pressure, u·n = p′/Z); {} is {}: use \
+                                 sph.walls.{} = \"first-principle-lattice-mirrored\", or an \
+                                 absorbing face with `reflection` R0 (it sends back R0 at \
+                                 normal incidence)",
+                                face.name(),
+                                model.name(),
+                                face.name()
+                            ),
+                        );
+                    }
+                    continue;
+                }
+                if spec.piston.as_ref().is_some_and(|p| p.face == face) {
+                    if named {
+                        c.err(
+                            &path,
+                            format!(
+                                "{} is the piston's face: its velocity is prescribed",
+                                face.name()
+                            ),
+                        );
+                    }
+                    continue;
+                }
+                if let Some(z) =
+                    super::fdtd::resolve_impedance(c, &path, *impedance, *absorption, medium)
+                {
+                    impedances.push((face, z));
                 }
                 continue;
             }
@@ -947,7 +982,7 @@ pub(super) fn check_sph_faces(
         }
     }
     if zones.is_empty() {
-        return zones;
+        return (zones, impedances);
     }
     let first = zones[0].face.name();
     if spec.density == DensityMode::Summation {
@@ -974,5 +1009,5 @@ pub(super) fn check_sph_faces(
             ));
         }
     }
-    zones
+    (zones, impedances)
 }

@@ -419,6 +419,7 @@ impl<const D: usize> SphSolver<D> {
             xsph: spec.xsph,
             stabilisation: spec.stabilisation,
             sponges: params.sponges.clone(),
+            impedances: params.impedances.clone(),
             all_grad_rho: Vec::new(),
             gravity,
             mass,
@@ -595,6 +596,7 @@ impl<const D: usize> SphSolver<D> {
             staggered: self.staggered,
             stabilisation: self.stabilisation,
             sponges: self.sponges.clone(),
+            impedances: self.impedances.clone(),
         }
     }
 }

@@ -168,6 +168,8 @@ pub struct SphSolver<const D: usize> {
     stabilisation: Stabilisation,
     /// The damping zones of absorbing faces (stage `sponge`).
     sponges: Vec<SpongeZone>,
+    /// Impedance faces (first-principle walls): (face, Z in Pa·s/m).
+    impedances: Vec<(Face, f64)>,
     /// Renormalised density gradients ⟨∇ρ⟩ of the interaction set (δ-SPH in Antuono's
     /// form only), found at the start of each `interactions`.
     all_grad_rho: Vec<Vector<D>>,
@@ -312,6 +314,8 @@ pub(crate) struct Setup {
     pub stabilisation: Stabilisation,
     /// The absorbing faces' damping zones (stage `sponge`).
     pub sponges: Vec<SpongeZone>,
+    /// Impedance faces (first-principle walls): (face, Z in Pa·s/m).
+    pub impedances: Vec<(Face, f64)>,
 }
 
 fn to3<const D: usize>(v: &Vector<D>) -> [f64; 3] {
@@ -370,8 +374,18 @@ impl<const D: usize> SphSolver<D> {
                 inward: if f.is_min() { 1.0 } else { -1.0 },
                 velocity: self.face_velocity(f, self.core.time),
                 model,
+                admittance: self.admittance(f),
+                ambient: self.p0,
             })
             .collect()
+    }
+
+    /// 1/Z of `face` (0 unless `sph.faces` makes it an impedance).
+    fn admittance(&self, face: Face) -> f64 {
+        self.impedances
+            .iter()
+            .find(|(f, _)| *f == face)
+            .map_or(0.0, |(_, z)| 1.0 / z)
     }
 
     /// Current position of a face's plane.

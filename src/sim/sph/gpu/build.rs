@@ -394,6 +394,7 @@ impl GpuSph {
             piston: s.piston.clone(),
             mirrors: s.mirrors.clone(),
             faces: s.face_walls.clone(),
+            impedances: s.impedances.clone(),
             lo: s.lo,
             hi: s.hi,
             probes: s.probes.clone(),
@@ -530,7 +531,12 @@ impl GpuSph {
                 _ => unreachable!("face-force walls are these models"),
             };
             let inward = if face.is_min() { 1.0 } else { -1.0 };
-            self.p.faces_a[k] = [face.axis() as f32, inward, code as f32, 0.0];
+            let admittance = self
+                .impedances
+                .iter()
+                .find(|(f, _)| *f == face)
+                .map_or(0.0, |(_, z)| 1.0 / z);
+            self.p.faces_a[k] = [face.axis() as f32, inward, code as f32, admittance as f32];
             self.p.faces_b[k] = [r, s, moving(face) as u8 as f32, factor as f32];
         }
         for d in 0..self.dims.min(3) {

@@ -381,6 +381,8 @@ pub struct GpuSph {
     mirrors: Vec<(Face, bool, bool)>,
     /// Face-force walls (Lennard-Jones, Monaghan, first-principle).
     faces: Vec<(Face, WallModel)>,
+    /// Impedance faces among them: (face, Z in Pa·s/m).
+    impedances: Vec<(Face, f64)>,
     lo: [f64; 3],
     hi: [f64; 3],
     probes: Vec<[f64; 3]>,

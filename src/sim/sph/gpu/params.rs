@@ -58,7 +58,7 @@ pub struct Params {
     pub mirror_a: [[f32; 4]; 6],
     /// (no-slip, corner, 1 when it is the moving wall, 0) per mirror face.
     pub mirror_b: [[f32; 4]; 6],
-    /// (axis, inward sign, model code, 0) per face-force wall.
+    /// (axis, inward sign, model code, 1/Z of an impedance face or 0) per face-force wall.
     pub faces_a: [[f32; 4]; 6],
     /// (plane rest position, plane displacement, 1 when it is the moving wall, the factor of
     /// the wall velocity terms: 2 on a mirrored first-principle wall, else 1) per face-force

@@ -125,7 +125,9 @@ pub(in crate::sim::sph) fn add_rates<const D: usize>(
             .model
             .first_principle()
             .map_or(1.0, |m| m.velocity_factor());
-        let closing = factor * (f.velocity - va[d]);
+        // A locally reacting face recedes under the particle's overpressure (u·n = p′/Z).
+        let v_wall = f.velocity - f.inward * f.admittance * (pa - f.ambient);
+        let closing = factor * (v_wall - va[d]);
         r.acc[d] += 2.0 * (pa - p_ref) / rhoa * g;
         r.drho += rhoa * closing * g;
         // The wall's divergence is along its normal (a damping zone's split density).

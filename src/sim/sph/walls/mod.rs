@@ -31,6 +31,12 @@ pub(crate) struct FaceWall {
     /// The face's velocity along `axis`, m/s.
     pub velocity: f64,
     pub model: WallModel,
+    /// 1/Z of an impedance face (`sph.faces`, first-principle walls only), m/(Pa·s); 0 for
+    /// a rigid one. The wall's normal velocity then follows the particle's pressure:
+    /// u·n_out = p′/Z on top of `velocity`.
+    pub admittance: f64,
+    /// The ambient pressure p0 the face rests at, Pa (p′ = p − p0).
+    pub ambient: f64,
 }
 
 /// What a wall model puts in the domain for the fluid to feel.

@@ -54,7 +54,7 @@ struct Params {
     mirror_a: array<vec4<f32>, 6>,
     mirror_b: array<vec4<f32>, 6>,
     // Face-force walls: (axis, inward sign, model: 1 Lennard-Jones, 2 Monaghan,
-    // 3 first-principle, 4 first-principle-lattice, 0) and (plane
+    // 3 first-principle, 4 first-principle-lattice, 1 / Z of an impedance face or 0) and (plane
     // rest position, plane displacement less the moving wall's, 1 on the moving wall, the
     // first-principle wall's velocity factor: 2 mirrored, else 1).
     faces_a: array<vec4<f32>, 6>,

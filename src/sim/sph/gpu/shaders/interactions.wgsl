@@ -205,7 +205,10 @@ fn interactions(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
             // wall's or, mirrored (factor 2), 2 v_wall - v_a.
             let d = u32(P.faces_a[k].x);
             let g = fp_grad[k] * P.faces_a[k].y;
-            let closing = P.faces_b[k].w * (face_velocity(k) - A.vel[d]);
+            // A locally reacting face recedes under the particle's overpressure (u.n =
+            // p' / Z; faces_a.w = 1 / Z, 0 for a rigid face).
+            let v_wall = face_velocity(k) - P.faces_a[k].y * P.faces_a[k].w * pa_g;
+            let closing = P.faces_b[k].w * (v_wall - A.vel[d]);
             acc[d] += 2.0 * (pa_g + P.p_offset) / rhoa * g;
             drho += rhoa * closing * g;
             drho_axis[d] += rhoa * closing * g;
