@@ -941,12 +941,13 @@ pub(super) fn check_sph_faces(
             );
             continue;
         }
-        if spec.spacing.is_finite() && spec.spacing > 0.0 && thickness < 8.0 * spec.spacing {
+        if spec.spacing.is_finite() && spec.spacing > 0.0 && thickness < 5.0 * spec.spacing {
             c.warnings.push(format!(
-                "{path}: a damping zone {:.1} spacings deep reflects strongly (`sphonic study \
-                 absorbing --method sph` measures it); give at least 8 spacings ({} m)",
+                "{path}: a damping zone {:.1} spacings deep is thinner than any `sphonic study \
+                 absorbing --method sph` measured (5 spacings send back −27 dB at normal \
+                 incidence, 10 spacings −32 dB); give at least 5 spacings ({} m)",
                 thickness / spec.spacing,
-                8.0 * spec.spacing
+                5.0 * spec.spacing
             ));
         }
         let Some(m) = medium else { continue };
