@@ -78,8 +78,9 @@ fn scene(text: &str) -> Result<Scene, String> {
     Scene::parse(text, Format::Toml).map_err(|e| format!("{e}\n{text}"))
 }
 
-fn run_probe(scene: &Scene) -> Result<(Vec<f64>, f64), String> {
-    let (sink, summary) = run_in_memory(scene, Backend::Fdtd).map_err(|e| e.to_string())?;
+/// The first probe's pressure of `scene` run on `backend`, and the wall time per step.
+fn run_probe(scene: &Scene, backend: Backend) -> Result<(Vec<f64>, f64), String> {
+    let (sink, summary) = run_in_memory(scene, backend).map_err(|e| e.to_string())?;
     if summary.outcome != Outcome::Succeeded {
         return Err(format!("the run ended {}", summary.outcome.name()));
     }
@@ -133,12 +134,11 @@ pub fn layer_reflection(case: &LayerCase) -> Result<LayerPoint, String> {
         case.order,
         case.reflection
     );
-    let (p_far, _) = run_probe(&scene(&make(far, ""))?)?;
-    let (p_rigid, rigid_step) = run_probe(&scene(&make(x_face, ""))?)?;
-    let (p_layer, layer_step) = run_probe(&scene(&make(x_face, &layer))?)?;
-    let diff = |a: &[f64]| -> Vec<f64> { a.iter().zip(&p_far).map(|(x, y)| x - y).collect() };
-    let rigid = peak(&diff(&p_rigid));
-    let absorbed = peak(&diff(&p_layer));
+    let (p_far, _) = run_probe(&scene(&make(far, ""))?, Backend::Fdtd)?;
+    let (p_rigid, rigid_step) = run_probe(&scene(&make(x_face, ""))?, Backend::Fdtd)?;
+    let (p_layer, layer_step) = run_probe(&scene(&make(x_face, &layer))?, Backend::Fdtd)?;
+    let rigid = peak(&echo(&p_rigid, &p_far));
+    let absorbed = peak(&echo(&p_layer, &p_far));
     Ok(LayerPoint {
         case: case.clone(),
         reflection_db: 20.0 * (absorbed / rigid).log10(),
@@ -178,13 +178,15 @@ pub struct ZonePoint {
 /// Lattice spacing of the SPH measurements, m.
 pub const SPH_SPACING: f64 = 0.001;
 
-fn run_sph_probe(scene: &Scene) -> Result<(Vec<f64>, f64), String> {
-    let (sink, summary) = run_in_memory(scene, Backend::SphCpu).map_err(|e| e.to_string())?;
-    if summary.outcome != Outcome::Succeeded {
-        return Err(format!("the run ended {:?}", summary.outcome));
-    }
-    let steps = summary.steps.max(1) as f64;
-    Ok((sink.pressure(0), summary.wall_seconds / steps))
+/// What a face sends back to a probe: its series `a` less the far run's `far`.
+fn echo(a: &[f64], far: &[f64]) -> Vec<f64> {
+    a.iter().zip(far).map(|(x, y)| x - y).collect()
+}
+
+/// The value of largest magnitude, with its sign.
+fn signed_extremum(x: &[f64]) -> f64 {
+    x.iter()
+        .fold(0.0f64, |m, &v| if v.abs() > m.abs() { v } else { m })
 }
 
 /// An SPH damping zone's reflection, as `layer_reflection` measures FDTD's layer: a 1 Pa
@@ -255,12 +257,11 @@ pub fn zone_reflection(case: &ZoneCase) -> Result<ZonePoint, String> {
         "faces.x-max = {{ kind = \"absorbing\", thickness = {depth}, order = {}, reflection = {} }}",
         case.order, case.reflection
     );
-    let (p_far, _) = run_sph_probe(&scene(&make(far, ""))?)?;
-    let (p_wall, wall_step) = run_sph_probe(&scene(&make(x_face, ""))?)?;
-    let (p_zone, zone_step) = run_sph_probe(&scene(&make(x_face + depth, &zone))?)?;
-    let diff = |a: &[f64]| -> Vec<f64> { a.iter().zip(&p_far).map(|(x, y)| x - y).collect() };
-    let bare = peak(&diff(&p_wall));
-    let absorbed = peak(&diff(&p_zone));
+    let (p_far, _) = run_probe(&scene(&make(far, ""))?, Backend::SphCpu)?;
+    let (p_wall, wall_step) = run_probe(&scene(&make(x_face, ""))?, Backend::SphCpu)?;
+    let (p_zone, zone_step) = run_probe(&scene(&make(x_face + depth, &zone))?, Backend::SphCpu)?;
+    let bare = peak(&echo(&p_wall, &p_far));
+    let absorbed = peak(&echo(&p_zone, &p_far));
     Ok(ZonePoint {
         case: case.clone(),
         reflection_db: 20.0 * (absorbed / bare).log10(),
@@ -315,20 +316,14 @@ pub fn sph_impedance_reflection(zeta: f64, wall: &str) -> Result<SphImpedancePoi
         "faces.x-max = {{ kind = \"impedance\", impedance = {} }}",
         zeta * rho_c
     );
-    let (p_far, _) = run_sph_probe(&scene(&make(far, ""))?)?;
-    let (p_rigid, _) = run_sph_probe(&scene(&make(x_face, ""))?)?;
-    let (p_wall, _) = run_sph_probe(&scene(&make(x_face, &face))?)?;
-    let echo = |a: &[f64]| {
-        a.iter()
-            .zip(&p_far)
-            .map(|(x, y)| x - y)
-            .fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m })
-    };
-    let rigid = echo(&p_rigid);
+    let (p_far, _) = run_probe(&scene(&make(far, ""))?, Backend::SphCpu)?;
+    let (p_rigid, _) = run_probe(&scene(&make(x_face, ""))?, Backend::SphCpu)?;
+    let (p_wall, _) = run_probe(&scene(&make(x_face, &face))?, Backend::SphCpu)?;
+    let rigid = signed_extremum(&echo(&p_rigid, &p_far));
     Ok(SphImpedancePoint {
         zeta,
         wall: wall.into(),
-        measured: echo(&p_wall) / rigid,
+        measured: signed_extremum(&echo(&p_wall, &p_far)) / rigid,
         theory: crate::math::plane_wave_reflection(zeta, 1.0),
         rigid: rigid / 0.5,
     })
@@ -388,15 +383,11 @@ pub fn impedance_reflection(case: &ImpedanceCase) -> Result<ImpedancePoint, Stri
         "faces.x-max = {{ kind = \"impedance\", impedance = {} }}",
         case.zeta * rho_c
     );
-    let (p_far, _) = run_probe(&scene(&make(far, "", 1.0))?)?;
+    let (p_far, _) = run_probe(&scene(&make(far, "", 1.0))?, Backend::Fdtd)?;
     let incident = peak(&p_far);
     let measure = |image: f64| -> Result<f64, String> {
-        let (p_wall, _) = run_probe(&scene(&make(x_wall, &wall, image))?)?;
-        let reflected = p_wall
-            .iter()
-            .zip(&p_far)
-            .map(|(a, b)| a - b)
-            .fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m });
+        let (p_wall, _) = run_probe(&scene(&make(x_wall, &wall, image))?, Backend::Fdtd)?;
+        let reflected = signed_extremum(&echo(&p_wall, &p_far));
         Ok(reflected / incident)
     };
     // The start's mirrored part is set to the reflection measured with it, until the two
@@ -417,6 +408,29 @@ pub fn impedance_reflection(case: &ImpedanceCase) -> Result<ImpedancePoint, Stri
         theory,
         passes,
     })
+}
+
+/// One measured series per distinct `key` of `points` (in first-seen order), each of its
+/// points' `xy` sorted by x.
+fn series_by_key<P>(
+    points: &[P],
+    key: impl Fn(&P) -> String,
+    xy: impl Fn(&P) -> (f64, f64),
+) -> Vec<Series> {
+    let mut keys: Vec<String> = Vec::new();
+    for p in points {
+        if !keys.contains(&key(p)) {
+            keys.push(key(p));
+        }
+    }
+    keys.into_iter()
+        .map(|name| {
+            let mut pts: Vec<(f64, f64)> =
+                points.iter().filter(|p| key(p) == name).map(&xy).collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            Series::measured(name, pts)
+        })
+        .collect()
 }
 
 /// Writes absorbing.{csv,json} and the charts into `dir`.
@@ -466,24 +480,7 @@ pub fn write(
                 p.case.order, p.case.reflection, p.case.angle
             )
         };
-        let mut keys: Vec<String> = Vec::new();
-        for p in layers {
-            if !keys.contains(&key(p)) {
-                keys.push(key(p));
-            }
-        }
-        let series = keys
-            .into_iter()
-            .map(|name| {
-                let mut pts: Vec<(f64, f64)> = layers
-                    .iter()
-                    .filter(|p| key(p) == name)
-                    .map(|p| (p.case.cells as f64, p.reflection_db))
-                    .collect();
-                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                Series::measured(name, pts)
-            })
-            .collect();
+        let series = series_by_key(layers, key, |p| (p.case.cells as f64, p.reflection_db));
         let chart = Chart {
             title: "FDTD absorbing layer: reflection against thickness".into(),
             x_label: "layer thickness (cells)".into(),
@@ -595,24 +592,7 @@ pub fn write_zones(
             p.case.dims, p.case.order, p.case.reflection, p.case.angle
         )
     };
-    let mut keys: Vec<String> = Vec::new();
-    for p in zones {
-        if !keys.contains(&key(p)) {
-            keys.push(key(p));
-        }
-    }
-    let series = keys
-        .into_iter()
-        .map(|name| {
-            let mut pts: Vec<(f64, f64)> = zones
-                .iter()
-                .filter(|p| key(p) == name)
-                .map(|p| (p.case.spacings as f64, p.reflection_db))
-                .collect();
-            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            Series::measured(name, pts)
-        })
-        .collect();
+    let series = series_by_key(zones, key, |p| (p.case.spacings as f64, p.reflection_db));
     let machine = crate::bench::Machine::detect();
     let chart = Chart {
         title: "SPH damping zone: reflection against depth".into(),

@@ -206,14 +206,7 @@ fn fdtd_face_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::FdtdParams
                 cells as f64 * p.spacing
             )),
             FdtdFace::Impedance { impedance } => {
-                let zeta = impedance / rho_c;
-                lines.push(format!(
-                    "{}: impedance {impedance:.1} Pa s/m ({zeta:.3} rho0 c0): normal-incidence \
-                     reflection {:.3}, random-incidence absorption {:.3}",
-                    face.name(),
-                    sphonic::math::plane_wave_reflection(zeta, 1.0),
-                    sphonic::math::paris_absorption(zeta)
-                ));
+                lines.push(impedance_line(*face, impedance, rho_c, ""));
             }
         }
     }
@@ -259,14 +252,12 @@ fn sph_zone_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::SphParams) 
         })
         .collect();
     let rho_c = scene.medium.density * scene.medium.sound_speed;
-    for (face, z) in &p.impedances {
-        let zeta = z / rho_c;
-        lines.push(format!(
-            "{}: impedance {z:.1} Pa s/m ({zeta:.3} rho0 c0) on its first-principle wall: \
-             normal-incidence reflection {:.3}, random-incidence absorption {:.3}",
-            face.name(),
-            sphonic::math::plane_wave_reflection(zeta, 1.0),
-            sphonic::math::paris_absorption(zeta)
+    for &(face, z) in &p.impedances {
+        lines.push(impedance_line(
+            face,
+            z,
+            rho_c,
+            " on its first-principle wall",
         ));
     }
     if p.sponges.is_empty() {
@@ -289,4 +280,17 @@ fn sph_zone_lines(scene: &sphonic::scene::Scene, p: &sphonic::scene::SphParams) 
         bare / domain
     ));
     lines
+}
+
+/// An impedance face's line (`on`: where it acts, or empty): Z, ζ, its normal-incidence
+/// reflection and its random-incidence absorption.
+fn impedance_line(face: sphonic::scene::Face, z: f64, rho_c: f64, on: &str) -> String {
+    let zeta = z / rho_c;
+    format!(
+        "{}: impedance {z:.1} Pa s/m ({zeta:.3} rho0 c0){on}: normal-incidence reflection \
+         {:.3}, random-incidence absorption {:.3}",
+        face.name(),
+        sphonic::math::plane_wave_reflection(zeta, 1.0),
+        sphonic::math::paris_absorption(zeta)
+    )
 }

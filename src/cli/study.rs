@@ -269,60 +269,60 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
                 .map(|&d| cells.len() * orders.len() * reflections.len() * angles_of(d).len())
                 .sum();
             eprintln!("absorbing study: {total} measurements (SPH damping zones)");
-            let mut zones = Vec::new();
+            let mut cases = Vec::new();
             for &d in &dims {
                 for &order in &orders {
                     for &reflection in &reflections {
                         for angle in angles_of(d) {
                             for &c in &cells {
-                                let case = ZoneCase {
+                                cases.push(ZoneCase {
                                     dims: d,
                                     spacings: c,
                                     order,
                                     reflection,
                                     angle,
-                                };
-                                match zone_reflection(&case) {
-                                    Ok(p) => {
-                                        eprintln!(
-                                            "  {d}-D zone {c:>3} spacings, order {order}, R0 \
-                                             {reflection:e}, {angle:>4}°: {:+7.2} dB  ({:.3e} \
-                                             s/step, bare wall {:.3e})",
-                                            p.reflection_db,
-                                            p.seconds_per_step_with_zone,
-                                            p.seconds_per_step_without
-                                        );
-                                        zones.push(p);
-                                    }
-                                    Err(e) => {
-                                        eprintln!("error: {e}");
-                                        return ExitCode::from(EXIT_USAGE);
-                                    }
-                                }
+                                });
                             }
                         }
                     }
                 }
             }
-            let mut walls = Vec::new();
-            for &zeta in &zetas {
-                match sph_impedance_reflection(zeta, "first-principle-lattice-mirrored") {
-                    Ok(p) => {
-                        eprintln!(
-                            "  1-D impedance face Z = {zeta} ρ0c0 (first-principle-lattice-mirrored): \
-                             R = {:+.4} (plane wave {:+.4}, difference {:+.4})",
-                            p.measured,
-                            p.theory,
-                            p.measured - p.theory
-                        );
-                        walls.push(p);
-                    }
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return ExitCode::from(EXIT_USAGE);
-                    }
-                }
-            }
+            let zones = match measure_all(&cases, zone_reflection, |p| {
+                let c = &p.case;
+                format!(
+                    "{}-D zone {:>3} spacings, order {}, R0 {:e}, {:>4}°: {:+7.2} dB  ({:.3e} \
+                     s/step, bare wall {:.3e})",
+                    c.dims,
+                    c.spacings,
+                    c.order,
+                    c.reflection,
+                    c.angle,
+                    p.reflection_db,
+                    p.seconds_per_step_with_zone,
+                    p.seconds_per_step_without
+                )
+            }) {
+                Ok(z) => z,
+                Err(code) => return code,
+            };
+            let wall = "first-principle-lattice-mirrored";
+            let walls = match measure_all(
+                &zetas,
+                |&zeta| sph_impedance_reflection(zeta, wall),
+                |p| {
+                    format!(
+                        "1-D impedance face Z = {} ρ0c0 ({wall}): R = {:+.4} (plane wave \
+                         {:+.4}, difference {:+.4})",
+                        p.zeta,
+                        p.measured,
+                        p.theory,
+                        p.measured - p.theory
+                    )
+                },
+            ) {
+                Ok(w) => w,
+                Err(code) => return code,
+            };
             write_outputs(write_zones(&out, &zones, &walls))
         }
         Study::Absorbing {
@@ -341,59 +341,59 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
             let total = cells.len() * orders.len() * reflections.len() * angles.len()
                 + zetas.len() * wall_angles.len();
             eprintln!("absorbing study: {total} measurements (FDTD, 2-D)");
-            let mut layers = Vec::new();
+            let mut cases = Vec::new();
             for &order in &orders {
                 for &reflection in &reflections {
                     for &angle in &angles {
                         for &c in &cells {
-                            let case = LayerCase {
+                            cases.push(LayerCase {
                                 cells: c,
                                 order,
                                 reflection,
                                 angle,
-                            };
-                            match layer_reflection(&case) {
-                                Ok(p) => {
-                                    eprintln!(
-                                        "  layer {c:>3} cells, order {order}, R0 {reflection:e}, \
-                                         {angle:>4}°: {:+7.2} dB  ({:.3e} s/step, rigid face \
-                                         {:.3e})",
-                                        p.reflection_db,
-                                        p.seconds_per_step_with_layer,
-                                        p.seconds_per_step_without
-                                    );
-                                    layers.push(p);
-                                }
-                                Err(e) => {
-                                    eprintln!("error: {e}");
-                                    return ExitCode::from(EXIT_USAGE);
-                                }
-                            }
+                            });
                         }
                     }
                 }
             }
-            let mut walls = Vec::new();
-            for &zeta in &zetas {
-                for &angle in &wall_angles {
-                    match impedance_reflection(&ImpedanceCase { zeta, angle }) {
-                        Ok(p) => {
-                            eprintln!(
-                                "  wall Z = {zeta} ρ0c0, {angle:>4}°: R = {:+.4} (plane wave \
-                                 {:+.4}, difference {:+.4})",
-                                p.measured,
-                                p.theory,
-                                p.measured - p.theory
-                            );
-                            walls.push(p);
-                        }
-                        Err(e) => {
-                            eprintln!("error: {e}");
-                            return ExitCode::from(EXIT_USAGE);
-                        }
-                    }
-                }
-            }
+            let layers = match measure_all(&cases, layer_reflection, |p| {
+                let c = &p.case;
+                format!(
+                    "layer {:>3} cells, order {}, R0 {:e}, {:>4}°: {:+7.2} dB  ({:.3e} s/step, \
+                     rigid face {:.3e})",
+                    c.cells,
+                    c.order,
+                    c.reflection,
+                    c.angle,
+                    p.reflection_db,
+                    p.seconds_per_step_with_layer,
+                    p.seconds_per_step_without
+                )
+            }) {
+                Ok(l) => l,
+                Err(code) => return code,
+            };
+            let wall_cases: Vec<ImpedanceCase> = zetas
+                .iter()
+                .flat_map(|&zeta| {
+                    wall_angles
+                        .iter()
+                        .map(move |&angle| ImpedanceCase { zeta, angle })
+                })
+                .collect();
+            let walls = match measure_all(&wall_cases, impedance_reflection, |p| {
+                format!(
+                    "wall Z = {} ρ0c0, {:>4}°: R = {:+.4} (plane wave {:+.4}, difference {:+.4})",
+                    p.case.zeta,
+                    p.case.angle,
+                    p.measured,
+                    p.theory,
+                    p.measured - p.theory
+                )
+            }) {
+                Ok(w) => w,
+                Err(code) => return code,
+            };
             write_outputs(write(&out, &layers, &walls))
         }
         Study::Dispersion {
@@ -543,4 +543,27 @@ pub(crate) fn cmd_study(study: Study) -> ExitCode {
             write_outputs(write(&out, &cells))
         }
     }
+}
+
+/// Runs `measure` on each case in turn, printing each result's line (`show`) as it comes;
+/// the first error is printed and ends the study with the usage exit code.
+fn measure_all<C, P>(
+    cases: &[C],
+    measure: impl Fn(&C) -> Result<P, String>,
+    show: impl Fn(&P) -> String,
+) -> Result<Vec<P>, ExitCode> {
+    let mut out = Vec::with_capacity(cases.len());
+    for case in cases {
+        match measure(case) {
+            Ok(p) => {
+                eprintln!("  {}", show(&p));
+                out.push(p);
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                return Err(ExitCode::from(EXIT_USAGE));
+            }
+        }
+    }
+    Ok(out)
 }

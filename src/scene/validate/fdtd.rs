@@ -100,6 +100,68 @@ pub(super) fn check_fdtd(
     })
 }
 
+/// A face whose condition is not rigid, for a method's validation to resolve.
+pub(super) struct FaceToResolve<'a> {
+    pub face: Face,
+    pub condition: &'a FaceSpec,
+    /// Whether the scene named the face (else it takes `default`).
+    pub named: bool,
+    /// `<table>.faces.<face>`, or `<table>.faces.default` for an unnamed face.
+    pub path: String,
+}
+
+/// The faces of `faces` (`table`: "fdtd" or "sph") that are not rigid, in `Face::ALL`
+/// order: a named face past `dims`, or a named one on the piston's face (whose velocity is
+/// prescribed), is an error; an unnamed piston face keeps its velocity.
+pub(super) fn faces_to_resolve<'a>(
+    c: &mut Checker,
+    table: &str,
+    faces: &'a FacesSpec,
+    dims: usize,
+    piston: Option<Face>,
+) -> Vec<FaceToResolve<'a>> {
+    let mut out = Vec::new();
+    for face in Face::ALL {
+        let (condition, named) = faces.of(face);
+        let path = if named {
+            format!("{table}.faces.{}", face.name())
+        } else {
+            format!("{table}.faces.default")
+        };
+        if face.axis() >= dims {
+            if named {
+                c.err(
+                    &path,
+                    format!("a {dims}-D domain has no {} face", face.name()),
+                );
+            }
+            continue;
+        }
+        if *condition == FaceSpec::Rigid {
+            continue;
+        }
+        if piston == Some(face) {
+            if named {
+                c.err(
+                    &path,
+                    format!(
+                        "{} is the piston's face: its velocity is prescribed",
+                        face.name()
+                    ),
+                );
+            }
+            continue;
+        }
+        out.push(FaceToResolve {
+            face,
+            condition,
+            named,
+            path,
+        });
+    }
+    out
+}
+
 /// An absorbing face's thickness (the bool: whether it is usable), grading order and
 /// round-trip reflection, checked for either method (`path`: the face's).
 pub(super) fn check_layer_profile(
@@ -175,36 +237,14 @@ fn check_faces(c: &mut Checker, spec: &FdtdSpec, medium: Option<&Medium>) -> Opt
     let dims = spec.dims;
     let before = c.errors.len();
     let mut faces = [FdtdFace::Rigid; 6];
-    for face in Face::ALL {
-        let (condition, named) = spec.faces.of(face);
-        let path = if named {
-            format!("fdtd.faces.{}", face.name())
-        } else {
-            "fdtd.faces.default".to_string()
-        };
-        if face.axis() >= dims {
-            if named {
-                c.err(
-                    &path,
-                    format!("a {dims}-D domain has no {} face", face.name()),
-                );
-            }
-            continue;
-        }
-        let piston = spec.piston.as_ref().is_some_and(|p| p.face == face);
-        if piston && *condition != FaceSpec::Rigid {
-            if named {
-                c.err(
-                    &path,
-                    format!(
-                        "{} is the piston's face: its velocity is prescribed",
-                        face.name()
-                    ),
-                );
-            }
-            // An unnamed face takes the default, but the piston's keeps its velocity.
-            continue;
-        }
+    let piston = spec.piston.as_ref().map(|p| p.face);
+    for FaceToResolve {
+        face,
+        condition,
+        path,
+        ..
+    } in faces_to_resolve(c, "fdtd", &spec.faces, dims, piston)
+    {
         faces[face as usize] = match condition {
             FaceSpec::Rigid => FdtdFace::Rigid,
             FaceSpec::Absorbing {

@@ -830,23 +830,15 @@ pub(super) fn check_sph_faces(
     let mut zones = Vec::new();
     let mut impedances = Vec::new();
     let (mut default_checked, mut default_ok) = (false, false);
-    for face in Face::ALL {
+    let piston = spec.piston.as_ref().map(|p| p.face);
+    for super::fdtd::FaceToResolve {
+        face,
+        condition,
+        named,
+        path,
+    } in super::fdtd::faces_to_resolve(c, "sph", &spec.faces, dims, piston)
+    {
         let errors_before = c.errors.len();
-        let (condition, named) = spec.faces.of(face);
-        let path = if named {
-            format!("sph.faces.{}", face.name())
-        } else {
-            "sph.faces.default".to_string()
-        };
-        if face.axis() >= dims {
-            if named {
-                c.err(
-                    &path,
-                    format!("a {dims}-D domain has no {} face", face.name()),
-                );
-            }
-            continue;
-        }
         let (thickness, order, reflection) = match condition {
             FaceSpec::Rigid => continue,
             FaceSpec::Impedance {
@@ -873,18 +865,6 @@ pub(super) fn check_sph_faces(
                     }
                     continue;
                 }
-                if spec.piston.as_ref().is_some_and(|p| p.face == face) {
-                    if named {
-                        c.err(
-                            &path,
-                            format!(
-                                "{} is the piston's face: its velocity is prescribed",
-                                face.name()
-                            ),
-                        );
-                    }
-                    continue;
-                }
                 if let Some(z) =
                     super::fdtd::resolve_impedance(c, &path, *impedance, *absorption, medium)
                 {
@@ -898,18 +878,6 @@ pub(super) fn check_sph_faces(
                 reflection,
             } => (*thickness, *order, *reflection),
         };
-        if spec.piston.as_ref().is_some_and(|p| p.face == face) {
-            if named {
-                c.err(
-                    &path,
-                    format!(
-                        "{} is the piston's face: its velocity is prescribed",
-                        face.name()
-                    ),
-                );
-            }
-            continue;
-        }
         // The default's profile is one condition however many faces take it.
         let checked_before = !named && std::mem::replace(&mut default_checked, true);
         if checked_before {

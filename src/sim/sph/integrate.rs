@@ -134,11 +134,12 @@ impl<const D: usize> SphSolver<D> {
     /// zones of two or three axes meet, each damps its own part. sph-gpu's `sponge` kernel
     /// does the same.
     pub(super) fn sponge(&mut self, dt: f64) {
-        /// One particle's damping: per axis the factor exp(−σ dt) (1 outside a zone) and
-        /// the density taken out, and the energy taken out with it.
+        /// One particle's damping: per axis the factor exp(−σ dt) (1 outside a zone), the
+        /// density taken out and the split part kept, and the energy taken out with it.
         struct Damping<const D: usize> {
             factor: [f64; D],
             removed: [f64; D],
+            kept: [f64; D],
             energy: f64,
         }
         let this = &*self;
@@ -165,6 +166,7 @@ impl<const D: usize> SphSolver<D> {
                 let mut out = Damping {
                     factor: [1.0; D],
                     removed: [0.0; D],
+                    kept: [0.0; D],
                     energy: 0.0,
                 };
                 for (d, &s) in sigma.iter().enumerate() {
@@ -173,6 +175,7 @@ impl<const D: usize> SphSolver<D> {
                         let part = this.rho_split[a][d] + dt * this.rates[a].drho_axis[d];
                         out.factor[d] = f;
                         out.removed[d] = part * (1.0 - f);
+                        out.kept[d] = part - out.removed[d];
                         out.energy += p_over_rho2 * out.removed[d];
                     }
                 }
@@ -183,8 +186,7 @@ impl<const D: usize> SphSolver<D> {
             let Some(damp) = damp else { continue };
             for d in 0..D {
                 if damp.factor[d] < 1.0 {
-                    let part = self.rho_split[a][d] + dt * self.rates[a].drho_axis[d];
-                    self.rho_split[a][d] = part - damp.removed[d];
+                    self.rho_split[a][d] = damp.kept[d];
                     self.rho_now[a] -= damp.removed[d];
                     self.rho_half[a] -= damp.removed[d];
                     self.v_now[a][d] *= damp.factor[d];
