@@ -138,6 +138,60 @@ pub(crate) enum Command {
     Schema,
     /// Run the HTTP service (API in api/openapi.yaml) until SIGTERM or Ctrl-C.
     Serve(ServeArgs),
+    /// Take runs from a shared PostgreSQL store and run them, with no HTTP API (scale-out:
+    /// docs/operations.md), until SIGTERM or Ctrl-C.
+    Worker(WorkerArgs),
+}
+
+/// Which workers `sphonic serve` runs in its own process.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum ServeWorkers {
+    /// The GPU worker and the CPU pool (the single-node default).
+    All,
+    /// None: an API node whose runs `sphonic worker` processes take (needs --database).
+    None,
+    /// Only the GPU worker.
+    Gpu,
+    /// Only the CPU pool.
+    Cpu,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct WorkerArgs {
+    /// The shared store: a PostgreSQL URL (postgres://user:password@host:5432/db).
+    #[arg(long, env = "SPHONIC_DATABASE", hide_env_values = true)]
+    database: String,
+    /// Directory of the run files (runs/), the same one the API nodes serve from (a shared
+    /// volume).
+    #[arg(long, default_value = "sphonic-data")]
+    data: PathBuf,
+    /// Run a GPU worker: SPH runs, one at a time (start one process per GPU).
+    #[arg(long)]
+    gpu: bool,
+    /// Run this many CPU workers: lumped and FDTD runs.
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
+    /// The GPU adapter, by part of its name (as SPHONIC_ADAPTER) [default: the best one].
+    #[arg(long, requires = "gpu")]
+    adapter: Option<String>,
+    /// Seconds a claimed run stays held without a heartbeat before any node requeues it.
+    #[arg(long, default_value_t = 30.0, value_parser = positive_seconds)]
+    lease: f64,
+    /// What SIGTERM does to running runs: stop them (they are requeued for another worker)
+    /// or let them finish.
+    #[arg(long, value_enum, default_value = "cancel")]
+    on_shutdown: sphonic::service::OnShutdown,
+    /// Disk space to keep free beyond a run's estimated file (bytes, or with K, M, G, T).
+    #[arg(long, default_value = "256M", value_parser = byte_size)]
+    min_free_disk: u64,
+}
+
+/// `--lease`: seconds, at least 0.1.
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(d) if d.is_finite() && d >= 0.1 => Ok(d),
+        _ => Err(format!("{s:?} is not a number of seconds ≥ 0.1")),
+    }
 }
 
 #[derive(Subcommand)]
@@ -365,6 +419,18 @@ pub(crate) struct ServeArgs {
     /// Directory of the store (sphonic.db) and the run files (runs/).
     #[arg(long, default_value = "sphonic-data")]
     data: PathBuf,
+    /// A PostgreSQL URL (postgres://user:password@host:5432/db) for the run store, shared
+    /// with other API nodes and `sphonic worker` processes [default: DATA/sphonic.db].
+    #[arg(long, env = "SPHONIC_DATABASE", hide_env_values = true)]
+    database: Option<String>,
+    /// Which workers run in this process: `none` makes an API node only (with --database,
+    /// `sphonic worker` processes take its runs).
+    #[arg(long, value_enum, default_value = "all")]
+    workers: ServeWorkers,
+    /// Seconds a claimed run stays held without a heartbeat before any node requeues it
+    /// (with --database).
+    #[arg(long, default_value_t = 30.0, value_parser = positive_seconds)]
+    lease: f64,
     /// Require `Authorization: Bearer <token>` on every request.
     #[arg(long, env = "SPHONIC_TOKEN", hide_env_values = true)]
     token: Option<String>,
@@ -530,7 +596,7 @@ fn main() -> ExitCode {
         }
     }
     // The service logs what it does; one-shot commands only warnings.
-    let default_log = if matches!(cli.command, Command::Serve(_)) {
+    let default_log = if matches!(cli.command, Command::Serve(_) | Command::Worker(_)) {
         "info"
     } else {
         "warn"
@@ -601,6 +667,7 @@ fn main() -> ExitCode {
             }
         },
         Command::Serve(args) => cli::serve::cmd_serve(args),
+        Command::Worker(args) => cli::serve::cmd_worker(args),
         Command::Study { study } => cli::study::cmd_study(study),
         Command::Schema => {
             print!("{}", sphonic::scene::json_schema());

@@ -29,6 +29,7 @@ impl Server {
     async fn start(dir: &std::path::Path, configure: impl FnOnce(&mut Config)) -> Server {
         let mut config = Config::new(dir);
         config.cpu_workers = 1;
+        config.database = common::test_database(dir);
         configure(&mut config);
         let token = config.token.clone();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();

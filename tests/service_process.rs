@@ -34,6 +34,7 @@ fn start_logging(data: &std::path::Path, level: &str, log: Stdio) -> Proc {
             "--data",
         ])
         .arg(data)
+        .args(database_args(data))
         .env("SPHONIC_LOG", level)
         .stdout(Stdio::piped())
         .stderr(log)
@@ -52,6 +53,29 @@ fn start_logging(data: &std::path::Path, level: &str, log: Stdio) -> Proc {
     Proc {
         child,
         base: format!("http://{addr}"),
+    }
+}
+
+/// `--database` and a one-second lease where the test runs on PostgreSQL (a dead
+/// process's runs are requeued once its lease runs out, not at the next start).
+fn database_args(data: &std::path::Path) -> Vec<String> {
+    match common::test_database(data) {
+        Some(url) => vec![
+            "--database".into(),
+            url,
+            "--lease".into(),
+            LEASE_S.to_string(),
+        ],
+        None => Vec::new(),
+    }
+}
+
+const LEASE_S: f64 = 1.0;
+
+/// After a kill -9: on PostgreSQL, wait for the dead process's lease to run out.
+fn wait_for_lease(data: &std::path::Path) {
+    if common::test_database(data).is_some() {
+        std::thread::sleep(Duration::from_secs_f64(LEASE_S * 1.5));
     }
 }
 
@@ -112,6 +136,7 @@ async fn sigkill_mid_run_loses_nothing_and_keeps_the_partial_file() {
     }
     p.child.kill().unwrap(); // SIGKILL
     p.child.wait().unwrap();
+    wait_for_lease(dir.path());
 
     let mut p = start(dir.path());
     let cut = get(&http, &p.base, &running).await;

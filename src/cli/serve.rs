@@ -1,7 +1,7 @@
 //! `sphonic serve`: the HTTP service until SIGTERM or Ctrl-C.
 
 use super::EXIT_FAILED;
-use crate::ServeArgs;
+use crate::{ServeArgs, ServeWorkers, WorkerArgs};
 use std::process::ExitCode;
 
 pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
@@ -10,6 +10,26 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     config.token = args.token.filter(|t| !t.is_empty());
     if let Some(n) = args.cpu_workers {
         config.cpu_workers = n.max(1);
+    }
+    config.database = args.database.filter(|d| !d.is_empty());
+    config.lease = std::time::Duration::from_secs_f64(args.lease);
+    match args.workers {
+        ServeWorkers::All => {}
+        ServeWorkers::None => (config.gpu_worker, config.cpu_workers) = (false, 0),
+        ServeWorkers::Gpu => config.cpu_workers = 0,
+        ServeWorkers::Cpu => config.gpu_worker = false,
+    }
+    if args.workers != ServeWorkers::All && config.database.is_none() {
+        eprintln!(
+            "error: --workers {} leaves runs for `sphonic worker` processes, which share the \
+             store only through --database postgres://…; without it use --workers all",
+            match args.workers {
+                ServeWorkers::None => "none",
+                ServeWorkers::Gpu => "gpu",
+                _ => "cpu",
+            }
+        );
+        return ExitCode::from(super::EXIT_USAGE);
     }
     config.on_shutdown = args.on_shutdown;
     config.limits.max_body_bytes = args.max_body_bytes;
@@ -130,5 +150,61 @@ pub(crate) async fn shutdown_signal() {
     tokio::select! {
         _ = ctrl_c => {}
         _ = term => {}
+    }
+}
+
+/// `sphonic worker`: the service's workers, heartbeat and reaper on a shared store, with no
+/// HTTP API, until SIGTERM or Ctrl-C.
+pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
+    use sphonic::service::{Config, Service};
+    let cpu = args.cpu.unwrap_or(0);
+    if !args.gpu && cpu == 0 {
+        eprintln!("error: sphonic worker runs nothing: give --gpu, --cpu N or both");
+        return ExitCode::from(super::EXIT_USAGE);
+    }
+    if let Some(name) = &args.adapter {
+        // SAFETY: no other thread runs yet (the runtime and the workers start below).
+        unsafe { std::env::set_var("SPHONIC_ADAPTER", name) };
+    }
+    let mut config = Config::new(&args.data);
+    config.database = Some(args.database);
+    config.gpu_worker = args.gpu;
+    config.cpu_workers = cpu;
+    config.lease = std::time::Duration::from_secs_f64(args.lease);
+    config.on_shutdown = args.on_shutdown;
+    config.limits.min_free_disk = args.min_free_disk;
+    let runtime = match sphonic::service::runtime() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let result = runtime.block_on(async move {
+        let node = config.node.clone();
+        let service = Service::start(config)?;
+        let cpu_runs = format!("lumped and FDTD runs on {cpu} CPU worker(s)");
+        let taking = match (args.gpu, cpu) {
+            (true, 0) => "SPH runs on the GPU".to_string(),
+            (false, _) => cpu_runs,
+            (true, _) => format!("SPH runs on the GPU, {cpu_runs}"),
+        };
+        println!(
+            "sphonic worker {node}: taking {taking} (run files in {})",
+            args.data.join("runs").display()
+        );
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        shutdown_signal().await;
+        tracing::info!("shutting down");
+        service.stop().await;
+        anyhow::Ok(())
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_FAILED)
+        }
     }
 }

@@ -514,7 +514,7 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
     let all: i64 = [Queue::Gpu, Queue::Cpu]
         .into_iter()
         .map(|q| shared.store.queue_depth(q))
-        .sum::<rusqlite::Result<i64>>()?;
+        .sum::<super::store::StoreResult<i64>>()?;
     if all >= shared.config.limits.max_queued {
         return Err(ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
@@ -729,6 +729,11 @@ async fn cancel_run(State(shared): Shr, Path(id): Path<String>) -> Result<Respon
         let row = find_run(&shared, &id)?;
         return Ok((StatusCode::ACCEPTED, axum::Json(resource(&shared, &row)?)).into_response());
     }
+    // Held by a worker in another process: it sees the request at its next heartbeat.
+    if row.state == RunState::Running && shared.store.request_cancel(&row.id)? {
+        let row = find_run(&shared, &id)?;
+        return Ok((StatusCode::ACCEPTED, axum::Json(resource(&shared, &row)?)).into_response());
+    }
     let row = find_run(&shared, &id)?;
     Err(ApiError::conflict(
         "run-finished",
@@ -830,7 +835,10 @@ async fn healthz(State(shared): Shr) -> Result<Response, ApiError> {
         "status": if stopping { "stopping" } else { "ok" },
         "version": env!("CARGO_PKG_VERSION"),
         "uptime_seconds": shared.started.elapsed().as_secs_f64(),
-        "workers": { "gpu": 1, "cpu": shared.config.cpu_workers.max(1) },
+        "workers": {
+            "gpu": usize::from(shared.config.gpu_worker),
+            "cpu": shared.config.cpu_workers,
+        },
         "queue_depth": {
             "gpu": shared.store.queue_depth(Queue::Gpu)?,
             "cpu": shared.store.queue_depth(Queue::Cpu)?,

@@ -141,11 +141,21 @@ pub enum OnShutdown {
 /// Service settings; `Config::new(dir)` gives the embedded defaults.
 #[derive(Debug, Clone)]
 pub struct Config {
-    /// The store (`sphonic.db`) and run files (`runs/`) live here.
+    /// The store (`sphonic.db`, unless `database` is set) and run files (`runs/`) live here.
     pub data_dir: PathBuf,
+    /// A PostgreSQL URL: the run store that API nodes and workers share
+    /// (`--database`); `None`: the data folder's SQLite file, owned by this process.
+    pub database: Option<String>,
+    /// This process's name in the store's leases (`{host}-{pid}` by default).
+    pub node: String,
+    /// Run a GPU worker (SPH queue) in this process.
+    pub gpu_worker: bool,
+    /// How long a claimed run stays held without a heartbeat; heartbeats come every third
+    /// of it. A run whose lease runs out is interrupted and requeued by any node.
+    pub lease: Duration,
     /// When set, every request must carry `Authorization: Bearer <token>`.
     pub token: Option<String>,
-    /// Size of the CPU worker pool.
+    /// Size of the CPU worker pool (0: none in this process).
     pub cpu_workers: usize,
     pub limits: Limits,
     pub on_shutdown: OnShutdown,
@@ -193,6 +203,10 @@ impl Config {
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         Config {
             data_dir: data_dir.into(),
+            database: None,
+            node: node_name(),
+            gpu_worker: true,
+            lease: Duration::from_secs(30),
             token: None,
             cpu_workers: cores.saturating_sub(1).max(1),
             limits: Limits::default(),
@@ -214,6 +228,21 @@ impl Config {
     }
 }
 
+/// `{host}-{pid}`: which process holds a run, in the store and the logs.
+pub fn node_name() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: gethostname writes at most `len` bytes into `buf`.
+    let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
+    let host = ok
+        .then(|| {
+            let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+            String::from_utf8_lossy(&buf[..end]).into_owned()
+        })
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "localhost".into());
+    format!("{host}-{}", std::process::id())
+}
+
 /// State shared by handlers and workers.
 pub struct Shared {
     pub config: Config,
@@ -232,6 +261,8 @@ pub struct Shared {
     pub closing: watch::Sender<bool>,
     pub ws_clients: AtomicUsize,
     pub started: std::time::Instant,
+    /// Worker threads still in their loop (the heartbeat outlives them).
+    working: AtomicUsize,
 }
 
 impl Shared {
@@ -372,6 +403,67 @@ fn interrupted_run_metadata(row: &store::RunRow) -> std::collections::BTreeMap<S
     run
 }
 
+/// Rewrites the files of interrupted runs up to their last complete chunk, with summary
+/// and footer, so that standard MCAP readers take them (their writer died in an open
+/// chunk).
+fn repair_files(store: &Store, runs_dir: &std::path::Path, ids: &[String]) {
+    for id in ids {
+        let path = runs_dir.join(format!("{id}.mcap"));
+        if !path.exists() {
+            continue;
+        }
+        let run = match store.get(id) {
+            Ok(Some(row)) => interrupted_run_metadata(&row),
+            _ => Default::default(),
+        };
+        match crate::sink::repair::repair(&path, &run) {
+            Ok(Some(kept)) => tracing::info!(
+                run = %id,
+                messages = kept.messages,
+                chunks = kept.chunks,
+                bytes_before = kept.bytes_before,
+                bytes_after = kept.bytes_after,
+                stopped_at = %kept.stopped_at,
+                "interrupted run's file repaired"
+            ),
+            Ok(None) => {}
+            Err(e) => {
+                tracing::error!(run = %id, error = %e, "interrupted run's file not repaired")
+            }
+        }
+    }
+}
+
+/// Why a run whose lease ran out ended.
+pub const LEASE_EXPIRED: &str =
+    "the worker running it stopped renewing its lease (it died or lost the database)";
+
+/// The reaper thread of a shared store: every half lease, runs whose lease ran out are
+/// interrupted (requeued where they have attempts left) and their files repaired.
+fn reaper(shared: Arc<Shared>) {
+    let every = (shared.config.lease / 2).max(Duration::from_millis(50));
+    while !shared.stopping.load(Ordering::Acquire) {
+        match shared.store.reap_expired(LEASE_EXPIRED) {
+            Ok(ids) if !ids.is_empty() => {
+                tracing::warn!(runs = ?ids, "runs whose lease ran out are marked interrupted");
+                repair_files(&shared.store, &shared.runs_dir, &ids);
+                shared.board.notify();
+            }
+            Ok(_) => {}
+            Err(e) => tracing::error!("store: cannot look for expired leases: {e}"),
+        }
+        sleep_unless_stopping(&shared, every);
+    }
+}
+
+/// Sleeps `d`, waking early once the service stops.
+fn sleep_unless_stopping(shared: &Shared, d: Duration) {
+    let until = std::time::Instant::now() + d;
+    while std::time::Instant::now() < until && !shared.stopping.load(Ordering::Acquire) {
+        std::thread::sleep(Duration::from_millis(50).min(d));
+    }
+}
+
 /// The retention thread: a sweep at start-up, then one every `retention_interval`, until
 /// the service stops.
 fn retention(shared: Arc<Shared>) {
@@ -401,44 +493,27 @@ impl Service {
         let runs_dir = config.data_dir.join("runs");
         std::fs::create_dir_all(&runs_dir)
             .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", runs_dir.display()))?;
-        let db = config.data_dir.join("sphonic.db");
-        let store = Store::open(&db)
-            .map_err(|e| anyhow::anyhow!("cannot open the store {}: {e}", db.display()))?;
-        let recovered = store.recover()?;
+        let store =
+            Store::open(config.database.as_deref(), &config.data_dir).map_err(|e| match &config
+                .database
+            {
+                Some(url) => {
+                    anyhow::anyhow!("cannot open the store {}: {e}", store::redact_url(url))
+                }
+                None => anyhow::anyhow!(
+                    "cannot open the store {}: {e}",
+                    config.data_dir.join("sphonic.db").display()
+                ),
+            })?;
+        let recovered = store.recover(INTERRUPTED)?;
         if !recovered.is_empty() {
             tracing::warn!(
                 runs = ?recovered,
                 "runs left running by an earlier process are marked interrupted"
             );
         }
-        // Their files end in the chunk that was open: rewrite each up to its last complete
-        // chunk, with summary and footer, so that standard MCAP readers take it.
-        for id in &recovered {
-            let path = runs_dir.join(format!("{id}.mcap"));
-            if !path.exists() {
-                continue;
-            }
-            let run = match store.get(id) {
-                Ok(Some(row)) => interrupted_run_metadata(&row),
-                _ => Default::default(),
-            };
-            match crate::sink::repair::repair(&path, &run) {
-                Ok(Some(kept)) => tracing::info!(
-                    run = %id,
-                    messages = kept.messages,
-                    chunks = kept.chunks,
-                    bytes_before = kept.bytes_before,
-                    bytes_after = kept.bytes_after,
-                    stopped_at = %kept.stopped_at,
-                    "interrupted run's file repaired"
-                ),
-                Ok(None) => {}
-                Err(e) => {
-                    tracing::error!(run = %id, error = %e, "interrupted run's file not repaired")
-                }
-            }
-        }
-        let cpu_workers = config.cpu_workers.max(1);
+        repair_files(&store, &runs_dir, &recovered);
+        let cpu_workers = config.cpu_workers;
         let shared = Arc::new(Shared {
             config,
             store,
@@ -451,16 +526,47 @@ impl Service {
             closing: watch::Sender::new(false),
             ws_clients: AtomicUsize::new(0),
             started: std::time::Instant::now(),
+            working: AtomicUsize::new(0),
         });
         let mut workers = Vec::new();
-        let queues = std::iter::once(("gpu-worker".to_string(), Queue::Gpu))
+        let gpu = shared
+            .config
+            .gpu_worker
+            .then(|| ("gpu-worker".to_string(), Queue::Gpu));
+        let queues = gpu
+            .into_iter()
             .chain((0..cpu_workers).map(|i| (format!("cpu-worker-{i}"), Queue::Cpu)));
         for (name, queue) in queues {
             let s = shared.clone();
+            shared.working.fetch_add(1, Ordering::AcqRel);
             workers.push(
                 std::thread::Builder::new()
                     .name(name)
                     .spawn(move || worker::work(s, queue))?,
+            );
+        }
+        if !workers.is_empty() {
+            // Runs queued by other processes wake the workers at once.
+            let (wake, stop) = (shared.clone(), shared.clone());
+            shared.store.on_queued(
+                Box::new(move || wake.board.notify()),
+                Box::new(move || stop.stopping.load(Ordering::Acquire)),
+            )?;
+            let s = shared.clone();
+            workers.push(
+                std::thread::Builder::new()
+                    .name("heartbeat".into())
+                    .spawn(move || worker::heartbeat(s))?,
+            );
+        }
+        // A shared store's runs may be held by workers elsewhere: every node looks for
+        // leases that ran out, not only at start-up.
+        if shared.store.kind() != "sqlite" {
+            let s = shared.clone();
+            workers.push(
+                std::thread::Builder::new()
+                    .name("reaper".into())
+                    .spawn(move || reaper(s))?,
             );
         }
         if shared.config.keep.is_some() || shared.config.max_disk.is_some() {

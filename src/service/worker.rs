@@ -3,7 +3,7 @@
 //! at a time: it owns the GPU), a pool serves the CPU queue (lumped, FDTD).
 
 use super::Shared;
-use super::store::{Finish, Queue, RunRow, RunState};
+use super::store::{Finish, Lease, Queue, RunRow, RunState};
 use crate::run::{Diagnostics, Outcome, Progress, RunOptions, RunSummary};
 use crate::scene::Scene;
 use crate::sim::{self, Backend};
@@ -52,11 +52,15 @@ pub enum StopReason {
     Cancelled,
     /// The server is shutting down.
     Shutdown,
+    /// The run's lease ran out and another node requeued it: nothing more is recorded.
+    LeaseLost,
 }
 
 /// A run a worker is executing, as the HTTP side sees it.
 pub struct ActiveRun {
     pub id: String,
+    /// Who holds its lease in the store (`{node}/{thread}`).
+    pub worker: String,
     pub cancel: Arc<AtomicBool>,
     pub reason: Mutex<Option<StopReason>>,
     pub live: Arc<LiveLog>,
@@ -83,11 +87,18 @@ pub fn run_file(shared: &Shared, id: &str) -> PathBuf {
 /// The worker thread body: claim, run, record, until the service stops.
 pub fn work(shared: Arc<Shared>, queue: Queue) {
     let mut seen = shared.board.generation();
+    let thread = std::thread::current();
+    let worker = format!(
+        "{}/{}",
+        shared.config.node,
+        thread.name().unwrap_or(queue.as_str())
+    );
     while !shared.stopping.load(Ordering::Acquire) {
-        match shared.store.claim_next(queue) {
+        match shared.store.claim_next(queue, &worker, shared.config.lease) {
             Ok(Some(row)) => {
                 let id = row.id.clone();
-                let result = std::panic::catch_unwind(AssertUnwindSafe(|| execute(&shared, row)));
+                let result =
+                    std::panic::catch_unwind(AssertUnwindSafe(|| execute(&shared, row, &worker)));
                 if result.is_err() {
                     tracing::error!(run = %id, "worker panicked while running the run");
                     let _ = shared.store.finish(
@@ -108,11 +119,52 @@ pub fn work(shared: Arc<Shared>, queue: Queue) {
             }
         }
     }
+    shared.working.fetch_sub(1, Ordering::AcqRel);
 }
 
-fn execute(shared: &Arc<Shared>, row: RunRow) {
+/// The heartbeat thread of a process with workers: every third of the lease, renews the
+/// lease of each run its workers hold, stops a run someone asked (on any node) to cancel,
+/// and stops, without recording, a run whose lease another node found run out.
+pub fn heartbeat(shared: Arc<Shared>) {
+    let every = (shared.config.lease / 3).max(Duration::from_millis(20));
+    while shared.working.load(Ordering::Acquire) > 0 || !shared.active_runs().is_empty() {
+        for run in shared.active_runs() {
+            match shared
+                .store
+                .heartbeat(&run.id, &run.worker, shared.config.lease)
+            {
+                Ok(Lease::Held) => {}
+                Ok(Lease::CancelRequested) => run.stop(StopReason::Cancelled),
+                Ok(Lease::Lost) => {
+                    if run
+                        .reason
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .is_none()
+                    {
+                        tracing::warn!(
+                            run = %run.id,
+                            "the run's lease was lost (another node requeued it): stopping it"
+                        );
+                    }
+                    run.stop(StopReason::LeaseLost)
+                }
+                // The lease may run out while the database is away; the next heartbeat
+                // that gets through says so.
+                Err(e) => tracing::warn!(run = %run.id, "store: cannot renew the lease: {e}"),
+            }
+        }
+        let until = Instant::now() + every;
+        while Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(10).min(every));
+        }
+    }
+}
+
+fn execute(shared: &Arc<Shared>, row: RunRow, worker: &str) {
     let active = Arc::new(ActiveRun {
         id: row.id.clone(),
+        worker: worker.to_string(),
         cancel: Arc::new(AtomicBool::new(false)),
         reason: Mutex::new(None),
         live: Arc::new(LiveLog::new()),
@@ -143,21 +195,30 @@ fn execute(shared: &Arc<Shared>, row: RunRow) {
         ),
     };
     tracing::info!(run = %row.id, state = state.as_str(), "run ended");
-    let stored = if state == RunState::Interrupted {
+    let lost =
+        *active.reason.lock().unwrap_or_else(|p| p.into_inner()) == Some(StopReason::LeaseLost);
+    let stored = if lost {
+        Ok(false)
+    } else if state == RunState::Interrupted {
         shared
             .store
             .finish(&row.id, RunState::Running, &finish)
-            .and_then(|()| {
+            .and_then(|_| {
                 shared
                     .store
                     .interrupt(&row.id, "the server shut down while the run was running")
-                    .map(|_| ())
+                    .map(|_| true)
             })
     } else {
         shared.store.finish(&row.id, state, &finish)
     };
-    if let Err(e) = stored {
-        tracing::error!(run = %row.id, "store: cannot record the run's end: {e}");
+    match stored {
+        Ok(true) => {}
+        Ok(false) => tracing::warn!(
+            run = %row.id,
+            "the run's end is not recorded: its lease ran out and another node requeued it"
+        ),
+        Err(e) => tracing::error!(run = %row.id, "store: cannot record the run's end: {e}"),
     }
     shared.board.notify();
     shared.retire(&row.id);
@@ -251,7 +312,11 @@ fn ending(
             finish.divergence = Some(serde_json::to_string(d).expect("divergence serialises"));
             RunState::Diverged
         }
-        Outcome::Cancelled if reason == Some(StopReason::Shutdown) => RunState::Interrupted,
+        Outcome::Cancelled
+            if matches!(reason, Some(StopReason::Shutdown | StopReason::LeaseLost)) =>
+        {
+            RunState::Interrupted
+        }
         Outcome::Cancelled => RunState::Cancelled,
         Outcome::Failed { error } => {
             finish.error = Some(error.clone());

@@ -181,3 +181,33 @@ pub fn acoustic_energy(rec: &MemorySink) -> Vec<f64> {
     let e = |k: usize| d[k].figures["acoustic_energy"].as_f64().unwrap();
     (0..d.len()).map(|k| e(k) / e(0)).collect()
 }
+
+/// The PostgreSQL store a service test runs against, if any: SPHONIC_TEST_DATABASE names
+/// a server (CI starts one with scripts/postgres-up), and each `key` (a test's data folder)
+/// gets a fresh schema there, the same one again when that test restarts its server.
+/// `None`: the test uses the data folder's SQLite file. SPHONIC_REQUIRE_POSTGRES=1 makes a
+/// missing server a failure.
+#[allow(dead_code)]
+pub fn test_database(key: &std::path::Path) -> Option<String> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static SCHEMAS: OnceLock<Mutex<HashMap<PathBuf, String>>> = OnceLock::new();
+    let Ok(url) = std::env::var("SPHONIC_TEST_DATABASE") else {
+        assert!(
+            std::env::var_os("SPHONIC_REQUIRE_POSTGRES").is_none(),
+            "SPHONIC_REQUIRE_POSTGRES is set but SPHONIC_TEST_DATABASE is not"
+        );
+        return None;
+    };
+    let mut schemas = SCHEMAS
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    let n = schemas.len();
+    let entry = schemas.entry(key.to_path_buf()).or_insert_with(|| {
+        let name = format!("t{}_{n}", std::process::id());
+        sphonic::service::store::fresh_postgres_schema(&url, &name)
+            .unwrap_or_else(|e| panic!("SPHONIC_TEST_DATABASE {url}: {e}"))
+    });
+    Some(entry.clone())
+}
