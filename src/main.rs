@@ -125,6 +125,13 @@ pub(crate) enum Command {
         /// Service: runs with and without clients, alternating.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+        /// Queue: a PostgreSQL server to measure besides SQLite (its runs go to a schema of
+        /// their own, sphonic_queue_bench, dropped and made afresh).
+        #[arg(long, env = "SPHONIC_DATABASE", hide_env_values = true)]
+        database: Option<String>,
+        /// Queue: runs claimed per figure.
+        #[arg(long, default_value_t = 2000)]
+        runs: usize,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -165,6 +172,16 @@ pub(crate) struct WorkerArgs {
     /// volume).
     #[arg(long, default_value = "sphonic-data")]
     data: PathBuf,
+    /// Where this worker serves the API, from which API nodes relay the probe streams of the
+    /// runs it holds. Port 0 picks a free port.
+    #[arg(long, default_value = "0.0.0.0:8081")]
+    bind: std::net::SocketAddr,
+    /// The URL API nodes reach --bind at [default: http://<bind address or host name>:<port>].
+    #[arg(long, value_name = "URL")]
+    advertise: Option<String>,
+    /// The API's token: API nodes send it when they relay a stream (the same SPHONIC_TOKEN).
+    #[arg(long, env = "SPHONIC_TOKEN", hide_env_values = true)]
+    token: Option<String>,
     /// Run a GPU worker: SPH runs, one at a time (start one process per GPU).
     #[arg(long)]
     gpu: bool,
@@ -431,6 +448,11 @@ pub(crate) struct ServeArgs {
     /// (with --database).
     #[arg(long, default_value_t = 30.0, value_parser = positive_seconds)]
     lease: f64,
+    /// With --database and workers: the URL other API nodes reach this one at, to relay
+    /// the probe streams of the runs its workers hold [default: http://<bind address or
+    /// host name>:<port>].
+    #[arg(long, value_name = "URL")]
+    advertise: Option<String>,
     /// Require `Authorization: Bearer <token>` on every request.
     #[arg(long, env = "SPHONIC_TOKEN", hide_env_values = true)]
     token: Option<String>,
@@ -544,6 +566,9 @@ pub(crate) enum BenchMethod {
     Fdtd,
     /// The service: a run's steps/s with and without live probe clients.
     Service,
+    /// The run store: claims per second with 1, 2 and 4 workers, on SQLite and (with
+    /// --database) on PostgreSQL.
+    Queue,
 }
 
 /// Gives the process a runtime directory when it has none: the Vulkan loader's window-system
@@ -645,8 +670,13 @@ fn main() -> ExitCode {
             seconds,
             clients,
             repeats,
+            database,
+            runs,
             json,
         } => match method {
+            BenchMethod::Queue => {
+                cli::bench::cmd_bench_queue(database.as_deref(), runs, repeats, json)
+            }
             BenchMethod::Service => {
                 cli::bench::cmd_bench_service(scene.as_deref(), clients, repeats, json)
             }

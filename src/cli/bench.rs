@@ -275,3 +275,53 @@ pub(crate) fn cmd_bench_lumped(
     }
     ExitCode::SUCCESS
 }
+
+pub(crate) fn cmd_bench_queue(
+    database: Option<&str>,
+    runs: usize,
+    repeats: usize,
+    json: bool,
+) -> ExitCode {
+    if repeats == 0 || runs == 0 {
+        eprintln!("error: --repeats and --runs must be at least 1");
+        return ExitCode::from(EXIT_USAGE);
+    }
+    let machine = Machine::detect();
+    let figures =
+        match sphonic::service::queue_bench::bench_queue(database, &[1, 2, 4], runs, repeats) {
+            Ok(f) => f,
+            Err(e) => {
+                eprintln!("error: queue benchmark failed: {e:#}");
+                return ExitCode::from(EXIT_FAILED);
+            }
+        };
+    if json {
+        let v = serde_json::json!({ "method": "queue", "machine": machine, "runs": runs,
+            "result": figures });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).expect("serialisable")
+        );
+        return ExitCode::SUCCESS;
+    }
+    print_machine(&machine);
+    println!("claim + finish cycles per second ({runs} runs per figure, median of {repeats}):");
+    for f in &figures {
+        let all: Vec<String> = f
+            .claims_per_second
+            .iter()
+            .map(|r| format!("{r:.0}"))
+            .collect();
+        println!(
+            "  {:<8} {} worker(s): {:>8.0}/s  ({})",
+            f.store,
+            f.workers,
+            f.median,
+            all.join(", ")
+        );
+    }
+    if database.is_none() {
+        println!("  (PostgreSQL not measured: give --database postgres://…)");
+    }
+    ExitCode::SUCCESS
+}

@@ -73,6 +73,9 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
         let addr = listener.local_addr()?;
+        if config.database.is_some() {
+            config.advertise = Some(advertised(args.advertise.clone(), addr));
+        }
         config.allowed_hosts = match args.allowed_hosts {
             Some(hosts) if hosts.iter().any(|h| h.trim() == "*") => None,
             // Names as the Host header carries them, an IPv6 literal without brackets.
@@ -173,6 +176,10 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
     config.lease = std::time::Duration::from_secs_f64(args.lease);
     config.on_shutdown = args.on_shutdown;
     config.limits.min_free_disk = args.min_free_disk;
+    config.token = args.token.filter(|t| !t.is_empty());
+    // Reached by API nodes, not by browsers: any Host, no cross-origin page.
+    config.allowed_hosts = None;
+    config.read_origins = Vec::new();
     let runtime = match sphonic::service::runtime() {
         Ok(r) => r,
         Err(e) => {
@@ -182,7 +189,31 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
     };
     let result = runtime.block_on(async move {
         let node = config.node.clone();
+        let listener = tokio::net::TcpListener::bind(args.bind)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
+        let addr = listener.local_addr()?;
+        config.advertise = Some(advertised(args.advertise.clone(), addr));
+        if !addr.ip().is_loopback() && config.token.is_none() {
+            eprintln!(
+                "warning: the worker's API on {addr} has no --token: anyone who can reach it \
+                 can read and submit runs"
+            );
+        }
+        let advertise = config.advertise.clone().unwrap_or_default();
         let service = Service::start(config)?;
+        let app = sphonic::service::http::router(service.shared.clone());
+        let (stop_http, stopped) = tokio::sync::oneshot::channel::<()>();
+        let http = tokio::spawn(async move {
+            axum::serve(
+                listener,
+                app.into_make_service_with_connect_info::<std::net::SocketAddr>(),
+            )
+            .with_graceful_shutdown(async move {
+                let _ = stopped.await;
+            })
+            .await
+        });
         let cpu_runs = format!("lumped and FDTD runs on {cpu} CPU worker(s)");
         let taking = match (args.gpu, cpu) {
             (true, 0) => "SPH runs on the GPU".to_string(),
@@ -190,7 +221,7 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
             (true, _) => format!("SPH runs on the GPU, {cpu_runs}"),
         };
         println!(
-            "sphonic worker {node}: taking {taking} (run files in {})",
+            "sphonic worker {node}: taking {taking} (run files in {}); streams at {advertise}",
             args.data.join("runs").display()
         );
         use std::io::Write;
@@ -198,6 +229,8 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
         shutdown_signal().await;
         tracing::info!("shutting down");
         service.stop().await;
+        let _ = stop_http.send(());
+        let _ = http.await;
         anyhow::Ok(())
     });
     match result {
@@ -206,5 +239,20 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::from(EXIT_FAILED)
         }
+    }
+}
+
+/// `--advertise`, or `http://<address>:<port>` of where this process listens (the host's
+/// name where it listens on every address).
+fn advertised(given: Option<String>, addr: std::net::SocketAddr) -> String {
+    if let Some(url) = given.filter(|u| !u.trim().is_empty()) {
+        return url.trim().trim_end_matches('/').to_string();
+    }
+    if addr.ip().is_unspecified() {
+        return format!("http://{}:{}", sphonic::service::host_name(), addr.port());
+    }
+    match addr {
+        std::net::SocketAddr::V4(a) => format!("http://{a}"),
+        std::net::SocketAddr::V6(a) => format!("http://[{}]:{}", a.ip(), a.port()),
     }
 }

@@ -36,7 +36,7 @@ pub struct LiveClientsBench {
     pub lagged_notices: Vec<u64>,
 }
 
-fn median(v: &[f64]) -> f64 {
+pub(crate) fn median(v: &[f64]) -> f64 {
     let mut s = v.to_vec();
     s.sort_by(|a, b| a.total_cmp(b));
     let n = s.len();

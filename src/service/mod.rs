@@ -12,6 +12,7 @@ pub mod download;
 pub mod error;
 pub mod http;
 pub mod query;
+pub mod queue_bench;
 pub mod resource;
 pub mod store;
 pub mod time;
@@ -153,6 +154,9 @@ pub struct Config {
     /// How long a claimed run stays held without a heartbeat; heartbeats come every third
     /// of it. A run whose lease runs out is interrupted and requeued by any node.
     pub lease: Duration,
+    /// The URL other nodes reach this process's API at (`--advertise`): an API node streams
+    /// the probes of a run this process's workers hold from there.
+    pub advertise: Option<String>,
     /// When set, every request must carry `Authorization: Bearer <token>`.
     pub token: Option<String>,
     /// Size of the CPU worker pool (0: none in this process).
@@ -207,6 +211,7 @@ impl Config {
             node: node_name(),
             gpu_worker: true,
             lease: Duration::from_secs(30),
+            advertise: None,
             token: None,
             cpu_workers: cores.saturating_sub(1).max(1),
             limits: Limits::default(),
@@ -230,6 +235,11 @@ impl Config {
 
 /// `{host}-{pid}`: which process holds a run, in the store and the logs.
 pub fn node_name() -> String {
+    format!("{}-{}", host_name(), std::process::id())
+}
+
+/// This machine's host name (`localhost` where it has none).
+pub fn host_name() -> String {
     let mut buf = [0u8; 256];
     // SAFETY: gethostname writes at most `len` bytes into `buf`.
     let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
@@ -238,9 +248,8 @@ pub fn node_name() -> String {
             let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
             String::from_utf8_lossy(&buf[..end]).into_owned()
         })
-        .filter(|h| !h.is_empty())
-        .unwrap_or_else(|| "localhost".into());
-    format!("{host}-{}", std::process::id())
+        .filter(|h| !h.is_empty());
+    host.unwrap_or_else(|| "localhost".into())
 }
 
 /// State shared by handlers and workers.

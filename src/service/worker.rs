@@ -94,7 +94,12 @@ pub fn work(shared: Arc<Shared>, queue: Queue) {
         thread.name().unwrap_or(queue.as_str())
     );
     while !shared.stopping.load(Ordering::Acquire) {
-        match shared.store.claim_next(queue, &worker, shared.config.lease) {
+        match shared.store.claim_next(
+            queue,
+            &worker,
+            shared.config.advertise.as_deref(),
+            shared.config.lease,
+        ) {
             Ok(Some(row)) => {
                 let id = row.id.clone();
                 let result =

@@ -18,12 +18,20 @@
 //! A server with a token takes it as `Authorization: Bearer`, or, from a browser (which
 //! cannot set that header on a WebSocket), as the subprotocol `bearer.<base64url token>`
 //! offered beside `sphonic`; the server then answers with `sphonic`.
+//!
+//! On a shared store a run may be held by a worker in another process (`sphonic worker`).
+//! The node the client reached then relays the stream of the holder's own API (its
+//! `--advertise` URL, kept with the run's lease): the holder's live log does the replay,
+//! `from_seq` and `lagged`, and the relay passes each message on unchanged. Where the holder
+//! goes away mid-run the relay goes on from the next frame in the same socket, as for a
+//! run no process holds: it waits for the run's end (its lease runs out, another node
+//! requeues it) and replays the rest from the run file.
 
 use super::Shared;
 use super::error::ApiError;
 use super::query::{find_run, int_param, param, query_pairs};
 use super::resource::resource;
-use super::store::RunRow;
+use super::store::{RunRow, RunState};
 use crate::sink::live::{Frame, LiveLog};
 use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade, close_code};
 use axum::extract::{Path, RawQuery, State};
@@ -244,10 +252,132 @@ pub fn replay_log(path: &std::path::Path, names: Vec<String>) -> Option<LiveLog>
     Some(LiveLog::from_frames(frames))
 }
 
+/// How relaying a run held by another process ended.
+enum Relay {
+    /// The stream is over (the run ended, the client left or this server is stopping).
+    Done,
+    /// The holder could not be reached; nothing was sent.
+    Unreachable,
+    /// The holder went away mid-stream; the client has had its `start` and everything
+    /// before `next`.
+    Lost { next: u64 },
+}
+
+/// What a message from another node means for the relay: the next frame the client
+/// wants (after a `sample`'s seq, at a `lagged` one's), and whether it is the `status`
+/// that ends the stream. Samples (nearly every message) are read by their fixed prefix
+/// (`sample_message`), the rest parsed.
+fn classify(text: &str) -> (Option<u64>, bool) {
+    if let Some(rest) = text.strip_prefix("{\"type\":\"sample\",\"seq\":") {
+        let digits = rest
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .unwrap_or("");
+        return (digits.parse::<u64>().ok().map(|s| s + 1), false);
+    }
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(text) else {
+        return (None, false);
+    };
+    match v["type"].as_str() {
+        Some("lagged") => (v["seq"].as_u64(), false),
+        Some("status") => (None, true),
+        _ => (None, false),
+    }
+}
+
+/// Relays the probe stream of the process at `url` that holds the run.
+async fn relay(
+    shared: &Shared,
+    url: &str,
+    id: &str,
+    sel: &Selection,
+    tx: &mut Sender,
+    gone: &mut tokio::sync::oneshot::Receiver<()>,
+    closing: &mut tokio::sync::watch::Receiver<bool>,
+) -> Relay {
+    use tokio_tungstenite::tungstenite::{self as tg, client::IntoClientRequest};
+    let base = url
+        .trim_end_matches('/')
+        .replacen("https://", "wss://", 1)
+        .replacen("http://", "ws://", 1);
+    let target = format!(
+        "{base}/v1/runs/{id}/probes?probes={}&every={}&from_seq={}",
+        sel.names.join(","),
+        sel.every,
+        sel.from_seq
+    );
+    let Ok(mut request) = target.as_str().into_client_request() else {
+        tracing::warn!(run = %id, url, "the run's holder advertises an unusable URL");
+        return Relay::Unreachable;
+    };
+    if let Some(token) = &shared.config.token
+        && let Ok(v) = format!("Bearer {token}").parse()
+    {
+        request.headers_mut().insert("authorization", v);
+    }
+    let connect = tokio_tungstenite::connect_async(request);
+    let mut upstream = match tokio::time::timeout(Duration::from_secs(3), connect).await {
+        Ok(Ok((ws, _))) => ws,
+        Ok(Err(e)) => {
+            tracing::debug!(run = %id, url, "cannot reach the run's holder: {e}");
+            return Relay::Unreachable;
+        }
+        Err(_) => {
+            tracing::debug!(run = %id, url, "the run's holder did not answer in 3 s");
+            return Relay::Unreachable;
+        }
+    };
+    let mut next = sel.from_seq;
+    let mut started = false;
+    let mut ended = false;
+    loop {
+        tokio::select! {
+            m = upstream.next() => match m {
+                Some(Ok(tg::Message::Text(text))) => {
+                    let text = text.as_str();
+                    let (seq, status) = classify(text);
+                    if let Some(n) = seq {
+                        next = n;
+                    }
+                    started = true;
+                    ended |= status;
+                    let send = tx.send(Message::Text(text.into()));
+                    match tokio::time::timeout(WRITE_TIMEOUT, send).await {
+                        Ok(Ok(())) => {}
+                        _ => return Relay::Done,
+                    }
+                }
+                Some(Ok(tg::Message::Close(frame))) if ended => {
+                    let (code, reason) = frame
+                        .map(|f| (u16::from(f.code), f.reason.to_string()))
+                        .unwrap_or((close_code::NORMAL, String::new()));
+                    let _ = tx
+                        .send(Message::Close(Some(CloseFrame { code, reason: reason.into() })))
+                        .await;
+                    return Relay::Done;
+                }
+                Some(Ok(_)) => {}
+                // Closed without a status (1001 from a stopping holder, a dead socket).
+                _ => break,
+            },
+            _ = &mut *gone => return Relay::Done,
+            _ = closing.changed() => {
+                close(tx, close_code::AWAY, "server shutting down").await;
+                return Relay::Done;
+            }
+        }
+    }
+    if !started {
+        return Relay::Unreachable;
+    }
+    tracing::info!(run = %id, url, next, "the run's holder went away mid-stream; following the store");
+    Relay::Lost { next }
+}
+
 async fn stream(
     shared: Arc<Shared>,
     row: RunRow,
-    sel: Selection,
+    mut sel: Selection,
     socket: WebSocket,
 ) -> Result<(), String> {
     let (mut tx, mut rx) = socket.split();
@@ -262,11 +392,44 @@ async fn stream(
         }
         let _ = gone_tx.send(());
     });
-    let start = json!({
-        "type": "start", "seq": sel.from_seq, "run": row.id, "state": row.state.as_str(),
-        "probes": sel.names, "every": sel.every,
-    });
-    send(&mut tx, start.to_string()).await?;
+    let mut started = false;
+    let remote = if shared.live_log(&row.id).is_none() && row.state == RunState::Running {
+        shared
+            .store
+            .holder_url(&row.id)
+            .ok()
+            .flatten()
+            .filter(|u| Some(u) != shared.config.advertise.as_ref())
+    } else {
+        None
+    };
+    if let Some(url) = remote {
+        match relay(
+            &shared,
+            &url,
+            &row.id,
+            &sel,
+            &mut tx,
+            &mut gone,
+            &mut closing,
+        )
+        .await
+        {
+            Relay::Done => return Ok(()),
+            Relay::Unreachable => {}
+            Relay::Lost { next } => {
+                started = true;
+                sel.from_seq = next;
+            }
+        }
+    }
+    if !started {
+        let start = json!({
+            "type": "start", "seq": sel.from_seq, "run": row.id, "state": row.state.as_str(),
+            "probes": sel.names, "every": sel.every,
+        });
+        send(&mut tx, start.to_string()).await?;
+    }
     let log = match wait_for_log(&shared, &row.id, &mut closing).await {
         Ok(log) => log,
         Err(e) => return Err(e.to_string()),

@@ -230,9 +230,10 @@ pub enum Lease {
 
 /// The schema versions, oldest first: (version, what it adds). Each backend holds the SQL
 /// of each version; a database is brought to the last one at open.
-pub const MIGRATIONS: [(i64, &str); 2] = [
+pub const MIGRATIONS: [(i64, &str); 3] = [
     (1, "runs: records and queue"),
     (2, "leases: worker, lease_until (ms), cancel_requested"),
+    (3, "worker_url: where other nodes stream a running run from"),
 ];
 
 /// The store's operations. Every method is one statement or one transaction, so any
@@ -254,13 +255,19 @@ pub trait RunStore: Send + Sync {
 
     /// Takes the next queued run of `queue` and marks it running, held by `worker` for
     /// `lease`: the oldest retry of an interrupted run first (it had waited its turn once
-    /// already), else the oldest run.
+    /// already), else the oldest run. `url`: where the worker's process serves the API,
+    /// for other nodes' probe streams.
     fn claim_next(
         &self,
         queue: Queue,
         worker: &str,
+        url: Option<&str>,
         lease: Duration,
     ) -> StoreResult<Option<RunRow>>;
+
+    /// Where the process holding a running run serves the API (`None`: not running, or
+    /// its process serves none).
+    fn holder_url(&self, id: &str) -> StoreResult<Option<String>>;
 
     /// Renews `worker`'s lease on a running run and says whether a cancel was asked for.
     fn heartbeat(&self, id: &str, worker: &str, lease: Duration) -> StoreResult<Lease>;
@@ -483,17 +490,30 @@ mod tests {
             let c = s.get("c").unwrap().unwrap();
             assert_eq!(s.queue_position(&c).unwrap(), Some(2));
             assert_eq!(
-                s.claim_next(Queue::Gpu, "w", LEASE).unwrap().unwrap().id,
+                s.claim_next(Queue::Gpu, "w", None, LEASE)
+                    .unwrap()
+                    .unwrap()
+                    .id,
                 "a"
             );
             assert_eq!(s.queue_position(&c).unwrap(), Some(1));
             assert_eq!(
-                s.claim_next(Queue::Gpu, "w", LEASE).unwrap().unwrap().id,
+                s.claim_next(Queue::Gpu, "w", None, LEASE)
+                    .unwrap()
+                    .unwrap()
+                    .id,
                 "c"
             );
-            assert!(s.claim_next(Queue::Gpu, "w", LEASE).unwrap().is_none());
+            assert!(
+                s.claim_next(Queue::Gpu, "w", None, LEASE)
+                    .unwrap()
+                    .is_none()
+            );
             assert_eq!(
-                s.claim_next(Queue::Cpu, "w", LEASE).unwrap().unwrap().id,
+                s.claim_next(Queue::Cpu, "w", None, LEASE)
+                    .unwrap()
+                    .unwrap()
+                    .id,
                 "b"
             );
             assert_eq!(s.schema_version().unwrap(), MIGRATIONS.last().unwrap().0);
@@ -519,7 +539,7 @@ mod tests {
         each_store("recovery", |s| {
             s.insert(&new_run("a", Queue::Cpu, None)).unwrap();
             // A lease already run out: what a dead worker leaves, on either store.
-            s.claim_next(Queue::Cpu, "w", Duration::ZERO).unwrap();
+            s.claim_next(Queue::Cpu, "w", None, Duration::ZERO).unwrap();
             std::thread::sleep(Duration::from_millis(5));
             // Queued while `a` ran: its retry still goes first (it had waited its turn).
             s.insert(&new_run("b", Queue::Cpu, None)).unwrap();
@@ -534,7 +554,7 @@ mod tests {
             assert_eq!(s.queue_position(&b).unwrap(), Some(2));
             // The second attempt dies too: no third.
             let r2 = s
-                .claim_next(Queue::Cpu, "w", Duration::ZERO)
+                .claim_next(Queue::Cpu, "w", None, Duration::ZERO)
                 .unwrap()
                 .unwrap();
             assert_eq!(r2.id, retry.id);
@@ -544,7 +564,10 @@ mod tests {
             assert_eq!(r.state, RunState::Interrupted);
             assert_eq!(r.retried_as, None);
             assert_eq!(
-                s.claim_next(Queue::Cpu, "w", LEASE).unwrap().unwrap().id,
+                s.claim_next(Queue::Cpu, "w", None, LEASE)
+                    .unwrap()
+                    .unwrap()
+                    .id,
                 "b"
             );
         });
@@ -557,8 +580,12 @@ mod tests {
                 s.insert(&new_run(id, Queue::Gpu, None)).unwrap();
             }
             let short = Duration::from_millis(300);
-            s.claim_next(Queue::Gpu, "w1", short).unwrap().unwrap();
-            s.claim_next(Queue::Gpu, "w2", short).unwrap().unwrap();
+            s.claim_next(Queue::Gpu, "w1", None, short)
+                .unwrap()
+                .unwrap();
+            s.claim_next(Queue::Gpu, "w2", None, short)
+                .unwrap()
+                .unwrap();
             // Someone else's lease is not renewed by a heartbeat that names the wrong worker.
             assert_eq!(s.heartbeat("a", "w2", short).unwrap(), Lease::Lost);
             assert!(s.request_cancel("b").unwrap());
@@ -580,7 +607,15 @@ mod tests {
             );
             assert_eq!(s.get("b").unwrap().unwrap().state, RunState::Interrupted);
             // The retry is claimed with a fresh cancel flag; `a` ends normally.
-            let retry = s.claim_next(Queue::Gpu, "w3", LEASE).unwrap().unwrap();
+            assert_eq!(s.holder_url("a").unwrap(), None);
+            let retry = s
+                .claim_next(Queue::Gpu, "w3", Some("http://w3:9"), LEASE)
+                .unwrap()
+                .unwrap();
+            assert_eq!(
+                s.holder_url(&retry.id).unwrap().as_deref(),
+                Some("http://w3:9")
+            );
             assert_eq!(retry.retry_of.as_deref(), Some("b"));
             assert_eq!(s.heartbeat(&retry.id, "w3", LEASE).unwrap(), Lease::Held);
             assert!(s.request_cancel(&retry.id).unwrap());
@@ -608,8 +643,9 @@ mod tests {
                 for w in 0..4 {
                     let taken = &taken;
                     scope.spawn(move || {
-                        while let Some(r) =
-                            s.claim_next(Queue::Cpu, &format!("w{w}"), LEASE).unwrap()
+                        while let Some(r) = s
+                            .claim_next(Queue::Cpu, &format!("w{w}"), None, LEASE)
+                            .unwrap()
                         {
                             taken.lock().unwrap().push(r.id);
                         }
@@ -640,13 +676,14 @@ mod tests {
             .unwrap();
         }
         let s = Store::open_sqlite(&path).unwrap();
-        assert_eq!(s.schema_version().unwrap(), 2);
+        let last = MIGRATIONS.last().unwrap().0;
+        assert_eq!(s.schema_version().unwrap(), last);
         assert_eq!(s.get("old").unwrap().unwrap().state, RunState::Succeeded);
         drop(s);
         // Opening again applies nothing twice.
         assert_eq!(
             Store::open_sqlite(&path).unwrap().schema_version().unwrap(),
-            2
+            last
         );
     }
 

@@ -28,7 +28,7 @@ const POOL_SIZE: usize = 4;
 const QUEUED: &str = "sphonic_queued";
 
 /// Each schema version's SQL ([`super::MIGRATIONS`]); `sphonic_migrations` records them.
-const MIGRATION_SQL: [&str; 2] = [
+const MIGRATION_SQL: [&str; 3] = [
     "
 CREATE TABLE runs (
     seq BIGINT GENERATED ALWAYS AS IDENTITY PRIMARY KEY,
@@ -66,6 +66,9 @@ ALTER TABLE runs ADD COLUMN worker TEXT;
 ALTER TABLE runs ADD COLUMN lease_until BIGINT;
 ALTER TABLE runs ADD COLUMN cancel_requested BOOLEAN NOT NULL DEFAULT false;
 CREATE INDEX runs_leases ON runs(lease_until) WHERE state = 'running';
+",
+    "
+ALTER TABLE runs ADD COLUMN worker_url TEXT;
 ",
 ];
 
@@ -314,7 +317,8 @@ fn interrupt_in(
     let retry = (r.attempt < r.max_attempts).then(|| uuid::Uuid::new_v4().to_string());
     tx.execute(
         "UPDATE runs SET state = 'interrupted', error = $2, finished_at = $3, \
-         retried_as = $4, worker = NULL, lease_until = NULL WHERE id = $1",
+         retried_as = $4, worker = NULL, lease_until = NULL, worker_url = NULL \
+         WHERE id = $1",
         &[&id, &reason, &now, &retry],
     )?;
     if let Some(new_id) = &retry {
@@ -422,22 +426,35 @@ impl RunStore for PgStore {
         &self,
         queue: Queue,
         worker: &str,
+        url: Option<&str>,
         lease: Duration,
     ) -> StoreResult<Option<RunRow>> {
-        let worker = worker.to_string();
+        let (worker, url) = (worker.to_string(), url.map(str::to_string));
         let lease = lease.as_millis() as i64;
         self.pool.run(move |c| {
             Ok(c.query_opt(
                 &format!(
                     "UPDATE runs SET state = 'running', started_at = $2, worker = $3, \
-                     lease_until = {NOW_MS} + $4, cancel_requested = false WHERE seq = \
+                     lease_until = {NOW_MS} + $4, cancel_requested = false, worker_url = $5 \
+                     WHERE seq = \
                      (SELECT seq FROM runs WHERE queue = $1 AND state = 'queued' \
                       ORDER BY retry_of IS NULL, seq LIMIT 1 FOR UPDATE SKIP LOCKED) \
                      RETURNING {COLUMNS}"
                 ),
-                &[&queue.as_str(), &time::now(), &worker, &lease],
+                &[&queue.as_str(), &time::now(), &worker, &lease, &url],
             )?
             .map(|r| row(&r)))
+        })
+    }
+
+    fn holder_url(&self, id: &str) -> StoreResult<Option<String>> {
+        let id = id.to_string();
+        self.pool.run(move |c| {
+            Ok(c.query_opt(
+                "SELECT worker_url FROM runs WHERE id = $1 AND state = 'running'",
+                &[&id],
+            )?
+            .and_then(|r| r.get(0)))
         })
     }
 

@@ -12,7 +12,7 @@ use std::time::Duration;
 /// Each schema version's SQL ([`super::MIGRATIONS`]); `PRAGMA user_version` records the
 /// last applied. Version 1 is the schema of the first release, so a file it made is
 /// brought forward in place.
-pub(super) const MIGRATION_SQL: [&str; 2] = [
+pub(super) const MIGRATION_SQL: [&str; 3] = [
     "
 CREATE TABLE IF NOT EXISTS runs (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -49,6 +49,9 @@ CREATE INDEX IF NOT EXISTS runs_queue ON runs(queue, state, seq);
 ALTER TABLE runs ADD COLUMN worker TEXT;
 ALTER TABLE runs ADD COLUMN lease_until INTEGER;
 ALTER TABLE runs ADD COLUMN cancel_requested INTEGER NOT NULL DEFAULT 0;
+",
+    "
+ALTER TABLE runs ADD COLUMN worker_url TEXT;
 ",
 ];
 
@@ -142,7 +145,8 @@ impl SqliteStore {
         let retry = (r.attempt < r.max_attempts).then(|| uuid::Uuid::new_v4().to_string());
         tx.execute(
             "UPDATE runs SET state = 'interrupted', error = ?2, finished_at = ?3, \
-             retried_as = ?4, worker = NULL, lease_until = NULL WHERE id = ?1",
+             retried_as = ?4, worker = NULL, lease_until = NULL, worker_url = NULL \
+             WHERE id = ?1",
             params![id, reason, now, retry],
         )?;
         if let Some(new_id) = &retry {
@@ -271,6 +275,7 @@ impl RunStore for SqliteStore {
         &self,
         queue: Queue,
         worker: &str,
+        url: Option<&str>,
         lease: Duration,
     ) -> StoreResult<Option<RunRow>> {
         let until = time::now_ms() + lease.as_millis() as i64;
@@ -279,14 +284,26 @@ impl RunStore for SqliteStore {
             .query_row(
                 &format!(
                     "UPDATE runs SET state = 'running', started_at = ?2, worker = ?3, \
-                     lease_until = ?4, cancel_requested = 0 WHERE seq = \
+                     lease_until = ?4, cancel_requested = 0, worker_url = ?5 WHERE seq = \
                      (SELECT seq FROM runs WHERE queue = ?1 AND state = 'queued' \
                       ORDER BY retry_of IS NULL, seq LIMIT 1) RETURNING {COLUMNS}"
                 ),
-                params![queue.as_str(), time::now(), worker, until],
+                params![queue.as_str(), time::now(), worker, until, url],
                 row,
             )
             .optional()?)
+    }
+
+    fn holder_url(&self, id: &str) -> StoreResult<Option<String>> {
+        Ok(self
+            .conn()
+            .query_row(
+                "SELECT worker_url FROM runs WHERE id = ?1 AND state = 'running'",
+                params![id],
+                |r| r.get(0),
+            )
+            .optional()?
+            .flatten())
     }
 
     fn heartbeat(&self, id: &str, worker: &str, lease: Duration) -> StoreResult<Lease> {
