@@ -86,6 +86,9 @@ pub fn run_file(shared: &Shared, id: &str) -> PathBuf {
 
 /// The worker thread body: claim, run, record, until the service stops.
 pub fn work(shared: Arc<Shared>, queue: Queue) {
+    if queue == Queue::Gpu {
+        say_which_gpu();
+    }
     let mut seen = shared.board.generation();
     let thread = std::thread::current();
     let worker = format!(
@@ -125,6 +128,29 @@ pub fn work(shared: Arc<Shared>, queue: Queue) {
         }
     }
     shared.working.fetch_sub(1, Ordering::AcqRel);
+}
+
+/// Logs the GPU the worker's SPH runs will use, or that there is none and `auto` runs go
+/// to sph-cpu (a container without the GPU or its Vulkan driver says so here, not only in
+/// each run's `backend_used`).
+fn say_which_gpu() {
+    use crate::sim::sph::gpu::device;
+    let hardware: Vec<String> = device::adapters()
+        .iter()
+        .map(|a| a.get_info())
+        .filter(|i| i.device_type != wgpu::DeviceType::Cpu)
+        .map(|i| device::describe(&i))
+        .collect();
+    if hardware.is_empty() {
+        tracing::warn!(
+            "GPU worker: no hardware GPU adapter (Vulkan, Metal or DX12) is visible: SPH runs \
+             with backend `auto` run on sph-cpu, `sph-gpu` ones on a software adapter where \
+             there is one. In a container, give it the GPU (docker run --gpus all; Kubernetes \
+             nvidia.com/gpu) with NVIDIA_DRIVER_CAPABILITIES including graphics"
+        );
+    } else {
+        tracing::info!(adapters = ?hardware, "GPU worker: SPH runs on the GPU");
+    }
 }
 
 /// The heartbeat thread of a process with workers: every third of the lease, renews the

@@ -1,0 +1,258 @@
+#!/usr/bin/env python3
+"""The scale-out test: two API nodes and three worker processes on one PostgreSQL store.
+
+What it does (issue 21's "must show"):
+  - starts API nodes A and B (`sphonic serve --workers none --database URL`) and workers
+    W1 (GPU + 1 CPU), W2 (GPU + 1 CPU), W3 (2 CPU), all with a one-second lease, sharing one
+    run folder;
+  - submits 30 mixed runs to A (lumped, FDTD and SPH scenes; one longer SPH run, L);
+  - a WebSocket client on B follows L from frame 0, and, when L ends interrupted, its retry;
+  - once L has run a while, kill -9 the worker holding it, then kill -9 A;
+  - waits on B until every run has ended, then checks: every run succeeded, or was
+    interrupted and its retry succeeded; every succeeded run's file downloads from B and
+    opens in Python's mcap reader with all its probe messages; the client got every frame
+    of L's retry, in order, none missing, as many as the retry's file holds.
+Prints the counts. Exit 1 on a failed check.
+
+Usage: tests/scale/scale.py --sphonic target/release/sphonic --database postgres://...
+The database's `scale` schema is dropped and made afresh (psql from Debian's PostgreSQL).
+"""
+import argparse
+import glob
+import io
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+
+from mcap.reader import make_reader
+from websockets.sync.client import connect
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+TOKEN = "scale-test-token"
+MIX = ["sph-piston-1d", "lumped-sine-linear", "fdtd-pulse-2d", "sph-sod-1d", "lumped-triangle",
+       "fdtd-free-field-2d", "sph-helium-1d", "lumped-solitons"]
+failures = []
+
+
+def check(ok, what):
+    print(("ok   " if ok else "FAIL ") + what, flush=True)
+    if not ok:
+        failures.append(what)
+
+
+def psql():
+    found = sorted(glob.glob("/usr/lib/postgresql/*/bin/psql")) or [shutil.which("psql")]
+    return found[-1]
+
+
+def fresh_schema(url):
+    subprocess.run([psql(), url, "-q", "-c", "SET client_min_messages = warning",
+                    "-c", "DROP SCHEMA IF EXISTS scale CASCADE", "-c", "CREATE SCHEMA scale"],
+                   check=True)
+    sep = "&" if "?" in url else "?"
+    return f"{url}{sep}options=-c%20search_path%3Dscale"
+
+
+def holder(url, run_id):
+    out = subprocess.run([psql(), url, "-At", "-c", f"SELECT worker FROM runs WHERE id = '{run_id}'"],
+                         check=True, capture_output=True, text=True).stdout.strip()
+    return out
+
+
+class Proc:
+    def __init__(self, name, args, data):
+        self.name = name
+        self.log = open(os.path.join(data, f"{name}.log"), "w")
+        self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self.log, text=True,
+                                  env=dict(os.environ, SPHONIC_LOG="info", SPHONIC_TOKEN=TOKEN))
+        line = self.p.stdout.readline()
+        m = re.search(r"(http://[0-9.:]+)", line)
+        if not m:
+            raise SystemExit(f"{name} did not start: {line!r}")
+        self.url = m.group(1)
+        threading.Thread(target=self.p.stdout.read, daemon=True).start()
+
+    def kill9(self):
+        self.p.send_signal(signal.SIGKILL)
+        self.p.wait()
+
+    def stop(self):
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGTERM)
+            try:
+                self.p.wait(30)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+
+
+def http(base, path, method="GET", body=None, ctype=None):
+    req = urllib.request.Request(base + path, data=body, method=method)
+    req.add_header("Authorization", f"Bearer {TOKEN}")
+    if ctype:
+        req.add_header("Content-Type", ctype)
+    with urllib.request.urlopen(req, timeout=30) as r:
+        data = r.read()
+        return json.loads(data) if r.headers.get_content_type() == "application/json" else data
+
+
+def follow(base, run_id, got):
+    """Streams a run from frame 0; when it ends interrupted, its retry. got[id] = seqs."""
+    ws_base = base.replace("http://", "ws://")
+    while True:
+        seqs = []
+        got[run_id] = seqs
+        status = None
+        with connect(f"{ws_base}/v1/runs/{run_id}/probes",
+                     additional_headers={"Authorization": f"Bearer {TOKEN}"},
+                     open_timeout=30, max_size=None) as ws:
+            for m in ws:
+                d = json.loads(m)
+                if d["type"] == "sample":
+                    seqs.append(d["seq"])
+                elif d["type"] == "status":
+                    status = d
+        if status is None:
+            # The socket closed without a status (a node shutting down): resume.
+            time.sleep(0.5)
+            continue
+        retry = status["run"]["links"].get("retry")
+        if status["state"] == "interrupted" and retry:
+            run_id = retry.rsplit("/", 1)[1]
+            continue
+        got["final"] = (run_id, status["state"])
+        return
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sphonic", default=os.path.join(ROOT, "target/release/sphonic"))
+    ap.add_argument("--database", default=os.environ.get("SPHONIC_TEST_DATABASE"))
+    args = ap.parse_args()
+    if not args.database:
+        raise SystemExit("give --database postgres://... (or SPHONIC_TEST_DATABASE)")
+    url = fresh_schema(args.database)
+    data = tempfile.mkdtemp(prefix="sphonic-scale-")
+    bin_ = os.path.abspath(args.sphonic)
+    common = ["--database", url, "--data", data, "--lease", "1", "--bind", "127.0.0.1:0"]
+    procs = []
+    t_start = time.time()
+    try:
+        a = Proc("api-a", [bin_, "serve", "--workers", "none", *common], data)
+        b = Proc("api-b", [bin_, "serve", "--workers", "none", *common], data)
+        workers = {
+            "w1": Proc("w1", [bin_, "worker", "--gpu", "--cpu", "1", *common], data),
+            "w2": Proc("w2", [bin_, "worker", "--gpu", "--cpu", "1", *common], data),
+            "w3": Proc("w3", [bin_, "worker", "--cpu", "2", *common], data),
+        }
+        procs = [a, b, *workers.values()]
+        scenes = {name: open(os.path.join(ROOT, "scenes", name + ".toml")).read() for name in MIX}
+        long_scene = re.sub(r"(?m)^duration = .*$", "duration = 0.08", scenes["sph-piston-1d"])
+        long_id = http(a.url, "/v1/runs", "POST", long_scene.encode(), "application/toml")["id"]
+        ids = [long_id]
+        for i in range(29):
+            name = MIX[i % len(MIX)]
+            ids.append(http(a.url, "/v1/runs", "POST", scenes[name].encode(), "application/toml")["id"])
+        check(len(set(ids)) == 30, f"30 runs submitted to API node A ({len(set(ids))} ids)")
+
+        got = {}
+        client = threading.Thread(target=follow, args=(b.url, long_id, got), daemon=True)
+        client.start()
+
+        # Kill -9 the worker holding L once L has run for a second.
+        deadline = time.time() + 120
+        killed = None
+        while time.time() < deadline:
+            r = http(b.url, f"/v1/runs/{long_id}")
+            if r["state"] == "running" and r["started_at"]:
+                time.sleep(1.0)
+                who = holder(url, long_id)
+                pid = int(who.split("/")[0].rsplit("-", 1)[1])
+                killed = next(n for n, w in workers.items() if w.p.pid == pid)
+                workers[killed].kill9()
+                break
+            time.sleep(0.1)
+        check(killed is not None, f"kill -9 the worker holding the long run L ({killed})")
+        a.kill9()
+        check(True, "kill -9 API node A")
+
+        # Wait on B for every run to end (retries included).
+        deadline = time.time() + 600
+        while time.time() < deadline:
+            listed = http(b.url, "/v1/runs?limit=200")["runs"]
+            if len(listed) >= 30 and all(r["state"] not in ("queued", "running") for r in listed):
+                break
+            time.sleep(0.5)
+        runs = {r["id"]: r for r in http(b.url, "/v1/runs?limit=200")["runs"]}
+        direct = retried = bad = 0
+        for i in ids:
+            r = runs[i]
+            if r["state"] == "succeeded":
+                direct += 1
+                continue
+            retry = r["links"].get("retry")
+            rr = runs.get(retry.rsplit("/", 1)[1]) if retry else None
+            if r["state"] == "interrupted" and rr and rr["state"] == "succeeded":
+                retried += 1
+            else:
+                bad += 1
+                print(f"     run {i}: {r['state']} {r.get('error')} retry {rr and rr['state']}")
+        check(bad == 0, f"every run ended succeeded ({direct}) or interrupted and then retried to "
+                        f"success ({retried}); {bad} otherwise")
+
+        # Every succeeded run's file, from B, in Python's mcap reader.
+        files = messages = 0
+        for r in runs.values():
+            if r["state"] != "succeeded":
+                continue
+            blob = http(b.url, f"/v1/runs/{r['id']}/result.mcap")
+            reader = make_reader(io.BytesIO(blob))
+            n = sum(1 for _ in reader.iter_messages())
+            files += 1
+            messages += n
+            if n == 0:
+                failures.append(f"run {r['id']}: no messages in its file")
+        check(files == direct + retried, f"{files} run files downloaded from B and read by mcap "
+                                          f"({messages} messages)")
+
+        # The client on B: every frame of L's retry, in order.
+        client.join(120)
+        final = got.get("final")
+        check(final is not None and final[1] == "succeeded" and final[0] != long_id,
+              f"the client on B followed L to its retry, which succeeded ({final})")
+        if final:
+            seqs = got[final[0]]
+            blob = http(b.url, f"/v1/runs/{final[0]}/result.mcap")
+            reader = make_reader(io.BytesIO(blob))
+            per_topic = {}
+            for _, channel, _ in reader.iter_messages():
+                if channel.topic.startswith("/probes/"):
+                    per_topic[channel.topic] = per_topic.get(channel.topic, 0) + 1
+            frames = min(per_topic.values()) if per_topic else 0
+            check(seqs == list(range(len(seqs))) and len(seqs) == frames and frames > 0,
+                  f"the client on B got every frame of the retry: {len(seqs)} in order, the "
+                  f"file holds {frames}; before the kill it had {len(got.get(long_id, []))} of L")
+        print(f"scale test: {time.time() - t_start:.1f} s", flush=True)
+    finally:
+        for p in procs:
+            p.stop()
+        if failures:
+            for p in procs:
+                print(f"--- {p.name}.log (tail)")
+                print("".join(open(os.path.join(data, f"{p.name}.log")).readlines()[-15:]))
+        shutil.rmtree(data, ignore_errors=True)
+    if failures:
+        print(f"\n{len(failures)} scale check(s) failed")
+        sys.exit(1)
+    print("\nscale: every check passed")
+
+
+if __name__ == "__main__":
+    main()
