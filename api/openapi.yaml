@@ -199,7 +199,9 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/Run"}
         "202":
-          description: The run is running; it stops at its next step (`cancel_requested`).
+          description: The run is running; it stops at its next step (`cancel_requested`), or,
+            where a worker in another process holds it (a shared store), at that worker's
+            next heartbeat.
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Run"}
@@ -433,6 +435,8 @@ paths:
                   uptime_seconds: {type: number}
                   workers:
                     type: object
+                    description: This process's own workers (0 and 0 on an API node that
+                      leaves its runs to `sphonic worker` processes).
                     properties: {gpu: {type: integer}, cpu: {type: integer}}
                   queue_depth:
                     type: object

@@ -726,6 +726,8 @@ async fn cancel_run(State(shared): Shr, Path(id): Path<String>) -> Result<Respon
     }
     if let Some(active) = shared.active(&row.id) {
         active.stop(super::worker::StopReason::Cancelled);
+        // Recorded too, so every node's view of the run says so.
+        let _ = shared.store.request_cancel(&row.id);
         let row = find_run(&shared, &id)?;
         return Ok((StatusCode::ACCEPTED, axum::Json(resource(&shared, &row)?)).into_response());
     }

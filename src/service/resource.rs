@@ -40,9 +40,11 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         .map_or(Value::Null, |d| {
             serde_json::to_value(d).expect("diagnostics serialise")
         });
-    let cancel_requested = active
-        .as_ref()
-        .is_some_and(|a| a.cancel.load(Ordering::Relaxed));
+    // Here, or recorded for a worker in another process.
+    let cancel_requested = row.cancel_requested
+        || active
+            .as_ref()
+            .is_some_and(|a| a.cancel.load(Ordering::Relaxed));
     let base = format!("/v1/runs/{}", row.id);
     let mut links = json!({
         "self": base,

@@ -360,7 +360,11 @@ async fn relay(
                 // Closed without a status (1001 from a stopping holder, a dead socket).
                 _ => break,
             },
-            _ = &mut *gone => return Relay::Done,
+            _ = &mut *gone => {
+                // Completes the close handshake the client began (it waits for the reply).
+                let _ = tx.close().await;
+                return Relay::Done;
+            }
             _ = closing.changed() => {
                 close(tx, close_code::AWAY, "server shutting down").await;
                 return Relay::Done;
@@ -498,7 +502,11 @@ async fn stream(
                 close(&mut tx, close_code::AWAY, "server shutting down").await;
                 return Ok(());
             }
-            _ = &mut gone => return Ok(()),
+            _ = &mut gone => {
+                // Completes the close handshake the client began (it waits for the reply).
+                let _ = tx.close().await;
+                return Ok(());
+            }
         }
     }
 }

@@ -239,6 +239,23 @@ def main():
             check(seqs == list(range(len(seqs))) and len(seqs) == frames and frames > 0,
                   f"the client on B got every frame of the retry: {len(seqs)} in order, the "
                   f"file holds {frames}; before the kill it had {len(got.get(long_id, []))} of L")
+        # Cancel on B reaches the worker (another process) holding a running run.
+        cid = http(b.url, "/v1/runs", "POST", long_scene.encode(), "application/toml")["id"]
+        deadline = time.time() + 60
+        while http(b.url, f"/v1/runs/{cid}")["state"] != "running" and time.time() < deadline:
+            time.sleep(0.05)
+        t_cancel = time.time()
+        req = urllib.request.Request(f"{b.url}/v1/runs/{cid}/cancel", method="POST")
+        req.add_header("Authorization", f"Bearer {TOKEN}")
+        with urllib.request.urlopen(req, timeout=30) as r:
+            answer = json.loads(r.read())
+            code = r.status
+        while http(b.url, f"/v1/runs/{cid}")["state"] == "running" and time.time() < deadline:
+            time.sleep(0.05)
+        r = http(b.url, f"/v1/runs/{cid}")
+        check(code == 202 and answer["cancel_requested"] and r["state"] == "cancelled",
+              f"cancel on B stops the run a worker holds: {code}, then {r['state']} after "
+              f"{time.time() - t_cancel:.2f} s (a heartbeat comes every third of the 1 s lease)")
         print(f"scale test: {time.time() - t_start:.1f} s", flush=True)
     finally:
         for p in procs:

@@ -126,6 +126,9 @@ pub struct RunRow {
     pub created_at: String,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
+    /// A cancel was asked for while it ran (the holding worker stops it at its next
+    /// heartbeat).
+    pub cancel_requested: bool,
 }
 
 impl RunRow {

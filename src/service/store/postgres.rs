@@ -109,6 +109,7 @@ fn row(r: &Row) -> RunRow {
         created_at: r.get(22),
         started_at: r.get(23),
         finished_at: r.get(24),
+        cancel_requested: r.get(25),
     }
 }
 

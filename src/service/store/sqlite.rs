@@ -57,7 +57,8 @@ ALTER TABLE runs ADD COLUMN worker_url TEXT;
 
 pub(super) const COLUMNS: &str = "seq, id, client, idempotency_key, scene_name, method, queue, \
     backend, backend_used, adapter, state, source, format, estimate, progress, summary, error, \
-    divergence, attempt, max_attempts, retry_of, retried_as, created_at, started_at, finished_at";
+    divergence, attempt, max_attempts, retry_of, retried_as, created_at, started_at, finished_at, \
+    cancel_requested";
 
 fn row(r: &Row) -> rusqlite::Result<RunRow> {
     let state: String = r.get(10)?;
@@ -88,6 +89,7 @@ fn row(r: &Row) -> rusqlite::Result<RunRow> {
         created_at: r.get(22)?,
         started_at: r.get(23)?,
         finished_at: r.get(24)?,
+        cancel_requested: r.get(25)?,
     })
 }
 
