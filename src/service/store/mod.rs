@@ -233,10 +233,14 @@ pub enum Lease {
 
 /// The schema versions, oldest first: (version, what it adds). Each backend holds the SQL
 /// of each version; a database is brought to the last one at open.
-pub const MIGRATIONS: [(i64, &str); 3] = [
+pub const MIGRATIONS: [(i64, &str); 4] = [
     (1, "runs: records and queue"),
     (2, "leases: worker, lease_until (ms), cancel_requested"),
     (3, "worker_url: where other nodes stream a running run from"),
+    (
+        4,
+        "runs_next: the queued runs in claim order, so a claim reads one index entry",
+    ),
 ];
 
 /// The store's operations. Every method is one statement or one transaction, so any

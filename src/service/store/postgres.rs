@@ -28,7 +28,7 @@ const POOL_SIZE: usize = 4;
 const QUEUED: &str = "sphonic_queued";
 
 /// Each schema version's SQL ([`super::MIGRATIONS`]); `sphonic_migrations` records them.
-const MIGRATION_SQL: [&str; 3] = [
+const MIGRATION_SQL: [&str; 4] = [
     "
 CREATE TABLE runs (
     seq BIGINT GENERATED ALWAYS AS IDENTITY PRIMARY KEY,
@@ -69,6 +69,9 @@ CREATE INDEX runs_leases ON runs(lease_until) WHERE state = 'running';
 ",
     "
 ALTER TABLE runs ADD COLUMN worker_url TEXT;
+",
+    "
+CREATE INDEX runs_next ON runs(queue, (retry_of IS NULL), seq) WHERE state = 'queued';
 ",
 ];
 

@@ -12,7 +12,7 @@ use std::time::Duration;
 /// Each schema version's SQL ([`super::MIGRATIONS`]); `PRAGMA user_version` records the
 /// last applied. Version 1 is the schema of the first release, so a file it made is
 /// brought forward in place.
-pub(super) const MIGRATION_SQL: [&str; 3] = [
+pub(super) const MIGRATION_SQL: [&str; 4] = [
     "
 CREATE TABLE IF NOT EXISTS runs (
     seq INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -52,6 +52,10 @@ ALTER TABLE runs ADD COLUMN cancel_requested INTEGER NOT NULL DEFAULT 0;
 ",
     "
 ALTER TABLE runs ADD COLUMN worker_url TEXT;
+",
+    "
+CREATE INDEX IF NOT EXISTS runs_next ON runs(queue, (retry_of IS NULL), seq)
+    WHERE state = 'queued';
 ",
 ];
 
