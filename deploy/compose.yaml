@@ -56,20 +56,33 @@ services:
 
   cpu-worker:
     <<: *sphonic
-    command: ["worker", "--data", "/data", "--cpu", "2", "--on-shutdown", "cancel"]
+    environment:
+      <<: *env
+      SPHONIC_TOKEN: ${SPHONIC_TOKEN:?set SPHONIC_TOKEN}
+    # Its API on 8081 serves the API node the probe streams of the runs it holds.
+    command: ["worker", "--data", "/data", "--cpu", "2", "--on-shutdown", "cancel",
+              "--bind", "0.0.0.0:8081", "--advertise", "http://cpu-worker:8081"]
     # Cancel hands running runs back to the queue within seconds.
     stop_grace_period: 30s
     healthcheck:
-      disable: true
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8081/healthz"]
+      interval: 15s
+      timeout: 3s
 
   gpu-worker:
     <<: *sphonic
+    environment:
+      <<: *env
+      SPHONIC_TOKEN: ${SPHONIC_TOKEN:?set SPHONIC_TOKEN}
     # Finish: a stop lets the SPH run on the GPU end first, up to the API's --max-run-hours
     # (past the grace period the run is killed and requeued once its lease runs out).
-    command: ["worker", "--data", "/data", "--gpu", "--on-shutdown", "finish"]
+    command: ["worker", "--data", "/data", "--gpu", "--on-shutdown", "finish",
+              "--bind", "0.0.0.0:8081", "--advertise", "http://gpu-worker:8081"]
     stop_grace_period: 1h
     healthcheck:
-      disable: true
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8081/healthz"]
+      interval: 15s
+      timeout: 3s
     deploy:
       resources:
         reservations:

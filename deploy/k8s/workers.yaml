@@ -36,16 +36,37 @@ spec:
       containers:
         - name: worker
           image: sphonic:latest
-          args: ["worker", "--data", "/data", "--gpu", "--on-shutdown", "finish"]
+          # Its API on 8081 serves API pods the probe streams of the runs it holds, at the
+          # pod's own address.
+          args: ["worker", "--data", "/data", "--gpu", "--on-shutdown", "finish",
+                 "--bind", "0.0.0.0:8081", "--advertise", "http://$(POD_IP):8081"]
           envFrom:
             - configMapRef:
                 name: sphonic
             - secretRef:
                 name: sphonic
           env:
+            - name: POD_IP
+              valueFrom:
+                fieldRef:
+                  fieldPath: status.podIP
             # The image sets these too; the device plugin picks the GPU.
             - name: NVIDIA_DRIVER_CAPABILITIES
               value: compute,utility,graphics
+          ports:
+            - name: streams
+              containerPort: 8081
+          readinessProbe:
+            httpGet:
+              path: /readyz
+              port: streams
+            periodSeconds: 10
+          livenessProbe:
+            httpGet:
+              path: /healthz
+              port: streams
+            periodSeconds: 15
+            failureThreshold: 4
           resources:
             requests:
               cpu: "2"
@@ -91,12 +112,32 @@ spec:
       containers:
         - name: worker
           image: sphonic:latest
-          args: ["worker", "--data", "/data", "--cpu", "4", "--on-shutdown", "cancel"]
+          args: ["worker", "--data", "/data", "--cpu", "4", "--on-shutdown", "cancel",
+                 "--bind", "0.0.0.0:8081", "--advertise", "http://$(POD_IP):8081"]
           envFrom:
             - configMapRef:
                 name: sphonic
             - secretRef:
                 name: sphonic
+          env:
+            - name: POD_IP
+              valueFrom:
+                fieldRef:
+                  fieldPath: status.podIP
+          ports:
+            - name: streams
+              containerPort: 8081
+          readinessProbe:
+            httpGet:
+              path: /readyz
+              port: streams
+            periodSeconds: 10
+          livenessProbe:
+            httpGet:
+              path: /healthz
+              port: streams
+            periodSeconds: 15
+            failureThreshold: 4
           resources:
             requests:
               cpu: "4"
