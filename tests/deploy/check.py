@@ -100,6 +100,9 @@ def main():
                 accepted(binary, args, where)
                 if args and args[0] == "worker":
                     grace_ok(args, spec.get("terminationGracePeriodSeconds", 30), where, api_args)
+                    # A pod's host name is not an address other pods resolve.
+                    check("$(POD_IP)" in (flag(args, "--advertise") or ""),
+                          f"{where}: relayed streams reach the pod (--advertise http://$(POD_IP):…)")
                     if "--gpu" in args:
                         gpus = c["resources"]["limits"].get("nvidia.com/gpu")
                         check(gpus == 1, f"{where}: one GPU per GPU worker (nvidia.com/gpu: {gpus})")
@@ -135,6 +138,9 @@ def main():
         accepted(binary, cmd, f"{compose} {name}")
         if cmd[0] == "worker":
             grace_ok(cmd, duration_s(svc.get("stop_grace_period", "10s")), f"{compose} {name}", api_cmd)
+            # A container's host name is not its service's: other services resolve the latter.
+            check(f"//{name}:" in (flag(cmd, "--advertise") or ""),
+                  f"{compose} {name}: relayed streams reach it by its service name")
         for dep in svc.get("depends_on", {}):
             check(dep in services, f"{compose} {name} depends on an existing service ({dep})")
 
