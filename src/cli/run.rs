@@ -121,11 +121,23 @@ pub(crate) fn print_summary(scene: &Scene, s: &RunSummary, out: &Path) {
         singular(s.info.element_name)
     );
     if let Some(h) = &s.health {
-        println!(
-            "  last diagnostics: max |p'| {:.4e} Pa, energy {:.6e} J",
-            h.max_abs_pressure,
-            h.total_energy()
-        );
+        // SPH's kinetic + internal energy above rest has a first-order term (p0 ΔV) that
+        // walls, pistons and damping zones move without any sound: the acoustic energy
+        // (kinetic + p'² V / 2 ρ0 c0²) is the figure a user compares over a run.
+        match h.figures.iter().find(|(k, _)| *k == "acoustic_energy") {
+            Some((_, acoustic)) => println!(
+                "  last diagnostics: max |p'| {:.4e} Pa, acoustic energy {:.6e} J (kinetic + \
+                 internal above rest {:.6e} J)",
+                h.max_abs_pressure,
+                acoustic,
+                h.total_energy()
+            ),
+            None => println!(
+                "  last diagnostics: max |p'| {:.4e} Pa, energy {:.6e} J",
+                h.max_abs_pressure,
+                h.total_energy()
+            ),
+        }
     }
     match &s.outcome {
         Outcome::Diverged(d) => println!("  {d}"),
