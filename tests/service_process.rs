@@ -307,3 +307,73 @@ async fn a_scene_name_cannot_forge_a_log_line() {
         "the run's queued and started lines name it: {text}"
     );
 }
+
+/// Scale-out flags that cannot work are refused at start, naming the flag and what to do
+/// (exit 1), and a store URL that is not PostgreSQL is refused without showing its password
+/// (exit 4). Reference: the messages' wording in cli/serve.rs and service::store.
+#[test]
+fn scale_out_flags_that_cannot_work_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_sphonic"))
+            .args(args)
+            .arg("--data")
+            .arg(dir.path())
+            .env_remove("SPHONIC_DATABASE")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        println!(
+            "sphonic {}: exit {:?}: {}",
+            args.join(" "),
+            out.status.code(),
+            err.trim()
+        );
+        (out.status.code(), err)
+    };
+    // An API node with no worker and no shared store would never run anything.
+    let (code, err) = run(&["serve", "--bind", "127.0.0.1:0", "--workers", "none"]);
+    assert_eq!(code, Some(1));
+    assert!(
+        err.contains("--workers none") && err.contains("--database"),
+        "{err}"
+    );
+    // A worker that takes no queue.
+    let (code, err) = run(&["worker", "--database", "postgres://u@127.0.0.1:1/x"]);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("--gpu") && err.contains("--cpu"), "{err}");
+    // A worker needs the shared store.
+    let (code, err) = run(&["worker", "--gpu"]);
+    assert_eq!(code, Some(1), "a usage error");
+    assert!(err.contains("--database"), "{err}");
+    // Not a PostgreSQL URL: refused by name, the password hidden.
+    let (code, err) = run(&[
+        "serve",
+        "--bind",
+        "127.0.0.1:0",
+        "--database",
+        "mysql://me:hunter2@db/x",
+    ]);
+    assert_eq!(code, Some(4));
+    assert!(
+        err.contains("PostgreSQL URL") && !err.contains("hunter2"),
+        "{err}"
+    );
+    // PostgreSQL that is not there: a clear connect error within the 5 s timeout.
+    let t0 = Instant::now();
+    let (code, err) = run(&[
+        "worker",
+        "--cpu",
+        "1",
+        "--bind",
+        "127.0.0.1:0",
+        "--database",
+        "postgres://me:hunter2@127.0.0.1:1/x",
+    ]);
+    assert_eq!(code, Some(4));
+    assert!(
+        err.contains("cannot connect") && !err.contains("hunter2"),
+        "{err}"
+    );
+    assert!(t0.elapsed() < Duration::from_secs(20));
+}

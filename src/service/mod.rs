@@ -506,9 +506,8 @@ impl Service {
             Store::open(config.database.as_deref(), &config.data_dir).map_err(|e| match &config
                 .database
             {
-                Some(url) => {
-                    anyhow::anyhow!("cannot open the store {}: {e}", store::redact_url(url))
-                }
+                // The error names the (redacted) URL itself.
+                Some(_) => anyhow::anyhow!("cannot open the store: {e}"),
                 None => anyhow::anyhow!(
                     "cannot open the store {}: {e}",
                     config.data_dir.join("sphonic.db").display()

@@ -210,10 +210,17 @@ impl From<rusqlite::Error> for StoreError {
 impl From<::postgres::Error> for StoreError {
     fn from(e: ::postgres::Error) -> Self {
         // The server's message and detail where it sent one, not only "db error".
-        match e.as_db_error() {
-            Some(db) => StoreError(format!("{}: {}", db.severity(), db.message())),
-            None => StoreError(e.to_string()),
+        if let Some(db) = e.as_db_error() {
+            return StoreError(format!("{}: {}", db.severity(), db.message()));
         }
+        // "error connecting to server" says little without its cause (refused, timed out).
+        let mut text = e.to_string();
+        let mut source = std::error::Error::source(&e);
+        while let Some(s) = source {
+            text.push_str(&format!(": {s}"));
+            source = s.source();
+        }
+        StoreError(text)
     }
 }
 
