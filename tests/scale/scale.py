@@ -5,7 +5,8 @@ What it does (issue 21's "must show"):
   - starts API nodes A and B (`sphonic serve --workers none --database URL`) and workers
     W1 (GPU + 1 CPU), W2 (GPU + 1 CPU), W3 (2 CPU), all with a one-second lease, sharing one
     run folder;
-  - submits 30 mixed runs to A (lumped, FDTD and SPH scenes; one longer SPH run, L);
+  - submits 30 mixed runs to A (lumped, FDTD and SPH scenes; one longer SPH run, L, of
+    0.2 s simulated: several seconds of solver time);
   - a WebSocket client on B follows L from frame 0, and, when L ends interrupted, its retry;
   - once L has run a while, kill -9 the worker holding it, then kill -9 A;
   - waits on B until every run has ended, then checks: every run succeeded, or was
@@ -154,7 +155,7 @@ def main():
         }
         procs = [a, b, *workers.values()]
         scenes = {name: open(os.path.join(ROOT, "scenes", name + ".toml")).read() for name in MIX}
-        long_scene = re.sub(r"(?m)^duration = .*$", "duration = 0.08", scenes["sph-piston-1d"])
+        long_scene = re.sub(r"(?m)^duration = .*$", "duration = 0.2", scenes["sph-piston-1d"])
         long_id = http(a.url, "/v1/runs", "POST", long_scene.encode(), "application/toml")["id"]
         ids = [long_id]
         for i in range(29):
@@ -174,9 +175,13 @@ def main():
             if r["state"] == "running" and r["started_at"]:
                 time.sleep(1.0)
                 who = holder(url, long_id)
+                if not who:
+                    print(f"     L ended before the kill: {http(b.url, f'/v1/runs/{long_id}')['state']}")
+                    break
                 pid = int(who.split("/")[0].rsplit("-", 1)[1])
-                killed = next(n for n, w in workers.items() if w.p.pid == pid)
-                workers[killed].kill9()
+                killed = next((n for n, w in workers.items() if w.p.pid == pid), None)
+                if killed:
+                    workers[killed].kill9()
                 break
             time.sleep(0.1)
         check(killed is not None, f"kill -9 the worker holding the long run L ({killed})")
