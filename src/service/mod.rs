@@ -461,15 +461,20 @@ fn reaper(shared: Arc<Shared>) {
             Ok(_) => {}
             Err(e) => tracing::error!("store: cannot look for expired leases: {e}"),
         }
-        sleep_unless_stopping(&shared, every);
+        sleep_unless(every, || shared.stopping.load(Ordering::Acquire));
     }
 }
 
-/// Sleeps `d`, waking early once the service stops.
-fn sleep_unless_stopping(shared: &Shared, d: Duration) {
+/// Sleeps `d`, waking early (within 20 ms) once `done` says so: the service's threads
+/// wait this way so that a stop does not wait out their interval.
+pub(crate) fn sleep_unless(d: Duration, done: impl Fn() -> bool) {
     let until = std::time::Instant::now() + d;
-    while std::time::Instant::now() < until && !shared.stopping.load(Ordering::Acquire) {
-        std::thread::sleep(Duration::from_millis(50).min(d));
+    while !done() {
+        let left = until.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return;
+        }
+        std::thread::sleep(left.min(Duration::from_millis(20)));
     }
 }
 
@@ -480,12 +485,10 @@ fn retention(shared: Arc<Shared>) {
         if let Err(e) = shared.sweep() {
             tracing::error!(error = %e, "retention sweep failed");
         }
-        let next = std::time::Instant::now() + shared.config.retention_interval;
-        while std::time::Instant::now() < next {
-            if shared.stopping.load(Ordering::Acquire) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50).min(shared.config.retention_interval));
+        let stopping = || shared.stopping.load(Ordering::Acquire);
+        sleep_unless(shared.config.retention_interval, stopping);
+        if stopping() {
+            return;
         }
     }
 }

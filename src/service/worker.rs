@@ -158,7 +158,8 @@ fn say_which_gpu() {
 /// and stops, without recording, a run whose lease another node found run out.
 pub fn heartbeat(shared: Arc<Shared>) {
     let every = (shared.config.lease / 3).max(Duration::from_millis(20));
-    while shared.working.load(Ordering::Acquire) > 0 || !shared.active_runs().is_empty() {
+    let idle = || shared.working.load(Ordering::Acquire) == 0 && shared.active_runs().is_empty();
+    while !idle() {
         for run in shared.active_runs() {
             match shared
                 .store
@@ -185,10 +186,8 @@ pub fn heartbeat(shared: Arc<Shared>) {
                 Err(e) => tracing::warn!(run = %run.id, "store: cannot renew the lease: {e}"),
             }
         }
-        let until = Instant::now() + every;
-        while Instant::now() < until {
-            std::thread::sleep(Duration::from_millis(10).min(every));
-        }
+        // The last worker's end ends the wait: a stop does not wait out a third of a lease.
+        super::sleep_unless(every, idle);
     }
 }
 
