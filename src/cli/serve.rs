@@ -61,12 +61,9 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     if let Some(read) = args.allow_read_origin {
         config.read_origins = origins(read);
     }
-    let runtime = match sphonic::service::runtime() {
+    let runtime = match runtime() {
         Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     let result = runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(args.bind)
@@ -125,13 +122,7 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
         let _ = std::io::stdout().flush();
         serve(listener, config, shutdown_signal()).await
     });
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(EXIT_FAILED)
-        }
-    }
+    exit_code(result)
 }
 
 /// Resolves on Ctrl-C or SIGTERM.
@@ -159,7 +150,7 @@ pub(crate) async fn shutdown_signal() {
 /// `sphonic worker`: the service's workers, heartbeat and reaper on a shared store, with no
 /// HTTP API, until SIGTERM or Ctrl-C.
 pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
-    use sphonic::service::{Config, Service};
+    use sphonic::service::{Config, serve};
     let cpu = args.cpu.unwrap_or(0);
     if !args.gpu && cpu == 0 {
         eprintln!("error: sphonic worker runs nothing: give --gpu, --cpu N or both");
@@ -180,40 +171,23 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
     // Reached by API nodes, not by browsers: any Host, no cross-origin page.
     config.allowed_hosts = None;
     config.read_origins = Vec::new();
-    let runtime = match sphonic::service::runtime() {
+    let runtime = match runtime() {
         Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
-            return ExitCode::from(EXIT_FAILED);
-        }
+        Err(code) => return code,
     };
     let result = runtime.block_on(async move {
-        let node = config.node.clone();
         let listener = tokio::net::TcpListener::bind(args.bind)
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
         let addr = listener.local_addr()?;
-        config.advertise = Some(advertised(args.advertise.clone(), addr));
+        let advertise = advertised(args.advertise.clone(), addr);
+        config.advertise = Some(advertise.clone());
         if !addr.ip().is_loopback() && config.token.is_none() {
             eprintln!(
                 "warning: the worker's API on {addr} has no --token: anyone who can reach it \
                  can read and submit runs"
             );
         }
-        let advertise = config.advertise.clone().unwrap_or_default();
-        let service = Service::start(config)?;
-        let app = sphonic::service::http::router(service.shared.clone());
-        let (stop_http, stopped) = tokio::sync::oneshot::channel::<()>();
-        let http = tokio::spawn(async move {
-            axum::serve(
-                listener,
-                app.into_make_service_with_connect_info::<std::net::SocketAddr>(),
-            )
-            .with_graceful_shutdown(async move {
-                let _ = stopped.await;
-            })
-            .await
-        });
         let cpu_runs = format!("lumped and FDTD runs on {cpu} CPU worker(s)");
         let taking = match (args.gpu, cpu) {
             (true, 0) => "SPH runs on the GPU".to_string(),
@@ -221,25 +195,16 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
             (true, _) => format!("SPH runs on the GPU, {cpu_runs}"),
         };
         println!(
-            "sphonic worker {node}: taking {taking} (run files in {}); streams at {advertise}",
+            "sphonic worker {}: taking {taking} (run files in {}); streams at {advertise}",
+            config.node,
             args.data.join("runs").display()
         );
         use std::io::Write;
         let _ = std::io::stdout().flush();
-        shutdown_signal().await;
-        tracing::info!("shutting down");
-        service.stop().await;
-        let _ = stop_http.send(());
-        let _ = http.await;
-        anyhow::Ok(())
+        // The service `sphonic serve` runs, with this process's workers and their API.
+        serve(listener, config, shutdown_signal()).await
     });
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(EXIT_FAILED)
-        }
-    }
+    exit_code(result)
 }
 
 /// `--advertise`, or `http://<address>:<port>` of where this process listens (the host's
@@ -254,5 +219,24 @@ fn advertised(given: Option<String>, addr: std::net::SocketAddr) -> String {
     match addr {
         std::net::SocketAddr::V4(a) => format!("http://{a}"),
         std::net::SocketAddr::V6(a) => format!("http://[{}]:{}", a.ip(), a.port()),
+    }
+}
+
+/// The service's async runtime, or the exit code of a process that cannot start one.
+fn runtime() -> Result<tokio::runtime::Runtime, ExitCode> {
+    sphonic::service::runtime().map_err(|e| {
+        eprintln!("error: cannot start the async runtime: {e}");
+        ExitCode::from(EXIT_FAILED)
+    })
+}
+
+/// A service's end as the process's exit code: 0, or the error and 4.
+fn exit_code(result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_FAILED)
+        }
     }
 }

@@ -192,13 +192,7 @@ pub fn test_database(key: &std::path::Path) -> Option<String> {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
     static SCHEMAS: OnceLock<Mutex<HashMap<PathBuf, String>>> = OnceLock::new();
-    let Ok(url) = std::env::var("SPHONIC_TEST_DATABASE") else {
-        assert!(
-            std::env::var_os("SPHONIC_REQUIRE_POSTGRES").is_none(),
-            "SPHONIC_REQUIRE_POSTGRES is set but SPHONIC_TEST_DATABASE is not"
-        );
-        return None;
-    };
+    let url = sphonic::service::store::test_server()?;
     let mut schemas = SCHEMAS
         .get_or_init(Default::default)
         .lock()

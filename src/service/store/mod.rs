@@ -131,6 +131,45 @@ pub struct RunRow {
     pub cancel_requested: bool,
 }
 
+/// A [`RunRow`] from a row whose columns come in `sqlite::COLUMNS` order (both stores
+/// select them so); `$get!(i)` reads column `i` in the store's own way.
+macro_rules! run_row {
+    ($get:ident) => {{
+        let state: String = $get!(10);
+        let queue: String = $get!(6);
+        $crate::service::store::RunRow {
+            seq: $get!(0),
+            id: $get!(1),
+            client: $get!(2),
+            idempotency_key: $get!(3),
+            scene_name: $get!(4),
+            method: $get!(5),
+            queue: $crate::service::store::Queue::parse(&queue),
+            backend: $get!(7),
+            backend_used: $get!(8),
+            adapter: $get!(9),
+            state: $crate::service::store::RunState::parse(&state)
+                .unwrap_or($crate::service::store::RunState::Failed),
+            source: $get!(11),
+            format: $get!(12),
+            estimate: $get!(13),
+            progress: $get!(14),
+            summary: $get!(15),
+            error: $get!(16),
+            divergence: $get!(17),
+            attempt: $get!(18),
+            max_attempts: $get!(19),
+            retry_of: $get!(20),
+            retried_as: $get!(21),
+            created_at: $get!(22),
+            started_at: $get!(23),
+            finished_at: $get!(24),
+            cancel_requested: $get!(25),
+        }
+    }};
+}
+pub(crate) use run_row;
+
 impl RunRow {
     /// The stored scene, parsed and validated again.
     pub fn scene(&self) -> Result<Scene, SceneError> {
@@ -451,6 +490,18 @@ pub fn fresh_postgres_schema(url: &str, name: &str) -> StoreResult<String> {
     Ok(format!("{url}{sep}options=-c%20search_path%3D{name}"))
 }
 
+/// The PostgreSQL server the tests also run against: SPHONIC_TEST_DATABASE (CI starts one
+/// with scripts/postgres-up); `None` where it is not set, which SPHONIC_REQUIRE_POSTGRES=1
+/// makes a failure instead of a skip.
+pub fn test_server() -> Option<String> {
+    let url = std::env::var("SPHONIC_TEST_DATABASE").ok();
+    assert!(
+        url.is_some() || std::env::var_os("SPHONIC_REQUIRE_POSTGRES").is_none(),
+        "SPHONIC_REQUIRE_POSTGRES is set but SPHONIC_TEST_DATABASE is not"
+    );
+    url
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -478,20 +529,14 @@ mod tests {
     /// SPHONIC_REQUIRE_POSTGRES=1 makes a missing server a failure, not a skip.
     fn each_store(test: &str, f: impl Fn(&Store)) {
         f(&Store::open_in_memory().unwrap());
-        match std::env::var("SPHONIC_TEST_DATABASE") {
-            Ok(url) => {
+        match test_server() {
+            Some(url) => {
                 let url = fresh_postgres_schema(&url, &format!("unit_{test}")).unwrap();
                 let store = Store::open_postgres(&url).unwrap();
                 assert_eq!(store.kind(), "postgres");
                 f(&store);
             }
-            Err(_) => {
-                assert!(
-                    std::env::var_os("SPHONIC_REQUIRE_POSTGRES").is_none(),
-                    "SPHONIC_REQUIRE_POSTGRES is set but SPHONIC_TEST_DATABASE is not"
-                );
-                eprintln!("{test}: PostgreSQL skipped (no SPHONIC_TEST_DATABASE)");
-            }
+            None => eprintln!("{test}: PostgreSQL skipped (no SPHONIC_TEST_DATABASE)"),
         }
     }
 

@@ -84,36 +84,12 @@ const MIGRATION_LOCK: i64 = 0x0073_7068_6f6e_6963;
 use super::sqlite::COLUMNS;
 
 fn row(r: &Row) -> RunRow {
-    let state: String = r.get(10);
-    let queue: String = r.get(6);
-    RunRow {
-        seq: r.get(0),
-        id: r.get(1),
-        client: r.get(2),
-        idempotency_key: r.get(3),
-        scene_name: r.get(4),
-        method: r.get(5),
-        queue: Queue::parse(&queue),
-        backend: r.get(7),
-        backend_used: r.get(8),
-        adapter: r.get(9),
-        state: RunState::parse(&state).unwrap_or(RunState::Failed),
-        source: r.get(11),
-        format: r.get(12),
-        estimate: r.get(13),
-        progress: r.get(14),
-        summary: r.get(15),
-        error: r.get(16),
-        divergence: r.get(17),
-        attempt: r.get(18),
-        max_attempts: r.get(19),
-        retry_of: r.get(20),
-        retried_as: r.get(21),
-        created_at: r.get(22),
-        started_at: r.get(23),
-        finished_at: r.get(24),
-        cancel_requested: r.get(25),
+    macro_rules! get {
+        ($i:expr) => {
+            r.get($i)
+        };
     }
+    super::run_row!(get)
 }
 
 type Job = Box<dyn FnOnce(&mut Client) -> StoreResult<()> + Send>;

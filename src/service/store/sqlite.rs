@@ -65,36 +65,12 @@ pub(super) const COLUMNS: &str = "seq, id, client, idempotency_key, scene_name, 
     cancel_requested";
 
 fn row(r: &Row) -> rusqlite::Result<RunRow> {
-    let state: String = r.get(10)?;
-    let queue: String = r.get(6)?;
-    Ok(RunRow {
-        seq: r.get(0)?,
-        id: r.get(1)?,
-        client: r.get(2)?,
-        idempotency_key: r.get(3)?,
-        scene_name: r.get(4)?,
-        method: r.get(5)?,
-        queue: Queue::parse(&queue),
-        backend: r.get(7)?,
-        backend_used: r.get(8)?,
-        adapter: r.get(9)?,
-        state: RunState::parse(&state).unwrap_or(RunState::Failed),
-        source: r.get(11)?,
-        format: r.get(12)?,
-        estimate: r.get(13)?,
-        progress: r.get(14)?,
-        summary: r.get(15)?,
-        error: r.get(16)?,
-        divergence: r.get(17)?,
-        attempt: r.get(18)?,
-        max_attempts: r.get(19)?,
-        retry_of: r.get(20)?,
-        retried_as: r.get(21)?,
-        created_at: r.get(22)?,
-        started_at: r.get(23)?,
-        finished_at: r.get(24)?,
-        cancel_requested: r.get(25)?,
-    })
+    macro_rules! get {
+        ($i:expr) => {
+            r.get($i)?
+        };
+    }
+    Ok(super::run_row!(get))
 }
 
 /// The SQLite run store.
