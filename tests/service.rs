@@ -1590,8 +1590,21 @@ async fn ended_runs_delete_by_request_and_by_retention() {
         );
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let left = std::fs::read_dir(dir.path().join("runs")).unwrap().count();
-    assert_eq!(left, 0, "run files left after retention");
+    // The sweep deletes the record first (no reader finds a record without its file), then
+    // the file: a GET can see 404 a moment before the file is gone.
+    let runs = dir.path().join("runs");
+    let t0 = Instant::now();
+    loop {
+        let left = std::fs::read_dir(&runs).unwrap().count();
+        if left == 0 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "{left} run files left 10 s after retention deleted their records"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     server.stop().await;
 }
 
