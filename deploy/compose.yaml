@@ -1,9 +1,12 @@
 # sphonic scaled out on one Docker host: an API node, PostgreSQL (the shared run store and
-# queue), a CPU worker and a GPU worker. The run files live in one volume that every
-# sphonic container mounts at /data (API nodes serve downloads and finished runs' streams
-# from it). docs/operations.md walks through it.
+# queue), MinIO (an S3-compatible bucket for the run files), a CPU worker and a GPU worker.
+# Workers upload each run to the bucket in parts while it runs; the API node serves
+# downloads and finished runs' streams from it. Each sphonic container's /data is its own
+# scratch volume (a worker spools the run it records there). docs/operations.md walks
+# through it.
 #
 #   SPHONIC_TOKEN=$(openssl rand -hex 16) POSTGRES_PASSWORD=$(openssl rand -hex 16) \
+#   MINIO_ROOT_PASSWORD=$(openssl rand -hex 16) \
 #     docker compose -f deploy/compose.yaml up --build
 #
 # Without an NVIDIA GPU (and the NVIDIA Container Toolkit) leave out the gpu-worker service:
@@ -14,12 +17,18 @@ x-sphonic: &sphonic
   image: sphonic:latest
   environment: &env
     SPHONIC_DATABASE: postgres://sphonic:${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}@postgres:5432/sphonic
+    SPHONIC_STORE: s3://sphonic/runs
+    AWS_ENDPOINT_URL: http://minio:9000
+    AWS_ALLOW_HTTP: "true"
+    AWS_REGION: us-east-1
+    AWS_ACCESS_KEY_ID: sphonic
+    AWS_SECRET_ACCESS_KEY: ${MINIO_ROOT_PASSWORD:?set MINIO_ROOT_PASSWORD}
     SPHONIC_LOG: info
-  volumes:
-    - data:/data
   depends_on:
     postgres:
       condition: service_healthy
+    bucket:
+      condition: service_completed_successfully
   restart: unless-stopped
 
 services:
@@ -38,6 +47,31 @@ services:
       retries: 10
     restart: unless-stopped
 
+  minio:
+    image: minio/minio:latest
+    command: ["server", "/data"]
+    environment:
+      MINIO_ROOT_USER: sphonic
+      MINIO_ROOT_PASSWORD: ${MINIO_ROOT_PASSWORD:?set MINIO_ROOT_PASSWORD}
+    volumes:
+      - objects:/data
+    healthcheck:
+      test: ["CMD", "mc", "ready", "local"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+    restart: unless-stopped
+
+  # Makes the bucket once (sphonic does not create buckets), then exits.
+  bucket:
+    image: minio/mc:latest
+    depends_on:
+      minio:
+        condition: service_healthy
+    environment:
+      MINIO_ROOT_PASSWORD: ${MINIO_ROOT_PASSWORD:?set MINIO_ROOT_PASSWORD}
+    entrypoint: ["/bin/sh", "-c", "mc alias set local http://minio:9000 sphonic \"$$MINIO_ROOT_PASSWORD\" && mc mb --ignore-existing local/sphonic"]
+
   api:
     <<: *sphonic
     build:
@@ -50,6 +84,8 @@ services:
     # are refused, which bounds the GPU worker's stop (stop_grace_period below).
     command: ["serve", "--bind", "0.0.0.0:8080", "--data", "/data", "--workers", "none",
               "--max-run-hours", "1"]
+    volumes:
+      - api-data:/data
     ports:
       - "8080:8080"
     # The image's HEALTHCHECK probes /healthz.
@@ -62,6 +98,8 @@ services:
     # Its API on 8081 serves the API node the probe streams of the runs it holds.
     command: ["worker", "--data", "/data", "--cpu", "2", "--on-shutdown", "cancel",
               "--bind", "0.0.0.0:8081", "--advertise", "http://cpu-worker:8081"]
+    volumes:
+      - cpu-data:/data
     # Cancel hands running runs back to the queue within seconds.
     stop_grace_period: 30s
     healthcheck:
@@ -78,6 +116,8 @@ services:
     # (past the grace period the run is killed and requeued once its lease runs out).
     command: ["worker", "--data", "/data", "--gpu", "--on-shutdown", "finish",
               "--bind", "0.0.0.0:8081", "--advertise", "http://gpu-worker:8081"]
+    volumes:
+      - gpu-data:/data
     stop_grace_period: 1h
     healthcheck:
       test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8081/healthz"]
@@ -92,5 +132,8 @@ services:
               capabilities: [gpu, compute, utility, graphics]
 
 volumes:
-  data:
+  api-data:
+  cpu-data:
+  gpu-data:
+  objects:
   pg:

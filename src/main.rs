@@ -144,10 +144,10 @@ pub(crate) enum Command {
     /// Print the JSON Schema of the scene format (api/scene.schema.json).
     Schema,
     /// Run the HTTP service (API in api/openapi.yaml) until SIGTERM or Ctrl-C.
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// Take runs from a shared PostgreSQL store and run them, with no HTTP API (scale-out:
     /// docs/operations.md), until SIGTERM or Ctrl-C.
-    Worker(WorkerArgs),
+    Worker(Box<WorkerArgs>),
 }
 
 /// Which workers `sphonic serve` runs in its own process.
@@ -169,9 +169,19 @@ pub(crate) struct WorkerArgs {
     #[arg(long, env = "SPHONIC_DATABASE", hide_env_values = true)]
     database: String,
     /// Directory of the run files (runs/), the same one the API nodes serve from (a shared
-    /// volume).
+    /// volume); with --store, where this worker spools the runs it records.
     #[arg(long, default_value = "sphonic-data")]
     data: PathBuf,
+    /// A bucket for the run files, shared by every node: s3://bucket/prefix, gs://…, az://…
+    /// Credentials, region and endpoint come from the environment (AWS_ACCESS_KEY_ID,
+    /// AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ENDPOINT_URL, AWS_ALLOW_HTTP;
+    /// GOOGLE_SERVICE_ACCOUNT; AZURE_STORAGE_ACCOUNT_NAME, …) [default: DATA/runs].
+    #[arg(long, env = "SPHONIC_STORE", value_name = "URL")]
+    store: Option<String>,
+    /// Bytes of each part of a run file's upload to --store while the run goes (bytes, or
+    /// with K, M, G): S3 and GCS refuse parts under 5M but the last.
+    #[arg(long, default_value = "8M", value_parser = byte_size)]
+    store_part_size: u64,
     /// Where this worker serves the API, from which API nodes relay the probe streams of the
     /// runs it holds. Port 0 picks a free port.
     #[arg(long, default_value = "0.0.0.0:8081")]
@@ -440,6 +450,16 @@ pub(crate) struct ServeArgs {
     /// with other API nodes and `sphonic worker` processes [default: DATA/sphonic.db].
     #[arg(long, env = "SPHONIC_DATABASE", hide_env_values = true)]
     database: Option<String>,
+    /// A bucket for the run files, shared by every node: s3://bucket/prefix, gs://…, az://…
+    /// Credentials, region and endpoint come from the environment (AWS_ACCESS_KEY_ID,
+    /// AWS_SECRET_ACCESS_KEY, AWS_REGION, AWS_ENDPOINT_URL, AWS_ALLOW_HTTP;
+    /// GOOGLE_SERVICE_ACCOUNT; AZURE_STORAGE_ACCOUNT_NAME, …) [default: DATA/runs].
+    #[arg(long, env = "SPHONIC_STORE", value_name = "URL")]
+    store: Option<String>,
+    /// Bytes of each part of a run file's upload to --store while the run goes (bytes, or
+    /// with K, M, G): S3 and GCS refuse parts under 5M but the last.
+    #[arg(long, default_value = "8M", value_parser = byte_size)]
+    store_part_size: u64,
     /// Which workers run in this process: `none` makes an API node only (with --database,
     /// `sphonic worker` processes take its runs).
     #[arg(long, value_enum, default_value = "all")]
@@ -696,8 +716,8 @@ fn main() -> ExitCode {
                 cli::bench::cmd_bench_sph(source, backend, steps, seconds, json)
             }
         },
-        Command::Serve(args) => cli::serve::cmd_serve(args),
-        Command::Worker(args) => cli::serve::cmd_worker(args),
+        Command::Serve(args) => cli::serve::cmd_serve(*args),
+        Command::Worker(args) => cli::serve::cmd_worker(*args),
         Command::Study { study } => cli::study::cmd_study(study),
         Command::Schema => {
             print!("{}", sphonic::scene::json_schema());

@@ -30,6 +30,8 @@ impl Server {
         let mut config = Config::new(dir);
         config.cpu_workers = 1;
         config.database = common::test_database(dir);
+        config.store = common::test_store(dir);
+        config.store_part_size = common::TEST_PART_SIZE;
         configure(&mut config);
         let token = config.token.clone();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -1480,15 +1482,15 @@ async fn ended_runs_delete_by_request_and_by_retention() {
     server
         .wait_for(&id, Duration::from_secs(60), finished)
         .await;
-    let file = dir.path().join("runs").join(format!("{id}.mcap"));
-    assert!(file.exists());
+    let files = common::test_files(dir.path());
+    assert!(files.exists(&id));
     let r = server
         .req(M::DELETE, &format!("/v1/runs/{id}"))
         .send()
         .await
         .unwrap();
     assert_eq!(r.status(), 204, "{}", r.text().await.unwrap());
-    assert!(!file.exists(), "the run file stayed");
+    assert!(files.meta(&id).unwrap().is_none(), "the run file stayed");
     for (method, path) in [
         (M::GET, format!("/v1/runs/{id}")),
         (M::GET, format!("/v1/runs/{id}/result.mcap")),
@@ -1526,9 +1528,7 @@ async fn ended_runs_delete_by_request_and_by_retention() {
     server
         .wait_for(&kept, Duration::from_secs(60), finished)
         .await;
-    let size = std::fs::metadata(dir.path().join("runs").join(format!("{kept}.mcap")))
-        .unwrap()
-        .len();
+    let size = files.meta(&kept).unwrap().unwrap().len;
     server.stop().await;
     // Over the disk limit the earliest ended run goes, the latest stays.
     let server = Server::start(dir.path(), |c| {
@@ -1592,10 +1592,9 @@ async fn ended_runs_delete_by_request_and_by_retention() {
     }
     // The sweep deletes the record first (no reader finds a record without its file), then
     // the file: a GET can see 404 a moment before the file is gone.
-    let runs = dir.path().join("runs");
     let t0 = Instant::now();
     loop {
-        let left = std::fs::read_dir(&runs).unwrap().count();
+        let left = files.sizes().unwrap().len();
         if left == 0 {
             break;
         }

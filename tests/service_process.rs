@@ -58,8 +58,9 @@ fn start_logging(data: &std::path::Path, level: &str, log: Stdio) -> Proc {
 
 /// `--database` and a one-second lease where the test runs on PostgreSQL (a dead
 /// process's runs are requeued once its lease runs out, not at the next start).
+/// With SPHONIC_TEST_STORE, `--store` too (a prefix of the test bucket per data folder).
 fn database_args(data: &std::path::Path) -> Vec<String> {
-    match common::test_database(data) {
+    let mut args = match common::test_database(data) {
         Some(url) => vec![
             "--database".into(),
             url,
@@ -67,7 +68,16 @@ fn database_args(data: &std::path::Path) -> Vec<String> {
             LEASE_S.to_string(),
         ],
         None => Vec::new(),
+    };
+    if let Some(store) = common::test_store(data) {
+        args.extend([
+            "--store".into(),
+            store,
+            "--store-part-size".into(),
+            common::TEST_PART_SIZE.to_string(),
+        ]);
     }
+    args
 }
 
 const LEASE_S: f64 = 1.0;
@@ -320,6 +330,7 @@ fn scale_out_flags_that_cannot_work_are_refused_by_name() {
             .arg("--data")
             .arg(dir.path())
             .env_remove("SPHONIC_DATABASE")
+            .env_remove("SPHONIC_STORE")
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -359,6 +370,28 @@ fn scale_out_flags_that_cannot_work_are_refused_by_name() {
         err.contains("PostgreSQL URL") && !err.contains("hunter2"),
         "{err}"
     );
+    // Not a bucket's URL: refused by name.
+    for store in ["ftp://files/x", "not a url", "file:///tmp/x"] {
+        let (code, err) = run(&["serve", "--bind", "127.0.0.1:0", "--store", store]);
+        assert_eq!(code, Some(4));
+        assert!(err.contains("--store") && err.contains("s3://"), "{err}");
+    }
+    // A bucket that is not there (on the test S3 server, where there is one): refused at
+    // start, not at the first run.
+    if sphonic::service::files::test_store().is_some() {
+        let (code, err) = run(&[
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--store",
+            "s3://no-such-bucket-for-sphonic/x",
+        ]);
+        assert_eq!(code, Some(4));
+        assert!(
+            err.contains("--store") && err.contains("cannot list the bucket"),
+            "{err}"
+        );
+    }
     // PostgreSQL that is not there: a clear connect error within the 5 s timeout.
     let t0 = Instant::now();
     let (code, err) = run(&[

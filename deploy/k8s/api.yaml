@@ -59,9 +59,10 @@ spec:
             - name: data
               mountPath: /data
       volumes:
+        # Scratch: the run files are in the bucket (SPHONIC_STORE); an API pod only checks
+        # that it can write here (/readyz).
         - name: data
-          persistentVolumeClaim:
-            claimName: sphonic-data
+          emptyDir: {}
 ---
 apiVersion: v1
 kind: Service

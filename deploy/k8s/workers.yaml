@@ -78,9 +78,10 @@ spec:
             - name: data
               mountPath: /data
       volumes:
+        # Scratch: a worker spools the run it records here while it goes up to the bucket
+        # (a restarted container repairs and uploads what a crash left in it).
         - name: data
-          persistentVolumeClaim:
-            claimName: sphonic-data
+          emptyDir: {}
 ---
 # CPU workers: lumped and FDTD runs. They stop with `--on-shutdown cancel`: a drained pod
 # hands its runs back to the queue (interrupted, retried once by another worker) within
@@ -148,9 +149,10 @@ spec:
             - name: data
               mountPath: /data
       volumes:
+        # Scratch: a worker spools the run it records here while it goes up to the bucket
+        # (a restarted container repairs and uploads what a crash left in it).
         - name: data
-          persistentVolumeClaim:
-            claimName: sphonic-data
+          emptyDir: {}
 ---
 # A voluntary disruption (node drain, cluster upgrade) takes one worker of each kind at a
 # time, and each gets its grace period to finish (GPU) or hand back (CPU) its runs.

@@ -12,6 +12,8 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
         config.cpu_workers = n.max(1);
     }
     config.database = args.database.filter(|d| !d.is_empty());
+    config.store = args.store.filter(|d| !d.is_empty());
+    config.store_part_size = args.store_part_size;
     config.lease = std::time::Duration::from_secs_f64(args.lease);
     match args.workers {
         ServeWorkers::All => {}
@@ -115,8 +117,9 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
             config.foxglove = Some(std::sync::Arc::new(live));
         }
         println!(
-            "sphonic serve: listening on http://{addr} (data in {})",
-            args.data.display()
+            "sphonic serve: listening on http://{addr} (data in {}, run files in {})",
+            args.data.display(),
+            files_at(&config, &args.data)
         );
         use std::io::Write;
         let _ = std::io::stdout().flush();
@@ -162,6 +165,8 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
     }
     let mut config = Config::new(&args.data);
     config.database = Some(args.database);
+    config.store = args.store.filter(|d| !d.is_empty());
+    config.store_part_size = args.store_part_size;
     config.gpu_worker = args.gpu;
     config.cpu_workers = cpu;
     config.lease = std::time::Duration::from_secs_f64(args.lease);
@@ -197,7 +202,7 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
         println!(
             "sphonic worker {}: taking {taking} (run files in {}); streams at {advertise}",
             config.node,
-            args.data.join("runs").display()
+            files_at(&config, &args.data)
         );
         use std::io::Write;
         let _ = std::io::stdout().flush();
@@ -205,6 +210,28 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
         serve(listener, config, shutdown_signal()).await
     });
     exit_code(result)
+}
+
+/// Where the run files go, for the start-up line; warns of parts a bucket will refuse.
+fn files_at(config: &sphonic::service::Config, data: &std::path::Path) -> String {
+    match &config.store {
+        Some(url) => {
+            use sphonic::service::files::MIN_PART_SIZE;
+            if config.store_part_size < MIN_PART_SIZE {
+                eprintln!(
+                    "warning: --store-part-size {} is under 5M: S3 and GCS refuse such parts \
+                     (MinIO and test servers may take them)",
+                    config.store_part_size
+                );
+            }
+            format!(
+                "{}, spooled in {}",
+                sphonic::service::store::redact_url(url),
+                data.join("runs").display()
+            )
+        }
+        None => data.join("runs").display().to_string(),
+    }
 }
 
 /// `--advertise`, or `http://<address>:<port>` of where this process listens (the host's

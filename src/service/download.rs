@@ -4,16 +4,14 @@
 
 use super::Shared;
 use super::error::ApiError;
+use super::files::FileMeta;
 use super::query::{find_run, query_pairs};
 use axum::body::Body;
 use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use std::io::SeekFrom;
 use std::ops::Range;
 use std::sync::Arc;
-use tokio::io::{AsyncReadExt, AsyncSeekExt};
-use tokio_util::io::ReaderStream;
 
 /// What a `Range` header asks of a file of `len` bytes.
 #[derive(Debug, PartialEq, Eq)]
@@ -64,7 +62,7 @@ fn ended_run_file(
     shared: &Shared,
     id: &str,
     what: impl Fn(&super::store::RunRow) -> String,
-) -> Result<(super::store::RunRow, std::path::PathBuf), ApiError> {
+) -> Result<(super::store::RunRow, FileMeta), ApiError> {
     let row = find_run(shared, id)?;
     if !row.state.is_final() {
         return Err(ApiError::conflict(
@@ -72,15 +70,14 @@ fn ended_run_file(
             format!("run {} is {}; {}", row.id, row.state.as_str(), what(&row)),
         ));
     }
-    let path = super::worker::run_file(shared, &row.id);
-    if !path.exists() {
-        return Err(ApiError::not_found(format!(
+    match shared.files.meta(&row.id).map_err(ApiError::internal)? {
+        Some(meta) => Ok((row, meta)),
+        None => Err(ApiError::not_found(format!(
             "run {} ended {} before recording anything",
             row.id,
             row.state.as_str()
-        )));
+        ))),
     }
-    Ok((row, path))
 }
 
 pub async fn result_mcap(
@@ -90,27 +87,14 @@ pub async fn result_mcap(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     query_pairs(raw.as_deref(), &[])?;
-    let (row, path) = ended_run_file(&shared, &id, |row| {
+    let (row, meta) = ended_run_file(&shared, &id, |row| {
         format!(
             "its file is complete when the run ends (stream /v1/runs/{}/probes meanwhile)",
             row.id
         )
     })?;
-    let mut file = tokio::fs::File::open(&path).await.map_err(|_| {
-        ApiError::not_found(format!(
-            "run {} ended {} before recording anything",
-            row.id,
-            row.state.as_str()
-        ))
-    })?;
-    let meta = file.metadata().await.map_err(ApiError::internal)?;
-    let len = meta.len();
-    let mtime = meta
-        .modified()
-        .ok()
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map_or(0, |d| d.as_nanos());
-    let etag = format!("\"{}-{len:x}-{mtime:x}\"", row.id);
+    let len = meta.len;
+    let etag = format!("\"{}-{}\"", row.id, meta.version);
     let header_str = |name: header::HeaderName| headers.get(name).and_then(|v| v.to_str().ok());
     if header_str(header::IF_NONE_MATCH)
         .is_some_and(|v| v == "*" || v.split(',').any(|t| t.trim() == etag))
@@ -138,10 +122,13 @@ pub async fn result_mcap(
             .with_header(header::CONTENT_RANGE, format!("bytes */{len}")));
         }
     };
-    file.seek(SeekFrom::Start(span.start))
-        .await
-        .map_err(ApiError::internal)?;
-    let body = Body::from_stream(ReaderStream::new(file.take(span.end - span.start)));
+    let body = Body::from_stream(
+        shared
+            .files
+            .open_range(&row.id, span.clone())
+            .await
+            .map_err(ApiError::internal)?,
+    );
     let mut response = (status, body).into_response();
     let h = response.headers_mut();
     let set = |h: &mut HeaderMap, name: header::HeaderName, v: String| {
@@ -191,13 +178,20 @@ pub async fn probe_wav(
             ));
         }
     };
-    let (row, path) = ended_run_file(&shared, &id, |_| {
+    let (row, _) = ended_run_file(&shared, &id, |_| {
         "its probes are complete when the run ends".into()
     })?;
-    let file = tokio::task::spawn_blocking(move || crate::analysis::report::RunFile::read(&path))
-        .await
-        .map_err(ApiError::internal)?
-        .map_err(ApiError::internal)?;
+    let (reader, run) = (shared.clone(), row.id.clone());
+    let file = tokio::task::spawn_blocking(move || {
+        let bytes = reader
+            .files
+            .read(&run)?
+            .ok_or_else(|| format!("run {run}'s file is gone"))?;
+        crate::analysis::report::RunFile::from_bytes(&bytes)
+    })
+    .await
+    .map_err(ApiError::internal)?
+    .map_err(ApiError::internal)?;
     let Some(series) = file.probes.get(&probe) else {
         let names: Vec<&str> = file.probes.keys().map(String::as_str).collect();
         return Err(ApiError::not_found(format!(

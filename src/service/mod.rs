@@ -10,6 +10,7 @@
 pub mod bench;
 pub mod download;
 pub mod error;
+pub mod files;
 pub mod http;
 pub mod query;
 pub mod queue_bench;
@@ -147,6 +148,13 @@ pub struct Config {
     /// A PostgreSQL URL: the run store that API nodes and workers share
     /// (`--database`); `None`: the data folder's SQLite file, owned by this process.
     pub database: Option<String>,
+    /// A bucket for the run files that every node shares (`--store s3://bucket/prefix`,
+    /// `gs://…`, `az://…`); `None`: the data folder's `runs/`. With a bucket, `runs/` is
+    /// where this process's workers spool the runs they record.
+    pub store: Option<String>,
+    /// Bytes of each part of a run file's upload to the bucket (all but the last part:
+    /// S3 and GCS refuse less than 5 MiB).
+    pub store_part_size: u64,
     /// This process's name in the store's leases (`{host}-{pid}` by default).
     pub node: String,
     /// Run a GPU worker (SPH queue) in this process.
@@ -186,7 +194,8 @@ pub struct Config {
     pub open_metrics: bool,
     /// Retention: ended runs (record and file) are deleted this long after they ended.
     pub keep: Option<Duration>,
-    /// Retention: the oldest ended runs are deleted while the run files hold more bytes.
+    /// Retention: the oldest ended runs are deleted while the run files (in the bucket,
+    /// with `store`) hold more bytes.
     pub max_disk: Option<u64>,
     /// How often retention sweeps (and once at start-up).
     pub retention_interval: Duration,
@@ -208,6 +217,8 @@ impl Config {
         Config {
             data_dir: data_dir.into(),
             database: None,
+            store: None,
+            store_part_size: 8 << 20,
             node: node_name(),
             gpu_worker: true,
             lease: Duration::from_secs(30),
@@ -256,6 +267,9 @@ pub fn host_name() -> String {
 pub struct Shared {
     pub config: Config,
     pub store: Store,
+    /// Where run files live (the data folder's `runs/` or a bucket).
+    pub files: Box<dyn files::RunFiles>,
+    /// Where this process's workers record (the run files themselves without a bucket).
     pub runs_dir: PathBuf,
     pub board: JobBoard,
     /// Runs a worker is executing, by id.
@@ -306,11 +320,8 @@ impl Shared {
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .retain(|(k, _)| k != id);
-        match std::fs::remove_file(worker::run_file(self, id)) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                tracing::warn!(run = %id, error = %e, "deleted run's file not removed")
-            }
-            _ => {}
+        if let Err(e) = self.files.delete(id) {
+            tracing::warn!(run = %id, error = %e, "deleted run's file not removed")
         }
         Ok(true)
     }
@@ -336,18 +347,13 @@ impl Shared {
             }
         }
         if let Some(max) = self.config.max_disk {
-            let size =
-                |id: &str| std::fs::metadata(worker::run_file(self, id)).map_or(0, |m| m.len());
-            let mut total: u64 = std::fs::read_dir(&self.runs_dir)?
-                .filter_map(|e| e.ok()?.metadata().ok())
-                .filter(|m| m.is_file())
-                .map(|m| m.len())
-                .sum();
+            let sizes = self.files.sizes().map_err(|e| anyhow::anyhow!(e))?;
+            let mut total: u64 = sizes.values().sum();
             for id in left {
                 if total <= max {
                     break;
                 }
-                let bytes = size(&id);
+                let bytes = sizes.get(&id).copied().unwrap_or(0);
                 if self.delete_run(&id)? {
                     total = total.saturating_sub(bytes);
                     deleted.push(id);
@@ -415,17 +421,13 @@ fn interrupted_run_metadata(row: &store::RunRow) -> std::collections::BTreeMap<S
 /// Rewrites the files of interrupted runs up to their last complete chunk, with summary
 /// and footer, so that standard MCAP readers take them (their writer died in an open
 /// chunk).
-fn repair_files(store: &Store, runs_dir: &std::path::Path, ids: &[String]) {
+fn repair_files(store: &Store, files: &dyn files::RunFiles, ids: &[String]) {
     for id in ids {
-        let path = runs_dir.join(format!("{id}.mcap"));
-        if !path.exists() {
-            continue;
-        }
         let run = match store.get(id) {
             Ok(Some(row)) => interrupted_run_metadata(&row),
             _ => Default::default(),
         };
-        match crate::sink::repair::repair(&path, &run) {
+        match files.repair(id, &run) {
             Ok(Some(kept)) => tracing::info!(
                 run = %id,
                 messages = kept.messages,
@@ -455,7 +457,7 @@ fn reaper(shared: Arc<Shared>) {
         match shared.store.reap_expired(LEASE_EXPIRED) {
             Ok(ids) if !ids.is_empty() => {
                 tracing::warn!(runs = ?ids, "runs whose lease ran out are marked interrupted");
-                repair_files(&shared.store, &shared.runs_dir, &ids);
+                repair_files(&shared.store, &*shared.files, &ids);
                 shared.board.notify();
             }
             Ok(_) => {}
@@ -516,6 +518,8 @@ impl Service {
                     config.data_dir.join("sphonic.db").display()
                 ),
             })?;
+        let files = files::open(config.store.as_deref(), &runs_dir, config.store_part_size)
+            .map_err(|e| anyhow::anyhow!(e))?;
         let recovered = store.recover(INTERRUPTED)?;
         if !recovered.is_empty() {
             tracing::warn!(
@@ -523,11 +527,12 @@ impl Service {
                 "runs left running by an earlier process are marked interrupted"
             );
         }
-        repair_files(&store, &runs_dir, &recovered);
+        repair_files(&store, &*files, &recovered);
         let cpu_workers = config.cpu_workers;
         let shared = Arc::new(Shared {
             config,
             store,
+            files,
             runs_dir,
             board: JobBoard::default(),
             active: Mutex::new(HashMap::new()),

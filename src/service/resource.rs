@@ -50,7 +50,7 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         "self": base,
         "probes": format!("{base}/probes"),
     });
-    if row.state.is_final() && super::worker::run_file(shared, &row.id).exists() {
+    if row.state.is_final() && shared.files.exists(&row.id) {
         links["result"] = json!(format!("{base}/result.mcap"));
     }
     if !row.state.is_final() {

@@ -12,7 +12,6 @@ use crate::sink::live::{LiveLog, LiveSink};
 use crate::sink::mcap::McapRecorder;
 use clap::ValueEnum;
 use std::panic::AssertUnwindSafe;
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -77,11 +76,6 @@ impl ActiveRun {
         r.get_or_insert(reason);
         self.cancel.store(true, Ordering::Relaxed);
     }
-}
-
-/// Path of a run's MCAP file.
-pub fn run_file(shared: &Shared, id: &str) -> PathBuf {
-    shared.runs_dir.join(format!("{id}.mcap"))
 }
 
 /// The worker thread body: claim, run, record, until the service stops.
@@ -279,17 +273,28 @@ fn drive(
     scene: &Scene,
     solver: &mut dyn sim::Simulation,
 ) -> (RunState, Finish) {
-    let path = run_file(shared, &row.id);
+    let path = shared.files.spool(&row.id);
     let live_view = shared
         .config
         .foxglove
         .as_ref()
         .map(|f| f.channels(&row.id, None));
+    let closed = Arc::new(std::sync::atomic::AtomicU64::new(0));
     let mut recorder = match McapRecorder::create(&path) {
-        Ok(r) => r.with_live(live_view),
+        Ok(r) => r.with_closed(closed.clone()).with_live(live_view),
         Err(e) => {
             let finish = Finish {
                 error: Some(e),
+                ..Finish::default()
+            };
+            return (RunState::Failed, finish);
+        }
+    };
+    let upload = match shared.files.begin(&row.id, closed) {
+        Ok(u) => u,
+        Err(e) => {
+            let finish = Finish {
+                error: Some(format!("cannot store the run file: {e}")),
                 ..Finish::default()
             };
             return (RunState::Failed, finish);
@@ -307,8 +312,27 @@ fn drive(
     };
     let mut sinks: Vec<&mut dyn Sink> = vec![&mut recorder, &mut live, &mut job];
     let summary = crate::run::run(scene, solver, &mut sinks, &options);
+    drop(sinks);
+    drop(recorder);
     let reason = *active.reason.lock().unwrap_or_else(|p| p.into_inner());
-    ending(&summary, reason, active)
+    let (mut state, mut finish) = ending(&summary, reason, active);
+    if reason == Some(StopReason::LeaseLost) {
+        upload.abandon();
+    } else if let Err(e) = upload.finish() {
+        // Any node that finds the run ended must find its file: a run whose file did not
+        // reach the store failed, whatever its solver did.
+        let what = format!(
+            "the run {} but its file did not reach {}: {e}",
+            state.as_str(),
+            shared.files.describe()
+        );
+        finish.error = Some(match finish.error.take() {
+            Some(first) => format!("{first}; {what}"),
+            None => what,
+        });
+        state = RunState::Failed;
+    }
+    (state, finish)
 }
 
 fn ending(

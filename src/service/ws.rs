@@ -201,11 +201,14 @@ async fn wait_for_log(
             .get(id)?
             .ok_or_else(|| ApiError::not_found(id))?;
         if row.state.is_final() {
-            let path = super::worker::run_file(shared, id);
             let names = probe_names(&row)?;
-            let log = tokio::task::spawn_blocking(move || replay_log(&path, names))
-                .await
-                .map_err(ApiError::internal)?;
+            let (reader, run) = (shared.clone(), id.to_string());
+            let log = tokio::task::spawn_blocking(move || {
+                let bytes = reader.files.read(&run).ok().flatten()?;
+                replay_log(&bytes, names)
+            })
+            .await
+            .map_err(ApiError::internal)?;
             return Ok(log.map(Arc::new));
         }
         tokio::select! {
@@ -216,15 +219,14 @@ async fn wait_for_log(
 }
 
 /// A finished run's probe frames, read back from its (possibly truncated) run file.
-pub fn replay_log(path: &std::path::Path, names: Vec<String>) -> Option<LiveLog> {
-    let buf = std::fs::read(path).ok()?;
+pub fn replay_log(buf: &[u8], names: Vec<String>) -> Option<LiveLog> {
     let complete = buf.len() >= 16 && buf[buf.len() - 8..] == *mcap::MAGIC;
     let mut options = Options::ValidateChunkCrcs.into();
     if !complete {
         options |= Options::IgnoreEndMagic;
     }
     let mut per_probe: Vec<Vec<(f64, Arc<str>)>> = vec![Vec::new(); names.len()];
-    for message in MessageStream::new_with_options(&buf, options).ok()? {
+    for message in MessageStream::new_with_options(buf, options).ok()? {
         let Ok(m) = message else { break };
         let Some(name) = m.channel.topic.strip_prefix("/probes/") else {
             continue;

@@ -27,6 +27,8 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// Longest wall time a chunk stays open.
@@ -322,6 +324,9 @@ pub struct McapFile {
     channels: Vec<Channel>,
     last_flush: Instant,
     warnings: Vec<String>,
+    /// Bytes at the file's start that are final (every closed chunk), for an uploader
+    /// that copies the file while it grows (`McapRecorder::with_closed`).
+    closed: Option<Arc<AtomicU64>>,
 }
 
 /// Records a run into an MCAP file.
@@ -349,15 +354,32 @@ impl McapRecorder {
             channels: Vec::new(),
             last_flush: Instant::now(),
             warnings: Vec::new(),
+            closed: None,
         }))
     }
 
     pub fn path(&self) -> &Path {
         &self.writer.path
     }
+
+    /// Publishes, after each closed chunk and at the end, how many bytes at the file's
+    /// start will not change again: the writer seeks back only inside the open chunk.
+    pub fn with_closed(mut self, closed: Arc<AtomicU64>) -> Self {
+        self.writer.closed = Some(closed);
+        self
+    }
 }
 
 impl McapFile {
+    /// After a flush every byte in the file is final (the next chunk starts later).
+    fn publish_closed(&self) {
+        if let Some(closed) = &self.closed
+            && let Ok(meta) = std::fs::metadata(&self.path)
+        {
+            closed.store(meta.len(), Ordering::Release);
+        }
+    }
+
     fn writer(&mut self) -> Result<&mut Writer<BufWriter<File>>, String> {
         self.writer
             .as_mut()
@@ -419,6 +441,7 @@ impl TopicWriter for McapFile {
         if self.last_flush.elapsed() >= FLUSH_INTERVAL {
             writer.flush().map_err(|e| mcap_err("flush", e))?;
             self.last_flush = Instant::now();
+            self.publish_closed();
         }
         Ok(())
     }
@@ -470,6 +493,8 @@ impl TopicWriter for McapFile {
         writer.finish().map_err(|e| mcap_err("finish", e))?;
         let mut inner = writer.into_inner();
         std::io::Write::flush(&mut inner).map_err(|e| mcap_err("flush", e))?;
+        drop(inner);
+        self.publish_closed();
         Ok(())
     }
 }

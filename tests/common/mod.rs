@@ -205,3 +205,47 @@ pub fn test_database(key: &std::path::Path) -> Option<String> {
     });
     Some(entry.clone())
 }
+
+/// The bucket prefix a test's run files go to: with SPHONIC_TEST_STORE set (CI starts an
+/// S3 server with scripts/s3-up), each `key` (a test's data folder) gets a prefix of its
+/// own there, the same one again when that test restarts its server. `None`: the data
+/// folder's `runs/`. SPHONIC_REQUIRE_STORE=1 makes a missing server a failure.
+#[allow(dead_code)]
+pub fn test_store(key: &std::path::Path) -> Option<String> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static PREFIXES: OnceLock<Mutex<HashMap<PathBuf, String>>> = OnceLock::new();
+    let url = sphonic::service::files::test_store()?;
+    let mut prefixes = PREFIXES
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|p| p.into_inner());
+    let n = prefixes.len();
+    let entry = prefixes.entry(key.to_path_buf()).or_insert_with(|| {
+        format!(
+            "{}/t{}-{n}-{}",
+            url.trim_end_matches('/'),
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_millis())
+        )
+    });
+    Some(entry.clone())
+}
+
+/// Parts of 64 KiB where the tests use a bucket, so that their runs go up in several parts
+/// (scripts/s3-up's server takes them; S3's minimum is 5 MiB).
+#[allow(dead_code)]
+pub const TEST_PART_SIZE: u64 = 64 << 10;
+
+/// The run files a test's server (data folder `key`) writes, opened as it opens them.
+#[allow(dead_code)]
+pub fn test_files(key: &std::path::Path) -> Box<dyn sphonic::service::files::RunFiles> {
+    sphonic::service::files::open(
+        test_store(key).as_deref(),
+        &key.join("runs"),
+        TEST_PART_SIZE,
+    )
+    .unwrap()
+}

@@ -112,6 +112,9 @@ def main():
                     check(probes == {"/readyz", "/healthz"}, f"{where}: probes on /readyz and /healthz")
     for kind in ["Deployment", "Service", "ConfigMap", "Secret", "PodDisruptionBudget"]:
         check(kind in kinds, f"deploy/k8s has a {kind}")
+    config = next((d for _, d in docs if d["kind"] == "ConfigMap"), {}).get("data", {})
+    check(config.get("SPHONIC_STORE", "").startswith(("s3://", "gs://", "az://")),
+          f"deploy/k8s: the run files go to a bucket (SPHONIC_STORE={config.get('SPHONIC_STORE')})")
 
     # Compose.
     compose = "deploy/compose.yaml"
@@ -128,12 +131,16 @@ def main():
         check(r.returncode == 0, f"{compose} matches the Compose specification's schema (no docker compose here)")
     doc = yaml.safe_load(open(compose))
     services = doc["services"]
-    for name in ["api", "postgres", "cpu-worker", "gpu-worker"]:
+    for name in ["api", "postgres", "minio", "cpu-worker", "gpu-worker"]:
         check(name in services, f"{compose} has the {name} service")
+    store = (services.get("api", {}).get("environment") or {}).get("SPHONIC_STORE", "")
+    endpoint = (services.get("api", {}).get("environment") or {}).get("AWS_ENDPOINT_URL", "")
+    check(store.startswith("s3://") and "//minio:" in endpoint,
+          f"{compose}: the run files go to the S3-compatible service ({store} at {endpoint})")
     api_cmd = services.get("api", {}).get("command", [])
     for name, svc in services.items():
         cmd = svc.get("command")
-        if not cmd or svc.get("image", "").startswith("postgres"):
+        if not cmd or not svc.get("image", "").startswith("sphonic"):
             continue
         accepted(binary, cmd, f"{compose} {name}")
         if cmd[0] == "worker":

@@ -8,14 +8,22 @@ What it does (issue 21's "must show"):
   - submits 30 mixed runs to A (lumped, FDTD and SPH scenes; one longer SPH run, L, of
     0.2 s simulated: several seconds of solver time);
   - a WebSocket client on B follows L from frame 0, and, when L ends interrupted, its retry;
-  - once L has run a while, kill -9 the worker holding it, then kill -9 A;
+  - once L has run a while (1 s; 2.5 s with a bucket), kill -9 the worker holding it, then
+    kill -9 A;
   - waits on B until every run has ended, then checks: every run succeeded, or was
     interrupted and its retry succeeded; every succeeded run's file downloads from B and
     opens in Python's mcap reader with all its probe messages; the client got every frame
     of L's retry, in order, none missing, as many as the retry's file holds.
 Prints the counts. Exit 1 on a failed check.
 
+With --store s3://bucket/prefix (or SPHONIC_TEST_STORE; the AWS_* variables reach the
+server, as scripts/s3-up sets them) the run files go to a bucket and every process has a data
+folder of its own (nothing is shared but the database and the bucket). Then it also checks
+that the killed run L's file, uploaded in parts while L ran and completed and repaired by
+another node, downloads from B and opens in Python's mcap reader.
+
 Usage: tests/scale/scale.py --sphonic target/release/sphonic --database postgres://...
+       [--store s3://bucket/prefix]
 The database's `scale` schema is dropped and made afresh (psql from Debian's PostgreSQL).
 """
 import argparse
@@ -31,6 +39,7 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.error
 import urllib.request
 
 from mcap.reader import make_reader
@@ -136,22 +145,33 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sphonic", default=os.path.join(ROOT, "target/release/sphonic"))
     ap.add_argument("--database", default=os.environ.get("SPHONIC_TEST_DATABASE"))
+    ap.add_argument("--store", default=os.environ.get("SPHONIC_TEST_STORE"))
     args = ap.parse_args()
     if not args.database:
         raise SystemExit("give --database postgres://... (or SPHONIC_TEST_DATABASE)")
     url = fresh_schema(args.database)
     data = tempfile.mkdtemp(prefix="sphonic-scale-")
     bin_ = os.path.abspath(args.sphonic)
-    common = ["--database", url, "--data", data, "--lease", "1", "--bind", "127.0.0.1:0"]
+    common_args = ["--database", url, "--lease", "1", "--bind", "127.0.0.1:0"]
+    if args.store:
+        # Parts of 64 KiB (scripts/s3-up's server takes them), so L goes up in several.
+        prefix = f"{args.store.rstrip('/')}/scale-{int(time.time() * 1000)}"
+        common_args += ["--store", prefix, "--store-part-size", "64K"]
+        print(f"     run files in {prefix}; each process has its own data folder")
+
+    def common(name):
+        folder = os.path.join(data, name) if args.store else data
+        os.makedirs(folder, exist_ok=True)
+        return [*common_args, "--data", folder]
     procs = []
     t_start = time.time()
     try:
-        a = Proc("api-a", [bin_, "serve", "--workers", "none", *common], data)
-        b = Proc("api-b", [bin_, "serve", "--workers", "none", *common], data)
+        a = Proc("api-a", [bin_, "serve", "--workers", "none", *common("api-a")], data)
+        b = Proc("api-b", [bin_, "serve", "--workers", "none", *common("api-b")], data)
         workers = {
-            "w1": Proc("w1", [bin_, "worker", "--gpu", "--cpu", "1", *common], data),
-            "w2": Proc("w2", [bin_, "worker", "--gpu", "--cpu", "1", *common], data),
-            "w3": Proc("w3", [bin_, "worker", "--cpu", "2", *common], data),
+            "w1": Proc("w1", [bin_, "worker", "--gpu", "--cpu", "1", *common("w1")], data),
+            "w2": Proc("w2", [bin_, "worker", "--gpu", "--cpu", "1", *common("w2")], data),
+            "w3": Proc("w3", [bin_, "worker", "--cpu", "2", *common("w3")], data),
         }
         procs = [a, b, *workers.values()]
         scenes = {name: open(os.path.join(ROOT, "scenes", name + ".toml")).read() for name in MIX}
@@ -173,7 +193,9 @@ def main():
         while time.time() < deadline:
             r = http(b.url, f"/v1/runs/{long_id}")
             if r["state"] == "running" and r["started_at"]:
-                time.sleep(1.0)
+                # With a bucket, long enough for closed chunks to have gone up in parts (the
+                # recorder closes one every second).
+                time.sleep(2.5 if args.store else 1.0)
                 who = holder(url, long_id)
                 if not who:
                     print(f"     L ended before the kill: {http(b.url, f'/v1/runs/{long_id}')['state']}")
@@ -227,6 +249,23 @@ def main():
         check(files == direct + retried, f"{files} run files downloaded from B and read by mcap "
                                           f"({messages} messages)")
 
+        # L itself: interrupted by the kill; with a bucket, its parts were completed and the
+        # file repaired by a node that found L's lease expired.
+        if args.store and runs[long_id]["state"] == "interrupted":
+            n, outcome, size = 0, None, 0
+            try:
+                blob = http(b.url, f"/v1/runs/{long_id}/result.mcap")
+                size = len(blob)
+                reader = make_reader(io.BytesIO(blob))
+                n = sum(1 for _ in reader.iter_messages())
+                outcome = next((m.metadata.get("outcome") for m in reader.iter_metadata()
+                                if m.name == "run"), None)
+            except urllib.error.HTTPError as e:
+                print(f"     L's file: {e.code} {e.read().decode(errors='replace')}")
+            check(n > 0 and outcome == "interrupted",
+                  f"the killed run L's file ({size} B, parts uploaded while it ran) downloads "
+                  f"from B repaired: {n} messages, outcome {outcome}")
+
         # The client on B: every frame of L's retry, in order.
         client.join(120)
         final = got.get("final")
@@ -269,7 +308,10 @@ def main():
             for p in procs:
                 print(f"--- {p.name}.log (tail)")
                 print("".join(open(os.path.join(data, f"{p.name}.log")).readlines()[-15:]))
-        shutil.rmtree(data, ignore_errors=True)
+        if os.environ.get("SCALE_KEEP"):
+            print(f"     data kept in {data}")
+        else:
+            shutil.rmtree(data, ignore_errors=True)
     if failures:
         print(f"\n{len(failures)} scale check(s) failed")
         sys.exit(1)
