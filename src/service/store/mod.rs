@@ -16,6 +16,7 @@
 
 pub mod postgres;
 pub mod sqlite;
+pub mod tls;
 
 use crate::scene::{Format, Scene, SceneError};
 use serde::Serialize;

@@ -16,7 +16,7 @@ use super::{
     StoreResult,
 };
 use crate::service::time;
-use ::postgres::{Client, GenericClient, NoTls, Row};
+use ::postgres::{Client, GenericClient, Row};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -97,6 +97,19 @@ type Job = Box<dyn FnOnce(&mut Client) -> StoreResult<()> + Send>;
 /// A statement for a connection thread, and where to say that it failed.
 type Queued = (Job, mpsc::Sender<StoreError>);
 
+/// Where and how to connect: the client's settings and its TLS (`super::tls`).
+#[derive(Clone)]
+struct Server {
+    config: ::postgres::Config,
+    tls: tokio_postgres_rustls::MakeRustlsConnect,
+}
+
+impl Server {
+    fn connect(&self) -> Result<Client, ::postgres::Error> {
+        self.config.connect(self.tls.clone())
+    }
+}
+
 /// Connections on threads of their own, each taking the next statement from one channel.
 struct Pool {
     jobs: Mutex<Option<mpsc::Sender<Queued>>>,
@@ -104,7 +117,7 @@ struct Pool {
 
 impl Pool {
     /// `shown`: the server's URL without its password, for errors.
-    fn start(config: ::postgres::Config, shown: String) -> Pool {
+    fn start(config: Server, shown: String) -> Pool {
         let (tx, rx) = mpsc::channel::<Queued>();
         let rx = Arc::new(Mutex::new(rx));
         for i in 0..POOL_SIZE {
@@ -122,12 +135,19 @@ impl Pool {
                         // again for the next statement.
                         if client.as_ref().is_none_or(|c| c.is_closed()) {
                             client = None;
-                            match config.connect(NoTls) {
+                            match config.connect() {
                                 Ok(c) => client = Some(c),
                                 Err(e) => {
                                     let e = StoreError::from(e);
+                                    let hint = if e.0.contains("certificate") {
+                                        " (sslrootcert=FILE names the CA that signed the \
+                                         server's certificate; sslmode=require encrypts \
+                                         without checking it)"
+                                    } else {
+                                        ""
+                                    };
                                     let _ = failed.send(StoreError(format!(
-                                        "cannot connect to {shown}: {e}"
+                                        "cannot connect to {shown}: {e}{hint}"
                                     )));
                                     continue;
                                 }
@@ -188,14 +208,16 @@ impl Drop for Pool {
 /// The PostgreSQL run store.
 pub struct PgStore {
     pool: Pool,
-    config: ::postgres::Config,
+    config: Server,
     shown: String,
 }
 
 impl PgStore {
     /// Connects (5 s timeout), brings the schema to the last version and opens the pool.
     pub fn connect(url: &str) -> StoreResult<PgStore> {
-        let mut config: ::postgres::Config = url.parse().map_err(|e| {
+        let tls = super::tls::parse(url)
+            .map_err(|e| StoreError(format!("--database {}: {e}", super::redact_url(url))))?;
+        let mut config: ::postgres::Config = tls.url.parse().map_err(|e| {
             StoreError(format!(
                 "--database {}: not a PostgreSQL URL: {e}",
                 super::redact_url(url)
@@ -206,6 +228,10 @@ impl PgStore {
         }
         config.application_name("sphonic");
         let shown = super::redact_url(url);
+        let config = Server {
+            config,
+            tls: tls.connector,
+        };
         let pool = Pool::start(config.clone(), shown.clone());
         pool.run(migrate)?;
         Ok(PgStore {
@@ -620,7 +646,7 @@ impl RunStore for PgStore {
                 // Workers poll the queue as well (every 250 ms), so a lost connection costs
                 // latency, not runs; it is opened again after a pause.
                 while !stop() {
-                    let mut client = match config.connect(NoTls) {
+                    let mut client = match config.connect() {
                         Ok(c) => c,
                         Err(e) => {
                             tracing::warn!("cannot LISTEN on {shown}: {}", StoreError::from(e));
@@ -646,5 +672,73 @@ impl RunStore for PgStore {
             })
             .map_err(|e| StoreError(format!("cannot start the LISTEN thread: {e}")))?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whether this store's connections are encrypted (`pg_stat_ssl`).
+    fn encrypted(store: &PgStore) -> bool {
+        store
+            .pool
+            .run(|c| {
+                Ok(c.query_one(
+                    "SELECT ssl FROM pg_stat_ssl WHERE pid = pg_backend_pid()",
+                    &[],
+                )?
+                .get(0))
+            })
+            .unwrap()
+    }
+
+    fn with(url: &str, params: &str) -> String {
+        let sep = if url.contains('?') { '&' } else { '?' };
+        format!("{url}{sep}{params}")
+    }
+
+    /// Reference: libpq's sslmode table (`store::tls`). Measure: `pg_stat_ssl.ssl` of the
+    /// connection, and the error where the certificate does not check out. Tolerance: exact.
+    /// The test server (scripts/postgres-up) has a self-signed certificate for 127.0.0.1,
+    /// SPHONIC_TEST_DATABASE_CA.
+    #[test]
+    fn tls_as_sslmode_says() {
+        let Some(url) = super::super::test_server() else {
+            println!("skipped: SPHONIC_TEST_DATABASE is not set");
+            return;
+        };
+        let open = |params: &str| PgStore::connect(&with(&url, params));
+        let plain = open("sslmode=disable").unwrap();
+        let default = PgStore::connect(&url).unwrap();
+        println!(
+            "sslmode=disable: encrypted {}; default (prefer): encrypted {}",
+            encrypted(&plain),
+            encrypted(&default)
+        );
+        assert!(!encrypted(&plain));
+        let Ok(ca) = std::env::var("SPHONIC_TEST_DATABASE_CA") else {
+            // A server without TLS: prefer falls back to plain, require is refused.
+            assert!(!encrypted(&default));
+            assert!(open("sslmode=require").is_err());
+            println!("the test server has no TLS (SPHONIC_TEST_DATABASE_CA is not set)");
+            return;
+        };
+        assert!(encrypted(&default), "prefer takes the server's TLS");
+        assert!(encrypted(&open("sslmode=require").unwrap()));
+        let full = open(&format!("sslmode=verify-full&sslrootcert={ca}")).unwrap();
+        assert!(encrypted(&full));
+        // A self-signed certificate is no system root's.
+        let err = open("sslmode=verify-full").err().unwrap().to_string();
+        println!("verify-full against the system's roots: {err}");
+        assert!(err.contains("certificate"), "{err}");
+        // verify-ca takes another name for the host; verify-full does not.
+        let other_name = url.replace("127.0.0.1", "localhost");
+        let ca_only = PgStore::connect(&with(
+            &other_name,
+            &format!("sslmode=verify-ca&sslrootcert={ca}"),
+        ));
+        assert!(ca_only.is_ok(), "{:?}", ca_only.err());
+        println!("verify-ca and verify-full with the server's CA: encrypted");
     }
 }
