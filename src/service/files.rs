@@ -504,18 +504,30 @@ struct UploadTask {
 
 impl UploadTask {
     async fn run(mut self, mut end: tokio::sync::oneshot::Receiver<u64>) -> Result<(), String> {
+        // Failures in a row: the first is logged, and the next tries come further apart.
+        let mut failing = 0u32;
         loop {
             tokio::select! {
                 len = &mut end => match len {
                     Ok(len) => return self.finish(len).await,
                     Err(_) => return Ok(()), // abandoned: parts and manifest stay
                 },
-                _ = tokio::time::sleep(UPLOAD_POLL) => {}
+                _ = tokio::time::sleep(UPLOAD_POLL * (1 << failing.min(5))) => {}
             }
             let closed = self.closed.load(Ordering::Acquire);
-            // A failed part is tried again at the next look; the run does not wait.
-            if let Err(e) = self.upload_parts(closed, false).await {
-                tracing::warn!(file = %self.key, "{e}; trying again");
+            // A failed part is tried again later; the run does not wait.
+            match self.upload_parts(closed, false).await {
+                Ok(()) if failing > 0 => {
+                    tracing::info!(file = %self.key, "uploading again after {failing} failures");
+                    failing = 0;
+                }
+                Ok(()) => {}
+                Err(e) => {
+                    if failing == 0 {
+                        tracing::warn!(file = %self.key, "{e}; trying again");
+                    }
+                    failing += 1;
+                }
             }
         }
     }
