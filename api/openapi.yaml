@@ -215,21 +215,29 @@ paths:
       - $ref: "#/components/parameters/RunId"
     get:
       operationId: getResult
-      summary: The run file (MCAP), once the run has ended, whatever the outcome.
+      summary: The run file (MCAP); while the run goes, its closed chunks so far.
       description: |
         Single byte ranges (`bytes=a-b`, `bytes=a-`, `bytes=-n`) answer 206; several ranges
         are answered with the whole file. `If-None-Match` answers 304, `If-Range` with a stale
         ETag gives the whole file. CORS headers let a browser app (Foxglove) read it.
         A run that was interrupted or cancelled serves its partial file.
+        While a run goes, the node recording it answers with the file up to its last closed
+        chunk (one closes every second): `X-Sphonic-Complete: false`, `Cache-Control:
+        no-store` and a weak ETag (If-Range never matches it), a prefix of the finished
+        file that MCAP stream readers tolerating a missing footer take. 409 `run-not-finished`
+        while it is queued, before its first chunk closes, or when another node records it.
       parameters:
         - {name: Range, in: header, schema: {type: string}}
         - {name: If-None-Match, in: header, schema: {type: string}}
         - {name: If-Range, in: header, schema: {type: string}}
       responses:
         "200":
-          description: The whole file.
+          description: The whole file (while the run goes, its closed chunks).
           headers:
             ETag: {schema: {type: string}}
+            X-Sphonic-Complete:
+              description: "`false` while the run goes: the file is a prefix of the finished one."
+              schema: {type: string, enum: ["false"]}
             Accept-Ranges: {schema: {type: string, const: bytes}}
             Content-Length: {schema: {type: integer}}
           content:

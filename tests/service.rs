@@ -1607,6 +1607,122 @@ async fn ended_runs_delete_by_request_and_by_retention() {
     server.stop().await;
 }
 
+/// Reference: the same run's file once it ended, and sphonic's reader (issue 20: files
+/// readable while a run goes, up to the last closed chunk). Measure: a download of a
+/// running run (status, headers, length), a range of it, If-Range with its validator, and
+/// whether its bytes begin the finished file. Tolerance: exact.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn a_running_runs_file_downloads_up_to_its_last_closed_chunk() {
+    use reqwest::Method as M;
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.shutdown_drain = Duration::from_secs(1)).await;
+    // About 14 s of solver time here; it is cancelled once its file has been read.
+    let id = server.submit_id(&lumped_scene(300.0, 2000)).await;
+    let path = format!("/v1/runs/{id}/result.mcap");
+    let t0 = Instant::now();
+    let r = loop {
+        let r = server.req(M::GET, &path).send().await.unwrap();
+        if r.status() == 200 {
+            break r;
+        }
+        let state = server.run(&id).await["state"].clone();
+        assert_eq!(r.status(), 409, "before a chunk closed");
+        assert!(
+            matches!(state.as_str(), Some("queued" | "running")),
+            "the run ended ({state}) before its file could be read while it ran"
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "no chunk closed in 30 s"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let header = |r: &reqwest::Response, name: &str| {
+        r.headers()
+            .get(name)
+            .map(|v| v.to_str().unwrap().to_string())
+    };
+    assert_eq!(header(&r, "x-sphonic-complete").as_deref(), Some("false"));
+    assert_eq!(header(&r, "cache-control").as_deref(), Some("no-store"));
+    let etag = header(&r, "etag").unwrap();
+    assert!(
+        etag.starts_with("W/"),
+        "a growing file's ETag is weak: {etag}"
+    );
+    let length: usize = header(&r, "content-length").unwrap().parse().unwrap();
+    let partial = r.bytes().await.unwrap().to_vec();
+    assert_eq!(partial.len(), length);
+    let file = RunFile::from_bytes(&partial).unwrap();
+    let samples: usize = file.probes.values().map(|p| p.t.len()).sum();
+    println!(
+        "after {:.1} s: {length} B of the running run, {samples} probe samples, ETag {etag}",
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(file.truncated && samples > 0, "{samples} samples");
+    // A range of it; If-Range with a weak validator never matches (RFC 9110), so the
+    // whole of what is closed comes back.
+    let r = server
+        .req(M::GET, &path)
+        .header("range", "bytes=0-99")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 206);
+    assert!(
+        header(&r, "content-range")
+            .unwrap()
+            .starts_with("bytes 0-99/")
+    );
+    assert_eq!(r.bytes().await.unwrap().as_ref(), &partial[..100]);
+    let r = server
+        .req(M::GET, &path)
+        .header("range", "bytes=0-99")
+        .header("if-range", &etag)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let grown = r.bytes().await.unwrap();
+    assert!(
+        grown.starts_with(&partial),
+        "a later read begins with the earlier one"
+    );
+    // A client that never finishes its request (hyper's graceful stop waits for it): the
+    // stop below waits for it only as long as the drain (1 s here).
+    let mut stalled = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+    tokio::io::AsyncWriteExt::write_all(
+        &mut stalled,
+        format!("GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n").as_bytes(),
+    )
+    .await
+    .unwrap();
+    server
+        .req(M::POST, &format!("/v1/runs/{id}/cancel"))
+        .send()
+        .await
+        .unwrap();
+    server
+        .wait_for(&id, Duration::from_secs(60), finished)
+        .await;
+    let whole = server.download(&id).await;
+    println!("the finished file: {} B", whole.len());
+    assert!(
+        whole.len() > partial.len() && whole.starts_with(&partial),
+        "the bytes served while it ran begin the finished file"
+    );
+    let t0 = Instant::now();
+    server.stop().await;
+    println!(
+        "stopped in {:.2} s with a half-sent request open (drain 1 s)",
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(
+        t0.elapsed() < Duration::from_secs(5),
+        "the stop waited on a stalled client past the drain"
+    );
+    drop(stalled);
+}
+
 /// Reference: the per-run caps, the global queue cap and the free-space check (issue 20
 /// item 5). Measure: the check's `runnable` and limit errors, and the statuses of
 /// submissions. Tolerance: exact. A scene whose estimated memory or wall time passes the

@@ -4,7 +4,7 @@
 
 use super::Shared;
 use super::error::ApiError;
-use super::files::FileMeta;
+use super::files::{FileMeta, RunFiles};
 use super::query::{find_run, query_pairs};
 use axum::body::Body;
 use axum::extract::{Path, RawQuery, State};
@@ -87,14 +87,52 @@ pub async fn result_mcap(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     query_pairs(raw.as_deref(), &[])?;
-    let (row, meta) = ended_run_file(&shared, &id, |row| {
-        format!(
-            "its file is complete when the run ends (stream /v1/runs/{}/probes meanwhile)",
-            row.id
-        )
-    })?;
+    let row = find_run(&shared, &id)?;
+    // A run this process is recording: its closed chunks so far.
+    let partial = match shared.active(&row.id) {
+        Some(active) if !row.state.is_final() => {
+            let closed = active.closed.load(std::sync::atomic::Ordering::Acquire);
+            if closed == 0 {
+                return Err(ApiError::conflict(
+                    "run-not-finished",
+                    format!(
+                        "run {} has no closed chunk yet (one closes every second): ask again",
+                        row.id
+                    ),
+                ));
+            }
+            Some(closed)
+        }
+        _ => None,
+    };
+    let (row, meta) = match partial {
+        Some(closed) => (
+            row,
+            FileMeta {
+                len: closed,
+                version: format!("partial-{closed:x}"),
+            },
+        ),
+        None => ended_run_file(&shared, &id, |row| {
+            format!(
+                "{} (stream /v1/runs/{}/probes meanwhile; the node recording it serves its \
+                 closed chunks)",
+                if row.state == super::store::RunState::Queued {
+                    "its file begins when it runs"
+                } else {
+                    "another node is recording it: its file is here once the run ends"
+                },
+                row.id
+            )
+        })?,
+    };
     let len = meta.len;
-    let etag = format!("\"{}-{}\"", row.id, meta.version);
+    // A growing file's validator is weak: If-Range never matches it, so a resumed download
+    // of a running run starts over rather than splicing two versions.
+    let etag = match partial {
+        Some(_) => format!("W/\"{}-{}\"", row.id, meta.version),
+        None => format!("\"{}-{}\"", row.id, meta.version),
+    };
     let header_str = |name: header::HeaderName| headers.get(name).and_then(|v| v.to_str().ok());
     if header_str(header::IF_NONE_MATCH)
         .is_some_and(|v| v == "*" || v.split(',').any(|t| t.trim() == etag))
@@ -104,7 +142,8 @@ pub async fn result_mcap(
             .insert(header::ETAG, HeaderValue::from_str(&etag).expect("ascii"));
         return Ok(r);
     }
-    let range_applies = header_str(header::IF_RANGE).is_none_or(|v| v.trim() == etag);
+    let range_applies =
+        header_str(header::IF_RANGE).is_none_or(|v| partial.is_none() && v.trim() == etag);
     let range = match header_str(header::RANGE) {
         Some(v) if range_applies => parse_range(v, len),
         _ => RangeRequest::Full,
@@ -122,13 +161,29 @@ pub async fn result_mcap(
             .with_header(header::CONTENT_RANGE, format!("bytes */{len}")));
         }
     };
-    let body = Body::from_stream(
-        shared
+    let stream = match partial {
+        // The spool: where this process records, whether or not the files go to a bucket.
+        Some(_) => super::files::LocalFiles {
+            dir: shared.runs_dir.clone(),
+        }
+        .open_range(&row.id, span.clone())
+        .await
+        .map_err(|e| {
+            ApiError::conflict(
+                "run-not-finished",
+                format!(
+                    "run {} ended while its file was asked for ({e}): ask again",
+                    row.id
+                ),
+            )
+        })?,
+        None => shared
             .files
             .open_range(&row.id, span.clone())
             .await
             .map_err(ApiError::internal)?,
-    );
+    };
+    let body = Body::from_stream(stream);
     let mut response = (status, body).into_response();
     let h = response.headers_mut();
     let set = |h: &mut HeaderMap, name: header::HeaderName, v: String| {
@@ -148,6 +203,16 @@ pub async fn result_mcap(
         header::CONTENT_DISPOSITION,
         format!("attachment; filename=\"{name}-{}.mcap\"", &row.id[..8]),
     );
+    if partial.is_some() {
+        // Its closed chunks: sphonic's reader and MCAP stream readers that tolerate a
+        // missing footer take them; the whole file, with summary, comes once the run ends.
+        set(h, header::CACHE_CONTROL, "no-store".into());
+        set(
+            h,
+            header::HeaderName::from_static("x-sphonic-complete"),
+            "false".into(),
+        );
+    }
     if status == StatusCode::PARTIAL_CONTENT {
         set(
             h,

@@ -199,6 +199,9 @@ pub struct Config {
     pub max_disk: Option<u64>,
     /// How often retention sweeps (and once at start-up).
     pub retention_interval: Duration,
+    /// How long requests under way (a download) may go on once the service has stopped;
+    /// their connections are dropped after it.
+    pub shutdown_drain: Duration,
     /// A Foxglove WebSocket server each running run's topics are published on
     /// (`sphonic serve --foxglove`).
     pub foxglove: Option<Arc<crate::sink::foxglove::FoxgloveLive>>,
@@ -239,6 +242,7 @@ impl Config {
             keep: None,
             max_disk: None,
             retention_interval: Duration::from_secs(600),
+            shutdown_drain: Duration::from_secs(10),
             foxglove: None,
         }
     }
@@ -646,23 +650,36 @@ pub async fn serve(
     config: Config,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
+    let drain = config.shutdown_drain;
     let service = Service::start(config)?;
     let app = http::router(service.shared.clone());
-    let (stopped_tx, stopped_rx) = tokio::sync::oneshot::channel::<()>();
+    let (stopped_tx, stopped_rx) = watch::channel(false);
     let stopper = tokio::spawn(async move {
         shutdown.await;
         tracing::info!("shutting down");
         service.stop().await;
-        let _ = stopped_tx.send(());
+        let _ = stopped_tx.send(true);
     });
-    axum::serve(
+    let stopped = |mut rx: watch::Receiver<bool>| async move {
+        let _ = rx.wait_for(|s| *s).await;
+    };
+    let server = axum::serve(
         listener,
         app.into_make_service_with_connect_info::<SocketAddr>(),
     )
-    .with_graceful_shutdown(async move {
-        let _ = stopped_rx.await;
-    })
-    .await?;
+    .with_graceful_shutdown(stopped(stopped_rx.clone()));
+    // Requests under way may finish, for `drain`: a client that stalls a download does not
+    // hold the process up.
+    tokio::select! {
+        served = server => served?,
+        _ = async {
+            stopped(stopped_rx).await;
+            tokio::time::sleep(drain).await;
+        } => tracing::warn!(
+            "connections still open {} s after the service stopped are dropped",
+            drain.as_secs_f64()
+        ),
+    }
     stopper.await?;
     Ok(())
 }

@@ -68,6 +68,9 @@ pub struct ActiveRun {
     pub diagnostics: Mutex<Option<Diagnostics>>,
     /// Backend and device, once the solver is built.
     pub backend: Mutex<Option<(String, String)>>,
+    /// Bytes of its spool file that are final (every closed chunk): what a download serves
+    /// while it runs.
+    pub closed: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl ActiveRun {
@@ -195,6 +198,7 @@ fn execute(shared: &Arc<Shared>, row: RunRow, worker: &str) {
         progress: Mutex::new(None),
         diagnostics: Mutex::new(None),
         backend: Mutex::new(None),
+        closed: Arc::new(std::sync::atomic::AtomicU64::new(0)),
     });
     shared.activate(active.clone());
     // A shutdown that began between claim and activation still stops this run.
@@ -279,7 +283,7 @@ fn drive(
         .foxglove
         .as_ref()
         .map(|f| f.channels(&row.id, None));
-    let closed = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let closed = active.closed.clone();
     let mut recorder = match McapRecorder::create(&path) {
         Ok(r) => r.with_closed(closed.clone()).with_live(live_view),
         Err(e) => {
