@@ -405,20 +405,27 @@ impl ObjectFiles {
             .join(format!("{id}.mcap.upload").as_str())
     }
 
-    fn read_manifest(&self, id: &str) -> Result<Option<Manifest>, String> {
-        let (bucket, key) = (self.bucket.clone(), self.manifest_key(id));
+    /// The object at `key` (None: there is none).
+    fn get(&self, key: Key) -> Result<Option<Bytes>, String> {
+        let bucket = self.bucket.clone();
         self.io.wait(async move {
             match bucket.get(&key).await {
-                Ok(r) => {
-                    let bytes = r.bytes().await.map_err(|e| store_err("read", &key, e))?;
-                    serde_json::from_slice(&bytes)
-                        .map(Some)
-                        .map_err(|e| store_err("read", &key, e))
-                }
+                Ok(r) => r
+                    .bytes()
+                    .await
+                    .map(Some)
+                    .map_err(|e| store_err("read", &key, e)),
                 Err(e) if is_not_found(&e) => Ok(None),
                 Err(e) => Err(store_err("read", &key, e)),
             }
         })
+    }
+
+    fn read_manifest(&self, id: &str) -> Result<Option<Manifest>, String> {
+        let key = self.manifest_key(id);
+        self.get(key.clone())?
+            .map(|bytes| serde_json::from_slice(&bytes).map_err(|e| store_err("read", &key, e)))
+            .transpose()
     }
 
     /// Uploads a local file as `key`: one request up to a part, else a multipart upload.
@@ -774,18 +781,7 @@ impl RunFiles for ObjectFiles {
     }
 
     fn read(&self, id: &str) -> Result<Option<Vec<u8>>, String> {
-        let (bucket, key) = (self.bucket.clone(), self.key(id));
-        self.io.wait(async move {
-            match bucket.get(&key).await {
-                Ok(r) => r
-                    .bytes()
-                    .await
-                    .map(|b| Some(b.to_vec()))
-                    .map_err(|e| store_err("read", &key, e)),
-                Err(e) if is_not_found(&e) => Ok(None),
-                Err(e) => Err(store_err("read", &key, e)),
-            }
-        })
+        Ok(self.get(self.key(id))?.map(|b| b.to_vec()))
     }
 
     fn delete(&self, id: &str) -> Result<(), String> {
@@ -903,12 +899,7 @@ impl ObjectFiles {
 /// scripts/s3-up, which also sets the AWS_* variables that reach it); `None` where it is not
 /// set, which SPHONIC_REQUIRE_STORE=1 makes a failure instead of a skip.
 pub fn test_store() -> Option<String> {
-    let url = std::env::var("SPHONIC_TEST_STORE").ok();
-    assert!(
-        url.is_some() || std::env::var_os("SPHONIC_REQUIRE_STORE").is_none(),
-        "SPHONIC_REQUIRE_STORE is set but SPHONIC_TEST_STORE is not"
-    );
-    url
+    super::test_server_url("SPHONIC_TEST_STORE", "SPHONIC_REQUIRE_STORE")
 }
 
 #[cfg(test)]

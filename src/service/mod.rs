@@ -248,6 +248,18 @@ impl Config {
     }
 }
 
+/// A server the tests also run against, named by the environment variable `url` (CI starts
+/// it); `None` where that is not set, which `require` (set to anything) makes a failure
+/// instead of a skip.
+pub fn test_server_url(url: &str, require: &str) -> Option<String> {
+    let found = std::env::var(url).ok();
+    assert!(
+        found.is_some() || std::env::var_os(require).is_none(),
+        "{require} is set but {url} is not"
+    );
+    found
+}
+
 /// `{host}-{pid}`: which process holds a run, in the store and the logs.
 pub fn node_name() -> String {
     format!("{}-{}", host_name(), std::process::id())

@@ -189,21 +189,13 @@ pub fn acoustic_energy(rec: &MemorySink) -> Vec<f64> {
 /// missing server a failure.
 #[allow(dead_code)]
 pub fn test_database(key: &std::path::Path) -> Option<String> {
-    use std::collections::HashMap;
-    use std::sync::{Mutex, OnceLock};
-    static SCHEMAS: OnceLock<Mutex<HashMap<PathBuf, String>>> = OnceLock::new();
+    static SCHEMAS: PerKey = PerKey::new();
     let url = sphonic::service::store::test_server()?;
-    let mut schemas = SCHEMAS
-        .get_or_init(Default::default)
-        .lock()
-        .unwrap_or_else(|p| p.into_inner());
-    let n = schemas.len();
-    let entry = schemas.entry(key.to_path_buf()).or_insert_with(|| {
+    Some(SCHEMAS.get(key, |n| {
         let name = format!("t{}_{n}", std::process::id());
         sphonic::service::store::fresh_postgres_schema(&url, &name)
             .unwrap_or_else(|e| panic!("SPHONIC_TEST_DATABASE {url}: {e}"))
-    });
-    Some(entry.clone())
+    }))
 }
 
 /// The bucket prefix a test's run files go to: with SPHONIC_TEST_STORE set (CI starts an
@@ -212,16 +204,9 @@ pub fn test_database(key: &std::path::Path) -> Option<String> {
 /// folder's `runs/`. SPHONIC_REQUIRE_STORE=1 makes a missing server a failure.
 #[allow(dead_code)]
 pub fn test_store(key: &std::path::Path) -> Option<String> {
-    use std::collections::HashMap;
-    use std::sync::{Mutex, OnceLock};
-    static PREFIXES: OnceLock<Mutex<HashMap<PathBuf, String>>> = OnceLock::new();
+    static PREFIXES: PerKey = PerKey::new();
     let url = sphonic::service::files::test_store()?;
-    let mut prefixes = PREFIXES
-        .get_or_init(Default::default)
-        .lock()
-        .unwrap_or_else(|p| p.into_inner());
-    let n = prefixes.len();
-    let entry = prefixes.entry(key.to_path_buf()).or_insert_with(|| {
+    Some(PREFIXES.get(key, |n| {
         format!(
             "{}/t{}-{n}-{}",
             url.trim_end_matches('/'),
@@ -230,8 +215,27 @@ pub fn test_store(key: &std::path::Path) -> Option<String> {
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.as_millis())
         )
-    });
-    Some(entry.clone())
+    }))
+}
+
+/// A name made once per test data folder (`make` gets how many were made before), the
+/// same one when that test restarts its server.
+pub struct PerKey(std::sync::Mutex<Option<std::collections::HashMap<PathBuf, String>>>);
+
+impl PerKey {
+    pub const fn new() -> PerKey {
+        PerKey(std::sync::Mutex::new(None))
+    }
+
+    pub fn get(&self, key: &std::path::Path, make: impl FnOnce(usize) -> String) -> String {
+        let mut names = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        let names = names.get_or_insert_with(Default::default);
+        let n = names.len();
+        names
+            .entry(key.to_path_buf())
+            .or_insert_with(|| make(n))
+            .clone()
+    }
 }
 
 /// Parts of 64 KiB where the tests use a bucket, so that their runs go up in several parts

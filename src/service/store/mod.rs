@@ -495,12 +495,7 @@ pub fn fresh_postgres_schema(url: &str, name: &str) -> StoreResult<String> {
 /// with scripts/postgres-up); `None` where it is not set, which SPHONIC_REQUIRE_POSTGRES=1
 /// makes a failure instead of a skip.
 pub fn test_server() -> Option<String> {
-    let url = std::env::var("SPHONIC_TEST_DATABASE").ok();
-    assert!(
-        url.is_some() || std::env::var_os("SPHONIC_REQUIRE_POSTGRES").is_none(),
-        "SPHONIC_REQUIRE_POSTGRES is set but SPHONIC_TEST_DATABASE is not"
-    );
-    url
+    super::test_server_url("SPHONIC_TEST_DATABASE", "SPHONIC_REQUIRE_POSTGRES")
 }
 
 #[cfg(test)]

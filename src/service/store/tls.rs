@@ -40,14 +40,17 @@ pub struct Tls {
 /// Splits `sslmode`/`sslrootcert` off a `postgres://` URL (the key=value form passes
 /// unchanged, with TLS as `prefer` and no check). Errors name the parameter.
 pub fn parse(url: &str) -> Result<Tls, String> {
+    if !(url.starts_with("postgres://") || url.starts_with("postgresql://")) {
+        // key=value form: passed on as it is.
+        return Ok(Tls {
+            url: url.to_string(),
+            connector: connector(Verify::Nothing, None)?,
+            verify: Verify::Nothing,
+        });
+    }
     // The raw query, piece by piece: the client percent-decodes the rest itself (a form
     // serializer would turn `%20` into `+`, which it takes literally).
-    let (base, query) = match url.split_once('?') {
-        Some((b, q)) if url.starts_with("postgres://") || url.starts_with("postgresql://") => {
-            (b, q)
-        }
-        _ => (url, ""),
-    };
+    let (base, query) = url.split_once('?').unwrap_or((url, ""));
     let decode = |v: &str| {
         url::form_urlencoded::parse(format!("v={v}").as_bytes())
             .next()
@@ -78,14 +81,6 @@ pub fn parse(url: &str) -> Result<Tls, String> {
             ));
         }
     };
-    if query.is_empty() && base == url && !url.contains("://") {
-        // key=value form: passed on as it is.
-        return Ok(Tls {
-            url: url.to_string(),
-            connector: connector(Verify::Nothing, None)?,
-            verify: Verify::Nothing,
-        });
-    }
     rest.push(format!("sslmode={client_mode}"));
     Ok(Tls {
         url: format!("{base}?{}", rest.join("&")),
@@ -135,84 +130,39 @@ fn connector(verify: Verify, root: Option<&str>) -> Result<MakeRustlsConnect, St
     let builder = rustls::ClientConfig::builder_with_provider(provider())
         .with_safe_default_protocol_versions()
         .map_err(|e| format!("TLS: {e}"))?;
-    let config = match verify {
-        Verify::Nothing => builder
-            .dangerous()
-            .with_custom_certificate_verifier(Arc::new(Unchecked(provider())))
-            .with_no_client_auth(),
-        Verify::Chain | Verify::Full => {
-            let webpki =
-                WebPkiServerVerifier::builder_with_provider(Arc::new(roots(root)?), provider())
-                    .build()
-                    .map_err(|e| format!("TLS: {e}"))?;
-            if verify == Verify::Full {
-                builder.with_webpki_verifier(webpki).with_no_client_auth()
-            } else {
-                builder
-                    .dangerous()
-                    .with_custom_certificate_verifier(Arc::new(AnyName(webpki)))
-                    .with_no_client_auth()
-            }
+    let chain = match verify {
+        Verify::Nothing => None,
+        Verify::Chain | Verify::Full => Some(
+            WebPkiServerVerifier::builder_with_provider(Arc::new(roots(root)?), provider())
+                .build()
+                .map_err(|e| format!("TLS: {e}"))?,
+        ),
+    };
+    let config = match chain {
+        Some(webpki) if verify == Verify::Full => {
+            builder.with_webpki_verifier(webpki).with_no_client_auth()
         }
+        chain => builder
+            .dangerous()
+            .with_custom_certificate_verifier(Arc::new(Lenient {
+                chain,
+                provider: provider(),
+            }))
+            .with_no_client_auth(),
     };
     Ok(MakeRustlsConnect::new(config))
 }
 
-/// libpq's `require`: encrypted, the certificate taken as it comes (its signature on the
-/// handshake is still checked).
+/// libpq's `require` (no `chain`: the certificate taken as it comes) and `verify-ca` (the
+/// chain must lead to a trusted root; the name is not checked). Either way the server's
+/// signature on the handshake is checked.
 #[derive(Debug)]
-struct Unchecked(Arc<rustls::crypto::CryptoProvider>);
-
-impl ServerCertVerifier for Unchecked {
-    fn verify_server_cert(
-        &self,
-        _end_entity: &CertificateDer<'_>,
-        _intermediates: &[CertificateDer<'_>],
-        _server_name: &ServerName<'_>,
-        _ocsp: &[u8],
-        _now: UnixTime,
-    ) -> Result<ServerCertVerified, rustls::Error> {
-        Ok(ServerCertVerified::assertion())
-    }
-
-    fn verify_tls12_signature(
-        &self,
-        message: &[u8],
-        cert: &CertificateDer<'_>,
-        dss: &DigitallySignedStruct,
-    ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        rustls::crypto::verify_tls12_signature(
-            message,
-            cert,
-            dss,
-            &self.0.signature_verification_algorithms,
-        )
-    }
-
-    fn verify_tls13_signature(
-        &self,
-        message: &[u8],
-        cert: &CertificateDer<'_>,
-        dss: &DigitallySignedStruct,
-    ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        rustls::crypto::verify_tls13_signature(
-            message,
-            cert,
-            dss,
-            &self.0.signature_verification_algorithms,
-        )
-    }
-
-    fn supported_verify_schemes(&self) -> Vec<rustls::SignatureScheme> {
-        self.0.signature_verification_algorithms.supported_schemes()
-    }
+struct Lenient {
+    chain: Option<Arc<WebPkiServerVerifier>>,
+    provider: Arc<rustls::crypto::CryptoProvider>,
 }
 
-/// libpq's `verify-ca`: the chain must lead to a trusted root; the name is not checked.
-#[derive(Debug)]
-struct AnyName(Arc<WebPkiServerVerifier>);
-
-impl ServerCertVerifier for AnyName {
+impl ServerCertVerifier for Lenient {
     fn verify_server_cert(
         &self,
         end_entity: &CertificateDer<'_>,
@@ -222,10 +172,10 @@ impl ServerCertVerifier for AnyName {
         now: UnixTime,
     ) -> Result<ServerCertVerified, rustls::Error> {
         use rustls::{CertificateError, Error};
-        match self
-            .0
-            .verify_server_cert(end_entity, intermediates, server_name, ocsp, now)
-        {
+        let Some(chain) = &self.chain else {
+            return Ok(ServerCertVerified::assertion());
+        };
+        match chain.verify_server_cert(end_entity, intermediates, server_name, ocsp, now) {
             Err(Error::InvalidCertificate(
                 CertificateError::NotValidForName | CertificateError::NotValidForNameContext { .. },
             )) => Ok(ServerCertVerified::assertion()),
@@ -239,7 +189,8 @@ impl ServerCertVerifier for AnyName {
         cert: &CertificateDer<'_>,
         dss: &DigitallySignedStruct,
     ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        self.0.verify_tls12_signature(message, cert, dss)
+        let algorithms = &self.provider.signature_verification_algorithms;
+        rustls::crypto::verify_tls12_signature(message, cert, dss, algorithms)
     }
 
     fn verify_tls13_signature(
@@ -248,11 +199,14 @@ impl ServerCertVerifier for AnyName {
         cert: &CertificateDer<'_>,
         dss: &DigitallySignedStruct,
     ) -> Result<HandshakeSignatureValid, rustls::Error> {
-        self.0.verify_tls13_signature(message, cert, dss)
+        let algorithms = &self.provider.signature_verification_algorithms;
+        rustls::crypto::verify_tls13_signature(message, cert, dss, algorithms)
     }
 
     fn supported_verify_schemes(&self) -> Vec<rustls::SignatureScheme> {
-        self.0.supported_verify_schemes()
+        self.provider
+            .signature_verification_algorithms
+            .supported_schemes()
     }
 }
 
