@@ -398,3 +398,66 @@ fn inviscid_runs_the_leapfrog_grows_warn() {
     let one = Scene::load(&repo("scenes/sph-pulse-1d.toml")).unwrap();
     assert!(one.warnings.is_empty(), "{:?}", one.warnings);
 }
+
+/// Reference: api/scene.schema.json, as a JSON Schema validator reads it (issue 20: "a scene
+/// schema tools can trust"). Measure: accepted or refused, and the field named. Tolerance:
+/// exact. A whole number written with a fraction (`masses = 50.0`, `"dims": 2.0`) is a JSON
+/// Schema integer, so it is taken; a tagged table's `kind` given as a number (which serde
+/// alone reads as the first variant) is refused naming the table; so is `version = 2` and a
+/// probe name the schema's pattern refuses, each by validation first.
+#[test]
+fn the_scene_schema_and_the_parser_agree() {
+    let whole = Scene::parse(&GOOD.replace("masses = 50", "masses = 50.0"), Format::Toml)
+        .expect("masses = 50.0 is an integer");
+    assert_eq!(whole.file.lumped.as_ref().unwrap().masses, 50);
+    let json = Scene::parse(GOOD_SPH, Format::Toml).unwrap().to_json();
+    let dims = json.replace("\"dims\": 2", "\"dims\": 2.0");
+    assert_ne!(dims, json);
+    assert_eq!(
+        Scene::parse(&dims, Format::Json).unwrap().file,
+        Scene::parse(&json, Format::Json).unwrap().file
+    );
+    for (what, text, format, field) in [
+        (
+            "kind as a number",
+            GOOD.replace("right = { kind = \"closed\" }", "right = { kind = 0 }"),
+            Format::Toml,
+            "tube.right",
+        ),
+        (
+            "half a mass",
+            GOOD.replace("masses = 50", "masses = 50.5"),
+            Format::Toml,
+            "lumped.masses",
+        ),
+        (
+            "version 2",
+            GOOD.replace("version = 1", "version = 2"),
+            Format::Toml,
+            "version",
+        ),
+        (
+            "a name with a slash",
+            GOOD.replace("name = \"p\"", "name = \"a/b\""),
+            Format::Toml,
+            "probes[0].name",
+        ),
+    ] {
+        let err = Scene::parse(&text, format).expect_err(what);
+        let SceneError::Invalid(errors) = &err else {
+            assert!(err.to_string().contains(field), "{what}: {err}");
+            println!("{what}: {err}");
+            continue;
+        };
+        println!("{what}: {errors:?}");
+        assert!(
+            errors.iter().any(|e| e.path.starts_with(field)),
+            "{what}: {errors:?}"
+        );
+    }
+    // The schema validates every bundled scene (as JSON and as its TOML).
+    for name in sphonic::scene::bundled::names() {
+        let text = sphonic::scene::bundled::find(name).unwrap();
+        Scene::parse(text, Format::Toml).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+}

@@ -8,11 +8,13 @@ pub mod bundled;
 pub mod error;
 pub mod file;
 pub mod mesh;
+pub mod schema;
 pub mod validate;
 pub mod wav;
 
 pub use error::{FieldError, SceneError};
 pub use file::*;
+pub use schema::json_schema;
 
 use std::path::Path;
 
@@ -343,7 +345,15 @@ impl Scene {
         errors.extend(mesh::resolve(&mut file, files));
         // Unknown keys and invalid values are reported together.
         let mut scene = match validate::validate(file, fallback_name) {
-            Ok(scene) if errors.is_empty() => scene,
+            Ok(scene) if errors.is_empty() => {
+                // Valid, and within the schema too (what serde lets through, such as a
+                // variant's `kind` given as its index, is refused there).
+                let refused = schema::schema_errors(&as_json(text, format)?);
+                if !refused.is_empty() {
+                    return Err(SceneError::Invalid(refused));
+                }
+                scene
+            }
             Ok(_) => return Err(SceneError::Invalid(errors)),
             Err(invalid) => {
                 errors.extend(invalid);
@@ -370,6 +380,21 @@ impl Scene {
     pub fn duration(&self) -> f64 {
         self.file.duration
     }
+}
+
+/// Scene text as a JSON value, for the schema (it parsed once already).
+fn as_json(text: &str, format: Format) -> Result<serde_json::Value, SceneError> {
+    let value = match format {
+        Format::Json => serde_json::from_str(text).map_err(|e| e.to_string()),
+        Format::Toml => toml::from_str(text).map_err(|e| e.to_string()),
+    };
+    value.map_err(|message| SceneError::Syntax {
+        format: format.name(),
+        line: None,
+        column: None,
+        path: None,
+        message,
+    })
 }
 
 /// Parses text into a `SceneFile` and the list of unknown keys it held. Syntax and type
@@ -455,12 +480,4 @@ fn ignored_path(path: &serde_ignored::Path) -> String {
             ignored_path(parent)
         }
     }
-}
-
-/// The JSON Schema of the scene format (what api/scene.schema.json holds).
-pub fn json_schema() -> String {
-    let schema = schemars::schema_for!(SceneFile);
-    let mut s = serde_json::to_string_pretty(&schema).expect("schema serialises");
-    s.push('\n');
-    s
 }

@@ -21,6 +21,7 @@ pub const SCENE_VERSION: u32 = 1;
 #[schemars(deny_unknown_fields)]
 pub struct SceneFile {
     /// Scene format version; must be 1.
+    #[serde(deserialize_with = "crate::scene::schema::integral")]
     pub version: u32,
     /// Short name, used in summaries and the run record. Defaults to the file's stem.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -234,7 +235,7 @@ pub enum MotionSpec {
         #[serde(default)]
         start: f64,
         /// Channel to play (0 = the first).
-        #[serde(default)]
+        #[serde(default, deserialize_with = "crate::scene::schema::integral")]
         channel: usize,
     },
 }
@@ -244,6 +245,7 @@ pub enum MotionSpec {
 #[schemars(deny_unknown_fields)]
 pub struct LumpedSpec {
     /// Number of mass points, both end points included (so `masses − 1` springs).
+    #[serde(deserialize_with = "crate::scene::schema::integral")]
     pub masses: usize,
     /// Spring law.
     #[serde(default)]
@@ -343,6 +345,7 @@ pub enum ExcitationSpec {
     /// ρ ∝ 1/T, so the speed of sound varies as √T (a temperature gradient bends sound).
     TemperatureGradient {
         /// 0 = x, 1 = y, 2 = z.
+        #[serde(deserialize_with = "crate::scene::schema::integral")]
         axis: usize,
         /// K at the lower face.
         from: f64,
@@ -383,6 +386,7 @@ pub enum ExcitationSpec {
 #[schemars(deny_unknown_fields)]
 pub struct FdtdSpec {
     /// Spatial dimension: 1, 2 or 3.
+    #[serde(deserialize_with = "crate::scene::schema::integral")]
     pub dims: usize,
     /// Cell size Δx, m; the domain's extent must be a whole number of cells.
     pub spacing: f64,
@@ -624,7 +628,10 @@ pub struct LineSpec {
     /// End point, m.
     pub to: Point,
     /// Number of points, at least 2.
-    #[serde(default = "default_line_points")]
+    #[serde(
+        default = "default_line_points",
+        deserialize_with = "crate::scene::schema::integral"
+    )]
     pub points: usize,
 }
 

@@ -11,6 +11,7 @@ use super::*;
 #[schemars(deny_unknown_fields)]
 pub struct SphSpec {
     /// Spatial dimension: 1, 2 or 3. Model no more than the scene needs.
+    #[serde(deserialize_with = "crate::scene::schema::integral")]
     pub dims: usize,
     /// Lattice spacing s, m.
     pub spacing: f64,
@@ -183,6 +184,7 @@ pub enum ShapeSpec {
     /// indices, counter-clockwise seen from outside (normals outward).
     Triangles {
         vertices: Vec<[f64; 3]>,
+        #[serde(deserialize_with = "crate::scene::schema::integral_triangles")]
         triangles: Vec<[usize; 3]>,
     },
 }
