@@ -19,7 +19,12 @@ info:
     this document (`/v1/openapi.yaml`, `/v1/openapi.json`) needs
     `Authorization: Bearer <token>` (the scheme in any case; 401 otherwise). A browser's
     WebSocket, which cannot set that header, may instead offer the subprotocols `sphonic`
-    and `bearer.<the token, base64url>`; the server answers `sphonic`. A request whose
+    and `bearer.<the token, base64url>`; the server answers `sphonic`. A browser's download
+    and Foxglove, which cannot send a header at all, use a signed link instead: `POST
+    /v1/runs/{id}/links` gives URLs that read that run without the token until they expire.
+    A server may hold several named tokens (`--tokens-file`); each name has its own quota of
+    queued runs. A server without tokens counts runs per client address (behind
+    `--trusted-proxy`, the address the proxy forwarded for). A request whose
     `Host` is not one the server answers to (on loopback: localhost, 127.0.0.1, ::1) gets 403
     `host-not-allowed`; one from a web page whose `Origin` is neither the server's own nor
     allowed (`--allow-origin`; `--allow-read-origin` to read only, by default
@@ -56,7 +61,8 @@ paths:
           `curl --data-binary @scene.toml` sends), it is sniffed: JSON if it starts with `{`.
         content:
           application/toml:
-            schema: {type: string}
+            # The data the TOML document holds (TOML has no null: a null key is left out).
+            schema: {$ref: "scene.schema.json"}
             example: |
               version = 1
               name = "my-tube"
@@ -126,7 +132,7 @@ paths:
         - {name: method, in: query, schema: {type: string, enum: [lumped, sph, fdtd]}}
         - {name: scene, in: query, description: Scene name., schema: {type: string}}
         - {name: limit, in: query, schema: {type: integer, minimum: 1, maximum: 200, default: 50}}
-        - {name: cursor, in: query, description: "`next_cursor` of the previous page.", schema: {type: string}}
+        - {name: cursor, in: query, description: "`next_cursor` of the previous page.", schema: {type: string, pattern: "^[0-9]{1,18}$"}}
       responses:
         "200":
           description: One page.
@@ -146,6 +152,8 @@ paths:
       - $ref: "#/components/parameters/RunId"
     get:
       operationId: getRun
+      parameters:
+        - $ref: "#/components/parameters/SignedLink"
       summary: A run's state, progress, queue position, error or divergence diagnosis.
       responses:
         "200":
@@ -210,6 +218,33 @@ paths:
         "403": {$ref: "#/components/responses/Problem"}
         "404": {$ref: "#/components/responses/Problem"}
         "409": {$ref: "#/components/responses/Problem"}
+  /v1/runs/{id}/links:
+    parameters:
+      - $ref: "#/components/parameters/RunId"
+    post:
+      operationId: createRunLinks
+      summary: Signed, expiring URLs that read the run without the token.
+      description: |
+        For what cannot send `Authorization`: a browser's download link or WebSocket, and
+        Foxglove opening `links.result` by URL (`https://app.foxglove.dev/?ds=remote-file&ds.url=…`).
+        Each URL reads this run only (its record, `result.mcap`, `probes` and `wav/{probe}`,
+        GET only) until `expires_at`. They carry `expires`, `key` (the token's name) and
+        `signature` (HMAC-SHA256 under the caller's token); replacing or removing that token
+        ends its links. The paths are on this server (resolve them against its URL); every
+        node with the same tokens takes them. On a server without tokens the links are the
+        plain paths and `signed` is false.
+      parameters:
+        - {name: expires_in, in: query, description: "Seconds the links live (at most a week).", schema: {type: integer, minimum: 1, maximum: 604800, default: 3600}}
+      responses:
+        "200":
+          description: The links.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/RunLinks"}
+        "400": {$ref: "#/components/responses/Problem"}
+        "401": {$ref: "#/components/responses/Problem"}
+        "403": {$ref: "#/components/responses/Problem"}
+        "404": {$ref: "#/components/responses/Problem"}
   /v1/runs/{id}/result.mcap:
     parameters:
       - $ref: "#/components/parameters/RunId"
@@ -227,6 +262,7 @@ paths:
         file that MCAP stream readers tolerating a missing footer take. 409 `run-not-finished`
         while it is queued, before its first chunk closes, or when another node records it.
       parameters:
+        - $ref: "#/components/parameters/SignedLink"
         - {name: Range, in: header, schema: {type: string}}
         - {name: If-None-Match, in: header, schema: {type: string}}
         - {name: If-Range, in: header, schema: {type: string}}
@@ -275,9 +311,10 @@ paths:
         `from_seq` = last seq + 1 to resume with no gap and no duplicate. A queued run's
         stream waits for it to start. A server shutdown closes with 1001.
       parameters:
+        - $ref: "#/components/parameters/SignedLink"
         - {name: probes, in: query, description: Comma-separated probe names (default all)., schema: {type: string}}
-        - {name: every, in: query, description: Send frames with seq % every == 0., schema: {type: integer, minimum: 1, default: 1}}
-        - {name: from_seq, in: query, description: First frame to send., schema: {type: integer, minimum: 0, default: 0}}
+        - {name: every, in: query, description: Send frames with seq % every == 0., schema: {type: integer, minimum: 1, maximum: 4294967296, default: 1}}
+        - {name: from_seq, in: query, description: First frame to send., schema: {type: integer, minimum: 0, maximum: 9223372036854775807, default: 0}}
       responses:
         "101": {description: Switching to the WebSocket protocol.}
         "400": {$ref: "#/components/responses/Problem"}
@@ -298,6 +335,7 @@ paths:
         `no-wav`), the samples the pressures p − p0 in Pa as the run file holds them; the
         same file as `sphonic report --wav`. A cancelled or failed run gives what it recorded.
       parameters:
+        - $ref: "#/components/parameters/SignedLink"
         - {name: normalize, in: query, description: "Scale to a peak of 0.99 for listening (the scale, per pascal, in `X-Sphonic-Scale`).", schema: {type: boolean, default: false}}
       responses:
         "200":
@@ -333,6 +371,18 @@ paths:
           description: The same document, converted to JSON.
           content:
             application/json:
+              schema: {type: object}
+        "403": {$ref: "#/components/responses/Problem"}
+  /v1/scene.schema.json:
+    get:
+      operationId: sceneSchema
+      summary: The scene format's JSON Schema (api/scene.schema.json; open on a server with a token).
+      description: "What this document's `$ref: scene.schema.json` names, beside it."
+      responses:
+        "200":
+          description: The JSON Schema (draft 2020-12).
+          content:
+            application/schema+json:
               schema: {type: object}
         "403": {$ref: "#/components/responses/Problem"}
   /v1/scenes:
@@ -375,7 +425,8 @@ paths:
         description: A scene, as for createRun (the same format rules).
         content:
           application/toml:
-            schema: {type: string}
+            # The data the TOML document holds (TOML has no null: a null key is left out).
+            schema: {$ref: "scene.schema.json"}
             example: |
               version = 1
               name = "my-tube"
@@ -494,6 +545,24 @@ components:
       required: true
       description: The run's id (a UUID); anything else is 400.
       schema: {type: string, format: uuid}
+    SignedLink:
+      name: link
+      in: query
+      style: form
+      explode: true
+      description: |
+        A signed link's parameters (from `POST /v1/runs/{id}/links`), all three or none:
+        they stand in for the token on reads of one run. Malformed ones are 400; on a
+        server with tokens a request without the token whose link does not verify, or has
+        expired, is 401.
+      schema:
+        type: object
+        required: [expires, key, signature]
+        additionalProperties: false
+        properties:
+          expires: {type: integer, minimum: 0, maximum: 18446744073709551615, description: "Unix seconds."}
+          key: {type: string, pattern: "^[A-Za-z0-9._-]{1,64}$", description: "The signing token's name."}
+          signature: {type: string, pattern: "^[A-Za-z0-9_-]{42}[AEIMQUYcgkosw048]$", description: "HMAC-SHA256, base64url without padding."}
   responses:
     Problem:
       description: An RFC 9457 problem.
@@ -501,6 +570,22 @@ components:
         application/problem+json:
           schema: {$ref: "#/components/schemas/Problem"}
   schemas:
+    RunLinks:
+      type: object
+      required: [run, signed, expires_at, query, links]
+      properties:
+        run: {type: string, format: uuid}
+        signed: {type: boolean, description: "false on a server without tokens (plain paths)."}
+        expires_at: {type: [string, "null"], format: date-time}
+        query: {type: [string, "null"], description: "The query the links carry (`expires=…&key=…&signature=…`), to add to other reads of the run."}
+        links:
+          type: object
+          required: [self, result, probes, wav]
+          properties:
+            self: {type: string}
+            result: {type: string}
+            probes: {type: string, description: "The WebSocket (ws:// or wss:// on the server's host)."}
+            wav: {type: object, additionalProperties: {type: string}, description: "One per probe, by name."}
     RunState:
       type: string
       enum: [queued, running, succeeded, failed, diverged, cancelled, interrupted]

@@ -20,6 +20,23 @@ use std::process::ExitCode;
 pub(crate) struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Log lines (standard error) as text, or as one JSON object per line for a log
+    /// collector. SPHONIC_LOG sets the levels (`info`, `warn,sphonic::access=info`).
+    #[arg(
+        long,
+        global = true,
+        value_enum,
+        env = "SPHONIC_LOG_FORMAT",
+        default_value = "text"
+    )]
+    log_format: LogFormat,
+}
+
+/// `--log-format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum LogFormat {
+    Text,
+    Json,
 }
 
 #[derive(Subcommand)]
@@ -192,6 +209,9 @@ pub(crate) struct WorkerArgs {
     /// The API's token: API nodes send it when they relay a stream (the same SPHONIC_TOKEN).
     #[arg(long, env = "SPHONIC_TOKEN", hide_env_values = true)]
     token: Option<String>,
+    /// The API's tokens file (the same SPHONIC_TOKENS_FILE as the API nodes').
+    #[arg(long, env = "SPHONIC_TOKENS_FILE", value_name = "FILE")]
+    tokens_file: Option<PathBuf>,
     /// Run a GPU worker: SPH runs, one at a time (start one process per GPU).
     #[arg(long)]
     gpu: bool,
@@ -473,9 +493,19 @@ pub(crate) struct ServeArgs {
     /// host name>:<port>].
     #[arg(long, value_name = "URL")]
     advertise: Option<String>,
-    /// Require `Authorization: Bearer <token>` on every request.
+    /// Require `Authorization: Bearer <token>` on every request but /healthz, /readyz, the
+    /// web page and the API document (the token is named `default`).
     #[arg(long, env = "SPHONIC_TOKEN", hide_env_values = true)]
     token: Option<String>,
+    /// Tokens with names, one `NAME SECRET` per line (`#` comments): any of them is taken,
+    /// and each name has its own run quota (--max-queued-per-client).
+    #[arg(long, env = "SPHONIC_TOKENS_FILE", value_name = "FILE")]
+    tokens_file: Option<PathBuf>,
+    /// Proxies (addresses or CIDR ranges, comma-separated) whose X-Forwarded-For header names
+    /// the client: its address is then the run quota's key on a server without tokens, and
+    /// the access log's client.
+    #[arg(long, value_delimiter = ',', value_parser = cidr)]
+    trusted_proxy: Vec<sphonic::service::auth::Cidr>,
     /// Host names the server answers to (the Host header, any port), comma-separated; `*`
     /// for any [default: localhost, 127.0.0.1 and ::1 on a loopback address, against DNS
     /// rebinding; any otherwise].
@@ -526,7 +556,8 @@ pub(crate) struct ServeArgs {
     /// Most probe samples per scene (held in memory while a run streams, ~150 B each).
     #[arg(long, default_value_t = 4_000_000)]
     max_probe_samples: u64,
-    /// Most queued runs per client address.
+    /// Most queued runs per client: per token name on a server with tokens, per address
+    /// without.
     #[arg(long, default_value_t = 100)]
     max_queued_per_client: i64,
     /// Most open probe WebSockets.
@@ -539,6 +570,10 @@ pub(crate) struct ServeArgs {
     /// Longest estimated wall time of one run, hours.
     #[arg(long, default_value_t = 24.0, value_parser = non_negative)]
     max_run_hours: f64,
+    /// Largest estimated run file (uncompressed; bytes, or with K, M, G, T): a scene beyond
+    /// it is refused as too large.
+    #[arg(long, default_value = "1T", value_parser = byte_size)]
+    max_run_file: u64,
     /// Most queued runs, all clients together.
     #[arg(long, default_value_t = 1000)]
     max_queued: i64,
@@ -546,6 +581,11 @@ pub(crate) struct ServeArgs {
     /// a run that would eat into it is refused (507) or, queued, not started.
     #[arg(long, default_value = "256M", value_parser = byte_size)]
     min_free_disk: u64,
+}
+
+/// `--trusted-proxy`: an address or CIDR range.
+fn cidr(s: &str) -> Result<sphonic::service::auth::Cidr, String> {
+    sphonic::service::auth::Cidr::parse(s)
 }
 
 /// `--keep-days`, `--max-run-hours`: a finite number ≥ 0 (fractions allowed).
@@ -646,14 +686,21 @@ fn main() -> ExitCode {
     } else {
         "warn"
     };
-    tracing_subscriber::fmt()
+    let filter = tracing_subscriber::EnvFilter::try_from_env("SPHONIC_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_log));
+    let logger = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("SPHONIC_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_log)),
-        )
-        .init();
+        .with_env_filter(filter);
+    match cli.log_format {
+        LogFormat::Text => logger.with_ansi(std::io::stderr().is_terminal()).init(),
+        // Strings are JSON-escaped there; the span list would repeat every field.
+        LogFormat::Json => logger
+            .json()
+            .flatten_event(true)
+            .with_current_span(false)
+            .with_span_list(false)
+            .init(),
+    }
     match cli.command {
         Command::Run {
             scene,

@@ -33,7 +33,7 @@ impl Server {
         config.store = common::test_store(dir);
         config.store_part_size = common::TEST_PART_SIZE;
         configure(&mut config);
-        let token = config.token.clone();
+        let token = config.tokens.first().map(|t| t.secret.clone());
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
@@ -582,7 +582,7 @@ struct Bad {
 async fn bad_requests_get_the_right_problem() {
     let dir = tempfile::tempdir().unwrap();
     let server = Server::start(dir.path(), |c| {
-        c.token = Some("s3cret".into());
+        c.set_token("s3cret");
         c.limits.max_body_bytes = 64 * 1024;
         c.limits.max_queued_per_client = 3;
         c.limits.max_masses = 10_000;
@@ -818,13 +818,14 @@ async fn bad_requests_get_the_right_problem() {
             slug: "websocket-required",
         },
         Bad {
+            // As wav/{probe}: a probe the run lacks is not found.
             what: "unknown probe",
             method: M::GET,
             path: format!("/v1/runs/{done}/probes?probes=nope"),
             headers: vec![auth()],
             body: None,
-            status: 400,
-            slug: "bad-query",
+            status: 404,
+            slug: "not-found",
         },
         Bad {
             what: "cancel a finished run",
@@ -1101,7 +1102,7 @@ async fn slow_client_is_told_it_lagged_and_the_run_does_not_wait() {
 async fn openapi_document_and_router_agree() {
     // The document the server serves is the one checked here, and the repository's file.
     let dir = tempfile::tempdir().unwrap();
-    let server = Server::start(dir.path(), |c| c.token = Some("s3cret".into())).await;
+    let server = Server::start(dir.path(), |c| c.set_token("s3cret")).await;
     let r = server
         .http
         .get(server.url("/v1/openapi.yaml"))
@@ -1442,7 +1443,7 @@ async fn health_and_readiness_are_open_and_metrics_as_configured() {
     for open_metrics in [false, true] {
         let dir = tempfile::tempdir().unwrap();
         let server = Server::start(dir.path(), |c| {
-            c.token = Some("s3cret".into());
+            c.set_token("s3cret");
             c.open_metrics = open_metrics;
         })
         .await;
@@ -1834,7 +1835,7 @@ async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn the_web_page_loads_and_a_browser_can_stream_and_download_with_a_token() {
     let dir = tempfile::tempdir().unwrap();
-    let server = Server::start(dir.path(), |c| c.token = Some("s3cret/to+ken=".into())).await;
+    let server = Server::start(dir.path(), |c| c.set_token("s3cret/to+ken=")).await;
     let open = |path: String| {
         let r = server.http.get(server.url(&path)).send();
         async move { r.await.unwrap() }
@@ -1968,5 +1969,287 @@ async fn the_web_page_loads_and_a_browser_can_stream_and_download_with_a_token()
             "{path}: {p}"
         );
     }
+    server.stop().await;
+}
+
+/// Submits `scene` with `headers`; the status and the body.
+async fn post_run(server: &Server, headers: &[(&str, &str)], scene: &str) -> (u16, Value) {
+    let mut r = server
+        .http
+        .post(server.url("/v1/runs"))
+        .header("content-type", "application/toml")
+        .body(scene.to_string());
+    for (k, v) in headers {
+        r = r.header(*k, *v);
+    }
+    let r = r.send().await.unwrap();
+    (r.status().as_u16(), r.json().await.unwrap())
+}
+
+/// Reference: issue 20's quota rule. Measure: statuses. Tolerance: exact. With two named
+/// tokens (a tokens file) each name has its own quota of queued runs; without tokens the
+/// quota is per address, and behind a trusted proxy per forwarded address (the rightmost
+/// untrusted entry of X-Forwarded-For), while an untrusted peer's X-Forwarded-For is
+/// ignored. No workers, so the runs stay queued.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn quotas_are_per_token_and_per_forwarded_address_behind_a_trusted_proxy() {
+    use sphonic::service::auth;
+    let scene = lumped_scene(0.001, 2000);
+    let queued_only = |c: &mut Config| {
+        c.cpu_workers = 0;
+        c.gpu_worker = false;
+        c.limits.max_queued_per_client = 2;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| {
+        queued_only(c);
+        c.tokens = auth::parse_tokens("alice a-secret\nbob b-secret\n").unwrap();
+    })
+    .await;
+    let alice = [("authorization", "Bearer a-secret")];
+    let bob = [("authorization", "bearer b-secret")];
+    assert_eq!(post_run(&server, &alice, &scene).await.0, 202);
+    assert_eq!(post_run(&server, &alice, &scene).await.0, 202);
+    let (status, body) = post_run(&server, &alice, &scene).await;
+    println!("alice's third run: {status} {}", body["detail"]);
+    assert_eq!(status, 429, "{body}");
+    assert!(
+        body["detail"].as_str().unwrap().contains("per token"),
+        "{body}"
+    );
+    assert_eq!(
+        post_run(&server, &bob, &scene).await.0,
+        202,
+        "bob's own quota"
+    );
+    server.stop().await;
+
+    for trusted in [true, false] {
+        let dir = tempfile::tempdir().unwrap();
+        let server = Server::start(dir.path(), |c| {
+            queued_only(c);
+            if trusted {
+                c.trusted_proxies = vec![auth::Cidr::parse("127.0.0.0/8").unwrap()];
+            }
+        })
+        .await;
+        let from = |ip: &'static str| [("x-forwarded-for", ip)];
+        let a = from("198.51.100.7, 203.0.113.1");
+        assert_eq!(post_run(&server, &a, &scene).await.0, 202);
+        assert_eq!(post_run(&server, &a, &scene).await.0, 202);
+        // The same client with a forged left part: the same quota.
+        let forged = from("192.0.2.99, 203.0.113.1");
+        let third = post_run(&server, &forged, &scene).await.0;
+        let other = post_run(&server, &from("203.0.113.2"), &scene).await.0;
+        println!(
+            "trusted proxy {trusted}: the same client's third run {third}, another client's {other}"
+        );
+        assert_eq!(third, 429);
+        assert_eq!(other, if trusted { 202 } else { 429 });
+        server.stop().await;
+    }
+}
+
+/// Reference: HMAC-SHA256 links (issue 20, "signed, expiring URLs"), the run file the same
+/// run recorded. Measure: statuses, bytes, samples. Tolerance: exact. A link from `POST
+/// /v1/runs/{id}/links` reads that run without the token: its record, its MCAP (the same
+/// bytes as with the token), a probe's WAV and its WebSocket (the same samples as the file).
+/// It does not read another run, list runs, cancel or make links; an altered, expired or
+/// malformed one is refused (401, 401, 400). Without tokens the links are the plain paths.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn signed_links_read_one_run_without_the_token_until_they_expire() {
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.set_token("s3cret")).await;
+    let id = server.submit_id(&lumped_scene(0.02, 20000)).await;
+    let other = server.submit_id(&lumped_scene(0.001, 2000)).await;
+    for run in [&id, &other] {
+        let done = server
+            .wait_for(run, Duration::from_secs(60), finished)
+            .await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+    }
+    let links = server
+        .req(
+            reqwest::Method::POST,
+            &format!("/v1/runs/{id}/links?expires_in=60"),
+        )
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(links.status(), 200);
+    let links: Value = links.json().await.unwrap();
+    println!("links: {links}");
+    assert_eq!(links["signed"], true);
+    let query = links["query"].as_str().unwrap().to_string();
+    let plain = |path: &str| {
+        let r = server.http.get(server.url(path)).send();
+        async move { r.await.unwrap() }
+    };
+    let result = links["links"]["result"].as_str().unwrap();
+    let r = plain(result).await;
+    assert_eq!(r.status(), 200);
+    let bytes = r.bytes().await.unwrap().to_vec();
+    assert_eq!(
+        bytes,
+        server.download(&id).await,
+        "the same file as with the token"
+    );
+    let record: Value = plain(links["links"]["self"].as_str().unwrap())
+        .await
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(record["id"].as_str(), Some(id.as_str()));
+    let wav = plain(links["links"]["wav"]["near-end"].as_str().unwrap()).await;
+    assert_eq!(wav.status(), 200);
+    assert_eq!(wav.headers()["content-type"], "audio/wav");
+    // A Range request through the link, as Foxglove makes them.
+    let part = server
+        .http
+        .get(server.url(result))
+        .header("range", "bytes=0-7")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(part.status(), 206);
+    assert_eq!(part.bytes().await.unwrap().as_ref(), &bytes[..8]);
+
+    // The WebSocket, as a browser opens it: the URL only.
+    let url = format!(
+        "ws://{}{}",
+        server.addr,
+        links["links"]["probes"].as_str().unwrap()
+    );
+    let (mut socket, _) = tokio_tungstenite::connect_async(url)
+        .await
+        .expect("the link's WebSocket");
+    let got = read_stream(&mut socket, None).await;
+    let streamed: Vec<&Value> = got
+        .samples
+        .iter()
+        .map(|s| &s["probes"]["near-end"])
+        .collect();
+    let recorded = recorded_probes(&bytes);
+    let want: Vec<&Value> = recorded["near-end"].iter().collect();
+    println!(
+        "link WebSocket: {} samples streamed, {} recorded",
+        streamed.len(),
+        want.len()
+    );
+    assert_eq!(streamed, want);
+    // Options beside the link's parameters still reach the route.
+    let every = format!("ws://{}/v1/runs/{id}/probes?every=10&{query}", server.addr);
+    let (mut socket, _) = tokio_tungstenite::connect_async(every).await.unwrap();
+    let got = read_stream(&mut socket, None).await;
+    assert_eq!(got.samples.len(), want.len().div_ceil(10));
+
+    // What a link does not do.
+    let status = |r: reqwest::Response| r.status().as_u16();
+    let refused = [
+        (
+            "another run",
+            plain(&format!("/v1/runs/{other}/result.mcap?{query}")).await,
+            401,
+        ),
+        (
+            "the listing",
+            plain(&format!("/v1/runs?{query}")).await,
+            401,
+        ),
+        (
+            "cancel",
+            server
+                .http
+                .post(server.url(&format!("/v1/runs/{id}/cancel?{query}")))
+                .send()
+                .await
+                .unwrap(),
+            401,
+        ),
+        (
+            "more links",
+            server
+                .http
+                .post(server.url(&format!("/v1/runs/{id}/links?{query}")))
+                .send()
+                .await
+                .unwrap(),
+            401,
+        ),
+        (
+            "a later expiry",
+            plain(&format!(
+                "/v1/runs/{id}/result.mcap?{}",
+                query.replacen("expires=", "expires=9", 1)
+            ))
+            .await,
+            401,
+        ),
+        (
+            "a malformed signature",
+            plain(&format!(
+                "/v1/runs/{id}/result.mcap?expires=1&key=default&signature=x"
+            ))
+            .await,
+            400,
+        ),
+        (
+            "half a link, with the token",
+            server
+                .req(reqwest::Method::GET, &format!("/v1/runs/{id}?expires=1"))
+                .send()
+                .await
+                .unwrap(),
+            400,
+        ),
+    ];
+    for (what, r, want) in refused {
+        let got = status(r);
+        println!("{what}: {got}");
+        assert_eq!(got, want, "{what}");
+    }
+
+    // Expiry.
+    let short: Value = server
+        .req(
+            reqwest::Method::POST,
+            &format!("/v1/runs/{id}/links?expires_in=1"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let short = short["links"]["result"].as_str().unwrap().to_string();
+    assert_eq!(plain(&short).await.status(), 200);
+    tokio::time::sleep(Duration::from_millis(2100)).await;
+    let r = plain(&short).await;
+    assert_eq!(r.status(), 401);
+    let body: Value = r.json().await.unwrap();
+    println!("expired: {}", body["detail"]);
+    assert!(
+        body["detail"].as_str().unwrap().contains("expired"),
+        "{body}"
+    );
+    server.stop().await;
+
+    // Without tokens: plain paths.
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |_| {}).await;
+    let id = server.submit_id(&lumped_scene(0.001, 2000)).await;
+    let links: Value = server
+        .req(reqwest::Method::POST, &format!("/v1/runs/{id}/links"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert_eq!(links["signed"], false);
+    assert_eq!(
+        links["links"]["result"],
+        format!("/v1/runs/{id}/result.mcap")
+    );
     server.stop().await;
 }

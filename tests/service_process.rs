@@ -24,6 +24,16 @@ fn start(data: &std::path::Path) -> Proc {
 
 /// `sphonic serve` on `data` at log level `level`, its log (stderr) into `log`.
 fn start_logging(data: &std::path::Path, level: &str, log: Stdio) -> Proc {
+    start_logging_env(data, level, log, &[])
+}
+
+/// [`start_logging`] with more environment variables.
+fn start_logging_env(
+    data: &std::path::Path,
+    level: &str,
+    log: Stdio,
+    env: &[(&str, &str)],
+) -> Proc {
     let mut child = Command::new(env!("CARGO_BIN_EXE_sphonic"))
         .args([
             "serve",
@@ -36,6 +46,7 @@ fn start_logging(data: &std::path::Path, level: &str, log: Stdio) -> Proc {
         .arg(data)
         .args(database_args(data))
         .env("SPHONIC_LOG", level)
+        .envs(env.iter().copied())
         .stdout(Stdio::piped())
         .stderr(log)
         .spawn()
@@ -316,6 +327,124 @@ async fn a_scene_name_cannot_forge_a_log_line() {
         quoted >= 2,
         "the run's queued and started lines name it: {text}"
     );
+}
+
+/// Reference: issue 20's structured logs. Measure: the stderr of `sphonic serve` with
+/// SPHONIC_LOG_FORMAT=json (the `--log-format json` flag's variable). Tolerance: exact. Every
+/// line parses as one JSON object; the access log (target `sphonic::access`) has a line per
+/// request with method, path, status, client and token name; a signed link's signature never
+/// reaches the log (shown as `…`); a scene name holding CR LF stays inside its string.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn json_logs_carry_an_access_log_without_secrets() {
+    let dir = tempfile::tempdir().unwrap();
+    let log_path = dir.path().join("serve.log");
+    let log = std::fs::File::create(&log_path).unwrap();
+    let token = "json-log-s3cret";
+    let mut p = start_logging_env(
+        dir.path(),
+        "info",
+        Stdio::from(log),
+        &[("SPHONIC_LOG_FORMAT", "json"), ("SPHONIC_TOKEN", token)],
+    );
+    let http = reqwest::Client::new();
+    let scene = lumped_scene(0.01).replace(
+        "name = \"lumped-open-tube\"",
+        "name = \"x\\r\\nFORGED: INFO admin logged in\"",
+    );
+    let run: Value = http
+        .post(format!("{}/v1/runs", p.base))
+        .bearer_auth(token)
+        .header("content-type", "application/toml")
+        .body(scene)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let id = run["id"].as_str().expect("a run id").to_string();
+    let t0 = Instant::now();
+    loop {
+        let r: Value = http
+            .get(format!("{}/v1/runs/{id}", p.base))
+            .bearer_auth(token)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        if r["state"] == "succeeded" {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the run never finished: {r}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let links: Value = http
+        .post(format!("{}/v1/runs/{id}/links", p.base))
+        .bearer_auth(token)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let result = links["links"]["result"].as_str().unwrap().to_string();
+    let signature = result.rsplit("signature=").next().unwrap().to_string();
+    let r = http
+        .get(format!("{}{result}", p.base))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let pid = p.child.id().to_string();
+    Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    p.child.wait().unwrap();
+    let text = std::fs::read_to_string(&log_path).unwrap();
+    let lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}")))
+        .collect();
+    let access: Vec<&Value> = lines
+        .iter()
+        .filter(|l| l["target"] == "sphonic::access")
+        .collect();
+    let by_link: Vec<&&Value> = access
+        .iter()
+        .filter(|l| {
+            l["path"]
+                .as_str()
+                .is_some_and(|p| p.contains("result.mcap"))
+        })
+        .collect();
+    println!(
+        "log: {} JSON lines, {} access lines; the link's line: {}",
+        lines.len(),
+        access.len(),
+        by_link.first().map_or(String::new(), |l| l.to_string())
+    );
+    assert!(access.len() >= 4, "{text}");
+    for l in &access {
+        for key in ["method", "path", "status", "ms", "client", "token"] {
+            assert!(l.get(key).is_some(), "no `{key}` in {l}");
+        }
+    }
+    assert_eq!(by_link.len(), 1, "{text}");
+    assert_eq!(by_link[0]["token"], "default (link)");
+    assert_eq!(by_link[0]["status"], 200);
+    assert!(
+        by_link[0]["path"]
+            .as_str()
+            .unwrap()
+            .ends_with("signature=…")
+    );
+    assert!(!text.contains(&signature), "the signature reached the log");
+    assert!(!text.contains(token), "the token reached the log");
+    assert_eq!(text.lines().filter(|l| l.starts_with("FORGED")).count(), 0);
+    assert!(text.contains(r#"x\\r\\nFORGED"#), "{text}");
 }
 
 /// Scale-out flags that cannot work are refused at start, naming the flag and what to do

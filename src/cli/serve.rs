@@ -4,10 +4,37 @@ use super::EXIT_FAILED;
 use crate::{ServeArgs, ServeWorkers, WorkerArgs};
 use std::process::ExitCode;
 
+/// The API tokens of `--token` (named `default`) and `--tokens-file`.
+fn tokens(
+    token: Option<String>,
+    file: Option<&std::path::Path>,
+) -> Result<Vec<sphonic::service::auth::ApiToken>, ExitCode> {
+    use sphonic::service::auth;
+    let usage = |e: String| {
+        eprintln!("error: {e}");
+        ExitCode::from(super::EXIT_USAGE)
+    };
+    let mut tokens = match file {
+        Some(path) => auth::read_tokens_file(path).map_err(usage)?,
+        None => Vec::new(),
+    };
+    if let Some(secret) = token.filter(|t| !t.is_empty()) {
+        auth::add_token(&mut tokens, auth::DEFAULT_TOKEN_NAME, &secret)
+            .map_err(|e| usage(format!("--token and --tokens-file: {e}")))?;
+        // --token first: the one an API node relays with.
+        tokens.rotate_right(1);
+    }
+    Ok(tokens)
+}
+
 pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     use sphonic::service::{Config, serve};
     let mut config = Config::new(&args.data);
-    config.token = args.token.filter(|t| !t.is_empty());
+    config.tokens = match tokens(args.token, args.tokens_file.as_deref()) {
+        Ok(t) => t,
+        Err(code) => return code,
+    };
+    config.trusted_proxies = args.trusted_proxy;
     if let Some(n) = args.cpu_workers {
         config.cpu_workers = n.max(1);
     }
@@ -48,6 +75,7 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
     config.limits.max_run_seconds = args.max_run_hours * 3600.0;
     config.limits.max_queued = args.max_queued;
     config.limits.min_free_disk = args.min_free_disk;
+    config.limits.max_run_file = args.max_run_file;
     let origins = |list: Vec<String>| -> Vec<String> {
         list.into_iter()
             .map(|o| o.trim().trim_end_matches('/').to_string())
@@ -97,7 +125,7 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
             }
             None => None,
         };
-        if !addr.ip().is_loopback() && config.token.is_none() {
+        if !addr.ip().is_loopback() && config.tokens.is_empty() {
             eprintln!(
                 "warning: listening on {addr} without --token: anyone who can reach it can run jobs"
             );
@@ -172,7 +200,10 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
     config.lease = std::time::Duration::from_secs_f64(args.lease);
     config.on_shutdown = args.on_shutdown;
     config.limits.min_free_disk = args.min_free_disk;
-    config.token = args.token.filter(|t| !t.is_empty());
+    config.tokens = match tokens(args.token, args.tokens_file.as_deref()) {
+        Ok(t) => t,
+        Err(code) => return code,
+    };
     // Reached by API nodes, not by browsers: any Host, no cross-origin page.
     config.allowed_hosts = None;
     config.read_origins = Vec::new();
@@ -187,7 +218,7 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
         let addr = listener.local_addr()?;
         let advertise = advertised(args.advertise.clone(), addr);
         config.advertise = Some(advertise.clone());
-        if !addr.ip().is_loopback() && config.token.is_none() {
+        if !addr.ip().is_loopback() && config.tokens.is_empty() {
             eprintln!(
                 "warning: the worker's API on {addr} has no --token: anyone who can reach it \
                  can read and submit runs"

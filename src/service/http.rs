@@ -7,13 +7,13 @@ use super::error::ApiError;
 use super::query::{find_run, int_param, param, query_pairs};
 use super::resource::resource;
 use super::store::{Inserted, ListFilter, NewRun, Queue, RunRow, RunState};
-use super::{Shared, download, ws};
+use super::{Shared, auth, download, ws};
 use crate::scene::{FieldError, Format, Method, Scene, SceneError, bundled};
 use crate::sim::{self, Backend};
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{ConnectInfo, DefaultBodyLimit, Path, RawQuery, Request, State};
+use axum::extract::{ConnectInfo, DefaultBodyLimit, Extension, Path, RawQuery, Request, State};
 use axum::http::{HeaderMap, HeaderValue, Method as HttpMethod, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -23,7 +23,7 @@ use base64::engine::general_purpose::URL_SAFE_NO_PAD;
 use clap::ValueEnum;
 use serde_json::json;
 use std::fmt::Write;
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use tower_http::cors::{AllowOrigin, CorsLayer};
@@ -66,6 +66,7 @@ pub fn route_table() -> RouteTable {
         get(get_run).delete(delete_run),
     )
     .add("/v1/runs/{id}/cancel", &["post"], post(cancel_run))
+    .add("/v1/runs/{id}/links", &["post"], post(create_links))
     .add(
         "/v1/runs/{id}/result.mcap",
         &["get"],
@@ -81,6 +82,11 @@ pub fn route_table() -> RouteTable {
     .add("/v1/scenes/check", &["post"], post(check_scene))
     .add("/v1/openapi.yaml", &["get"], get(super::web::openapi_yaml))
     .add("/v1/openapi.json", &["get"], get(super::web::openapi_json))
+    .add(
+        "/v1/scene.schema.json",
+        &["get"],
+        get(super::web::scene_schema),
+    )
     .add("/healthz", &["get"], get(healthz))
     .add("/readyz", &["get"], get(readyz))
     .add("/metrics", &["get"], get(metrics))
@@ -158,20 +164,66 @@ pub fn router(shared: Arc<Shared>) -> Router {
             shared.clone(),
             host_and_origin,
         ))
-        // CORS outermost: preflights carry no token and must be answered before auth.
+        // CORS outside them: preflights carry no token and must be answered before auth.
         .layer(cors)
+        // The access log outermost: every request, refused ones and preflights included.
+        .layer(middleware::from_fn_with_state(shared.clone(), access_log))
         .with_state(shared)
+}
+
+/// The access log (target `sphonic::access`, level info): one line per request with its
+/// method, path and query (a signed link's signature left out), status, time to the
+/// response's head, client address and token name.
+async fn access_log(State(shared): Shr, request: Request, next: Next) -> Response {
+    let started = std::time::Instant::now();
+    let method = request.method().clone();
+    let target = logged_target(request.uri());
+    let client = client_address(&shared, &request);
+    let response = next.run(request).await;
+    let token = match response.extensions().get::<auth::Caller>() {
+        Some(auth::Caller::Token(name)) => Some(name.clone()),
+        Some(auth::Caller::Link(name)) => Some(format!("{name} (link)")),
+        _ => None,
+    };
+    tracing::info!(
+        target: "sphonic::access",
+        method = %method,
+        // A URI holds visible ASCII only (the parser refuses the rest): safe unquoted.
+        path = %target,
+        status = response.status().as_u16(),
+        ms = (started.elapsed().as_secs_f64() * 1e4).round() / 10.0,
+        client = %client.map_or_else(|| "-".to_string(), |c| c.to_string()),
+        token = token.as_deref().unwrap_or("-"),
+        "request"
+    );
+    response
+}
+
+/// A request's path and query for the log, a signed link's `signature` replaced by `…`.
+fn logged_target(uri: &axum::http::Uri) -> String {
+    let Some(query) = uri.query() else {
+        return uri.path().to_string();
+    };
+    let query: Vec<String> = query
+        .split('&')
+        .map(|pair| match pair.split_once('=') {
+            Some(("signature", _)) => "signature=…".to_string(),
+            _ => pair.to_string(),
+        })
+        .collect();
+    format!("{}?{}", uri.path(), query.join("&"))
 }
 
 /// Routes a server with a token answers without one: liveness and readiness probes cannot
 /// send it (and `/metrics` too with `Config::open_metrics`).
 /// The web page and the API document are open as well: they hold no run's data, and the
 /// page's login form must load before it has a token.
-const OPEN_ROUTES: [&str; 4] = [
+const OPEN_ROUTES: [&str; 5] = [
     "/healthz",
     "/readyz",
     "/v1/openapi.yaml",
     "/v1/openapi.json",
+    "/v1/scene.schema.json",
 ];
 
 /// The credentials of an `Authorization: Bearer <token>` header (the scheme is
@@ -254,12 +306,79 @@ async fn host_and_origin(State(shared): Shr, request: Request, next: Next) -> Re
     next.run(request).await
 }
 
-async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Response {
+/// The client's address: the peer's, or the one a trusted proxy forwarded for.
+pub fn client_address(shared: &Shared, request: &Request) -> Option<IpAddr> {
+    let peer = request
+        .extensions()
+        .get::<ConnectInfo<SocketAddr>>()?
+        .0
+        .ip();
+    let forwarded: Vec<&str> = request
+        .headers()
+        .get_all("x-forwarded-for")
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .collect();
+    Some(auth::client_address(
+        peer,
+        &forwarded,
+        &shared.config.trusted_proxies,
+    ))
+}
+
+/// Takes a signed link's parameters out of the request's query (the routes never see
+/// them): `None` when it has none, an error naming a missing or malformed one.
+fn take_link_params(request: &mut Request) -> Result<Option<auth::LinkParams>, ApiError> {
+    let Some(query) = request.uri().query() else {
+        return Ok(None);
+    };
+    // A malformed query is the route's to report.
+    let Ok(pairs) = serde_urlencoded::from_str::<Vec<(String, String)>>(query) else {
+        return Ok(None);
+    };
+    let Some(link) =
+        auth::LinkParams::from_query(&pairs).map_err(|e| ApiError::bad_request("bad-query", e))?
+    else {
+        return Ok(None);
+    };
+    let rest: Vec<_> = pairs
+        .into_iter()
+        .filter(|(k, _)| !auth::LINK_PARAMS.contains(&k.as_str()))
+        .collect();
+    let rest = serde_urlencoded::to_string(&rest).unwrap_or_default();
     let path = request.uri().path();
-    let open = OPEN_ROUTES.contains(&path)
-        || super::web::is_asset(path)
+    let path_and_query = if rest.is_empty() {
+        path.to_string()
+    } else {
+        format!("{path}?{rest}")
+    };
+    let mut parts = request.uri().clone().into_parts();
+    parts.path_and_query = path_and_query.parse().ok();
+    if let Ok(uri) = axum::http::Uri::from_parts(parts) {
+        *request.uri_mut() = uri;
+    }
+    Ok(Some(link))
+}
+
+/// Who the request comes from ([`auth::Caller`], a request extension for the routes):
+/// a token (`Authorization: Bearer`, or a WebSocket's `bearer.` subprotocol), a link a
+/// token signed (reads of one run only), or, on a server without tokens or on an open
+/// route, an address.
+async fn authenticate(State(shared): Shr, mut request: Request, next: Next) -> Response {
+    let path = request.uri().path().to_string();
+    let open = OPEN_ROUTES.contains(&path.as_str())
+        || super::web::is_asset(&path)
         || (path == "/metrics" && shared.config.open_metrics);
-    if let Some(token) = shared.config.token.as_ref().filter(|_| !open) {
+    let link = match take_link_params(&mut request) {
+        Ok(link) => link,
+        Err(e) => return e.into_response(),
+    };
+    let tokens = &shared.config.tokens;
+    let caller = if tokens.is_empty() || open {
+        auth::Caller::Address(
+            client_address(&shared, &request).unwrap_or(IpAddr::from([0, 0, 0, 0])),
+        )
+    } else {
         let headers = request.headers();
         let given = headers
             .get(header::AUTHORIZATION)
@@ -267,20 +386,47 @@ async fn authenticate(State(shared): Shr, request: Request, next: Next) -> Respo
             .and_then(bearer)
             .map(|g| g.as_bytes().to_vec())
             .or_else(|| subprotocol_token(headers));
-        if !given.is_some_and(|g| constant_time_eq(&g, token.as_bytes())) {
-            return ApiError::new(
-                StatusCode::UNAUTHORIZED,
-                "unauthorized",
-                "Unauthorized",
-                "this server needs `Authorization: Bearer <token>` on every request but /healthz, \
-                 /readyz, the web page and the API document (a browser's WebSocket may send \
-                 the token as the subprotocol `bearer.<base64url token>`)",
-            )
-            .with_header(header::WWW_AUTHENTICATE, "Bearer realm=\"sphonic\"")
-            .into_response();
+        let reading = matches!(*request.method(), HttpMethod::GET | HttpMethod::HEAD);
+        match (given.and_then(|g| auth::token_for(tokens, &g)), link) {
+            (Some(token), _) => auth::Caller::Token(token.name.clone()),
+            (None, Some(link)) if reading => {
+                match auth::verify_link(tokens, &path, &link, auth::unix_now()) {
+                    Ok(token) => auth::Caller::Link(token.name.clone()),
+                    Err(e) => return unauthorized(e.to_string()),
+                }
+            }
+            (None, Some(_)) => {
+                return unauthorized(
+                    "a signed link only reads (GET); this request needs the token".into(),
+                );
+            }
+            (None, None) => {
+                return unauthorized(
+                    "this server needs `Authorization: Bearer <token>` on every request but \
+                     /healthz, /readyz, the web page and the API document (a browser's \
+                     WebSocket may send the token as the subprotocol `bearer.<base64url \
+                     token>`; a link from POST /v1/runs/{id}/links needs none)"
+                        .into(),
+                );
+            }
         }
-    }
-    next.run(request).await
+    };
+    request.extensions_mut().insert(caller.clone());
+    let mut response = next.run(request).await;
+    // For the access log.
+    response.extensions_mut().insert(caller);
+    response
+}
+
+fn unauthorized(detail: String) -> Response {
+    ApiError::new(
+        StatusCode::UNAUTHORIZED,
+        "unauthorized",
+        "Unauthorized",
+        detail,
+    )
+    .with_header(header::WWW_AUTHENTICATE, "Bearer realm=\"sphonic\"")
+    .into_response()
 }
 
 /// The token a browser's WebSocket offers as the subprotocol `bearer.<base64url token>`
@@ -293,10 +439,6 @@ fn subprotocol_token(headers: &HeaderMap) -> Option<Vec<u8>> {
         .flat_map(|v| v.split(','))
         .find_map(|p| p.trim().strip_prefix("bearer."))
         .and_then(|t| URL_SAFE_NO_PAD.decode(t.trim_end_matches('=')).ok())
-}
-
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
 /// Reads a scene from a request body: JSON or TOML by Content-Type, sniffed when absent.
@@ -418,6 +560,17 @@ fn limit_errors(shared: &Shared, scene: &Scene, est: &sim::CostEstimate) -> Vec<
             ),
         ));
     }
+    if est.file_bytes > l.max_run_file {
+        errors.push(FieldError::new(
+            "duration",
+            format!(
+                "the run file would take about {}; this server records at most {} per run \
+                 (sphonic serve --max-run-file; lower the output rates or the duration)",
+                crate::math::human_bytes(est.file_bytes),
+                crate::math::human_bytes(l.max_run_file)
+            ),
+        ));
+    }
     if est.probe_samples > l.max_probe_samples {
         errors.push(FieldError::new(
             "output.sample_rate",
@@ -467,10 +620,6 @@ fn parse_backend(pairs: &[(String, String)], method: Method) -> Result<Backend, 
         )
     })?;
     Ok(backend)
-}
-
-fn client_of(addr: &SocketAddr) -> String {
-    addr.ip().to_string()
 }
 
 /// A run submission, however it arrived.
@@ -535,8 +684,14 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
             "too-many-queued",
             "Too many queued runs",
             format!(
-                "you have {queued} runs queued; this server queues at most {} per client",
-                shared.config.limits.max_queued_per_client
+                "you have {queued} runs queued; this server queues at most {} per {} \
+                 (sphonic serve --max-queued-per-client)",
+                shared.config.limits.max_queued_per_client,
+                if s.client.starts_with("token:") {
+                    "token"
+                } else {
+                    "client address"
+                }
             ),
         )
         .with_header(header::RETRY_AFTER, "30"));
@@ -582,7 +737,7 @@ pub fn submit(shared: &Shared, s: Submission) -> Result<(RunRow, bool), ApiError
 
 async fn create_run(
     State(shared): Shr,
-    ConnectInfo(addr): ConnectInfo<SocketAddr>,
+    Extension(caller): Extension<auth::Caller>,
     RawQuery(raw): RawQuery,
     headers: HeaderMap,
     body: Result<Bytes, BytesRejection>,
@@ -606,7 +761,7 @@ async fn create_run(
             text,
             backend,
             max_attempts,
-            client: client_of(&addr),
+            client: caller.quota_key(),
             idempotency_key,
         },
     )?;
@@ -636,7 +791,12 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
     }
 }
 
-async fn get_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {
+async fn get_run(
+    State(shared): Shr,
+    Path(id): Path<String>,
+    RawQuery(raw): RawQuery,
+) -> Result<Response, ApiError> {
+    query_pairs(raw.as_deref(), &[])?;
     let row = find_run(&shared, &id)?;
     Ok(axum::Json(resource(&shared, &row)?).into_response())
 }
@@ -666,7 +826,7 @@ async fn list_runs(State(shared): Shr, RawQuery(raw): RawQuery) -> Result<Respon
         Some(c) => Some(decode_cursor(c).ok_or_else(|| {
             ApiError::bad_request(
                 "bad-query",
-                "query parameter `cursor` is not a cursor this server gave",
+                "query parameter `cursor` is not a cursor (the digits of a page's `next_cursor`)",
             )
         })?),
     };
@@ -705,17 +865,17 @@ async fn list_runs(State(shared): Shr, RawQuery(raw): RawQuery) -> Result<Respon
     Ok(axum::Json(json!({ "runs": runs, "next_cursor": next })).into_response())
 }
 
+/// A listing's cursor: the position after the last run of the page (runs come newest
+/// first), as the API document's pattern has it, so that every cursor it allows is one.
 fn encode_cursor(seq: i64) -> String {
-    URL_SAFE_NO_PAD.encode(format!("seq:{seq}"))
+    seq.to_string()
 }
 
 fn decode_cursor(c: &str) -> Option<i64> {
-    let bytes = URL_SAFE_NO_PAD.decode(c).ok()?;
-    std::str::from_utf8(&bytes)
-        .ok()?
-        .strip_prefix("seq:")?
-        .parse()
-        .ok()
+    if c.is_empty() || c.len() > 18 || !c.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    c.parse().ok()
 }
 
 async fn cancel_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {
@@ -749,6 +909,76 @@ async fn cancel_run(State(shared): Shr, Path(id): Path<String>) -> Result<Respon
 
 /// Deletes a run that has ended (record, run file, kept probe log): 204; 409 while it is
 /// queued or running.
+/// `POST /v1/runs/{id}/links?expires_in=S`: URLs that read the run (its record, file,
+/// probe stream, WAVs) without the token until they expire, for a browser's download or
+/// WebSocket and for Foxglove, which cannot send a header. Signed with the caller's token
+/// (HMAC-SHA256): replacing or removing that token ends them. On a server without tokens
+/// the links are the plain paths.
+async fn create_links(
+    State(shared): Shr,
+    Extension(caller): Extension<auth::Caller>,
+    Path(id): Path<String>,
+    RawQuery(raw): RawQuery,
+) -> Result<Response, ApiError> {
+    let pairs = query_pairs(raw.as_deref(), &["expires_in"])?;
+    let expires_in = int_param(&pairs, "expires_in", 1, auth::MAX_LINK_SECONDS)?.unwrap_or(3600);
+    let row = find_run(&shared, &id)?;
+    let token = match &caller {
+        auth::Caller::Token(name) => shared.config.tokens.iter().find(|t| &t.name == name),
+        // A link cannot make links: it would outlive itself.
+        auth::Caller::Link(_) => None,
+        auth::Caller::Address(_) => None,
+    };
+    let expires = auth::unix_now() + expires_in;
+    let query = token.map(|t| auth::link_query(t, &row.id, expires));
+    let with = |path: String| match &query {
+        Some(q) => format!("{path}?{q}"),
+        None => path,
+    };
+    let base = format!("/v1/runs/{}", row.id);
+    let probes: Vec<String> = row
+        .scene()
+        .map(|scene| scene.file.probes.iter().map(|p| p.name.clone()).collect())
+        .unwrap_or_default();
+    let wav: serde_json::Map<String, serde_json::Value> = probes
+        .iter()
+        .map(|name| {
+            let path = format!("{base}/wav/{}", percent_segment(name));
+            (name.clone(), json!(with(path)))
+        })
+        .collect();
+    let body = json!({
+        "run": row.id,
+        "signed": query.is_some(),
+        "expires_at": query.as_ref().map(|_| super::time::format_unix_ms(expires as i64 * 1000)),
+        "query": query,
+        "links": {
+            "self": with(base.clone()),
+            "result": with(format!("{base}/result.mcap")),
+            "probes": with(format!("{base}/probes")),
+            "wav": wav,
+        },
+    });
+    let mut response = (StatusCode::OK, axum::Json(body)).into_response();
+    response
+        .headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    Ok(response)
+}
+
+/// A path segment with everything but unreserved characters percent-encoded.
+fn percent_segment(s: &str) -> String {
+    s.bytes()
+        .map(|b| {
+            if b.is_ascii_alphanumeric() || matches!(b, b'-' | b'.' | b'_' | b'~') {
+                (b as char).to_string()
+            } else {
+                format!("%{b:02X}")
+            }
+        })
+        .collect()
+}
+
 async fn delete_run(State(shared): Shr, Path(id): Path<String>) -> Result<Response, ApiError> {
     let row = find_run(&shared, &id)?;
     let deleted = shared

@@ -7,6 +7,7 @@
 //! live log at their own pace ([`ws`]). [`serve`] takes its own shutdown future, so tests
 //! and the CLI (SIGTERM/Ctrl-C) stop it the same way.
 
+pub mod auth;
 pub mod bench;
 pub mod download;
 pub mod error;
@@ -64,6 +65,9 @@ pub struct Limits {
     pub max_queued: i64,
     /// Bytes the data folder's disk keeps free beyond a run's estimated file.
     pub min_free_disk: u64,
+    /// Largest estimated run file (uncompressed), bytes: beyond it a scene is too large
+    /// (422) whatever the disk holds.
+    pub max_run_file: u64,
 }
 
 /// Free bytes for an unprivileged writer on the file system holding `path`, if known.
@@ -127,6 +131,7 @@ impl Default for Limits {
             max_run_seconds: 24.0 * 3600.0,
             max_queued: 1000,
             min_free_disk: 256 << 20,
+            max_run_file: 1 << 40,
         }
     }
 }
@@ -165,8 +170,13 @@ pub struct Config {
     /// The URL other nodes reach this process's API at (`--advertise`): an API node streams
     /// the probes of a run this process's workers hold from there.
     pub advertise: Option<String>,
-    /// When set, every request must carry `Authorization: Bearer <token>`.
-    pub token: Option<String>,
+    /// When not empty, every request but the open routes must carry `Authorization: Bearer
+    /// <secret>` of one of these (or a link one of them signed); a run's quota is its
+    /// token's. An API node relaying a stream sends the first.
+    pub tokens: Vec<auth::ApiToken>,
+    /// Proxies whose `X-Forwarded-For` names the client (`--trusted-proxy`): the quota key
+    /// of a server without tokens, and the access log's client.
+    pub trusted_proxies: Vec<auth::Cidr>,
     /// Size of the CPU worker pool (0: none in this process).
     pub cpu_workers: usize,
     pub limits: Limits,
@@ -215,6 +225,14 @@ pub const LOOPBACK_HOSTS: [&str; 3] = ["localhost", "127.0.0.1", "::1"];
 pub const DEFAULT_READ_ORIGINS: [&str; 1] = ["https://app.foxglove.dev"];
 
 impl Config {
+    /// One token, named `default` (`sphonic serve --token`).
+    pub fn set_token(&mut self, secret: impl Into<String>) {
+        self.tokens = vec![auth::ApiToken {
+            name: auth::DEFAULT_TOKEN_NAME.to_string(),
+            secret: secret.into(),
+        }];
+    }
+
     pub fn new(data_dir: impl Into<PathBuf>) -> Config {
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         Config {
@@ -226,7 +244,8 @@ impl Config {
             gpu_worker: true,
             lease: Duration::from_secs(30),
             advertise: None,
-            token: None,
+            tokens: Vec::new(),
+            trusted_proxies: Vec::new(),
             cpu_workers: cores.saturating_sub(1).max(1),
             limits: Limits::default(),
             on_shutdown: OnShutdown::Cancel,

@@ -76,14 +76,12 @@ pub async fn probes(
             .split(',')
             .filter(|s| !s.is_empty())
             .map(|want| {
+                // As wav/{probe}: a well-formed name of a probe the run lacks is 404.
                 names.iter().position(|n| n == want).ok_or_else(|| {
-                    ApiError::bad_request(
-                        "bad-query",
-                        format!(
-                            "query parameter `probes`: the scene has no probe `{want}` (it has {})",
-                            names.join(", ")
-                        ),
-                    )
+                    ApiError::not_found(format!(
+                        "query parameter `probes`: the scene has no probe `{want}` (it has {})",
+                        names.join(", ")
+                    ))
                 })
             })
             .collect::<Result<Vec<_>, _>>()?,
@@ -312,8 +310,8 @@ async fn relay(
         tracing::warn!(run = %id, url, "the run's holder advertises an unusable URL");
         return Relay::Unreachable;
     };
-    if let Some(token) = &shared.config.token
-        && let Ok(v) = format!("Bearer {token}").parse()
+    if let Some(token) = shared.config.tokens.first()
+        && let Ok(v) = format!("Bearer {}", token.secret).parse()
     {
         request.headers_mut().insert("authorization", v);
     }

@@ -7,8 +7,8 @@ recorded. Measures and tolerances (exact): the sign-in form takes the token; the
 lists the bundled scenes and a broken scene's errors name their fields and lines; a submitted
 run's probe samples arrive on the chart while it runs (the frame count rises before the run
 ends) and, at the end, equal the run file's frame count; the run ends succeeded; the MCAP
-downloaded through the page (with the token, no custom URL) is byte for byte the server's
-file and opens in the Python `mcap` reader; the API reference page renders every operation of
+downloaded through the page (a signed link from POST /v1/runs/{id}/links, which the Foxglove
+link carries too) is byte for byte the server's file and opens in the Python `mcap` reader; the API reference page renders every operation of
 /v1/openapi.json; no page raises a script error or a CSP violation.
 
     python3 tests/browser/web_page.py [--sphonic target/release/sphonic] [--out DIR]
@@ -259,7 +259,13 @@ def run_page(cdp, url, out, downloads):
         print(f"  run ended {state}; {frames} frames streamed")
         assert state == "succeeded", state
 
-        # Download through the page (a token server: fetched with it, saved from memory).
+        # Download through the page: on a token server the button is a signed link
+        # (POST /v1/runs/{id}/links), which also opens the run in Foxglove by URL.
+        href = cdp.js("document.getElementById('run-download').getAttribute('href')")
+        fox = cdp.js("document.getElementById('run-foxglove').href")
+        print(f"  download link {href}")
+        assert "signature=" in href, href
+        assert "ds.url=" in fox and "signature%3D" in fox, fox
         cdp.js("document.getElementById('run-download').click(); true")
         t0 = time.time()
         files = []

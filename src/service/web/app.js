@@ -4,6 +4,8 @@
 
 const $ = (id) => document.getElementById(id);
 const TOKEN_KEY = "sphonic.token";
+// How long the run page's download and Foxglove links live.
+const LINK_SECONDS = 12 * 3600;
 const FINAL = new Set(["succeeded", "failed", "diverged", "cancelled", "interrupted"]);
 const COLOURS = ["#1f6feb", "#d9480f", "#2b8a3e", "#862e9c", "#e67700", "#0b7285", "#c2255c", "#5c940d"];
 // Samples the chart keeps per probe; longer runs are streamed decimated (`every`).
@@ -721,49 +723,33 @@ function showRun(id) {
     $("diagnostics").replaceChildren(...rows.flatMap(([k, v]) => [el("dt", {}, k), el("dd", {}, v)]));
   };
 
-  const downloads = (run) => {
+  const downloads = async (run) => {
     const a = $("run-download");
-    if (!a.hidden) return;
-    a.hidden = false;
+    if (view.linked) return;
+    view.linked = true;
+    // Signed links (POST /v1/runs/{id}/links) read the run without the token, so plain
+    // links work with one too: the browser downloads, Foxglove fetches by URL. Without a
+    // token they are the plain paths.
+    let links = { result: run.links.result, wav: {} };
+    try {
+      links = (await api(`/v1/runs/${run.id}/links?expires_in=${LINK_SECONDS}`, { method: "POST" })).links;
+    } catch (e) {
+      a.title = `no download link: ${e.message}`;
+    }
     const name = `${run.scene}-${run.id.slice(0, 8)}.mcap`;
-    const absolute = new URL(run.links.result, location.href).href;
-    link(a, run.links.result, name);
+    a.href = links.result;
+    a.setAttribute("download", name);
+    a.hidden = false;
     const fox = $("run-foxglove");
     fox.hidden = false;
-    if (app.token) {
-      fox.removeAttribute("href");
-      fox.title = "Foxglove fetches the URL without this page's token: download the file and open it there";
-      fox.classList.add("muted");
-    } else {
-      fox.href = `https://app.foxglove.dev/?ds=remote-file&ds.url=${encodeURIComponent(absolute)}`;
-    }
+    const absolute = new URL(links.result, location.href).href;
+    fox.href = `https://app.foxglove.dev/?ds=remote-file&ds.url=${encodeURIComponent(absolute)}`;
+    if (app.token) fox.title = `a signed link, valid for ${LINK_SECONDS / 3600} h`;
     const wavs = $("run-wavs");
     wavs.replaceChildren(...view.names.map((n) => {
-      const w = el("a", { class: "button" }, `WAV ${n}`);
-      link(w, `/v1/runs/${run.id}/wav/${encodeURIComponent(n)}`, `${n}-${run.id.slice(0, 8)}.wav`);
-      return w;
+      const href = links.wav[n] || `/v1/runs/${run.id}/wav/${encodeURIComponent(n)}`;
+      return el("a", { class: "button", href, download: `${n}-${run.id.slice(0, 8)}.wav` }, `WAV ${n}`);
     }));
-  };
-
-  // A download link; with a token the file is fetched with it, then saved from memory.
-  const link = (a, href, name) => {
-    a.setAttribute("download", name);
-    if (!app.token) { a.href = href; return; }
-    a.href = "#";
-    a.onclick = async (ev) => {
-      ev.preventDefault();
-      try {
-        const r = await api(href, { raw: true });
-        const url = URL.createObjectURL(await r.blob());
-        const tmp = el("a", { href: url, download: name });
-        document.body.append(tmp);
-        tmp.click();
-        tmp.remove();
-        setTimeout(() => URL.revokeObjectURL(url), 10000);
-      } catch (e) {
-        alert(e.message);
-      }
-    };
   };
 
   const poll = async () => {

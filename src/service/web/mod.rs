@@ -99,6 +99,20 @@ pub async fn openapi_yaml() -> Response {
     r
 }
 
+/// The scene format's JSON Schema (api/scene.schema.json), made once.
+static SCENE_SCHEMA: LazyLock<String> = LazyLock::new(crate::scene::json_schema);
+
+/// `GET /v1/scene.schema.json`: what the API document's `$ref: scene.schema.json` names,
+/// beside it, so that a tool loading the document by URL resolves it.
+pub async fn scene_schema() -> Response {
+    let mut r = (StatusCode::OK, SCENE_SCHEMA.as_str()).into_response();
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/schema+json"),
+    );
+    r
+}
+
 /// The document as JSON, converted once.
 static OPENAPI_JSON: LazyLock<String> = LazyLock::new(|| {
     let doc: serde_json::Value =
