@@ -115,7 +115,7 @@ pub fn token_for<'a>(tokens: &'a [ApiToken], given: &[u8]) -> Option<&'a ApiToke
     })
 }
 
-pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 

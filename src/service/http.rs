@@ -925,9 +925,8 @@ async fn create_links(
     let row = find_run(&shared, &id)?;
     let token = match &caller {
         auth::Caller::Token(name) => shared.config.tokens.iter().find(|t| &t.name == name),
-        // A link cannot make links: it would outlive itself.
-        auth::Caller::Link(_) => None,
-        auth::Caller::Address(_) => None,
+        // No token (and a link cannot make links: it would outlive itself): plain paths.
+        auth::Caller::Link(_) | auth::Caller::Address(_) => None,
     };
     let expires = auth::unix_now() + expires_in;
     let query = token.map(|t| auth::link_query(t, &row.id, expires));
