@@ -126,8 +126,8 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
             None => None,
         };
         if !addr.ip().is_loopback() && config.tokens.is_empty() {
-            eprintln!(
-                "warning: listening on {addr} without --token: anyone who can reach it can run jobs"
+            tracing::warn!(
+                "listening on {addr} without --token: anyone who can reach it can run jobs"
             );
         }
         if let Some(at) = args.foxglove {
@@ -135,9 +135,9 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
                 .await
                 .map_err(|e| anyhow::anyhow!(e))?;
             if !live.addr().ip().is_loopback() {
-                eprintln!(
-                    "warning: the Foxglove live view on {} has no authentication: anyone who \
-                     can reach it sees every running run",
+                tracing::warn!(
+                    "the Foxglove live view on {} has no authentication: anyone who can reach \
+                     it sees every running run",
                     live.addr()
                 );
             }
@@ -219,9 +219,9 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
         let advertise = advertised(args.advertise.clone(), addr);
         config.advertise = Some(advertise.clone());
         if !addr.ip().is_loopback() && config.tokens.is_empty() {
-            eprintln!(
-                "warning: the worker's API on {addr} has no --token: anyone who can reach it \
-                 can read and submit runs"
+            tracing::warn!(
+                "the worker's API on {addr} has no --token: anyone who can reach it can read \
+                 and submit runs"
             );
         }
         let cpu_runs = format!("lumped and FDTD runs on {cpu} CPU worker(s)");
@@ -249,9 +249,9 @@ fn files_at(config: &sphonic::service::Config, data: &std::path::Path) -> String
         Some(url) => {
             use sphonic::service::files::MIN_PART_SIZE;
             if config.store_part_size < MIN_PART_SIZE {
-                eprintln!(
-                    "warning: --store-part-size {} is under 5M: S3 and GCS refuse such parts \
-                     (MinIO and test servers may take them)",
+                tracing::warn!(
+                    "--store-part-size {} is under 5M: S3 and GCS refuse such parts (MinIO and \
+                     test servers may take them)",
                     config.store_part_size
                 );
             }
