@@ -256,11 +256,14 @@ paths:
         are answered with the whole file. `If-None-Match` answers 304, `If-Range` with a stale
         ETag gives the whole file. CORS headers let a browser app (Foxglove) read it.
         A run that was interrupted or cancelled serves its partial file.
-        While a run goes, the node recording it answers with the file up to its last closed
-        chunk (one closes every second): `X-Sphonic-Complete: false`, `Cache-Control:
-        no-store` and a weak ETag (If-Range never matches it), a prefix of the finished
-        file that MCAP stream readers tolerating a missing footer take. 409 `run-not-finished`
-        while it is queued, before its first chunk closes, or when another node records it.
+        While a run goes, the file up to its last closed chunk (one closes every second):
+        `X-Sphonic-Complete: false`, `Cache-Control: no-store` and a weak ETag (If-Range
+        never matches it), a prefix of the finished file that MCAP stream readers
+        tolerating a missing footer take. 409 `run-not-finished`
+        while it is queued or before its first chunk closes. A node that does not record
+        the run (an API node beside `sphonic worker`s) passes the request on to the one
+        that does, at the URL it advertises, and its answer back; 409 when that node
+        cannot be reached (the file is there once the run ends).
       parameters:
         - $ref: "#/components/parameters/SignedLink"
         - {name: Range, in: header, schema: {type: string}}

@@ -12,6 +12,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use std::ops::Range;
 use std::sync::Arc;
+use std::time::Duration;
 
 /// What a `Range` header asks of a file of `len` bytes.
 #[derive(Debug, PartialEq, Eq)]
@@ -80,6 +81,72 @@ fn ended_run_file(
     }
 }
 
+/// Headers of a holder's answer that are passed on (CORS is this node's own).
+const FROM_HOLDER: [&str; 8] = [
+    "content-type",
+    "content-length",
+    "content-range",
+    "accept-ranges",
+    "etag",
+    "cache-control",
+    "content-disposition",
+    "x-sphonic-complete",
+];
+
+/// The file of a run another process records, from that process's API (the `--advertise`
+/// URL it keeps with the run's lease): the request's Range and validators go along, and
+/// its answer (200/206 with the closed chunks, 304, 409, 416) comes back as it streams.
+/// A holder that does not answer in 3 s gives 409: the file is here once the run ends.
+async fn from_holder(
+    shared: &Shared,
+    url: &str,
+    id: &str,
+    headers: &HeaderMap,
+) -> Result<Response, ApiError> {
+    let mut request = shared.peers.get(format!(
+        "{}/v1/runs/{id}/result.mcap",
+        url.trim_end_matches('/')
+    ));
+    for name in [header::RANGE, header::IF_NONE_MATCH, header::IF_RANGE] {
+        if let Some(v) = headers.get(&name) {
+            request = request.header(name, v);
+        }
+    }
+    if let Some(token) = shared.config.tokens.first() {
+        request = request.bearer_auth(&token.secret);
+    }
+    let upstream = match tokio::time::timeout(Duration::from_secs(3), request.send()).await {
+        Ok(Ok(r)) => r,
+        failed => {
+            let why = match failed {
+                Ok(Err(e)) => e.to_string(),
+                _ => "no answer in 3 s".to_string(),
+            };
+            tracing::debug!(run = %id, url, "cannot read the file from the run's holder: {why}");
+            return Err(ApiError::conflict(
+                "run-not-finished",
+                format!(
+                    "run {id} is running on the node at {url}, which cannot be reached from \
+                     here: its file is here once the run ends"
+                ),
+            ));
+        }
+    };
+    let status = upstream.status();
+    let passed: Vec<_> = FROM_HOLDER
+        .iter()
+        .filter_map(|&name| Some((name, upstream.headers().get(name)?.clone())))
+        .collect();
+    let mut response = Response::new(Body::from_stream(upstream.bytes_stream()));
+    *response.status_mut() = status;
+    for (name, v) in passed {
+        response
+            .headers_mut()
+            .insert(header::HeaderName::from_static(name), v);
+    }
+    Ok(response)
+}
+
 pub async fn result_mcap(
     State(shared): State<Arc<Shared>>,
     Path(id): Path<String>,
@@ -105,6 +172,16 @@ pub async fn result_mcap(
         }
         _ => None,
     };
+    // Another process records it (`sphonic worker` on a shared store): that node's answer.
+    if partial.is_none() && row.state == super::store::RunState::Running {
+        let holder = shared
+            .store
+            .holder_url(&row.id)
+            .map_err(ApiError::internal)?;
+        if let Some(url) = holder.filter(|u| Some(u) != shared.config.advertise.as_ref()) {
+            return from_holder(&shared, &url, &row.id, &headers).await;
+        }
+    }
     let (row, meta) = match partial {
         Some(closed) => (
             row,
@@ -120,7 +197,7 @@ pub async fn result_mcap(
                 if row.state == super::store::RunState::Queued {
                     "its file begins when it runs"
                 } else {
-                    "another node is recording it: its file is here once the run ends"
+                    "no node that records it can be found: its file is here once the run ends"
                 },
                 row.id
             )

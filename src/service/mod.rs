@@ -318,6 +318,8 @@ pub struct Shared {
     /// Set once WebSockets should close (1001).
     pub closing: watch::Sender<bool>,
     pub ws_clients: AtomicUsize,
+    /// Requests to other nodes' APIs (a running run's file from the node recording it).
+    pub peers: reqwest::Client,
     pub started: std::time::Instant,
     /// Worker threads still in their loop (the heartbeat outlives them).
     working: AtomicUsize,
@@ -576,6 +578,11 @@ impl Service {
             stopping: AtomicBool::new(false),
             closing: watch::Sender::new(false),
             ws_clients: AtomicUsize::new(0),
+            peers: reqwest::Client::builder()
+                .connect_timeout(std::time::Duration::from_secs(3))
+                .no_proxy()
+                .build()
+                .map_err(|e| anyhow::anyhow!("cannot make an HTTP client: {e}"))?,
             started: std::time::Instant::now(),
             working: AtomicUsize::new(0),
         });

@@ -8,8 +8,9 @@ What it does (issue 21's "must show"):
   - submits 30 mixed runs to A (lumped, FDTD and SPH scenes; one longer SPH run, L, of
     0.2 s simulated: several seconds of solver time);
   - a WebSocket client on B follows L from frame 0, and, when L ends interrupted, its retry;
-  - once L has run a while (1 s; 2.5 s with a bucket), kill -9 the worker holding it, then
-    kill -9 A;
+  - once L has run a while (1 s; 2.5 s with a bucket), reads L's file so far from B (which
+    asks the worker recording it) and checks it is a prefix MCAP readers take, then kill -9
+    the worker holding it, then kill -9 A;
   - waits on B until every run has ended, then checks: every run succeeded, or was
     interrupted and its retry succeeded; every succeeded run's file downloads from B and
     opens in Python's mcap reader with all its probe messages; the client got every frame
@@ -113,6 +114,34 @@ def http(base, path, method="GET", body=None, ctype=None):
         return json.loads(data) if r.headers.get_content_type() == "application/json" else data
 
 
+def running_file(base, run_id, range_=None):
+    """GET result.mcap of a running run: (status, X-Sphonic-Complete, body)."""
+    req = urllib.request.Request(f"{base}/v1/runs/{run_id}/result.mcap")
+    req.add_header("Authorization", f"Bearer {TOKEN}")
+    if range_:
+        req.add_header("Range", range_)
+    try:
+        with urllib.request.urlopen(req, timeout=30) as r:
+            return r.status, r.headers.get("X-Sphonic-Complete"), r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, None, e.read()
+
+
+def prefix_messages(blob):
+    """Messages in a file cut after a closed chunk (no summary, no footer), as a stream
+    reader sees them."""
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+    n = 0
+    try:
+        for record in StreamReader(io.BytesIO(blob), validate_crcs=True).records:
+            n += isinstance(record, Message)
+    except EndOfFile:
+        pass
+    return n
+
+
 def follow(base, run_id, got):
     """Streams a run from frame 0; when it ends interrupted, its retry. got[id] = seqs."""
     ws_base = base.replace("http://", "ws://")
@@ -200,6 +229,22 @@ def main():
                 if not who:
                     print(f"     L ended before the kill: {http(b.url, f'/v1/runs/{long_id}')['state']}")
                     break
+                # L's file so far, from B, which asks the worker recording it.
+                t_read = time.time()
+                while True:
+                    status, complete, blob = running_file(b.url, long_id)
+                    # 409 until the first chunk closes (one a second).
+                    if status != 409 or time.time() - t_read > 5:
+                        break
+                    time.sleep(0.2)
+                n = prefix_messages(blob) if status == 200 else 0
+                check(status == 200 and complete == "false" and blob[:8] == b"\x89MCAP0\r\n"
+                      and n > 0, f"L's file while it runs, from B (a node that does not record "
+                                 f"it): {status}, X-Sphonic-Complete {complete}, {len(blob)} B, "
+                                 f"{n} messages")
+                status, _, head = running_file(b.url, long_id, "bytes=0-99")
+                check(status == 206 and head == blob[:100],
+                      f"a range of it from B: {status}, {len(head)} B, the same bytes")
                 pid = int(who.split("/")[0].rsplit("-", 1)[1])
                 killed = next((n for n, w in workers.items() if w.p.pid == pid), None)
                 if killed:
