@@ -174,6 +174,9 @@ fn bad_scenes() -> Vec<(&'static str, String, &'static str)> {
         ("sph zone with summation", sph("walls = { default = \"dynamic\" }", "walls = { default = \"dynamic\" }\ndensity = \"summation\"\nfaces.x-max = { kind = \"absorbing\", thickness = 0.05 }"), "sph.density: sph.faces.x-max is absorbing"),
         ("fdtd plane pulse direction", format!("{GOOD_FDTD}\n[[excitation]]\nkind = \"plane-pulse\"\ncenter = [0.1, 0.05]\ndirection = [0.0, 0.0]\namplitude = 1\nwidth = 0.02\n"), "excitation[0].direction: must be a finite, non-zero vector"),
         ("plane pulse in sph", format!("{GOOD_SPH}\n[[excitation]]\nkind = \"plane-pulse\"\ncenter = [0.1, 0.05]\ndirection = [1.0, 0.0]\namplitude = 1\nwidth = 0.02\n"), "excitation[0].kind: this excitation belongs to method \"fdtd\""),
+        // Found by scripts/fuzz-scenes: 1.7e45 m in spacings overflowed the wall-layer count.
+        ("sph domain of 1e45 spacings", sph("max = [0.2, 0.1]", "max = [1.7e45, 0.1]"), "sph.spacing: axis 0: the domain's extent 1.700e45 m is 1.700e47 spacings; at most 1e9 along an axis"),
+        ("fdtd domain of 1e12 spacings", fdtd("max = [0.2, 0.1]", "max = [0.2, 1e10]"), "fdtd.spacing: axis 1: the domain's extent 1.000e10 m is 1.000e12 spacings; at most 1e9"),
         ("fdtd with sph table", format!("{GOOD_FDTD}\n[sph]\ndims = 2\nspacing = 0.01\ndomain = {{ min = [0.0, 0.0], max = [0.2, 0.1] }}\n"), "sph: [sph] belongs to method"),
         ("fdtd table in sph", format!("{GOOD_SPH}\n[fdtd]\ndims = 2\nspacing = 0.01\ndomain = {{ min = [0.0, 0.0], max = [0.2, 0.1] }}\n"), "fdtd: [fdtd] belongs to method"),
     ]

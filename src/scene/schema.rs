@@ -19,7 +19,7 @@ use std::sync::LazyLock;
 /// scene the schema accepts can still fail these (and only these).
 pub const CROSS_FIELD_RULES: &[&str] = &[
     "points (probes, lines, excitations, boxes, bodies) have one coordinate per dimension (a number in 1-D, `sph.dims` / `fdtd.dims` numbers otherwise) and lie inside the tube or the domain",
-    "a domain's `min` is below its `max` on every axis, and spans at least a few spacings; particles, cells, steps and probe samples stay under the server's and the format's limits (about 2e8 particles, 1e9 cells, 1e13 particle-steps, 2e8 probe samples)",
+    "a domain's `min` is below its `max` on every axis, and spans at least a few spacings and at most 1e9 along an axis; particles, cells, steps and probe samples stay under the server's and the format's limits (about 2e8 particles, 1e9 cells, 1e13 particle-steps, 2e8 probe samples)",
     "probe and line names are unique",
     "excitations and motions suit the method and the dimensions (an `impulse` needs a tube; `plane-pulse` a direction with one component per dimension; `temperature-gradient` an axis below the dimension); a table's `time` or `x` values increase, as many as its values",
     "wall models, faces and pistons suit the method and the dimensions (faces beyond `dims` are not named; the piston's face takes no face model; an SPH impedance face needs a first-principle wall; an impedance wall's absorption stays below what a locally reacting wall of that medium can absorb)",

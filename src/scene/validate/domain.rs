@@ -3,6 +3,10 @@
 
 use super::*;
 
+/// Spacings along one axis of a domain beyond which it is refused outright (1e9 cells in all
+/// is the grid limit; this keeps every count well inside an integer).
+const MAX_AXIS_SPACINGS: f64 = 1e9;
+
 /// A domain box of `dims` coordinates that is a whole number of `spacing`s along each axis:
 /// its corners and cells per axis (`cells` is short when something is wrong).
 pub(super) fn check_domain(
@@ -44,6 +48,17 @@ pub(super) fn check_domain(
                 continue;
             }
             let n = extent / spacing;
+            if n > MAX_AXIS_SPACINGS {
+                // Far past every limit on particles and cells; counts stay exact integers.
+                c.err(
+                    format!("{table}.spacing"),
+                    format!(
+                        "axis {d}: the domain's extent {extent:.3e} m is {n:.3e} spacings; at most \
+                         {MAX_AXIS_SPACINGS:.0e} along an axis"
+                    ),
+                );
+                continue;
+            }
             if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
                 c.err(
                     format!("{table}.spacing"),

@@ -689,7 +689,7 @@ pub(super) fn check_sph(
                     if d == f.axis() {
                         layers as f64
                     } else {
-                        (cells[d] + 2 * layers) as f64
+                        (cells[d] as f64) + 2.0 * layers as f64
                     }
                 })
                 .product::<f64>()
