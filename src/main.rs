@@ -538,7 +538,8 @@ pub(crate) struct ServeArgs {
     /// or let them finish.
     #[arg(long, value_enum, default_value = "cancel")]
     on_shutdown: sphonic::service::OnShutdown,
-    /// Largest request body, bytes.
+    /// Largest request body, bytes (a larger one gets 413 once read and discarded, up to 8
+    /// times this or 8 MiB; beyond that at once, with the connection closed).
     #[arg(long, default_value_t = 1 << 20)]
     max_body_bytes: usize,
     /// Most SPH particles per scene.

@@ -578,6 +578,69 @@ struct Bad {
     slug: &'static str,
 }
 
+/// Reference: RFC 9110 §15.5.14 (413) and what a plain client does: write the whole body,
+/// then read the answer (Python's http.client, a blocking socket). Measure: the status
+/// line read back, over 5 tries of a 7 MiB body against a 64 KiB limit, and a chunked body
+/// over and within the limit. Tolerance: exact, every try. Before, the server answered
+/// before reading and closed the connection: 38 of 40 8-MiB posts got a broken pipe.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn an_oversized_body_gets_its_413_not_a_reset() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let dir = tempfile::tempdir().unwrap();
+    let server = Server::start(dir.path(), |c| c.limits.max_body_bytes = 64 * 1024).await;
+    let body = vec![b'#'; 7 << 20];
+    for attempt in 0..5 {
+        let mut socket = tokio::net::TcpStream::connect(server.addr).await.unwrap();
+        let head = format!(
+            "POST /v1/runs HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\
+             Content-Type: application/toml\r\n\
+             Content-Length: {}\r\n\r\n",
+            body.len()
+        );
+        socket.write_all(head.as_bytes()).await.unwrap();
+        let sent = socket.write_all(&body).await;
+        let mut answer = Vec::new();
+        let read = socket.read_to_end(&mut answer).await;
+        let answer = String::from_utf8_lossy(&answer);
+        println!(
+            "try {attempt}: sent {sent:?}, read {:?}: {}",
+            read.as_ref().map_err(|e| e.kind()),
+            answer.lines().next().unwrap_or("")
+        );
+        assert!(
+            sent.is_ok() && read.is_ok(),
+            "try {attempt}: {sent:?} {read:?}"
+        );
+        assert!(
+            answer.starts_with("HTTP/1.1 413") && answer.contains("body-too-large"),
+            "try {attempt}: {answer}"
+        );
+    }
+    // Chunked (no Content-Length): over the limit 413, within it the scene runs.
+    let chunked = |text: Vec<u8>| {
+        let parts: Vec<Result<Vec<u8>, std::io::Error>> =
+            text.chunks(16 * 1024).map(|c| Ok(c.to_vec())).collect();
+        reqwest::Body::wrap_stream(futures_util::stream::iter(parts))
+    };
+    let r = server
+        .req(reqwest::Method::POST, "/v1/runs")
+        .header("content-type", "application/toml")
+        .body(chunked(vec![b'#'; 200 * 1024]))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 413);
+    let r = server
+        .req(reqwest::Method::POST, "/v1/runs")
+        .header("content-type", "application/toml")
+        .body(chunked(lumped_scene(0.001, 200).into_bytes()))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
+    server.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn bad_requests_get_the_right_problem() {
     let dir = tempfile::tempdir().unwrap();

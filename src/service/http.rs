@@ -159,6 +159,7 @@ pub fn router(shared: Arc<Shared>) -> Router {
             )
         })
         .layer(DefaultBodyLimit::max(shared.config.limits.max_body_bytes))
+        .layer(middleware::from_fn_with_state(shared.clone(), body_limit))
         .layer(middleware::from_fn_with_state(shared.clone(), authenticate))
         .layer(middleware::from_fn_with_state(
             shared.clone(),
@@ -169,6 +170,74 @@ pub fn router(shared: Arc<Shared>) -> Router {
         // The access log outermost: every request, refused ones and preflights included.
         .layer(middleware::from_fn_with_state(shared.clone(), access_log))
         .with_state(shared)
+}
+
+/// The 413 problem for a body over `limit` bytes.
+fn body_too_large(limit: usize) -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        "body-too-large",
+        "Request body too large",
+        format!("the body is larger than this server's limit of {limit} bytes"),
+    )
+}
+
+/// Refuses a body over `Limits::max_body_bytes` with 413 once it has been read, discarding
+/// it, up to 8 times the limit (at least 8 MiB): hyper closes a connection whose request
+/// body is unread, so a client still sending when the answer came would see its
+/// connection reset (or a broken pipe) instead of the problem. Beyond that, and where the
+/// client waits for `100 Continue` before sending, it is answered at once with
+/// `Connection: close`. A body within the limit goes on as it came (a chunked one
+/// buffered).
+async fn body_limit(State(shared): Shr, request: Request, next: Next) -> Response {
+    use futures_util::StreamExt;
+    let limit = shared.config.limits.max_body_bytes;
+    let headers = request.headers();
+    let declared = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok()?.trim().parse::<u64>().ok());
+    let chunked = headers.contains_key(header::TRANSFER_ENCODING);
+    if !chunked && declared.unwrap_or(0) <= limit as u64 {
+        return next.run(request).await;
+    }
+    let cap = (limit as u64).saturating_mul(8).max(8 << 20);
+    let waits = headers
+        .get(header::EXPECT)
+        .is_some_and(|v| v.as_bytes().eq_ignore_ascii_case(b"100-continue"));
+    let at_once = || {
+        let mut r = body_too_large(limit).into_response();
+        r.headers_mut()
+            .insert(header::CONNECTION, HeaderValue::from_static("close"));
+        r
+    };
+    if declared.is_some_and(|n| n > limit as u64) && (waits || declared > Some(cap)) {
+        return at_once();
+    }
+    let (parts, body) = request.into_parts();
+    let mut stream = body.into_data_stream();
+    let (mut kept, mut seen) = (Vec::new(), 0u64);
+    while let Some(chunk) = stream.next().await {
+        let chunk = match chunk {
+            Ok(c) => c,
+            Err(e) => {
+                return ApiError::bad_request("bad-body", format!("cannot read the body: {e}"))
+                    .into_response();
+            }
+        };
+        seen += chunk.len() as u64;
+        if seen <= limit as u64 {
+            kept.extend_from_slice(&chunk);
+        } else if seen > cap {
+            return at_once();
+        } else {
+            kept = Vec::new();
+        }
+    }
+    if seen > limit as u64 {
+        return body_too_large(limit).into_response();
+    }
+    next.run(Request::from_parts(parts, axum::body::Body::from(kept)))
+        .await
 }
 
 /// The access log (target `sphonic::access`, level info): one line per request with its
@@ -449,12 +518,7 @@ fn scene_from_body(
 ) -> Result<(Scene, Format, String), ApiError> {
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::new(
-                StatusCode::PAYLOAD_TOO_LARGE,
-                "body-too-large",
-                "Request body too large",
-                format!("the body is larger than this server's limit of {limit} bytes"),
-            )
+            body_too_large(limit)
         } else {
             ApiError::bad_request("bad-body", format!("cannot read the request body: {e}"))
         }
