@@ -240,14 +240,20 @@ async fn body_limit(State(shared): Shr, request: Request, next: Next) -> Respons
         .await
 }
 
+/// The client's address as the access log found it, for the layers inside it.
+#[derive(Clone, Copy)]
+struct ClientAddress(Option<IpAddr>);
+
 /// The access log (target `sphonic::access`, level info): one line per request with its
 /// method, path and query (a signed link's signature left out), status, time to the
 /// response's head, client address and token name.
-async fn access_log(State(shared): Shr, request: Request, next: Next) -> Response {
+async fn access_log(State(shared): Shr, mut request: Request, next: Next) -> Response {
     let started = std::time::Instant::now();
     let method = request.method().clone();
     let target = logged_target(request.uri());
     let client = client_address(&shared, &request);
+    // Found once: authentication's quota key is the same address.
+    request.extensions_mut().insert(ClientAddress(client));
     let response = next.run(request).await;
     let token = match response.extensions().get::<auth::Caller>() {
         Some(auth::Caller::Token(name)) => Some(name.clone()),
@@ -377,6 +383,9 @@ async fn host_and_origin(State(shared): Shr, request: Request, next: Next) -> Re
 
 /// The client's address: the peer's, or the one a trusted proxy forwarded for.
 pub fn client_address(shared: &Shared, request: &Request) -> Option<IpAddr> {
+    if let Some(ClientAddress(found)) = request.extensions().get::<ClientAddress>() {
+        return *found;
+    }
     let peer = request
         .extensions()
         .get::<ConnectInfo<SocketAddr>>()?
