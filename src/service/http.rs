@@ -158,7 +158,8 @@ pub fn router(shared: Arc<Shared>) -> Router {
                 "this route does not take that method; see api/openapi.yaml",
             )
         })
-        .layer(DefaultBodyLimit::max(shared.config.limits.max_body_bytes))
+        // The body limit is body_limit's alone (axum's own would refuse past 2 MB).
+        .layer(DefaultBodyLimit::disable())
         .layer(middleware::from_fn_with_state(shared.clone(), body_limit))
         .layer(middleware::from_fn_with_state(shared.clone(), authenticate))
         .layer(middleware::from_fn_with_state(
@@ -523,14 +524,10 @@ fn subprotocol_token(headers: &HeaderMap) -> Option<Vec<u8>> {
 fn scene_from_body(
     headers: &HeaderMap,
     body: Result<Bytes, BytesRejection>,
-    limit: usize,
 ) -> Result<(Scene, Format, String), ApiError> {
+    // Over the limit, body_limit answered already.
     let body = body.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            body_too_large(limit)
-        } else {
-            ApiError::bad_request("bad-body", format!("cannot read the request body: {e}"))
-        }
+        ApiError::bad_request("bad-body", format!("cannot read the request body: {e}"))
     })?;
     let text = String::from_utf8(body.to_vec())
         .map_err(|e| ApiError::bad_request("bad-body", format!("the body is not UTF-8: {e}")))?;
@@ -822,8 +819,7 @@ async fn create_run(
     }
     let pairs = query_pairs(raw.as_deref(), &["backend", "max_attempts"])?;
     let idempotency_key = idempotency_key(&headers)?;
-    let (scene, format, text) =
-        scene_from_body(&headers, body, shared.config.limits.max_body_bytes)?;
+    let (scene, format, text) = scene_from_body(&headers, body)?;
     let backend = parse_backend(&pairs, scene.method())?;
     let max_attempts = int_param(&pairs, "max_attempts", 1, 5)?.unwrap_or(2) as i64;
     let (row, replayed) = submit(
@@ -1116,7 +1112,7 @@ async fn check_scene(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let pairs = query_pairs(raw.as_deref(), &["backend"])?;
-    let (scene, _, _) = scene_from_body(&headers, body, shared.config.limits.max_body_bytes)?;
+    let (scene, _, _) = scene_from_body(&headers, body)?;
     let backend = parse_backend(&pairs, scene.method())?;
     let est = sim::estimate(&scene);
     let limits = limit_errors(&shared, &scene, &est);
