@@ -6,6 +6,7 @@
 //! api/openapi.yaml (router and document agree; every error is problem+json, never a 5xx).
 
 mod common;
+use common::JsonAnswer;
 
 use futures_util::StreamExt;
 use serde_json::Value;
@@ -90,12 +91,8 @@ impl Server {
 
     async fn run(&self, id: &str) -> Value {
         self.req(reqwest::Method::GET, &format!("/v1/runs/{id}"))
-            .send()
+            .json_answer()
             .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap()
     }
 
     /// Polls a run until `done` holds, failing after `limit`.
@@ -371,12 +368,8 @@ async fn one_gpu_worker_runs_sph_jobs_one_at_a_time_beside_cpu_jobs() {
     loop {
         let list: Value = server
             .req(reqwest::Method::GET, "/v1/runs?state=running")
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+            .json_answer()
+            .await;
         let running: Vec<&str> = list["runs"]
             .as_array()
             .unwrap()
@@ -476,12 +469,8 @@ async fn idempotency_key_returns_the_same_run() {
     assert_eq!(other.status(), 422);
     let list: Value = server
         .req(reqwest::Method::GET, "/v1/runs")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_answer()
+        .await;
     assert_eq!(list["runs"].as_array().unwrap().len(), 1);
     server.stop().await;
 }
@@ -497,14 +486,7 @@ async fn list_pages_with_a_cursor() {
     let mut seen = Vec::new();
     let mut path = "/v1/runs?limit=2".to_string();
     loop {
-        let page: Value = server
-            .req(reqwest::Method::GET, &path)
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let page: Value = server.req(reqwest::Method::GET, &path).json_answer().await;
         seen.extend(
             page["runs"]
                 .as_array()
@@ -1180,12 +1162,8 @@ async fn openapi_document_and_router_agree() {
     let json: Value = server
         .http
         .get(server.url("/v1/openapi.json"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_answer()
+        .await;
     assert_eq!(
         json,
         serde_json::to_value(&doc).unwrap(),
@@ -1423,14 +1401,7 @@ async fn hostile_hosts_and_origins_are_refused() {
             assert_eq!(acao.as_deref(), Some(expect), "{what}");
         }
     }
-    let listed: Value = server
-        .req(M::GET, "/v1/runs")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = server.req(M::GET, "/v1/runs").json_answer().await;
     assert_eq!(
         listed["runs"].as_array().map(Vec::len),
         Some(0),
@@ -1808,12 +1779,8 @@ async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
     let check: Value = server
         .req(M::POST, "/v1/scenes/check")
         .body(sph.clone())
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_answer()
+        .await;
     println!("{}", check["limit_errors"]);
     assert_eq!(check["runnable"], false, "{check}");
     let errors = check["limit_errors"].to_string();
@@ -1874,14 +1841,7 @@ async fn runs_past_the_memory_time_and_queue_caps_are_refused() {
         p["detail"].as_str().unwrap().contains("--min-free-disk"),
         "{p}"
     );
-    let listed: Value = server
-        .req(M::GET, "/v1/runs")
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = server.req(M::GET, "/v1/runs").json_answer().await;
     assert_eq!(listed["runs"].as_array().map(Vec::len), Some(0), "{listed}");
     server.stop().await;
 }
@@ -2278,12 +2238,8 @@ async fn signed_links_read_one_run_without_the_token_until_they_expire() {
             reqwest::Method::POST,
             &format!("/v1/runs/{id}/links?expires_in=1"),
         )
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_answer()
+        .await;
     let short = short["links"]["result"].as_str().unwrap().to_string();
     assert_eq!(plain(&short).await.status(), 200);
     tokio::time::sleep(Duration::from_millis(2100)).await;
@@ -2303,12 +2259,8 @@ async fn signed_links_read_one_run_without_the_token_until_they_expire() {
     let id = server.submit_id(&lumped_scene(0.001, 2000)).await;
     let links: Value = server
         .req(reqwest::Method::POST, &format!("/v1/runs/{id}/links"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_answer()
+        .await;
     assert_eq!(links["signed"], false);
     assert_eq!(
         links["links"]["result"],

@@ -6,6 +6,7 @@
 #![cfg(unix)]
 
 mod common;
+use common::JsonAnswer;
 
 use serde_json::Value;
 use sphonic::analysis::report::RunFile;
@@ -123,13 +124,7 @@ async fn submit(http: &reqwest::Client, base: &str, scene: &str) -> String {
 }
 
 async fn get(http: &reqwest::Client, base: &str, id: &str) -> Value {
-    http.get(format!("{base}/v1/runs/{id}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap()
+    http.get(format!("{base}/v1/runs/{id}")).json_answer().await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -356,24 +351,16 @@ async fn json_logs_carry_an_access_log_without_secrets() {
         .bearer_auth(token)
         .header("content-type", "application/toml")
         .body(scene)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_answer()
+        .await;
     let id = run["id"].as_str().expect("a run id").to_string();
     let t0 = Instant::now();
     loop {
         let r: Value = http
             .get(format!("{}/v1/runs/{id}", p.base))
             .bearer_auth(token)
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+            .json_answer()
+            .await;
         if r["state"] == "succeeded" {
             break;
         }
@@ -386,12 +373,8 @@ async fn json_logs_carry_an_access_log_without_secrets() {
     let links: Value = http
         .post(format!("{}/v1/runs/{id}/links", p.base))
         .bearer_auth(token)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+        .json_answer()
+        .await;
     let result = links["links"]["result"].as_str().unwrap().to_string();
     let signature = result.rsplit("signature=").next().unwrap().to_string();
     let r = http

@@ -253,3 +253,14 @@ pub fn test_files(key: &std::path::Path) -> Box<dyn sphonic::service::files::Run
     )
     .unwrap()
 }
+
+/// A request's JSON answer, whatever its status (the tests assert on the body).
+pub trait JsonAnswer {
+    fn json_answer(self) -> impl std::future::Future<Output = serde_json::Value>;
+}
+
+impl JsonAnswer for reqwest::RequestBuilder {
+    async fn json_answer(self) -> serde_json::Value {
+        self.send().await.unwrap().json().await.unwrap()
+    }
+}
