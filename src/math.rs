@@ -21,6 +21,21 @@ pub fn ideal_gas_sound_speed(gamma: Real, pressure: Real, density: Real) -> Real
     (gamma * pressure / density).sqrt()
 }
 
+/// `v / |v|`, also where |v|² would underflow or overflow (the components are scaled by
+/// the largest first): a direction of any finite size. `None` for a vector that is all zero
+/// or has a component that is not finite.
+pub fn unit_vector(v: &[Real]) -> Option<Vec<Real>> {
+    if v.iter().any(|x| !x.is_finite()) {
+        return None;
+    }
+    let big = v.iter().fold(0.0, |m: Real, x| m.max(x.abs()));
+    if big == 0.0 {
+        return None;
+    }
+    let norm = v.iter().map(|x| (x / big).powi(2)).sum::<Real>().sqrt();
+    Some(v.iter().map(|x| x / big / norm).collect())
+}
+
 /// Nanoseconds of simulated time, as MCAP log times use them.
 pub fn seconds_to_ns(t: Real) -> u64 {
     if t <= 0.0 {
@@ -111,6 +126,28 @@ pub fn human_bytes(b: u64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Reference: the unit vector by hand (a (3, 4) direction is (0.6, 0.8), whatever its
+    /// size). Measure: `unit_vector` at sizes where |v|² underflows (1e-200) or overflows
+    /// (1e200), down to the smallest subnormal, and what it refuses. Tolerance: 1e-15.
+    #[test]
+    fn a_unit_vector_of_any_finite_size() {
+        for scale in [1.0, 1e-200, 1e200, -3.2e-164, f64::MAX / 4.0, 5e-324] {
+            let v = [3.0 * scale, 4.0 * scale];
+            let Some(u) = unit_vector(&v) else {
+                panic!("no unit vector for {v:?}");
+            };
+            let sign = scale.signum();
+            let err = (u[0] - 0.6 * sign).abs().max((u[1] - 0.8 * sign).abs());
+            println!("scale {scale:e}: unit {u:?}, error {err:e}");
+            assert!(err <= 1e-15, "scale {scale:e}: {u:?}");
+        }
+        assert_eq!(unit_vector(&[-1e-300]), Some(vec![-1.0]));
+        assert_eq!(unit_vector(&[0.0, -0.0]), None);
+        assert_eq!(unit_vector(&[]), None);
+        assert_eq!(unit_vector(&[1.0, f64::NAN]), None);
+        assert_eq!(unit_vector(&[f64::INFINITY, 1.0]), None);
+    }
 
     /// Reference: Paris' integral done numerically (Simpson, 2000 intervals) and Sabine's
     /// tabulated peak 0.951 at ζ ≈ 1.567. Measure: the closed form against it at five ζ,

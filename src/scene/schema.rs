@@ -31,7 +31,7 @@ pub const CROSS_FIELD_RULES: &[&str] = &[
     "wall models that take one fixed h are not combined with `sph.variable_h`; `sph.media` needs `density = \"continuity\"` and no `sph.stabilisation`; an absorbing face's layer is thinner than the domain",
     "a temperature gradient needs an ideal gas, and a scene has at most one",
     "a solitary wave on linear springs gives its `width`; a body that moves under the fluid's forces gives a `density` or a `mass`; a pivoted or prescribed body leaves out the velocities its constraint sets",
-    "on one field, beyond what a schema states: an inertia tensor is symmetric positive-definite, an axis is not all zero",
+    "on one field, beyond what a schema states: an inertia tensor is symmetric positive-definite, an axis or a direction is not all zero",
 ];
 
 /// `exclusiveMinimum: 0`.

@@ -271,9 +271,9 @@ impl Fdtd {
                 width,
             } => {
                 let c = to3(&center.coords());
-                let norm = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let dir: [f64; 3] =
-                    std::array::from_fn(|d| direction.get(d).map_or(0.0, |v| v / norm));
+                // Validation refused a direction with no unit vector.
+                let unit = crate::math::unit_vector(direction).unwrap_or_default();
+                let dir: [f64; 3] = std::array::from_fn(|d| unit.get(d).copied().unwrap_or(0.0));
                 let (a, w) = (*amplitude, *width);
                 let along =
                     |x: [f64; 3]| (0..self.dims).map(|d| (x[d] - c[d]) * dir[d]).sum::<f64>();

@@ -188,8 +188,7 @@ pub(super) fn check_body(
     }
     let cpath = format!("{path}.constraint");
     let axis_ok = |c: &mut Checker, field: &str, axis: &[f64], n: usize| {
-        if axis.len() != n || axis.iter().any(|x| !x.is_finite()) || axis.iter().all(|x| *x == 0.0)
-        {
+        if axis.len() != n || crate::math::unit_vector(axis).is_none() {
             c.err(
                 format!("{cpath}.{field}"),
                 format!("give {n} finite components, not all zero, got {axis:?}"),

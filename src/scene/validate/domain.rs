@@ -126,10 +126,8 @@ pub(super) fn check_pulse(
                     &dpath,
                     format!("give {dims} components, got {}", direction.len()),
                 );
-            } else if !direction.iter().all(|v| v.is_finite())
-                || direction.iter().map(|v| v * v).sum::<f64>() == 0.0
-            {
-                c.err(&dpath, "must be a finite, non-zero vector");
+            } else if crate::math::unit_vector(direction).is_none() {
+                c.err(&dpath, "give finite components, not all zero");
             }
             c.finite(&format!("{path}.amplitude"), *amplitude);
             c.positive(&format!("{path}.width"), *width, "m");

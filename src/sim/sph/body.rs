@@ -83,7 +83,9 @@ pub(crate) struct Body {
 
 /// Unit vector of the first `dims` components of `c` (3-D: all three).
 fn axis_of(c: &[f64]) -> V3 {
-    V3::from_fn(|i, _| c.get(i).copied().unwrap_or(0.0)).normalize()
+    // Validation refused an axis with no unit vector.
+    let unit = crate::math::unit_vector(c).unwrap_or_default();
+    V3::from_fn(|i, _| unit.get(i).copied().unwrap_or(0.0))
 }
 
 fn spring_of(s: &Option<crate::scene::SpringSpec>) -> Spring {
