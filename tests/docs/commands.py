@@ -35,7 +35,7 @@ SPHONIC_TEST_STORE and the AWS_* that scripts/s3-up exports): without them that 
 skipped, or fails with --require-store. Tolerance: no command fails, and none is left
 unaccounted for.
 
-    python3 tests/docs/commands.py [--sphonic target/release/sphonic] [--limit 6] [--venv DIR]
+    python3 tests/docs/commands.py [--sphonic target/release/sphonic] [--limit 5] [--venv DIR]
         [--require-store] [--only docs/service]
 """
 import argparse
@@ -424,8 +424,8 @@ class Harness:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sphonic", default=os.path.join(ROOT, "target/release/sphonic"))
-    ap.add_argument("--limit", type=float, default=6.0,
-                    help="seconds a command runs before it counts as started (default 6)")
+    ap.add_argument("--limit", type=float, default=5.0,
+                    help="seconds a command runs before it counts as started (default 5)")
     ap.add_argument("--venv", help="a Python venv (with numpy) whose python3 and pip the "
                     "docs' Python commands use; without it they count as run elsewhere")
     ap.add_argument("--require-store", action="store_true",
