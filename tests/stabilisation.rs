@@ -709,3 +709,73 @@ fn check_warns_of_duct_side_walls_that_miss_the_staircase() {
     assert!(warnings("mirror-corner", 20.0).is_empty());
     assert!(warnings("adami", 2.0).is_empty());
 }
+
+/// `check` warns of the face-force walls that are unusable for sound, with the figures it
+/// cites measured here. Reference: linear acoustics, a piston at u0 = 1 Pa / (ρ0 c0) gives
+/// a staircase of 1 Pa, then 2 Pa after the far wall's reflection. Measure: peak |p'| of the
+/// bundled 1-D piston (2067 steps, sph-cpu) at its middle probe with the far face (x-max)
+/// Monaghan's repulsive wall, against mirror walls. Tolerance: Monaghan's above 1 kPa
+/// (the warning cites 5.7 kPa: its repulsion compresses the gas by ~0.03 ρ0c0² from the
+/// first step), mirror walls' below the staircase's 2 Pa top (+5 %). `check` warns of
+/// monaghan and lennard-jones faces (naming them), not of mirror walls, and not under
+/// gravity (a flow, such as a dam break, may take them).
+#[test]
+fn check_warns_of_the_face_force_walls_that_swamp_sound() {
+    let u0 = 1.0 / (1.204 * 343.25);
+    let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
+        .unwrap()
+        .replace("velocity = 0.01,", &format!("velocity = {u0},"));
+    let warns = |scene: &sphonic::scene::Scene, model: &str| {
+        scene
+            .warnings
+            .iter()
+            .any(|w| w.contains(&format!("sph.walls: {model} on x-max")))
+    };
+    let mut peaks = Vec::new();
+    for model in ["monaghan", "mirror"] {
+        let scene = parse(&base.replace(
+            "walls = { default = \"mirror\" }",
+            &format!("walls = {{ default = \"{model}\" }}"),
+        ));
+        let (sink, summary) = run_in_memory(&scene);
+        assert_eq!(summary.outcome, Outcome::Succeeded);
+        let middle = scene
+            .file
+            .probes
+            .iter()
+            .position(|p| p.name == "middle")
+            .unwrap();
+        let peak = sphonic::analysis::peak(&sink.pressure(middle));
+        println!(
+            "1-D piston at 1 Pa, {model} walls, {} steps: peak |p'| mid-tube {peak:.4} Pa; warnings {:?}",
+            summary.steps, scene.warnings
+        );
+        peaks.push(peak);
+        assert_eq!(
+            warns(&scene, model),
+            model == "monaghan",
+            "{:?}",
+            scene.warnings
+        );
+    }
+    assert!(peaks[0] > 1000.0, "Monaghan walls: peak {:.1} Pa", peaks[0]);
+    assert!(
+        peaks[1] < 2.1,
+        "mirror walls: peak {:.4} Pa above the 2 Pa staircase",
+        peaks[1]
+    );
+    let lj = parse(&base.replace(
+        "walls = { default = \"mirror\" }",
+        "walls = { default = \"lennard-jones\" }",
+    ));
+    assert!(warns(&lj, "lennard-jones"), "{:?}", lj.warnings);
+    let flow = parse(
+        &base
+            .replace(
+                "walls = { default = \"mirror\" }",
+                "walls = { default = \"monaghan\" }",
+            )
+            .replace("[sph]\n", "[sph]\ngravity = [-9.81]\n"),
+    );
+    assert!(!warns(&flow, "monaghan"), "{:?}", flow.warnings);
+}

@@ -290,6 +290,40 @@ pub(super) fn sph_stability_warnings(
              runs {steps:.0} steps"
         ));
     }
+    // The face-force walls docs/scenes.md measures as unusable for sound, where no gravity
+    // makes a flow of the scene (a dam break may take them).
+    let piston_face = spec.piston.as_ref().map(|p| p.face);
+    let faces_with = |model: WallModel| -> Vec<&'static str> {
+        Face::ALL
+            .iter()
+            .filter(|f| f.axis() < dims && Some(**f) != piston_face)
+            .filter(|&&f| spec.walls.model(f) == model)
+            .map(|f| f.name())
+            .collect()
+    };
+    if spec.gravity.iter().all(|g| *g == 0.0) {
+        let monaghan = faces_with(WallModel::Monaghan);
+        if !monaghan.is_empty() {
+            c.warnings.push(format!(
+                "sph.walls: monaghan on {}: its repulsion compresses the gas at the face by \
+                 about 0.03 rho0 c0^2 from the first step; measured: a 1 Pa piston in the 1-D \
+                 tube (sph-piston-1d) reads 5.7 kPa mid-tube; for sound use mirror, \
+                 mirror-corner, adami or first-principle-lattice-mirrored",
+                monaghan.join(", ")
+            ));
+        }
+        let lj = faces_with(WallModel::LennardJones);
+        if !lj.is_empty() {
+            c.warnings.push(format!(
+                "sph.walls: lennard-jones on {}: measured on the 1-D piston, its plateau's \
+                 noise is 104 % of the step, and without viscosity the run is chaotic (a \
+                 1e-7 change in the piston's speed changes the probes by relative L2 1.4); \
+                 for sound use mirror, mirror-corner, adami or \
+                 first-principle-lattice-mirrored",
+                lj.join(", ")
+            ));
+        }
+    }
     let adami = Face::ALL
         .iter()
         .filter(|f| f.axis() < dims)
