@@ -8,7 +8,9 @@ two places:
 - fenced `sh` blocks (and blocks with no language): each line (a trailing `\\` joins the
   next) runs in bash, in the block's order, in one working directory that sees the
   repository's scenes/, api/ and deploy/;
-- inline code that starts with `sphonic`, `cargo run`, `scripts/` or `python3 `.
+- inline code that starts with `sphonic`, `cargo run`, `scripts/` or `python3 `;
+- a whole scene in a `toml` block (one with `version = 1`): `sphonic check` must call it
+  valid.
 
 How each counts:
 
@@ -86,10 +88,12 @@ def blocks_and_spans(path):
     text = open(path, encoding="utf-8").read()
     out = []
     for m in re.finditer(r"^( *)```(\w*)\n(.*?)^\1```", text, re.S | re.M):
+        line = text.count("\n", 0, m.start()) + 2
+        body = [ln[len(m.group(1)):] for ln in m.group(3).splitlines()]
         if m.group(2) in ("sh", "bash", ""):
-            line = text.count("\n", 0, m.start()) + 2
-            body = [ln[len(m.group(1)):] for ln in m.group(3).splitlines()]
             out.append((line, "block", body))
+        elif m.group(2) == "toml" and re.search(r"^version = 1", m.group(3), re.M):
+            out.append((line, "scene", "\n".join(body) + "\n"))
     prose = re.sub(r"^( *)```.*?^\1```", lambda m: "\n" * m.group(0).count("\n"), text,
                    flags=re.S | re.M)
     for m in re.finditer(r"`([^`]+)`", prose):
@@ -358,6 +362,18 @@ class Harness:
             return self.record(where, shown, "failed", f"exit {p.returncode}: {(err or out)[-400:]!r}")
         self.record(where, shown, "ran", f"exit 0 in {dt:.1f} s")
 
+    def check_scene(self, where, text):
+        """A whole scene the docs show (a TOML block with `version = 1`) is valid."""
+        path = os.path.join(self.fresh_dir("scene"), "scene.toml")
+        open(path, "w", encoding="utf-8").write(text)
+        p = subprocess.run([self.args.sphonic, "check", path], capture_output=True, text=True,
+                           env=self.env, cwd=self.work, timeout=60)
+        name = re.search(r'^name = "([^"]+)"', text, re.M)
+        shown = f"the scene {name.group(1) if name else ''} (TOML) through sphonic check"
+        if p.returncode != 0:
+            return self.record(where, shown, "failed", f"exit {p.returncode}: {p.stderr[-400:]!r}")
+        self.record(where, shown, "ran", p.stdout.splitlines()[0] if p.stdout else "valid")
+
     def make_assets(self, where, cmd):
         """The assets script writes the committed assets, byte for byte."""
         d = self.fresh_dir("assets")
@@ -443,6 +459,8 @@ def main():
                 where = f"{f}:{line}"
                 if kind == "block":
                     h.run_block(where, logical_lines(item))
+                elif kind == "scene":
+                    h.check_scene(where, item)
                 else:
                     h.run_one(where, item, h.env, inline=True)
                     h.end_block()
