@@ -23,7 +23,24 @@ pub struct FoxgloveLive {
     ctx: Arc<Context>,
     handle: Option<WebSocketServerHandle>,
     addr: SocketAddr,
+    /// Channels closing after their messages had time to go out ([`DRAIN`]).
+    closing: Closing,
 }
+
+type Closing = Arc<std::sync::Mutex<Vec<std::thread::JoinHandle<()>>>>;
+
+/// How long a run's channels stay open after its last message when a client subscribed.
+/// The crate sends a client's data (messages) and control (advertise, unadvertise) from two
+/// queues in no fixed order, so an unadvertise sent at once can overtake the run's last
+/// messages, and a client drops data of a channel it no longer knows. Closing later lets
+/// the data queue empty first.
+const DRAIN: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// Messages queued per client of `sphonic run --foxglove` (the crate's default, 1024, for
+/// `serve`): a client that falls behind a fast run (the lumped triangle publishes 1 240
+/// messages in 35 ms) gets them late rather than not at all. A run's messages are mostly
+/// probe samples; its few `/field` clouds bound the memory as its run file does.
+const RUN_BACKLOG: usize = 1 << 16;
 
 fn server(ctx: &Arc<Context>, addr: SocketAddr) -> WebSocketServer {
     WebSocketServer::new()
@@ -44,6 +61,7 @@ impl FoxgloveLive {
     pub fn start_blocking(addr: SocketAddr) -> Result<FoxgloveLive, String> {
         let ctx = Context::new();
         let handle = server(&ctx, addr)
+            .message_backlog_size(RUN_BACKLOG)
             .start_blocking()
             .map_err(|e| format!("cannot start the Foxglove server on {addr}: {e}"))?;
         Ok(FoxgloveLive::from(ctx, handle, addr))
@@ -66,6 +84,7 @@ impl FoxgloveLive {
             ctx,
             handle: Some(handle),
             addr,
+            closing: Closing::default(),
         }
     }
 
@@ -94,15 +113,27 @@ impl FoxgloveLive {
             run: run.to_string(),
             channels: Vec::new(),
             wait_until,
+            closing: self.closing.clone(),
         }
     }
 
     /// Stops the server from synchronous code: clients get what was queued for them (the
-    /// run's last messages, its channels' unadvertise), then a close.
+    /// run's last messages, then its channels' unadvertise), then a close.
     pub fn stop_blocking(mut self) {
+        let closing: Vec<_> = self
+            .closing
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .drain(..)
+            .collect();
+        let closed_late = !closing.is_empty();
+        for c in closing {
+            let _ = c.join();
+        }
         if let Some(h) = self.handle.take() {
-            // Stopping drops what the clients' send queues still hold: give them a moment.
-            if h.client_count() > 0 {
+            // Stopping drops what the clients' send queues still hold (the unadvertise just
+            // sent): give them a moment.
+            if closed_late && h.client_count() > 0 {
                 std::thread::sleep(std::time::Duration::from_millis(300));
             }
             h.stop().wait_blocking();
@@ -118,12 +149,36 @@ pub struct FoxgloveChannels {
     /// and its file are not affected.
     channels: Vec<Option<Arc<RawChannel>>>,
     wait_until: Option<std::time::Instant>,
+    closing: Closing,
 }
 
 impl FoxgloveChannels {
+    /// Closes the run's channels: at once where nobody subscribed, else after [`DRAIN`], on
+    /// a thread of its own (the solver's thread, a service worker, goes on to its next run;
+    /// `stop_blocking` waits for it).
     fn close(&mut self) {
-        for c in self.channels.drain(..).flatten() {
-            c.close();
+        let channels: Vec<_> = self.channels.drain(..).flatten().collect();
+        if !channels.iter().any(|c| c.has_sinks()) {
+            channels.iter().for_each(|c| c.close());
+            return;
+        }
+        let later = channels.clone();
+        let closer = std::thread::Builder::new()
+            .name("foxglove-close".into())
+            .spawn(move || {
+                std::thread::sleep(DRAIN);
+                later.iter().for_each(|c| c.close());
+            });
+        match closer {
+            Ok(t) => {
+                let mut closing = self.closing.lock().unwrap_or_else(|p| p.into_inner());
+                closing.retain(|t| !t.is_finished());
+                closing.push(t);
+            }
+            Err(e) => {
+                tracing::warn!(run = %self.run, "Foxglove channels closed at once: {e}");
+                channels.iter().for_each(|c| c.close());
+            }
         }
     }
 }
