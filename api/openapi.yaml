@@ -640,7 +640,7 @@ components:
         scene: {type: string}
         method: {type: string}
         backend: {type: string, description: Backend asked for.}
-        backend_used: {type: [string, "null"], description: Backend that ran it.}
+        backend_used: {type: [string, "null"], description: "Backend that runs or ran it; null while queued."}
         adapter: {type: [string, "null"], description: Device that ran it.}
         queue: {type: string, enum: [gpu, cpu]}
         state: {$ref: "#/components/schemas/RunState"}

@@ -3,7 +3,7 @@
 
 use super::Shared;
 use super::error::ApiError;
-use super::store::RunRow;
+use super::store::{RunRow, RunState};
 use serde_json::{Value, json};
 use std::sync::atomic::Ordering;
 
@@ -12,9 +12,17 @@ fn parse_json(text: Option<&str>) -> Value {
         .unwrap_or(Value::Null)
 }
 
+/// The live state to show beside a row read in `state`: none while the row says queued.
+/// A worker may claim the run between the row's read and this look (the 202 of a POST is
+/// built that way), and the answer must not say `queued` with a backend, progress or
+/// diagnostics already set; the next read shows it running.
+fn live_for<T>(state: RunState, active: Option<T>) -> Option<T> {
+    active.filter(|_| state != RunState::Queued)
+}
+
 /// The run resource (see the `Run` schema in api/openapi.yaml).
 pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
-    let active = shared.active(&row.id);
+    let active = live_for(row.state, shared.active(&row.id));
     let progress = match active
         .as_ref()
         .and_then(|a| a.progress.lock().unwrap_or_else(|p| p.into_inner()).clone())
@@ -86,4 +94,25 @@ pub fn resource(shared: &Shared, row: &RunRow) -> Result<Value, ApiError> {
         "max_attempts": row.max_attempts,
         "links": links,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_queued_row_shows_no_live_state() {
+        // Reference: the Run schema: `backend_used` is the backend that ran it, so a run
+        // shown queued has none. Measure: what `live_for` keeps of a live entry, per state.
+        for state in RunState::ALL {
+            let kept = live_for(state, Some("sph-gpu"));
+            println!("{}: {kept:?}", state.as_str());
+            assert_eq!(
+                kept.is_none(),
+                state == RunState::Queued,
+                "{}",
+                state.as_str()
+            );
+        }
+    }
 }
