@@ -51,6 +51,12 @@ const WRITE_TIMEOUT: Duration = Duration::from_secs(30);
 pub const SUBPROTOCOL: &str = "sphonic";
 /// Frames read from the log per batch.
 const BATCH: usize = 512;
+/// A reader woken with fewer frames than this waiting lets more gather for [`GATHER`]
+/// before it reads. Each wake is one the solver's thread pays for (waking a runtime
+/// thread from `LiveLog::push`); a fast run (a lumped tube pushes tens of thousands of
+/// frames a second) would otherwise wake its readers for every frame.
+const GATHER_FRAMES: u64 = 64;
+const GATHER: Duration = Duration::from_millis(2);
 
 /// What one client asked for.
 struct Selection {
@@ -493,7 +499,17 @@ async fn stream(
             return finish(&shared, &row.id, &mut tx, head.frames).await;
         }
         tokio::select! {
-            changed = head_rx.changed() => { if changed.is_err() { return Ok(()); } }
+            changed = head_rx.changed() => {
+                if changed.is_err() {
+                    return Ok(());
+                }
+                // 2 ms gathers 2 000 frames at a million a second, well inside the
+                // default `max_client_lag` (8 192); the run's end is sent at once.
+                let head = log.head();
+                if !head.ended && head.frames.saturating_sub(cursor) < GATHER_FRAMES {
+                    tokio::time::sleep(GATHER).await;
+                }
+            }
             _ = heartbeat.tick() => {
                 send(&mut tx, json!({"type": "heartbeat", "seq": cursor}).to_string()).await?;
                 let _ = tx.send(Message::Ping(Default::default())).await;
