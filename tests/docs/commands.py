@@ -448,6 +448,14 @@ def main():
                     help="fail, not skip, a block that needs PostgreSQL and a bucket")
     ap.add_argument("--only", help="only the docs files whose path contains this")
     args = ap.parse_args()
+    # The commands run in a working folder of their own: paths given relative to here
+    # (CI's ./target/release/sphonic) are made absolute first.
+    sphonic = shutil.which(args.sphonic) if os.sep not in args.sphonic else args.sphonic
+    if not sphonic or not os.path.isfile(sphonic):
+        sys.exit(f"--sphonic {args.sphonic}: no such program (build it: cargo build --release)")
+    args.sphonic = os.path.abspath(sphonic)
+    if args.venv:
+        args.venv = os.path.abspath(args.venv)
     h = Harness(args)
     t0 = time.time()
     files = ["README.md"] + sorted(glob.glob("docs/*.md", root_dir=ROOT))
