@@ -522,3 +522,21 @@ fn scale_out_flags_that_cannot_work_are_refused_by_name() {
     );
     assert!(t0.elapsed() < Duration::from_secs(20));
 }
+
+/// A SIGTERM that comes right after the start-up line (before the service has finished
+/// starting: the store opened, the GPU adapter looked for) stops the process as any other
+/// SIGTERM does, with exit 0, not with the signal's default action. Reference: the
+/// documented contract (serve and worker run "until SIGTERM", exit 0 on a clean stop).
+/// Measure: the exit status of 5 starts, each sent SIGTERM the moment its first line is
+/// read. Tolerance: every one exits 0 (before the fix each died of the signal).
+#[test]
+fn a_sigterm_during_start_up_stops_with_exit_0() {
+    for k in 0..5 {
+        let dir = tempfile::tempdir().unwrap();
+        let mut p = start(dir.path());
+        unsafe { libc::kill(p.child.id() as i32, libc::SIGTERM) };
+        let status = p.child.wait().unwrap();
+        println!("start {k}: {status} after a SIGTERM at its start-up line");
+        assert!(status.success(), "start {k}: {status}");
+    }
+}

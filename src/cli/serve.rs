@@ -96,6 +96,7 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
         Err(code) => return code,
     };
     let result = runtime.block_on(async move {
+        let stop = shutdown_signal();
         let listener = tokio::net::TcpListener::bind(args.bind)
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
@@ -151,30 +152,39 @@ pub(crate) fn cmd_serve(args: ServeArgs) -> ExitCode {
         );
         use std::io::Write;
         let _ = std::io::stdout().flush();
-        serve(listener, config, shutdown_signal()).await
+        serve(listener, config, stop).await
     });
     exit_code(result)
 }
 
-/// Resolves on Ctrl-C or SIGTERM.
-pub(crate) async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
+/// Resolves on Ctrl-C or SIGTERM. The handlers are installed when this is called, not when
+/// the future is first polled: `serve` polls it only once the service has started (the
+/// store opened, the GPU adapter found: seconds on a software adapter), and a SIGTERM in
+/// between, after the start-up line, would otherwise kill the process with the signal's
+/// default action instead of stopping it with exit 0. Call it inside the runtime.
+pub(crate) fn shutdown_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
     #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let term = signal(SignalKind::terminate());
+        let int = signal(SignalKind::interrupt());
+        async move {
+            match (term, int) {
+                (Ok(mut term), Ok(mut int)) => {
+                    tokio::select! {
+                        _ = term.recv() => {}
+                        _ = int.recv() => {}
+                    }
+                }
+                _ => {
+                    let _ = tokio::signal::ctrl_c().await;
+                }
             }
-            Err(_) => std::future::pending::<()>().await,
         }
-    };
+    }
     #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {}
-        _ = term => {}
+    async {
+        let _ = tokio::signal::ctrl_c().await;
     }
 }
 
@@ -212,6 +222,7 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
         Err(code) => return code,
     };
     let result = runtime.block_on(async move {
+        let stop = shutdown_signal();
         let listener = tokio::net::TcpListener::bind(args.bind)
             .await
             .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", args.bind))?;
@@ -238,7 +249,7 @@ pub(crate) fn cmd_worker(args: WorkerArgs) -> ExitCode {
         use std::io::Write;
         let _ = std::io::stdout().flush();
         // The service `sphonic serve` runs, with this process's workers and their API.
-        serve(listener, config, shutdown_signal()).await
+        serve(listener, config, stop).await
     });
     exit_code(result)
 }
