@@ -14,9 +14,9 @@ What it does:
 Then it checks:
   - every run ends succeeded, or interrupted and retried until its retry succeeded, or
     failed with a reason (a non-empty `error`);
-  - every attempt's file downloads and opens in Python `mcap` (chunk CRCs checked, its
-    summary read) and in @mcap/core's stream and indexed readers (tests/interop/
-    read_mcap.cjs, with --node-modules);
+  - every attempt's file (one killed before its first write has none) downloads and opens
+    in Python `mcap` (chunk CRCs checked, its summary read) and in @mcap/core's stream and
+    indexed readers (tests/interop/read_mcap.cjs, with --node-modules);
   - a late client's replay of every attempt (from frame 0) has every frame of the file once,
     in order, with the file's values;
   - each live client got no frame twice and none missing across its reconnects: frames
@@ -259,9 +259,15 @@ def main():
         files, frames_total = {}, 0
         folder = os.path.join(data, "downloads")
         os.makedirs(folder)
-        unread = []
+        unread, no_file = [], []
         for i, r in attempts:
             if "result" not in r["links"]:
+                # A kill between the claim and the recorder's first write (an SPH run's
+                # set-up) leaves an interrupted attempt with nothing recorded, so no file;
+                # its retry carries the run. Any other attempt without a file fails below.
+                if r["state"] == "interrupted" and not os.path.exists(
+                        os.path.join(data, "runs", f"{i}.mcap")):
+                    no_file.append(i)
                 continue
             body = http(server, f"/v1/runs/{i}/result.mcap")
             path = os.path.join(folder, f"{i}.mcap")
@@ -273,9 +279,10 @@ def main():
             except Exception as e:
                 unread.append(f"{i} ({r['state']}): {e}")
         interrupted = sum(1 for _, r in attempts if r["state"] == "interrupted")
-        check(not unread and len(files) == len(attempts),
+        check(not unread and len(files) + len(no_file) == len(attempts),
               f"{len(files)} of {len(attempts)} attempts' files ({interrupted} interrupted) open "
-              f"in Python mcap with CRCs and summary, {frames_total} frames; unread: {unread}")
+              f"in Python mcap with CRCs and summary, {frames_total} frames; {len(no_file)} "
+              f"interrupted before their file began; unread: {unread}")
         if args.node_modules:
             js = subprocess.run(["node", os.path.join(ROOT, "tests/interop/read_mcap.cjs"),
                                  *sorted(os.path.join(folder, f) for f in os.listdir(folder))],
