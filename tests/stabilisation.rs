@@ -725,6 +725,12 @@ fn check_warns_of_the_face_force_walls_that_swamp_sound() {
     let base = std::fs::read_to_string(common::repo("scenes/sph-piston-1d.toml"))
         .unwrap()
         .replace("velocity = 0.01,", &format!("velocity = {u0},"));
+    let with_walls = |model: &str| {
+        base.replace(
+            "walls = { default = \"mirror\" }",
+            &format!("walls = {{ default = \"{model}\" }}"),
+        )
+    };
     let warns = |scene: &sphonic::scene::Scene, model: &str| {
         scene
             .warnings
@@ -733,10 +739,7 @@ fn check_warns_of_the_face_force_walls_that_swamp_sound() {
     };
     let mut peaks = Vec::new();
     for model in ["monaghan", "mirror"] {
-        let scene = parse(&base.replace(
-            "walls = { default = \"mirror\" }",
-            &format!("walls = {{ default = \"{model}\" }}"),
-        ));
+        let scene = parse(&with_walls(model));
         let (sink, summary) = run_in_memory(&scene);
         assert_eq!(summary.outcome, Outcome::Succeeded);
         let middle = scene
@@ -764,18 +767,8 @@ fn check_warns_of_the_face_force_walls_that_swamp_sound() {
         "mirror walls: peak {:.4} Pa above the 2 Pa staircase",
         peaks[1]
     );
-    let lj = parse(&base.replace(
-        "walls = { default = \"mirror\" }",
-        "walls = { default = \"lennard-jones\" }",
-    ));
+    let lj = parse(&with_walls("lennard-jones"));
     assert!(warns(&lj, "lennard-jones"), "{:?}", lj.warnings);
-    let flow = parse(
-        &base
-            .replace(
-                "walls = { default = \"mirror\" }",
-                "walls = { default = \"monaghan\" }",
-            )
-            .replace("[sph]\n", "[sph]\ngravity = [-9.81]\n"),
-    );
+    let flow = parse(&with_walls("monaghan").replace("[sph]\n", "[sph]\ngravity = [-9.81]\n"));
     assert!(!warns(&flow, "monaghan"), "{:?}", flow.warnings);
 }

@@ -41,6 +41,7 @@ unaccounted for.
         [--require-store] [--only docs/service]
 """
 import argparse
+import collections
 import glob
 import json
 import os
@@ -56,6 +57,14 @@ import urllib.error
 import urllib.request
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+# A daemon a block started: serve (answers HTTP, takes a run) or worker.
+Daemon = collections.namedtuple("Daemon", "port proc shown where log env is_serve")
+
+
+def as_sphonic(cmd):
+    """`cargo run --release -- ARGS` as `sphonic ARGS`, the binary that builds."""
+    return re.sub(r"^cargo run --release -- ", "sphonic ", cmd)
 
 # Commands another CI stage or test runs: (pattern, file, what that file holds).
 OTHERWISE = [
@@ -127,12 +136,12 @@ class Harness:
                 os.symlink(os.path.join(ROOT, d), os.path.join(self.work, d))
         bindir = os.path.join(self.work, "bin")
         os.makedirs(bindir)
-        os.symlink(os.path.abspath(args.sphonic), os.path.join(bindir, "sphonic"))
+        os.symlink(args.sphonic, os.path.join(bindir, "sphonic"))  # absolute (main)
         self.env = dict(os.environ)
-        path = [bindir] + ([os.path.join(os.path.abspath(args.venv), "bin")] if args.venv else [])
+        path = [bindir] + ([os.path.join(args.venv, "bin")] if args.venv else [])
         self.env["PATH"] = os.pathsep.join(path + [self.env["PATH"]])
         self.env.setdefault("XDG_RUNTIME_DIR", tempfile.gettempdir())
-        self.daemons = []  # (port, Popen, command)
+        self.daemons = []  # Daemon
         self.results = []  # (where, command, verdict, detail)
         self.n_dirs = 0
         self.help_cache = {}
@@ -151,7 +160,7 @@ class Harness:
 
     # ---- substitutions ------------------------------------------------------------
     def concrete(self, cmd):
-        cmd = re.sub(r"^cargo run --release -- ", "sphonic ", cmd)
+        cmd = as_sphonic(cmd)
         cmd = re.sub(r"\bDIR\b", lambda _: self.fresh_dir("out"), cmd)
         cmd = cmd.replace("/var/lib/sphonic", self.fresh_dir("var-lib-sphonic"))
         return cmd
@@ -184,7 +193,7 @@ class Harness:
         return chain
 
     def check_flags(self, where, cmd):
-        words = re.sub(r"^cargo run --release -- ", "sphonic ", cmd).replace("[", " ").replace("]", " ").replace("|", " ").split()
+        words = as_sphonic(cmd).replace("[", " ").replace("]", " ").replace("|", " ").split()
         prog = words[0]
         if prog == "sphonic":
             prog = self.args.sphonic
@@ -221,7 +230,7 @@ class Harness:
             env = {**env, k: v}
         port = self.port_of(argv)
         for d in list(self.daemons):  # the same port: the doc's alternatives, one at a time
-            if port is not None and d[0] == port:
+            if port is not None and d.port == port:
                 self.stop(d)
         log = open(os.path.join(self.fresh_dir("daemon"), "log"), "w+")
         p = subprocess.Popen(argv, cwd=self.work, env=env, stdout=log, stderr=log,
@@ -242,7 +251,7 @@ class Harness:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
             return None
-        d = (port, p, shown, where, log, env)
+        d = Daemon(port, p, shown, where, log, env, is_serve)
         self.daemons.append(d)
         if is_serve:
             code = self.http("GET", f"http://127.0.0.1:{port}/healthz", env)[0]
@@ -286,7 +295,7 @@ class Harness:
         return None if state == "succeeded" else f"run {rid} ended {state}"
 
     def stop(self, d):
-        port, p, cmd, where, log, env = d
+        port, p, cmd, where, log, env, _ = d
         self.daemons.remove(d)
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGTERM)
@@ -302,13 +311,12 @@ class Harness:
             self.record(where, cmd, "served", "answered, then exit 0 on SIGTERM")
 
     def end_block(self):
-        servers = [d for d in self.daemons if " serve" in d[2]]
-        for d in servers:
-            why = self.a_run_succeeds(d[0], d[5])
+        for d in [d for d in self.daemons if d.is_serve]:
+            why = self.a_run_succeeds(d.port, d.env)
             if why:
-                self.record(d[3], d[2], "failed", f"a run submitted to it: {why}")
+                self.record(d.where, d.shown, "failed", f"a run submitted to it: {why}")
             else:
-                print(f"ok   run       {d[3]}: a lumped-triangle run submitted to port {d[0]} succeeded")
+                print(f"ok   run       {d.where}: a lumped-triangle run submitted to port {d.port} succeeded")
         for d in list(self.daemons):
             self.stop(d)
 
@@ -408,7 +416,8 @@ class Harness:
             if d is None:
                 return
             scene = open(os.path.join(ROOT, "scenes/lumped-triangle.toml"), "rb").read()
-            code, body = self.http("POST", "http://127.0.0.1:8080/v1/runs", d[5], scene, "application/toml")
+            code, body = self.http("POST", f"http://127.0.0.1:{d.port}/v1/runs", d.env, scene,
+                                   "application/toml")
             env["ID"] = json.loads(body)["id"]
         # A block whose exports hold placeholders is a deployment: its database, bucket and
         # credentials all come from the test's.
